@@ -1,0 +1,214 @@
+"""Reader of ``asdflow-capture/1`` directories, and the checks every capture source must pass.
+
+Every rule of ``capture-format.md`` is checked here; each error names the file (and key) and
+says what was wrong. Range depth is converted to z-depth and +inf to 0 here, once.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from ..exr import read_channels
+from ..geometry import pixel_grid, range_to_z
+from .records import (CAPTURE_FORMAT, CameraFrame, CaptureInfo, FramePoses, Intrinsics,
+                      ObjectDepth, ObjectPose)
+
+#: visible pixels of an object whose amodal depth disagrees (or is missing) beyond this many
+#: (max of an absolute count and a fraction of the visible pixels) make the capture invalid.
+MISMATCH_ABS = 3
+MISMATCH_FRAC = 0.002
+
+
+def depth_agrees(d_full: np.ndarray, d_obj: np.ndarray) -> np.ndarray:
+    """The spec's agreement test |d_full - d_obj| <= 1e-4 * d + 1e-4 (elementwise)."""
+    return np.abs(d_full - d_obj) <= 1e-4 * d_full + 1e-4
+
+
+def check_depth(depth: np.ndarray, path) -> np.ndarray:
+    """Reject NaN, negative and -inf depth (with pixel counts); map +inf to 0. Returns float32."""
+    d = np.asarray(depth)
+    if d.dtype != np.float32:
+        raise InputError(f"depth channel Z must be float32, got {d.dtype}", path)
+    nan = int(np.count_nonzero(np.isnan(d)))
+    neg = int(np.count_nonzero(d < 0))
+    if nan or neg:
+        parts = [f"{nan} NaN pixel(s)" if nan else "", f"{neg} negative or -inf pixel(s)" if neg else ""]
+        raise InputError("invalid depth: " + ", ".join(p for p in parts if p), path)
+    return np.where(np.isinf(d), np.float32(0), d).astype(np.float32, copy=False)
+
+
+def check_camera_frame(cf: CameraFrame, poses: FramePoses, where) -> None:
+    """Cross-file rules of one camera frame. ``where(part)`` names the file of part
+    ('instance', 'poses', or an object id) for the message."""
+    if cf.camera not in poses.world_from_camera:
+        raise InputError(f"no world_from_camera for camera {cf.camera!r}", where("poses"))
+    for oid in cf.objects:
+        if oid not in poses.objects:
+            raise InputError(f"object {oid} has a depth file but is not listed in poses.json", where(oid))
+    ids, counts = np.unique(cf.instance, return_counts=True)
+    for oid, count in zip(ids.tolist(), counts.tolist()):
+        if oid == 0:
+            continue
+        if oid not in poses.objects:
+            raise InputError(f"instance id {oid} is visible ({count} px) but not listed in poses.json",
+                             where("instance"))
+        od = cf.objects.get(oid)
+        if od is None:
+            raise InputError(f"instance id {oid} is visible ({count} px) but has no objects/{oid}.exr",
+                             where("instance"))
+        x0, y0, x1, y1 = od.window
+        vis_full = cf.instance == oid
+        inside = vis_full[y0:y1, x0:x1]
+        outside = count - int(np.count_nonzero(inside))
+        vis = inside & od.mask
+        missing = int(np.count_nonzero(inside & ~od.mask)) + outside
+        disagree = int(np.count_nonzero(~depth_agrees(cf.depth[y0:y1, x0:x1][vis], od.depth[vis])))
+        allowed = max(MISMATCH_ABS, int(MISMATCH_FRAC * count))
+        if missing > allowed:
+            raise InputError(f"object {oid}: {missing} of its {count} visible pixels lie outside its amodal "
+                             f"mask (allowed {allowed})", where(oid))
+        if disagree > allowed:
+            raise InputError(f"object {oid}: {disagree} of its {count} visible pixels have a depth that "
+                             f"disagrees with the full-scene depth (allowed {allowed})", where(oid))
+
+
+def _load_json(path: Path) -> dict:
+    if not path.is_file():
+        raise InputError("file is missing", path)
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"not valid JSON ({exc})", path) from None
+
+
+def _read_png(path: Path, shape, kinds=("uint8", "uint16"), channels=None) -> np.ndarray:
+    if not path.is_file():
+        raise InputError("file is missing", path)
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError("cannot decode PNG (truncated or not a PNG?)", path)
+    if img.dtype.name not in kinds:
+        raise InputError(f"expected {' or '.join(kinds)} pixels, got {img.dtype}", path)
+    want = shape if channels is None else shape + (channels,)
+    if img.shape != want:
+        raise InputError(f"expected shape {want}, got {img.shape}", path)
+    return img
+
+
+class DirectoryCapture:
+    """A capture on disk, read lazily frame by frame (``CaptureSource``)."""
+
+    def __init__(self, root):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise InputError("capture directory is missing", self.root)
+        path = self.root / "capture.json"
+        raw = _load_json(path)
+        if raw.get("format") != CAPTURE_FORMAT:
+            raise InputError(f"key 'format': expected {CAPTURE_FORMAT!r}, got {raw.get('format')!r}", path)
+        for key in ("sequence", "cameras", "frames"):
+            if key not in raw:
+                raise InputError(f"key {key!r} is missing", path)
+        known = {"format", "sequence", "depth", "units", "frame_rate_hz", "cameras", "classes", "frames"}
+        try:
+            cams = {}
+            for name, c in raw["cameras"].items():
+                try:
+                    cams[name] = Intrinsics(c["width"], c["height"], c["K"])
+                except (KeyError, TypeError, ValueError) as exc:
+                    raise ValueError(f"cameras.{name}: {exc}") from None
+            self.info = CaptureInfo(sequence=str(raw["sequence"]), cameras=cams, frames=raw["frames"],
+                                    classes=raw.get("classes", {}), depth=raw.get("depth", "z"),
+                                    units=raw.get("units", "m"),
+                                    frame_rate_hz=float(raw.get("frame_rate_hz", 10.0)),
+                                    extra={k: v for k, v in raw.items() if k not in known})
+        except (TypeError, ValueError) as exc:
+            raise InputError(str(exc), path) from None
+
+    def frame_dir(self, frame: str) -> Path:
+        return self.root / "frames" / frame
+
+    def poses(self, frame: str) -> FramePoses:
+        path = self.frame_dir(frame) / "poses.json"
+        raw = _load_json(path)
+        if "world_from_camera" not in raw:
+            raise InputError("key 'world_from_camera' is missing", path)
+        try:
+            cams = {}
+            for name, m in raw["world_from_camera"].items():
+                try:
+                    cams[name] = np.asarray(m, dtype=np.float64)
+                    FramePoses({name: cams[name]}, {})
+                except (TypeError, ValueError) as exc:
+                    raise ValueError(f"key world_from_camera.{name}: {exc}") from None
+            objs = {}
+            for oid, o in raw.get("objects", {}).items():
+                try:
+                    objs[int(oid)] = ObjectPose(o["world_from_object"], o["class_id"])
+                except (KeyError, TypeError, ValueError) as exc:
+                    raise ValueError(f"key objects.{oid}: {exc}") from None
+            return FramePoses(cams, objs)
+        except ValueError as exc:
+            raise InputError(str(exc), path) from None
+
+    def _depth(self, path: Path, cam: Intrinsics, crop_ok: bool) -> tuple[np.ndarray, int, int]:
+        chans, (x0, y0), size = read_channels(path, names=["Z"])
+        if size != (cam.width, cam.height):
+            raise InputError(f"display window {size[0]}x{size[1]} differs from the camera's "
+                             f"{cam.width}x{cam.height}", path)
+        z = check_depth(chans["Z"], path)
+        if not crop_ok and (x0, y0, z.shape[1], z.shape[0]) != (0, 0, cam.width, cam.height):
+            full = np.zeros(cam.shape, np.float32)
+            full[y0:y0 + z.shape[0], x0:x0 + z.shape[1]] = z
+            z, x0, y0 = full, 0, 0
+        if self.info.depth == "range":
+            us, vs = pixel_grid(x0, y0, z.shape[1], z.shape[0])
+            z = range_to_z(z, us, vs, cam.K)
+        return z, x0, y0
+
+    def camera_frame(self, frame: str, camera: str) -> CameraFrame:
+        if camera not in self.info.cameras:
+            raise InputError(f"unknown camera {camera!r}; capture has {sorted(self.info.cameras)}",
+                             self.root / "capture.json")
+        cam = self.info.cameras[camera]
+        d = self.frame_dir(frame) / camera
+        if not d.is_dir():
+            raise InputError("camera directory is missing", d)
+        depth, _, _ = self._depth(d / "depth.exr", cam, crop_ok=False)
+        background, _, _ = self._depth(d / "background.exr", cam, crop_ok=False)
+        instance = _read_png(d / "instance.png", cam.shape, kinds=("uint16",))
+        objects = {}
+        odir = d / "objects"
+        if odir.is_dir():
+            for p in sorted(odir.glob("*.exr")):
+                if not p.stem.isdigit() or int(p.stem) <= 0:
+                    raise InputError("object depth files are named {id}.exr with a positive id", p)
+                z, x0, y0 = self._depth(p, cam, crop_ok=True)
+                od = ObjectDepth(int(p.stem), x0, y0, z).tight()
+                if od is not None:
+                    objects[od.instance_id] = od
+        semantic = rgb = None
+        if (d / "semantic.png").exists():
+            semantic = _read_png(d / "semantic.png", cam.shape).astype(np.uint16)
+        if (d / "rgb.png").exists():
+            rgb = _read_png(d / "rgb.png", cam.shape, kinds=("uint8",), channels=3)[..., ::-1].copy()
+        cf = CameraFrame(camera, frame, cam, depth, instance, background, objects, semantic, rgb)
+        poses = self.poses(frame)
+
+        def where(part):
+            if part == "instance":
+                return d / "instance.png"
+            if part == "poses":
+                return self.frame_dir(frame) / "poses.json"
+            return odir / f"{part}.exr"
+        check_camera_frame(cf, poses, where)
+        return cf
+
+
+def open_capture(root) -> DirectoryCapture:
+    """Open a capture directory (validates ``capture.json`` now, each frame when it is read)."""
+    return DirectoryCapture(root)

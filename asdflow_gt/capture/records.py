@@ -1,0 +1,228 @@
+"""Records of a capture (``asdflow-capture/1``): what a renderer hands the ground-truth pipeline.
+
+All depth here is planar z-depth, float32 metres, 0 = no surface (range depth and +inf are
+converted at the reader boundary). Every record validates itself in ``__post_init__``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from ..geometry import check_intrinsics, check_pose
+
+CAPTURE_FORMAT = "asdflow-capture/1"
+
+
+def to_dict(record) -> dict:
+    """Plain-JSON dict of a record (numpy arrays become nested lists, int keys become strings)."""
+    def conv(x):
+        if dataclasses.is_dataclass(x):
+            return {f.name: conv(getattr(x, f.name)) for f in dataclasses.fields(x) if f.repr}
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        if isinstance(x, dict):
+            return {str(k): conv(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [conv(v) for v in x]
+        if isinstance(x, np.generic):
+            return x.item()
+        return x
+    return conv(record)
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole camera: image ``width`` x ``height`` pixels and ``K`` (3, 3) float64 (OpenCV)."""
+    width: int
+    height: int
+    K: np.ndarray
+
+    def __post_init__(self):
+        if int(self.width) <= 0 or int(self.height) <= 0:
+            raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
+        object.__setattr__(self, "K", check_intrinsics(self.K))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.height, self.width)
+
+    def cropped(self, x0: int, y0: int, width: int, height: int) -> "Intrinsics":
+        """The intrinsics of the sub-image whose pixel (0, 0) is this image's pixel (x0, y0)."""
+        K = self.K.copy()
+        K[0, 2] -= x0
+        K[1, 2] -= y0
+        return Intrinsics(width, height, K)
+
+
+@dataclass(frozen=True)
+class ObjectPose:
+    """A traffic participant's pose at one frame: ``world_from_object`` (4, 4) and its class id."""
+    world_from_object: np.ndarray
+    class_id: int
+
+    def __post_init__(self):
+        object.__setattr__(self, "world_from_object", check_pose(self.world_from_object, "world_from_object"))
+        object.__setattr__(self, "class_id", int(self.class_id))
+
+
+@dataclass(frozen=True)
+class FramePoses:
+    """All poses of one frame: cameras by name and every object that exists in the world."""
+    world_from_camera: dict
+    objects: dict
+
+    def __post_init__(self):
+        cams = {str(k): check_pose(v, f"world_from_camera[{k}]") for k, v in self.world_from_camera.items()}
+        objs = {}
+        for k, v in self.objects.items():
+            if int(k) <= 0:
+                raise ValueError(f"object ids must be positive, got {k}")
+            objs[int(k)] = v if isinstance(v, ObjectPose) else ObjectPose(**v)
+        object.__setattr__(self, "world_from_camera", cams)
+        object.__setattr__(self, "objects", dict(sorted(objs.items())))
+
+
+@dataclass(frozen=True)
+class ObjectDepth:
+    """One object rendered alone, as a crop: z-depth (h, w) float32 placed at pixel (x0, y0).
+
+    Depth is 0 outside the object's amodal mask; the amodal mask is ``depth > 0``.
+    """
+    instance_id: int
+    x0: int
+    y0: int
+    depth: np.ndarray
+
+    def __post_init__(self):
+        d = np.asarray(self.depth)
+        if d.ndim != 2 or d.dtype != np.float32:
+            raise ValueError(f"object {self.instance_id}: expected (h, w) float32 depth, got {d.shape} {d.dtype}")
+        if self.x0 < 0 or self.y0 < 0:
+            raise ValueError(f"object {self.instance_id}: crop origin ({self.x0}, {self.y0}) is negative")
+
+    @property
+    def mask(self) -> np.ndarray:
+        return self.depth > 0
+
+    @property
+    def window(self) -> tuple[int, int, int, int]:
+        """(x0, y0, x1, y1) with exclusive x1, y1."""
+        h, w = self.depth.shape
+        return (self.x0, self.y0, self.x0 + w, self.y0 + h)
+
+    def tight(self) -> "ObjectDepth | None":
+        """The same object cropped to its amodal mask's bounding box (None when the mask is empty)."""
+        m = self.mask
+        rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+        if rows.size == 0:
+            return None
+        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        return ObjectDepth(self.instance_id, self.x0 + int(c0), self.y0 + int(r0),
+                           np.ascontiguousarray(self.depth[r0:r1, c0:c1]))
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """What one camera saw at one frame.
+
+    depth, background: (H, W) float32 z-depth, 0 = no surface; instance: (H, W) uint32 visible id,
+    0 = background; objects: id -> ObjectDepth; semantic: (H, W) uint16 or None; rgb: (H, W, 3) uint8 or None.
+    """
+    camera: str
+    frame: str
+    intrinsics: Intrinsics
+    depth: np.ndarray
+    instance: np.ndarray
+    background: np.ndarray
+    objects: dict = field(default_factory=dict)
+    semantic: np.ndarray | None = None
+    rgb: np.ndarray | None = None
+
+    def __post_init__(self):
+        shape = self.intrinsics.shape
+        for name in ("depth", "background"):
+            a = getattr(self, name)
+            if a.shape != shape or a.dtype != np.float32:
+                raise ValueError(f"{name}: expected {shape} float32, got {a.shape} {a.dtype}")
+        if self.instance.shape != shape or self.instance.dtype.kind != "u":
+            raise ValueError(f"instance: expected {shape} unsigned ids, got {self.instance.shape} {self.instance.dtype}")
+        object.__setattr__(self, "instance", self.instance.astype(np.uint32, copy=False))
+        if self.semantic is not None and self.semantic.shape != shape:
+            raise ValueError(f"semantic: expected {shape}, got {self.semantic.shape}")
+        if self.rgb is not None and (self.rgb.shape != shape + (3,) or self.rgb.dtype != np.uint8):
+            raise ValueError(f"rgb: expected {shape + (3,)} uint8, got {self.rgb.shape} {self.rgb.dtype}")
+        for oid, od in self.objects.items():
+            x0, y0, x1, y1 = od.window
+            if x1 > shape[1] or y1 > shape[0]:
+                raise ValueError(f"object {oid}: crop {od.window} leaves the {shape[1]}x{shape[0]} image")
+        object.__setattr__(self, "objects", dict(sorted((int(k), v) for k, v in self.objects.items())))
+
+
+@dataclass(frozen=True)
+class CaptureInfo:
+    """The contents of ``capture.json`` (depth kind, cameras, classes, frames in time order)."""
+    sequence: str
+    cameras: dict
+    frames: tuple
+    classes: dict = field(default_factory=dict)
+    depth: str = "z"
+    units: str = "m"
+    frame_rate_hz: float = 10.0
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.depth not in ("z", "range"):
+            raise ValueError(f"depth must be 'z' or 'range', got {self.depth!r}")
+        if self.units != "m":
+            raise ValueError(f"units must be 'm', got {self.units!r}")
+        if not self.cameras:
+            raise ValueError("no cameras")
+        cams = {str(k): v if isinstance(v, Intrinsics) else Intrinsics(**v) for k, v in self.cameras.items()}
+        object.__setattr__(self, "cameras", cams)
+        frames = tuple(str(f) for f in self.frames)
+        if len(set(frames)) != len(frames):
+            raise ValueError("frames are listed twice")
+        object.__setattr__(self, "frames", frames)
+        object.__setattr__(self, "classes", {int(k): str(v) for k, v in self.classes.items()})
+
+    def to_json(self) -> dict:
+        out = {"format": CAPTURE_FORMAT, "sequence": self.sequence, "depth": self.depth,
+               "units": self.units, "frame_rate_hz": self.frame_rate_hz,
+               "cameras": {n: {"width": c.width, "height": c.height, "K": c.K.tolist()}
+                           for n, c in self.cameras.items()},
+               "classes": {str(k): v for k, v in sorted(self.classes.items())},
+               "frames": list(self.frames)}
+        out.update(self.extra)
+        return out
+
+
+class CaptureSource(Protocol):
+    """What the pipeline reads: a directory capture or a renderer's in-memory one."""
+    info: CaptureInfo
+
+    def poses(self, frame: str) -> FramePoses: ...
+
+    def camera_frame(self, frame: str, camera: str) -> CameraFrame: ...
+
+
+@dataclass
+class InMemoryCapture:
+    """A capture held in memory (the renderer's output); same interface as a directory capture."""
+    info: CaptureInfo
+    frame_poses: dict = field(default_factory=dict)     # frame -> FramePoses
+    frames_by_camera: dict = field(default_factory=dict)  # (frame, camera) -> CameraFrame
+
+    def poses(self, frame: str) -> FramePoses:
+        return self.frame_poses[frame]
+
+    def camera_frame(self, frame: str, camera: str) -> CameraFrame:
+        from .reader import check_camera_frame
+        cf = self.frames_by_camera[(frame, camera)]
+        check_camera_frame(cf, self.frame_poses[frame],
+                           lambda part: f"<{self.info.sequence}>/frames/{frame}/{camera}/{part}")
+        return cf

@@ -1,0 +1,65 @@
+"""Writer of ``asdflow-capture/1`` directories (object depth as crops with EXR data windows).
+
+The whole capture is written into a temporary sibling directory and renamed into place at the end,
+so an interrupted write leaves no half capture; an existing capture is replaced only then.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..exr import write_channels
+from .records import CaptureSource
+
+
+def _json(path: Path, obj) -> None:
+    path.write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n")
+
+
+def write_capture(source: CaptureSource, root, compression: str = "zip") -> Path:
+    """Write every frame and camera of ``source`` to ``root`` (z-depth); returns ``root``."""
+    root = Path(root)
+    tmp = root.with_name(root.name + ".partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    info = source.info
+    tmp.mkdir(parents=True)
+    meta = info.to_json()
+    meta["depth"] = "z"
+    _json(tmp / "capture.json", meta)
+    for frame in info.frames:
+        fdir = tmp / "frames" / frame
+        fdir.mkdir(parents=True)
+        poses = source.poses(frame)
+        _json(fdir / "poses.json", {
+            "world_from_camera": {k: v.tolist() for k, v in poses.world_from_camera.items()},
+            "objects": {str(k): {"world_from_object": o.world_from_object.tolist(), "class_id": o.class_id}
+                        for k, o in poses.objects.items()},
+        })
+        for cam_name, cam in info.cameras.items():
+            cf = source.camera_frame(frame, cam_name)
+            cdir = fdir / cam_name
+            (cdir / "objects").mkdir(parents=True)
+            write_channels(cdir / "depth.exr", {"Z": cf.depth}, compression)
+            write_channels(cdir / "background.exr", {"Z": cf.background}, compression)
+            cv2.imwrite(str(cdir / "instance.png"), cf.instance.astype(np.uint16))
+            for oid, od in cf.objects.items():
+                x0, y0, x1, y1 = od.window
+                write_channels(cdir / "objects" / f"{oid}.exr", {"Z": od.depth}, compression,
+                               data_window=(x0, y0, x1 - 1, y1 - 1), display_size=(cam.width, cam.height))
+            if cf.semantic is not None:
+                cv2.imwrite(str(cdir / "semantic.png"), cf.semantic.astype(np.uint16))
+            if cf.rgb is not None:
+                cv2.imwrite(str(cdir / "rgb.png"), np.ascontiguousarray(cf.rgb[..., ::-1]))
+    if root.exists():
+        old = root.with_name(root.name + ".old")
+        root.rename(old)
+        tmp.rename(root)
+        shutil.rmtree(old)
+    else:
+        tmp.rename(root)
+    return root

@@ -1,0 +1,56 @@
+"""The ``asdflow-gt`` command line: parsing only; every command calls library functions.
+
+Commands are listed in ``COMMANDS`` (name -> "module:function") and imported only when used.
+Errors a user can fix (:class:`asdflow_gt.errors.InputError`, a missing file, bad options) print
+one line on stderr and exit with code 2, without a traceback.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from .errors import InputError
+
+COMMANDS = {
+    "from-capture": "asdflow_gt.commands.from_capture:from_capture",
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx):
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        module, attr = COMMANDS[name].split(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="asdflow-gt")
+def cli():
+    """Ground truth for amodal optical flow (layered, occlusion-ordered flow M0..M7)."""
+
+
+def main(argv=None) -> int:
+    try:
+        cli.main(args=argv, prog_name="asdflow-gt", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        return 130
+    except click.ClickException as exc:
+        exc.show()
+        return 2
+    except (InputError, FileNotFoundError, ValueError) as exc:
+        click.echo(f"asdflow-gt: error: {exc}", err=True)
+        return 2
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

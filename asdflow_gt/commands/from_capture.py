@@ -1,0 +1,48 @@
+"""``asdflow-gt from-capture``: samples from a capture directory."""
+from __future__ import annotations
+
+import click
+
+from ..capture import open_capture
+from ..flow import FlowOptions
+from ..pipeline import run_capture
+
+
+def progress_bar(label: str):
+    """A click progress bar on stderr driven by ``(done, total)`` callbacks; returns (callback, close)."""
+    state = {}
+
+    def update(done, total):
+        if "bar" not in state:
+            state["bar"] = click.progressbar(length=total, label=label, file=click.get_text_stream("stderr"))
+            state["bar"].__enter__()
+        state["bar"].update(done - state.get("done", 0))
+        state["done"] = done
+
+    def close():
+        if "bar" in state:
+            state["bar"].__exit__(None, None, None)
+    return update, close
+
+
+@click.command("from-capture")
+@click.argument("capture", type=click.Path(file_okay=False))
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="sample directory to write")
+@click.option("--cameras", default=None, help="comma-separated camera names (default: all)")
+@click.option("--frames", default=None, help="A:B, a python slice over frame indices (default: all)")
+@click.option("--levels", default=8, show_default=True, type=click.IntRange(2, 8), help="levels M0..M{levels-1}")
+@click.option("--overflow", default="drop", show_default=True, type=click.Choice(["drop", "error"]))
+@click.option("--min-visible-pixels", default=1, show_default=True, type=click.IntRange(0))
+@click.option("--direction", default="forward", show_default=True,
+              type=click.Choice(["forward", "backward", "both"]))
+def from_capture(capture, out, cameras, frames, levels, overflow, min_visible_pixels, direction):
+    """Turn CAPTURE (asdflow-capture/1) into ground-truth samples under --out."""
+    source = open_capture(capture)
+    opts = FlowOptions(levels=levels, overflow=overflow, min_visible_pixels=min_visible_pixels)
+    update, close = progress_bar("samples")
+    try:
+        summary = run_capture(source, out, cameras=cameras.split(",") if cameras else None,
+                              frames=frames, options=opts, direction=direction, progress=update)
+    finally:
+        close()
+    click.echo(f"{source.info.sequence}: {summary.line()} -> {out}")

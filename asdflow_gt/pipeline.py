@@ -1,0 +1,97 @@
+"""From a capture source to samples on disk: pairs of frames x cameras, with progress and a summary."""
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+from .capture.records import CaptureSource
+from .errors import InputError
+from .flow import FlowOptions, compute_sample
+from .sample import write_sample
+
+
+def parse_frames(spec: str | None, n_frames: int) -> range:
+    """``'A:B'`` (python slice over frame indices, either end optional) -> range of indices."""
+    if spec in (None, "", ":"):
+        return range(n_frames)
+    try:
+        a, b = spec.split(":")
+        return range(*slice(int(a) if a else None, int(b) if b else None).indices(n_frames))
+    except ValueError:
+        raise InputError(f"--frames must look like A:B (frame indices), got {spec!r}") from None
+
+
+@dataclass
+class Summary:
+    samples: int = 0
+    objects_per_level: Counter = field(default_factory=Counter)
+    dropped: int = 0
+    broken_edges: int = 0
+    seconds: float = 0.0
+    paths: list = field(default_factory=list)
+
+    def line(self) -> str:
+        lv = " ".join(f"M{k}:{v}" for k, v in sorted(self.objects_per_level.items())) or "none"
+        return (f"{self.samples} samples; objects per level {lv}; {self.dropped} dropped; "
+                f"{self.broken_edges} cycle edges broken; {self.seconds:.2f} s")
+
+
+def sample_pairs(source: CaptureSource, cameras=None, frames: str | None = None, direction: str = "forward"):
+    """The (frame0, frame1, camera, direction) jobs of a capture, in a fixed order."""
+    info = source.info
+    cams = list(info.cameras) if not cameras else list(cameras)
+    for c in cams:
+        if c not in info.cameras:
+            raise InputError(f"unknown camera {c!r}; the capture has {', '.join(info.cameras)}")
+    idx = list(parse_frames(frames, len(info.frames)))
+    dirs = ["forward", "backward"] if direction == "both" else [direction]
+    if any(d not in ("forward", "backward") for d in dirs):
+        raise InputError(f"direction must be forward, backward or both, got {direction!r}")
+    jobs = []
+    for cam in cams:
+        for i, j in zip(idx[:-1], idx[1:]):
+            f0, f1 = info.frames[i], info.frames[j]
+            for d in dirs:
+                jobs.append((f0, f1, cam, d) if d == "forward" else (f1, f0, cam, d))
+    return jobs
+
+
+def run_capture(source: CaptureSource, out, *, cameras=None, frames: str | None = None,
+                options: FlowOptions = FlowOptions(), direction: str = "forward",
+                progress=None, compression: str = "zip") -> Summary:
+    """Compute and write every sample of ``source``; ``progress(n_done, n_total)`` after each."""
+    t_start = time.perf_counter()
+    jobs = sample_pairs(source, cameras, frames, direction)
+    last = {}
+    for f0, f1, cam, d in jobs:
+        if d == "forward":
+            last[cam] = max(last.get(cam, f1), f1, key=source.info.frames.index)
+    cache: dict = {}
+
+    def camera_frame(frame, cam):
+        key = (frame, cam)
+        if key not in cache:
+            if len(cache) > 4:
+                cache.pop(next(iter(cache)))
+            cache[key] = source.camera_frame(frame, cam)
+        return cache[key]
+
+    summary = Summary()
+    for k, (f0, f1, cam, d) in enumerate(jobs):
+        cf0, cf1 = camera_frame(f0, cam), camera_frame(f1, cam)
+        sample = compute_sample(source, f0, f1, cam, options=options, direction=d, cf0=cf0, cf1=cf1)
+        if d == "forward" and f1 == last.get(cam) and cf1.rgb is not None:
+            sample = dataclasses.replace(sample, rgb1=cf1.rgb)
+        summary.paths.append(write_sample(sample, out, compression)["flow"])
+        summary.samples += 1
+        for o in sample.meta["objects"]:
+            if o["level"] is not None:
+                summary.objects_per_level[o["level"]] += 1
+        summary.dropped += len(sample.meta["dropped_objects"])
+        summary.broken_edges += len(sample.meta["broken_cycle_edges"])
+        if progress:
+            progress(k + 1, len(jobs))
+    summary.seconds = time.perf_counter() - t_start
+    return summary
