@@ -106,13 +106,13 @@ def transform_points(b_from_a: np.ndarray, points_a: np.ndarray) -> np.ndarray:
 
 
 def project(points_cam: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixel coordinates ``(us, vs)`` and depth ``z`` of (N, 3) camera points (z <= 0 gives inf)."""
+    """Pixel coordinates ``(us, vs)`` and depth ``z`` of (N, 3) camera points (z <= 0: us, vs not finite)."""
     z = points_cam[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = np.where(z > 0, 1.0 / np.where(z > 0, z, 1.0), np.inf)
-    xn, yn = points_cam[:, 0] * inv, points_cam[:, 1] * inv
-    us = K[0, 0] * xn + K[0, 1] * yn + K[0, 2]
-    vs = K[1, 1] * yn + K[1, 2]
+        xn, yn = points_cam[:, 0] * inv, points_cam[:, 1] * inv
+        us = K[0, 0] * xn + K[0, 1] * yn + K[0, 2]
+        vs = K[1, 1] * yn + K[1, 2]
     return us, vs, z
 
 

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ..exr import write_channels
+from ..geometry import pixel_grid, ray_directions
 from .records import CaptureSource
 
 
@@ -20,8 +21,21 @@ def _json(path: Path, obj) -> None:
     path.write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n")
 
 
-def write_capture(source: CaptureSource, root, compression: str = "zip") -> Path:
-    """Write every frame and camera of ``source`` to ``root`` (z-depth); returns ``root``."""
+def _as_depth(z: np.ndarray, x0: int, y0: int, K: np.ndarray, depth: str) -> np.ndarray:
+    if depth == "z":
+        return z
+    us, vs = pixel_grid(x0, y0, z.shape[1], z.shape[0])
+    norm = np.linalg.norm(ray_directions(us.ravel(), vs.ravel(), K), axis=1).reshape(z.shape)
+    return (z * norm).astype(np.float32)
+
+
+def write_capture(source: CaptureSource, root, compression: str = "zip", depth: str = "z") -> Path:
+    """Write every frame and camera of ``source`` to ``root``; returns ``root``.
+
+    ``depth='range'`` stores Euclidean range along each pixel's ray instead of z-depth.
+    """
+    if depth not in ("z", "range"):
+        raise ValueError(f"depth must be 'z' or 'range', got {depth!r}")
     root = Path(root)
     tmp = root.with_name(root.name + ".partial")
     if tmp.exists():
@@ -29,7 +43,7 @@ def write_capture(source: CaptureSource, root, compression: str = "zip") -> Path
     info = source.info
     tmp.mkdir(parents=True)
     meta = info.to_json()
-    meta["depth"] = "z"
+    meta["depth"] = depth
     _json(tmp / "capture.json", meta)
     for frame in info.frames:
         fdir = tmp / "frames" / frame
@@ -44,12 +58,13 @@ def write_capture(source: CaptureSource, root, compression: str = "zip") -> Path
             cf = source.camera_frame(frame, cam_name)
             cdir = fdir / cam_name
             (cdir / "objects").mkdir(parents=True)
-            write_channels(cdir / "depth.exr", {"Z": cf.depth}, compression)
-            write_channels(cdir / "background.exr", {"Z": cf.background}, compression)
+            K = cam.K
+            write_channels(cdir / "depth.exr", {"Z": _as_depth(cf.depth, 0, 0, K, depth)}, compression)
+            write_channels(cdir / "background.exr", {"Z": _as_depth(cf.background, 0, 0, K, depth)}, compression)
             cv2.imwrite(str(cdir / "instance.png"), cf.instance.astype(np.uint16))
             for oid, od in cf.objects.items():
                 x0, y0, x1, y1 = od.window
-                write_channels(cdir / "objects" / f"{oid}.exr", {"Z": od.depth}, compression,
+                write_channels(cdir / "objects" / f"{oid}.exr", {"Z": _as_depth(od.depth, x0, y0, K, depth)}, compression,
                                data_window=(x0, y0, x1 - 1, y1 - 1), display_size=(cam.width, cam.height))
             if cf.semantic is not None:
                 cv2.imwrite(str(cdir / "semantic.png"), cf.semantic.astype(np.uint16))

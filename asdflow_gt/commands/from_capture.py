@@ -1,6 +1,8 @@
 """``asdflow-gt from-capture``: samples from a capture directory."""
 from __future__ import annotations
 
+import sys
+
 import click
 
 from ..capture import open_capture
@@ -9,12 +11,17 @@ from ..pipeline import run_capture
 
 
 def progress_bar(label: str):
-    """A click progress bar on stderr driven by ``(done, total)`` callbacks; returns (callback, close)."""
+    """A click progress bar on stderr driven by ``(done, total)`` callbacks; returns (callback, close).
+
+    Drawn only when stderr is a terminal, so logs and error output stay clean.
+    """
     state = {}
 
     def update(done, total):
+        if not sys.stderr.isatty():
+            return
         if "bar" not in state:
-            state["bar"] = click.progressbar(length=total, label=label, file=click.get_text_stream("stderr"))
+            state["bar"] = click.progressbar(length=total, label=label, file=sys.stderr)
             state["bar"].__enter__()
         state["bar"].update(done - state.get("done", 0))
         state["done"] = done

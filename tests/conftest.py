@@ -1,0 +1,30 @@
+"""Shared fixtures: small analytic captures (exact ray casting), written once per session."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from asdflow_gt.analytic import default_capture
+from asdflow_gt.capture import write_capture
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+
+
+def shared_path(*parts) -> Path:
+    p = SHARED.joinpath(*parts)
+    if not p.exists():
+        pytest.skip(f"{p} is absent (the shared folder beside the repository holds the external data)")
+    return p
+
+
+@pytest.fixture(scope="session")
+def small_capture():
+    """The embedded analytic street scene at 96x72, 3 frames, two cameras (in memory)."""
+    return default_capture(96, 72, 3)
+
+
+@pytest.fixture(scope="session")
+def capture_dir(tmp_path_factory, small_capture):
+    """The same scene written as an asdflow-capture/1 directory (read-only for tests: copy to change)."""
+    return write_capture(small_capture, tmp_path_factory.mktemp("cap") / "capture")

@@ -1,0 +1,169 @@
+"""Bad captures: one clear error naming the file, exit code 2, no traceback, nothing written."""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from asdflow_gt.cli import main
+from asdflow_gt.exr import read_channels, write_channels
+
+
+@pytest.fixture
+def cap(tmp_path, capture_dir):
+    dst = tmp_path / "capture"
+    shutil.copytree(capture_dir, dst)
+    return dst
+
+
+def run(cap, out, *extra):
+    return main(["from-capture", str(cap), "--out", str(out), "--cameras", "front", *extra])
+
+
+def files(root):
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()) if root.exists() else []
+
+
+def edit_depth(path, fn):
+    ch, (x0, y0), size = read_channels(path)
+    z = fn(ch["Z"].copy())
+    w, h = z.shape[1], z.shape[0]
+    write_channels(path, {"Z": z}, data_window=(x0, y0, x0 + w - 1, y0 + h - 1), display_size=size)
+
+
+def expect_error(capsys, rc, *needles):
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in err, err
+    return err
+
+
+def test_good_capture_runs(tmp_path, cap, capsys):
+    assert run(cap, tmp_path / "out") == 0
+    assert "2 samples" in capsys.readouterr().out
+    assert len(files(tmp_path / "out")) == 4
+
+
+def test_nan_depth(tmp_path, cap, capsys):
+    p = cap / "frames/000001/front/depth.exr"
+    edit_depth(p, lambda z: np.where(np.arange(z.size).reshape(z.shape) < 5, np.nan, z).astype(np.float32))
+    rc = run(cap, tmp_path / "out")
+    expect_error(capsys, rc, str(p), "5 NaN pixel(s)")
+    # the first sample needs frame 1 as its target, so nothing at all is written
+    assert files(tmp_path / "out") == []
+
+
+def test_negative_object_depth(tmp_path, cap, capsys):
+    p = cap / "frames/000002/front/objects/20.exr"
+    edit_depth(p, lambda z: np.where(z > 0, -z, z).astype(np.float32))
+    rc = run(cap, tmp_path / "out")
+    expect_error(capsys, rc, str(p), "negative")
+    # the sample 0 -> 1 was complete before the bad frame was reached; 1 -> 2 is not written
+    assert files(tmp_path / "out") == ["analytic_0000/front/000000.flow.exr", "analytic_0000/front/000000.meta.json"]
+
+
+def test_non_orthonormal_rotation(tmp_path, cap, capsys):
+    p = cap / "frames/000000/poses.json"
+    poses = json.loads(p.read_text())
+    poses["objects"]["11"]["world_from_object"][0][0] = 1.1
+    p.write_text(json.dumps(poses))
+    rc = run(cap, tmp_path / "out")
+    expect_error(capsys, rc, str(p), "objects.11", "not orthonormal")
+
+
+def test_reflection_is_rejected(tmp_path, cap, capsys):
+    p = cap / "frames/000000/poses.json"
+    poses = json.loads(p.read_text())
+    m = np.array(poses["world_from_camera"]["front"])
+    m[:3, 0] *= -1
+    poses["world_from_camera"]["front"] = m.tolist()
+    p.write_text(json.dumps(poses))
+    expect_error(capsys, run(cap, tmp_path / "out"), "world_from_camera.front", "determinant")
+
+
+def test_shape_mismatch(tmp_path, cap, capsys):
+    p = cap / "frames/000000/front/instance.png"
+    cv2.imwrite(str(p), np.zeros((10, 12), np.uint16))
+    expect_error(capsys, run(cap, tmp_path / "out"), str(p), "expected shape (72, 96)")
+
+
+def test_missing_file(tmp_path, cap, capsys):
+    p = cap / "frames/000000/front/background.exr"
+    p.unlink()
+    expect_error(capsys, run(cap, tmp_path / "out"), str(p), "missing")
+
+
+def test_missing_capture(tmp_path, capsys):
+    expect_error(capsys, run(tmp_path / "nope", tmp_path / "out"), "nope", "missing")
+
+
+def test_truncated_exr(tmp_path, cap, capsys):
+    p = cap / "frames/000000/front/depth.exr"
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 2])
+    expect_error(capsys, run(cap, tmp_path / "out"), str(p), "truncated")
+
+
+def test_instance_pixel_outside_amodal_mask(tmp_path, cap, capsys):
+    p = cap / "frames/000000/front/instance.png"
+    inst = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    inst[0:6, 0:6] = 13          # far from object 13's amodal mask
+    cv2.imwrite(str(p), inst)
+    expect_error(capsys, run(cap, tmp_path / "out"), "objects/13.exr", "outside its amodal mask")
+
+
+def test_visible_id_without_pose(tmp_path, cap, capsys):
+    p = cap / "frames/000000/poses.json"
+    poses = json.loads(p.read_text())
+    del poses["objects"]["20"]
+    p.write_text(json.dumps(poses))
+    expect_error(capsys, run(cap, tmp_path / "out"), "objects/20.exr", "not listed in poses.json")
+
+
+def test_bad_capture_json(tmp_path, cap, capsys):
+    p = cap / "capture.json"
+    raw = json.loads(p.read_text())
+    raw["cameras"]["front"]["K"] = [[1, 0], [0, 1]]
+    p.write_text(json.dumps(raw))
+    expect_error(capsys, run(cap, tmp_path / "out"), str(p), "cameras.front")
+
+
+def test_unknown_camera_and_bad_frames(tmp_path, cap, capsys):
+    expect_error(capsys, main(["from-capture", str(cap), "--out", str(tmp_path), "--cameras", "left"]), "unknown camera 'left'")
+    expect_error(capsys, main(["from-capture", str(cap), "--out", str(tmp_path), "--frames", "x:y"]), "--frames")
+
+
+def test_overflow_policy_from_the_cli(tmp_path, cap, capsys):
+    assert run(cap, tmp_path / "drop", "--levels", "3", "--frames", "0:2") == 0
+    meta = json.loads((tmp_path / "drop/analytic_0000/front/000000.meta.json").read_text())
+    assert meta["levels"] == [0, 1, 2]
+    assert sorted(d["instance_id"] for d in meta["dropped_objects"]) == [12, 13]
+    assert "2 dropped" in capsys.readouterr().out
+    rc = run(cap, tmp_path / "err", "--levels", "3", "--overflow", "error")
+    expect_error(capsys, rc, "object 12 lands at occlusion level 3")
+    assert files(tmp_path / "err") == []
+
+
+def test_an_earlier_sample_survives_a_failed_rerun(tmp_path, cap, capsys):
+    out = tmp_path / "out"
+    assert run(cap, out) == 0
+    before = {p: (out / p).read_bytes() for p in files(out)}
+    (cap / "frames/000002/front/depth.exr").write_bytes(b"not an exr")
+    assert run(cap, out) == 2
+    assert {p: (out / p).read_bytes() for p in files(out)} == before
+
+
+def test_cli_subprocess_has_no_traceback(tmp_path, cap):
+    (cap / "frames/000000/front/depth.exr").unlink()
+    r = subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "from-capture", str(cap), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and "depth.exr: file is missing" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1

@@ -1,0 +1,124 @@
+"""Sample write/read round trip, atomic writes, determinism, capture round trip."""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from asdflow_gt.capture import open_capture, write_capture
+from asdflow_gt.flow import compute_sample
+from asdflow_gt.pipeline import run_capture
+from asdflow_gt.sample import find_samples, read_sample, write_sample
+
+
+def digest_tree(root: Path) -> dict:
+    return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_write_read_round_trip(tmp_path, small_capture):
+    s = compute_sample(small_capture, "000000", "000001", "front")
+    paths = write_sample(s, tmp_path)
+    assert paths["flow"].name == "000000.flow.exr" and paths["meta"].name == "000000.meta.json"
+    r = read_sample(paths["flow"])
+    assert r.key == s.key == "analytic_0000/front/000000"
+    assert r.levels == s.levels and r.meta == json.loads(json.dumps(s.meta))
+    assert sorted(r.channels) == sorted(s.channels)
+    for k, a in s.channels.items():
+        assert r.channels[k].dtype == a.dtype
+        np.testing.assert_array_equal(r.channels[k], a)
+    assert not [p for p in tmp_path.rglob("*tmp*")]
+
+
+def test_backward_sample_has_its_own_suffix(tmp_path, small_capture):
+    s = compute_sample(small_capture, "000001", "000000", "front", direction="backward")
+    paths = write_sample(s, tmp_path)
+    assert paths["flow"].name == "000001.backward.flow.exr"
+    r = read_sample(paths["flow"])
+    assert r.direction == "backward" and r.meta["frame_target"] == "000000"
+    assert find_samples(tmp_path) == [] and find_samples(tmp_path, "backward") == [paths["flow"]]
+
+
+def test_backward_flow_inverts_forward_on_noc_pixels(small_capture):
+    fw = compute_sample(small_capture, "000000", "000001", "front")
+    bw = compute_sample(small_capture, "000001", "000000", "front", direction="backward")
+    noc = fw.channels["full.noc"] > 0
+    v, u = np.nonzero(noc)
+    fu, fv = fw.channels["full.u"][noc], fw.channels["full.v"][noc]
+    x1, y1 = np.rint(u + fu).astype(int), np.rint(v + fv).astype(int)
+    ok = (x1 >= 0) & (x1 < 96) & (y1 >= 0) & (y1 < 72)
+    # a pixel near an integer landing point: backward flow there returns close to the start
+    near = ok & (np.abs(u + fu - x1) < 0.05) & (np.abs(v + fv - y1) < 0.05)
+    assert near.sum() > 20
+    back_u = bw.channels["full.u"][y1[near], x1[near]]
+    assert np.median(np.abs(fu[near] + back_u)) < 0.2
+
+
+def test_failed_write_leaves_nothing(tmp_path, small_capture, monkeypatch):
+    s = compute_sample(small_capture, "000000", "000001", "front")
+    import asdflow_gt.sample as sample_mod
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+    monkeypatch.setattr(sample_mod, "meta_bytes", boom)
+    with pytest.raises(OSError):
+        write_sample(s, tmp_path)
+    assert [p for p in tmp_path.rglob("*") if p.is_file()] == []
+
+
+def test_same_input_gives_byte_identical_samples(tmp_path, small_capture):
+    run_capture(small_capture, tmp_path / "a", direction="both")
+    run_capture(small_capture, tmp_path / "b", direction="both")
+    a, b = digest_tree(tmp_path / "a"), digest_tree(tmp_path / "b")
+    assert len(a) == 16 and a == b
+
+
+def test_capture_round_trip_gives_identical_samples(tmp_path, small_capture, capture_dir):
+    run_capture(small_capture, tmp_path / "mem")
+    run_capture(open_capture(capture_dir), tmp_path / "disk")
+    assert digest_tree(tmp_path / "mem") == digest_tree(tmp_path / "disk")
+
+
+def test_object_depth_is_stored_as_a_crop(capture_dir):
+    import OpenEXR
+    f = OpenEXR.File(str(capture_dir / "frames/000000/front/objects/10.exr"))
+    (x0, y0), (x1, y1) = f.header()["dataWindow"]
+    assert (x1 - x0 + 1) < 96 and (y1 - y0 + 1) < 72
+    cf = open_capture(capture_dir).camera_frame("000000", "front")
+    od = cf.objects[10]
+    assert (od.x0, od.y0) == (x0, y0)
+
+
+def test_range_depth_gives_the_same_flow_as_z(tmp_path, small_capture):
+    write_capture(small_capture, tmp_path / "range", depth="range")
+    cap = open_capture(tmp_path / "range")
+    assert cap.info.depth == "range"
+    sz = compute_sample(small_capture, "000000", "000001", "front")
+    sr = compute_sample(cap, "000000", "000001", "front")
+    assert sr.levels == sz.levels
+    for k in sz.channels:
+        if k.endswith((".u", ".v")):
+            np.testing.assert_allclose(sr.channels[k], sz.channels[k], atol=2e-3)
+        else:
+            assert (sr.channels[k] != sz.channels[k]).sum() <= 3, k
+
+
+def test_rgb_is_written_and_last_pair_gets_rgb1(tmp_path, small_capture):
+    import dataclasses
+    from asdflow_gt.capture import InMemoryCapture
+    cap = InMemoryCapture(small_capture.info)
+    for f in small_capture.info.frames:
+        cap.frame_poses[f] = small_capture.poses(f)
+        for c in small_capture.info.cameras:
+            cf = small_capture.camera_frame(f, c)
+            rgb = np.full(cf.depth.shape + (3,), int(f) * 50, np.uint8)
+            cap.frames_by_camera[(f, c)] = dataclasses.replace(cf, rgb=rgb)
+    run_capture(cap, tmp_path, cameras=["front"])
+    d = tmp_path / "analytic_0000" / "front"
+    assert (d / "000000.rgb.png").exists() and (d / "000001.rgb.png").exists()
+    assert not (d / "000000.rgb1.png").exists() and (d / "000001.rgb1.png").exists()
+    s = read_sample(d / "000001.flow.exr")
+    assert s.rgb[0, 0, 0] == 50 and s.rgb1[0, 0, 0] == 100
