@@ -54,7 +54,8 @@ def folded_transform(world_from_cam0, world_from_cam1, world_from_s0=None, world
 
 
 def rigid_flow(us, vs, depth, K0, K1, cam1_from_cam0):
-    """Flow of pixels (us, vs) (1-D float64) with z-``depth`` under one rigid transform.
+    """Flow of pixels (us, vs) (1-D float64) with z-``depth`` under one rigid transform, through
+    the three pure functions unproject -> transform_points -> project.
 
     Returns ``du, dv, ok, u1, v1, z1`` (float64 1-D); ``ok`` = moved point has z > 0; du, dv are 0
     where not ok.
@@ -68,21 +69,59 @@ def rigid_flow(us, vs, depth, K0, K1, cam1_from_cam0):
     return du, dv, ok, u1, v1, z1
 
 
-def not_occluded(u1, v1, z1, depth1: np.ndarray, rel_tol: float, abs_tol: float) -> np.ndarray:
-    """Inside the image at t+1 and not behind the surface rendered there (see module doc)."""
-    h, w = depth1.shape
+@dataclass(frozen=True)
+class WindowFlow:
+    """Flow of one surface over a window (h, w) at (x0, y0): du, dv float32 px (0 where not ok),
+    ok bool (a surface and z > 0 at t+1), z1 float32 metres (depth at t+1, 0 where not ok)."""
+    x0: int
+    y0: int
+    du: np.ndarray
+    dv: np.ndarray
+    ok: np.ndarray
+    z1: np.ndarray
+
+
+def window_flow(depth: np.ndarray, x0: int, y0: int, K0, K1, cam1_from_cam0) -> WindowFlow:
+    """:func:`rigid_flow` of every pixel of a depth window, folded into one 3x3 map per surface.
+
+    With p = [u, v, 1], ``K1 (R d K0^-1 p + t) = d (A p) + b`` where ``A = K1 R K0^-1`` and
+    ``b = K1 t`` are computed once; A p is affine in (u, v), so a pixel costs a few multiply-adds
+    (float64) and no gather or scatter. Pixels with depth 0 have ok = False.
+    """
+    h, w = depth.shape
+    R, t = cam1_from_cam0[:3, :3], cam1_from_cam0[:3, 3]
+    A = K1 @ R @ np.linalg.inv(K0)
+    b = K1 @ t
+    us = np.arange(x0, x0 + w, dtype=np.float64)[None, :]
+    vs = np.arange(y0, y0 + h, dtype=np.float64)[:, None]
+    d = depth.astype(np.float64)
+    q = [(A[i, 0] * us + A[i, 1] * vs + A[i, 2]) * d + b[i] for i in range(3)]
+    z1 = q[2]
+    ok = (z1 > 0) & (depth > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(ok, 1.0 / np.where(ok, z1, 1.0), 0.0)
+        du = np.where(ok, q[0] * inv - us, 0.0).astype(np.float32)
+        dv = np.where(ok, q[1] * inv - vs, 0.0).astype(np.float32)
+    return WindowFlow(x0, y0, du, dv, ok, np.where(ok, z1, 0.0).astype(np.float32))
+
+
+def max_depth_2x2(depth1: np.ndarray) -> np.ndarray:
+    """D[y, x] = largest of the depths at (x, y), (x+1, y), (x, y+1), (x+1, y+1) (clamped at the
+    border; no surface = +inf): the bound used by the occlusion test, computed once per frame."""
+    far = np.where(depth1 > 0, depth1, np.float32(np.inf)).astype(np.float32)
+    far = np.pad(far, ((0, 1), (0, 1)), mode="edge")
+    return np.maximum(np.maximum(far[:-1, :-1], far[:-1, 1:]), np.maximum(far[1:, :-1], far[1:, 1:]))
+
+
+def not_occluded(u1, v1, z1, dmax: np.ndarray, rel_tol: float, abs_tol: float) -> np.ndarray:
+    """Inside the image at t+1 and not behind the surface rendered there (see module doc).
+    ``dmax`` is :func:`max_depth_2x2` of the depth at t+1; inputs are arrays of one shape."""
+    h, w = dmax.shape
     inside = (u1 >= -0.5) & (u1 < w - 0.5) & (v1 >= -0.5) & (v1 < h - 0.5)
-    out = np.zeros(u1.shape, bool)
-    if not inside.any():
-        return out
-    uu, vv, zz = u1[inside], v1[inside], z1[inside]
-    x0 = np.clip(np.floor(uu).astype(np.int64), 0, w - 1)
-    y0 = np.clip(np.floor(vv).astype(np.int64), 0, h - 1)
-    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
-    far = np.where(depth1 > 0, depth1, np.inf).astype(np.float64)
-    d = np.maximum(np.maximum(far[y0, x0], far[y0, x1]), np.maximum(far[y1, x0], far[y1, x1]))
-    out[inside] = zz <= d * (1.0 + rel_tol) + abs_tol
-    return out
+    x = np.clip(np.floor(np.where(inside, u1, 0)).astype(np.int64), 0, w - 1)
+    y = np.clip(np.floor(np.where(inside, v1, 0)).astype(np.int64), 0, h - 1)
+    d = dmax[y, x]
+    return inside & (z1 <= d * (1.0 + rel_tol) + abs_tol)
 
 
 @dataclass
@@ -90,86 +129,96 @@ class _ObjectFlow:
     """Per-object results on its crop (internal)."""
     instance_id: int
     class_id: int
-    x0: int
-    y0: int
     mask: np.ndarray
     visible: np.ndarray
-    valid: np.ndarray
-    u: np.ndarray
-    v: np.ndarray
+    flow: WindowFlow
     depth: np.ndarray
     has_pose_t1: bool
 
+    @property
+    def x0(self):
+        return self.flow.x0
 
-def _object_flow(cf0: CameraFrame, poses0: FramePoses, poses1: FramePoses, world_from_cam1, K1):
+    @property
+    def y0(self):
+        return self.flow.y0
+
+
+def _object_flows(cf0: CameraFrame, poses0: FramePoses, poses1: FramePoses, world_from_cam1, K1):
+    """Amodal flow of every object, on its crop only, one folded transform per object."""
     out = []
     wc0 = poses0.world_from_camera[cf0.camera]
     for oid, od in cf0.objects.items():
         pose0, pose1 = poses0.objects[oid], poses1.objects.get(oid)
-        mask = od.mask
-        h, w = mask.shape
+        h, w = od.depth.shape
         x0, y0 = od.x0, od.y0
+        mask = od.mask
         visible = (cf0.instance[y0:y0 + h, x0:x0 + w] == oid) & mask
-        u = np.zeros((h, w), np.float32)
-        v = np.zeros((h, w), np.float32)
-        valid = np.zeros((h, w), bool)
         if pose1 is not None:
-            us, vs = pixel_grid(x0, y0, w, h)
             T = folded_transform(wc0, world_from_cam1, pose0.world_from_object, pose1.world_from_object)
-            du, dv, ok, *_ = rigid_flow(us[mask], vs[mask], od.depth[mask], cf0.intrinsics.K, K1, T)
-            u[mask], v[mask], valid[mask] = du, dv, ok
-        out.append(_ObjectFlow(oid, pose0.class_id, x0, y0, mask, visible, valid, u, v, od.depth, pose1 is not None))
+            wf = window_flow(od.depth, x0, y0, cf0.intrinsics.K, K1, T)
+        else:
+            z = np.zeros((h, w), np.float32)
+            wf = WindowFlow(x0, y0, z, z, np.zeros((h, w), bool), z)
+        out.append(_ObjectFlow(oid, pose0.class_id, mask, visible, wf, od.depth, pose1 is not None))
     return out
 
 
-def _full_layer(cf0: CameraFrame, cf1_depth, poses0, poses1, world_from_cam1, K1, opts: FlowOptions):
-    """Standard flow of the visible surface: background pixels static, object pixels per object."""
-    H, W = cf0.intrinsics.shape
-    K0 = cf0.intrinsics.K
-    wc0 = poses0.world_from_camera[cf0.camera]
-    u = np.zeros((H, W), np.float32)
-    v = np.zeros((H, W), np.float32)
-    valid = np.zeros((H, W), np.uint32)
-    noc = np.zeros((H, W), np.uint32)
-    surface = cf0.depth > 0
-    groups = [(None, surface & (cf0.instance == 0), 0, 0)]   # (object id, mask, x0, y0)
-    for oid, od in cf0.objects.items():
-        x0, y0, x1, y1 = od.window
-        m = (cf0.instance[y0:y1, x0:x1] == oid) & surface[y0:y1, x0:x1]
-        groups.append((oid, m, x0, y0))
-    for oid, m, x0, y0 in groups:
-        if not m.any():
-            continue
-        rows, cols = np.nonzero(m)
-        rows, cols = rows + y0, cols + x0
-        if oid is None:
-            T = folded_transform(wc0, world_from_cam1)
-        elif oid in poses1.objects:
-            T = folded_transform(wc0, world_from_cam1, poses0.objects[oid].world_from_object,
-                                 poses1.objects[oid].world_from_object)
-        else:
-            continue   # no pose at t+1: flow undefined, valid stays 0
-        du, dv, ok, u1, v1, z1 = rigid_flow(cols.astype(np.float64), rows.astype(np.float64),
-                                            cf0.depth[rows, cols], K0, K1, T)
-        u[rows, cols], v[rows, cols] = du, dv
-        valid[rows, cols] = ok
-        noc[rows, cols] = ok & not_occluded(u1, v1, z1, cf1_depth, opts.noc_rel_tol, opts.noc_abs_tol)
-    return {"full.u": u, "full.v": v, "full.valid": valid, "full.noc": noc,
-            "full.instance": cf0.instance.astype(np.uint32)}
-
-
 def _background_layer(cf0: CameraFrame, poses0, world_from_cam1, K1):
-    H, W = cf0.intrinsics.shape
-    mask = cf0.background > 0
-    u = np.zeros((H, W), np.float32)
-    v = np.zeros((H, W), np.float32)
-    valid = np.zeros((H, W), np.uint32)
-    rows, cols = np.nonzero(mask)
     T = folded_transform(poses0.world_from_camera[cf0.camera], world_from_cam1)
-    du, dv, ok, *_ = rigid_flow(cols.astype(np.float64), rows.astype(np.float64),
-                                cf0.background[rows, cols], cf0.intrinsics.K, K1, T)
-    u[rows, cols], v[rows, cols], valid[rows, cols] = du, dv, ok
-    return {"M0.u": u, "M0.v": v, "M0.mask": mask.astype(np.uint32), "M0.valid": valid}
+    wf = window_flow(cf0.background, 0, 0, cf0.intrinsics.K, K1, T)
+    layer = {"M0.u": wf.du, "M0.v": wf.dv, "M0.mask": (cf0.background > 0).astype(np.uint32),
+             "M0.valid": wf.ok.astype(np.uint32)}
+    return layer, wf
+
+
+def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0, poses1,
+                world_from_cam1, K1, opts: FlowOptions):
+    """Standard flow of the visible surface, composed from the surfaces' flows: a visible
+    background pixel takes the background flow, a visible object pixel its object's flow. Where
+    the full-scene depth disagrees with that surface's depth (beyond the capture tolerance), the
+    pixel is recomputed from the full-scene depth, so ``full`` always follows the visible surface."""
+    from .capture.reader import depth_agrees
+    depth, inst = cf0.depth, cf0.instance
+    surface = depth > 0
+    bg = surface & (inst == 0)
+    u = np.where(bg, background.du, np.float32(0))
+    v = np.where(bg, background.dv, np.float32(0))
+    ok = bg & background.ok
+    z1 = np.where(bg, background.z1, np.float32(0))
+    redo = [(None, np.nonzero(bg & ~depth_agrees(depth, cf0.background)))]
+    for o in objects:
+        h, w = o.mask.shape
+        win = (slice(o.y0, o.y0 + h), slice(o.x0, o.x0 + w))
+        m = o.visible & surface[win]
+        for dst, src in ((u, o.flow.du), (v, o.flow.dv), (ok, o.flow.ok), (z1, o.flow.z1)):
+            np.copyto(dst[win], src, where=m)
+        # recompute from the full-scene depth: visible pixels whose depth disagrees with the
+        # object's, and visible pixels of this id outside its amodal mask (tolerated by the check)
+        bad = (m & ~depth_agrees(depth[win], o.depth)) | ((inst[win] == o.instance_id) & ~o.mask & surface[win])
+        rows, cols = np.nonzero(bad)
+        redo.append((o, (rows + o.y0, cols + o.x0)))
+    wc0 = poses0.world_from_camera[cf0.camera]
+    for o, (rows, cols) in redo:
+        if rows.size == 0:
+            continue
+        if o is None:
+            T = folded_transform(wc0, world_from_cam1)
+        elif o.has_pose_t1:
+            T = folded_transform(wc0, world_from_cam1, poses0.objects[o.instance_id].world_from_object,
+                                 poses1.objects[o.instance_id].world_from_object)
+        else:
+            ok[rows, cols] = False
+            u[rows, cols] = v[rows, cols] = 0
+            continue
+        du, dv, okk, _, _, zz = rigid_flow(cols.astype(np.float64), rows.astype(np.float64),
+                                           depth[rows, cols], cf0.intrinsics.K, K1, T)
+        u[rows, cols], v[rows, cols], ok[rows, cols], z1[rows, cols] = du, dv, okk, np.where(okk, zz, 0)
+    us = np.arange(depth.shape[1], dtype=np.float32)[None, :]
+    vs = np.arange(depth.shape[0], dtype=np.float32)[:, None]
+    noc = ok & not_occluded(us + u, vs + v, z1, dmax1, opts.noc_rel_tol, opts.noc_abs_tol)
+    return {"full.u": u, "full.v": v, "full.valid": ok.astype(np.uint32), "full.noc": noc.astype(np.uint32),
+            "full.instance": inst.astype(np.uint32)}
 
 
 def config_hash(config: dict) -> str:
@@ -190,10 +239,10 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
         raise InputError(f"no world_from_camera for camera {camera!r} at frame {frame1}")
     wc1 = poses1.world_from_camera[camera]
     K1 = cf1.intrinsics.K
-    channels = _full_layer(cf0, cf1.depth, poses0, poses1, wc1, K1, options)
-    channels.update(_background_layer(cf0, poses0, wc1, K1))
-
-    objects = _object_flow(cf0, poses0, poses1, wc1, K1)
+    channels, background = _background_layer(cf0, poses0, wc1, K1)
+    objects = _object_flows(cf0, poses0, poses1, wc1, K1)
+    channels.update(_full_layer(cf0, background, objects, max_depth_2x2(cf1.depth), poses0, poses1,
+                                wc1, K1, options))
     take = [o for o in objects if int(o.visible.sum()) >= max(options.min_visible_pixels, 0)]
     strat = stratify([Footprint(o.instance_id, o.x0, o.y0, o.depth) for o in take],
                      max_level=options.levels - 1, overflow=options.overflow)
@@ -208,13 +257,9 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
             h, w = o.mask.shape
             win = (slice(o.y0, o.y0 + h), slice(o.x0, o.x0 + w))
             m = o.mask
-            layer["u"][win][m] = o.u[m]
-            layer["v"][win][m] = o.v[m]
-            layer["mask"][win][m] = 1
-            layer["valid"][win][m] = o.valid[m]
-            layer["visible"][win][m] = o.visible[m]
-            layer["instance"][win][m] = o.instance_id
-            layer["class"][win][m] = o.class_id
+            for f, src in (("u", o.flow.du), ("v", o.flow.dv), ("mask", m), ("valid", o.flow.ok),
+                           ("visible", o.visible), ("instance", o.instance_id), ("class", o.class_id)):
+                np.copyto(layer[f][win], src, where=m, casting="unsafe")
         channels.update({f"M{n}.{f}": a for f, a in layer.items()})
 
     meta = _meta(source, cf0, cf1, frame0, frame1, camera, poses0, poses1, objects, take, strat,
@@ -239,7 +284,7 @@ def _meta(source, cf0, cf1, frame0, frame1, camera, poses0, poses1, objects, tak
                  "class_name": info.classes.get(o.class_id, ""),
                  "level": strat.levels.get(o.instance_id),
                  "amodal_pixels": amodal, "visible_pixels": visible, "occluded_pixels": amodal - visible,
-                 "valid_pixels": int(o.valid.sum()), "has_pose_t1": o.has_pose_t1,
+                 "valid_pixels": int(o.flow.ok[o.mask].sum()), "has_pose_t1": o.has_pose_t1,
                  "bbox": [int(o.x0 + xs.min()), int(o.y0 + ys.min()), int(o.x0 + xs.max()) + 1,
                           int(o.y0 + ys.max()) + 1]}
         if o.instance_id not in taken:
