@@ -16,11 +16,20 @@ from .errors import InputError
 COMPRESSION = {
     "zip": OpenEXR.ZIP_COMPRESSION,
     "zips": OpenEXR.ZIPS_COMPRESSION,
-    "zstd": getattr(OpenEXR, "ZSTD_COMPRESSION", OpenEXR.ZIP_COMPRESSION),
+    "zstd": OpenEXR.ZSTD_COMPRESSION,
     "piz": OpenEXR.PIZ_COMPRESSION,
     "none": OpenEXR.NO_COMPRESSION,
 }
 _ALLOWED = (np.dtype(np.float32), np.dtype(np.uint32))
+_threads_set = False
+
+
+def _use_threads() -> None:
+    """Let OpenEXR compress scanline blocks on every core (the bytes do not depend on it)."""
+    global _threads_set
+    if not _threads_set:
+        OpenEXR.set_global_thread_count(min(os.cpu_count() or 1, 8))
+        _threads_set = True
 
 
 def write_channels(path, channels: dict, compression: str = "zip",
@@ -43,6 +52,7 @@ def write_channels(path, channels: dict, compression: str = "zip",
             raise ValueError(f"EXR channel {name!r}: shape {a.shape} differs from {shape}")
         shape = a.shape
         arrays[name] = np.ascontiguousarray(a).copy()
+    _use_threads()
     header = {"compression": COMPRESSION[compression], "type": OpenEXR.scanlineimage}
     if data_window is not None:
         x0, y0, x1, y1 = data_window

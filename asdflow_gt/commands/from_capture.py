@@ -6,6 +6,7 @@ import sys
 import click
 
 from ..capture import open_capture
+from ..exr import COMPRESSION
 from ..flow import FlowOptions
 from ..pipeline import run_capture
 
@@ -42,14 +43,17 @@ def progress_bar(label: str):
 @click.option("--min-visible-pixels", default=1, show_default=True, type=click.IntRange(0))
 @click.option("--direction", default="forward", show_default=True,
               type=click.Choice(["forward", "backward", "both"]))
-def from_capture(capture, out, cameras, frames, levels, overflow, min_visible_pixels, direction):
+@click.option("--compression", default="zip", show_default=True, type=click.Choice(sorted(COMPRESSION)),
+              help="lossless EXR compression (zstd: about 5x smaller and 3x faster to write than zip)")
+def from_capture(capture, out, cameras, frames, levels, overflow, min_visible_pixels, direction, compression):
     """Turn CAPTURE (asdflow-capture/1) into ground-truth samples under --out."""
     source = open_capture(capture)
     opts = FlowOptions(levels=levels, overflow=overflow, min_visible_pixels=min_visible_pixels)
     update, close = progress_bar("samples")
     try:
         summary = run_capture(source, out, cameras=cameras.split(",") if cameras else None,
-                              frames=frames, options=opts, direction=direction, progress=update)
+                              frames=frames, options=opts, direction=direction, progress=update,
+                              compression=compression)
     finally:
         close()
     click.echo(f"{source.info.sequence}: {summary.line()} -> {out}")
