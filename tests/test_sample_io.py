@@ -122,3 +122,19 @@ def test_rgb_is_written_and_last_pair_gets_rgb1(tmp_path, small_capture):
     assert not (d / "000000.rgb1.png").exists() and (d / "000001.rgb1.png").exists()
     s = read_sample(d / "000001.flow.exr")
     assert s.rgb[0, 0, 0] == 50 and s.rgb1[0, 0, 0] == 100
+
+
+def test_exr_bytes_do_not_depend_on_threads_and_zstd_is_lossless(tmp_path, small_capture):
+    import OpenEXR
+    import asdflow_gt.exr as exr
+    s = compute_sample(small_capture, "000000", "000001", "front")
+    blobs = []
+    for n in (1, 2):
+        OpenEXR.set_global_thread_count(n)
+        exr._threads_set = True
+        blobs.append(write_sample(s, tmp_path / f"t{n}")["flow"].read_bytes())
+    exr._threads_set = False
+    assert blobs[0] == blobs[1]
+    z = read_sample(write_sample(s, tmp_path / "zstd", compression="zstd")["flow"])
+    for k, a in s.channels.items():
+        np.testing.assert_array_equal(z.channels[k], a)
