@@ -244,3 +244,35 @@ def default_scene(width: int = 320, height: int = 240, n_frames: int = 3) -> Ana
 
 def default_capture(width: int = 320, height: int = 240, n_frames: int = 3) -> AnalyticCapture:
     return AnalyticCapture(default_scene(width, height, n_frames), seed=0)
+
+
+def random_street(seed: int, width: int = 160, height: int = 120, n_frames: int = 3,
+                  n_objects: int = 8, sequence: str = "analytic_0000") -> AnalyticScene:
+    """A random exact street scene from ``seed``: ground, building walls, a moving front/back rig,
+    spheres and boxes parked and moving in both directions (a fast, GL-free capture source)."""
+    rng = np.random.default_rng(seed)
+    f = 0.8 * width
+    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]])
+    cams = {"front": Intrinsics(width, height, K), "back": Intrinsics(width, height, K)}
+    speed, yaw_rate = rng.uniform(0.5, 1.5), rng.uniform(-0.02, 0.02)
+    cam_poses = {"front": [], "back": []}
+    for i in range(n_frames):
+        pos = (speed * i, 0.0, 1.5)
+        cam_poses["front"].append(camera_pose(pos, yaw_rate * i))
+        cam_poses["back"].append(camera_pose(pos, yaw_rate * i + np.pi))
+    background = (Plane((0, 0, 1), 0.0), Plane((0, -1, 0), rng.uniform(7, 11)),
+                  Plane((0, 1, 0), rng.uniform(7, 11)), Plane((1, 0, 0), 80.0), Plane((-1, 0, 0), 80.0))
+    objects = []
+    for k in range(n_objects):
+        x0 = rng.uniform(-30, 40)
+        lane = rng.choice([-3.5, -1.5, 1.5, 3.5, -5.5, 5.5])
+        v = rng.uniform(-1.5, 1.5) * (0 if abs(lane) > 5 else 1)   # sidewalk objects stand still
+        box = rng.random() < 0.6
+        shape = Box((rng.uniform(1.8, 2.6), rng.uniform(0.8, 1.1), rng.uniform(0.7, 1.0))) if box \
+            else Sphere(rng.uniform(0.3, 0.9))
+        zc = shape.half[2] if box else shape.radius
+        yaw0, dyaw = rng.uniform(-0.2, 0.2), rng.uniform(-0.05, 0.05)
+        objects.append(AnalyticObject(k + 1, 3 if box else 1, shape, tuple(
+            pose(rot_z(yaw0 + dyaw * i), (x0 + v * i, lane, zc + 0.01)) for i in range(n_frames))))
+    return AnalyticScene(cameras=cams, camera_poses={k: tuple(v) for k, v in cam_poses.items()},
+                         background=background, objects=tuple(objects), n_frames=n_frames, sequence=sequence)
