@@ -24,3 +24,12 @@ demo: $(STAMP)
 
 clean:
 	rm -rf out build .pytest_cache
+
+# issue 6: KITTI-comparison statistics of the demo samples, against the shared KITTI 2015 flow_occ
+# files when they are there (beside the repository); the report goes to out/demo/stats.
+KITTI ?= ../shared/external/kitti/KittiSceneFlow_kitti2015/training
+.PHONY: stats-demo
+stats: stats-demo
+stats-demo: $(STAMP)
+	test -d out/demo/samples || $(MAKE) demo
+	$(PY) -m asdflow_gt.cli stats out/demo/samples $(if $(wildcard $(KITTI)/flow_occ),--kitti $(KITTI)) --out out/demo/stats

@@ -459,6 +459,12 @@ PLOT_SOURCES = (("full", "ours: standard flow", "C0", "-"), ("M0", "ours: M0 bac
                 ("objects", "ours: objects M1..M7", "C1", "-"), ("kitti", "KITTI flow_occ", "k", "--"))
 
 
+PLOT_LABELS = {"direction": "direction atan2(v, u) [deg] (90 = downwards)",
+               "dudx": "du/dx [px/px] (horizontally adjacent valid pixels)",
+               "dudy": "du/dy [px/px] (vertically adjacent valid pixels)",
+               "magnitude": "flow magnitude [px]"}
+
+
 def _plot_hist(ax, acc: StatsAccumulator, name: str, sources=PLOT_SOURCES) -> None:
     b = FLOW_BINS[name]
     scale = 180 / math.pi if name == "direction" else 1.0
@@ -471,10 +477,11 @@ def _plot_hist(ax, acc: StatsAccumulator, name: str, sources=PLOT_SOURCES) -> No
         ax.stairs(np.where(frac > 0, frac, np.nan), edges, color=colour, linestyle=style,
                   label=f"{label} (n={h.n})")
     ax.set_yscale("log")
-    unit = "deg" if name == "direction" else b.unit
-    ax.set_xlabel(f"{name}: {b.quantity} [{unit}]" if name != "direction" else "direction atan2(v, u) [deg]")
+    ax.set_xlabel(PLOT_LABELS[name])
     ax.set_ylabel("fraction of pixels per bin (log)" if name in ("direction", "magnitude")
                   else "fraction of pixel pairs per bin (log)")
+    if name == "direction":
+        ax.set_xlim(edges[0], edges[-1])
     if name in ("dudx", "dudy"):
         ax.set_xlim(-2, 2)
     if name == "magnitude":
