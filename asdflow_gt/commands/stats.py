@@ -9,7 +9,11 @@ from ..stats import run_stats
 
 
 def _bar(label, iterable):
-    """Wrap ``iterable`` in a click progress bar on stderr (length shown when known)."""
+    """Wrap ``iterable`` in a click progress bar on stderr (length shown when known); drawn only when
+    stderr is a terminal, so logs and error output stay clean."""
+    if not sys.stderr.isatty():
+        yield from iterable
+        return
     with click.progressbar(iterable, label=label, file=sys.stderr) as bar:
         yield from bar
 
