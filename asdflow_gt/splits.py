@@ -175,3 +175,145 @@ def build_sequence(config: dict, index: int, out: str) -> dict:
             "seconds_total": round(time.perf_counter() - t0, 3),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             "pid": os.getpid()}
+
+
+def _sequence_done(out: Path, name: str) -> bool:
+    """A sequence is done when its manifest exists and every shard it lists matches its sha256."""
+    d = out / "sequences" / name
+    try:
+        manifest = json.loads((d / "manifest.json").read_text())
+        for s in manifest["shards"]:
+            p = d / s["name"]
+            if p.stat().st_size != s["bytes"] or hashlib.sha256(p.read_bytes()).hexdigest() != s["sha256"]:
+                return False
+        return True
+    except (OSError, KeyError, ValueError):
+        return False
+
+
+def _clean_leftovers(out: Path, cfg: SplitConfig) -> None:
+    """Remove what a killed run left: partial sequence folders and half-done sequences."""
+    seq_dir = out / "sequences"
+    if not seq_dir.is_dir():
+        return
+    names = {sequence_name(cfg, i) for i in range(cfg.sequences)}
+    for p in seq_dir.iterdir():
+        if p.name.startswith(".") or (p.name in names and not (p / "manifest.json").exists()):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def split_manifest(cfg: SplitConfig, out: Path) -> dict:
+    """The data set manifest: every sequence's shards, in sequence order, paths relative to DATA."""
+    from .dataset.shards import FORMAT, parse_size
+    from .sample import SAMPLE_FORMAT
+    shards, generators = [], {}
+    for i in range(cfg.sequences):
+        name = sequence_name(cfg, i)
+        m = json.loads((out / "sequences" / name / "manifest.json").read_text())
+        for s in m["shards"]:
+            shards.append(dict(s, name=f"sequences/{name}/{s['name']}"))
+        for g in m.get("generators", []):
+            generators.setdefault(json.dumps(g, sort_keys=True), g)
+    return {
+        "format": FORMAT, "sample_format": SAMPLE_FORMAT, "shard_size": parse_size(cfg.shard_size),
+        "config": dict(cfg.to_dict(), split_format=SPLIT_FORMAT, config_hash=config_digest(cfg)),
+        "seed": cfg.seed,
+        "sequences": [{"name": sequence_name(cfg, i), "index": i, "seed": sequence_seed(cfg.seed, i)}
+                      for i in range(cfg.sequences)],
+        "generators": [generators[k] for k in sorted(generators)],
+        "counts": {"shards": len(shards), "keys": sum(s["count"] for s in shards),
+                   "forward": sum(s["forward"] for s in shards), "backward": sum(s["backward"] for s in shards),
+                   "bytes": sum(s["bytes"] for s in shards), "sequences": cfg.sequences},
+        "shards": shards,
+    }
+
+
+@dataclass
+class SplitSummary:
+    sequences: int = 0
+    built: int = 0
+    skipped: int = 0
+    samples: int = 0
+    bytes: int = 0
+    seconds: float = 0.0
+    stages: dict = field(default_factory=dict)
+    peak_rss_mb: dict = field(default_factory=dict)     # worker pid -> MB
+
+    def line(self) -> str:
+        st = ", ".join(f"{k} {v:.1f} s" for k, v in sorted(self.stages.items()))
+        mem = max(self.peak_rss_mb.values(), default=0.0)
+        return (f"{self.sequences} sequences ({self.built} built, {self.skipped} already done), "
+                f"{self.samples} samples, {self.bytes / 1e6:.1f} MB, {self.seconds:.1f} s "
+                f"[{st or 'nothing to do'}], peak memory per worker {mem:.0f} MB")
+
+
+def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None = None,
+                cluster: str | None = None, progress=None, only: list[int] | None = None) -> SplitSummary:
+    """Build (or finish) the data set of a split under ``out``; see the module doc.
+
+    ``jobs``: worker processes (joblib's loky backend); ``scheduler``: address of a running
+    dask.distributed scheduler; ``cluster='local'``: start a dask LocalCluster with ``jobs``
+    workers. ``progress(done, total)`` is called as sequences finish.
+    """
+    import joblib
+    out = Path(out)
+    t0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "manifest.json").unlink(missing_ok=True)      # complete only once every sequence is
+    _clean_leftovers(out, cfg)
+    indices = list(range(cfg.sequences)) if only is None else sorted(set(only))
+    todo = [i for i in indices if not _sequence_done(out, sequence_name(cfg, i))]
+    summary = SplitSummary(sequences=len(indices), skipped=len(indices) - len(todo))
+    config = cfg.to_dict()
+    facts = []
+    if todo:
+        client = local = None
+        if scheduler or cluster:
+            from dask.distributed import Client, LocalCluster
+            if cluster == "local":
+                local = LocalCluster(n_workers=max(jobs, 1), threads_per_worker=1, processes=True,
+                                     dashboard_address=None)
+                client = Client(local)
+            else:
+                client = Client(scheduler)
+            backend = joblib.parallel_config(backend="dask")
+        else:
+            backend = joblib.parallel_config(backend="loky" if jobs > 1 else "sequential", n_jobs=jobs)
+        try:
+            with backend:
+                tasks = (joblib.delayed(build_sequence)(config, i, str(out)) for i in todo)
+                for k, fact in enumerate(joblib.Parallel(return_as="generator_unordered", n_jobs=jobs)(tasks)):
+                    facts.append(fact)
+                    log.info("sequence %s: %d samples, %.1f s", fact["sequence"], fact["samples"],
+                             fact["seconds_total"])
+                    if progress:
+                        progress(k + 1, len(todo))
+        finally:
+            if client is not None:
+                client.close()
+            if local is not None:
+                local.close()
+    if only is None:
+        manifest = split_manifest(cfg, out)
+        from .sample import meta_bytes
+        tmp = out / f".manifest.json.tmp{os.getpid()}"
+        tmp.write_bytes(meta_bytes(manifest))
+        os.replace(tmp, out / "manifest.json")
+        summary.samples = manifest["counts"]["forward"] + manifest["counts"]["backward"]
+        summary.bytes = manifest["counts"]["bytes"]
+    else:
+        summary.samples = sum(f["samples"] for f in facts)
+        summary.bytes = sum(f["bytes"] for f in facts)
+    summary.built = len(facts)
+    for f in facts:
+        for k, v in f["seconds"].items():
+            summary.stages[k] = summary.stages.get(k, 0.0) + v
+        summary.peak_rss_mb[str(f["pid"])] = max(summary.peak_rss_mb.get(str(f["pid"]), 0.0), f["peak_rss_mb"])
+    summary.seconds = time.perf_counter() - t0
+    run = out / "run"
+    run.mkdir(exist_ok=True)
+    report = {"summary": asdict(summary), "sequences": sorted(facts, key=lambda f: f["index"]),
+              "jobs": jobs, "scheduler": scheduler, "cluster": cluster, "host": os.uname().nodename,
+              "finished_unix": time.time()}
+    (run / f"report-{int(time.time())}-{os.getpid()}.json").write_text(json.dumps(report, indent=1) + "\n")
+    return summary
