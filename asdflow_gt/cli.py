@@ -15,6 +15,8 @@ from .errors import InputError
 
 COMMANDS = {
     "from-capture": "asdflow_gt.commands.from_capture:from_capture",
+    "evaluate": "asdflow_gt.commands.evaluate:evaluate",
+    "baseline": "asdflow_gt.commands.baseline:baseline",
 }
 
 

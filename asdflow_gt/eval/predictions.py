@@ -1,0 +1,141 @@
+"""Predictions of amodal flow: the sample layout and EXR channel names, without the sample's rules.
+
+A prediction directory holds one EXR per sample, ``{root}/{sequence}/{camera}/{frame}.flow.exr``
+(the ground truth's key and file name), with the channels
+
+| channel | dtype | meaning |
+|---|---|---|
+| ``full.u``, ``full.v`` | float32 px | predicted standard flow |
+| ``M0.u``, ``M0.v`` | float32 px | predicted background flow (``M0.mask`` may be present; it is not used) |
+| ``M{n}.u``, ``M{n}.v``, ``M{n}.mask`` | float32 px; float32 probability or uint32 0/1 | level n = 1..7 |
+
+A level left out of the file is an empty prediction for that level. Other channels (``M{n}.valid``,
+``.visible``, ...) are ignored, so a ground-truth sample directory is a valid (perfect) prediction.
+The reader does not build a :class:`asdflow_gt.sample.Sample` (which requires uint32 masks and a
+meta.json); every problem is an :class:`InputError` naming the file.
+"""
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..exr import read_channels, write_channels
+from .afq import NUM_LEVELS
+
+SUFFIX = ".flow.exr"
+_LEVEL_CHANNEL = re.compile(r"^M(\d+)\.(u|v|mask)$")
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """One sample's prediction. ``full``: (H, W, 2) float32 px or None (masks-only files);
+    ``flows``: ``{n: (H, W, 2) float32 px}``; ``masks``: ``{n: (H, W) float32 or uint32}``, n >= 1."""
+    key: str
+    path: str
+    shape: tuple
+    full: np.ndarray | None
+    flows: dict
+    masks: dict
+
+
+def prediction_path(root, key: str) -> Path:
+    """``{root}/{sequence}/{camera}/{frame}.flow.exr`` of a key ``sequence/camera/frame``."""
+    return Path(root) / f"{key}{SUFFIX}"
+
+
+def find_predictions(root) -> dict:
+    """``{key: path}`` of every forward prediction under ``root``, sorted by key."""
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError("prediction directory is missing", root)
+    found = {}
+    for p in root.rglob(f"*{SUFFIX}"):
+        if p.name.endswith(".backward" + SUFFIX) or not p.is_file():
+            continue
+        rel = p.relative_to(root).as_posix()
+        found[rel[: -len(SUFFIX)]] = p
+    return dict(sorted(found.items()))
+
+
+def read_prediction(path, key: str | None = None, *, masks_only: bool = False) -> Prediction:
+    """Read and check one prediction file; ``masks_only`` needs only the ``M{n}.mask`` channels."""
+    path = Path(path)
+    chans, _, _ = read_channels(path, full_frame=True)
+    shape = next(iter(chans.values())).shape if chans else (0, 0)
+    levels: dict[int, dict] = {}
+    for name, a in chans.items():
+        m = _LEVEL_CHANNEL.match(name)
+        if m:
+            levels.setdefault(int(m.group(1)), {})[m.group(2)] = a
+    beyond = sorted(n for n in levels if n >= NUM_LEVELS)
+    if beyond:
+        raise InputError(f"levels {beyond} are beyond M{NUM_LEVELS - 1}", path)
+
+    def flow(prefix: str):
+        need = [f"{prefix}.u", f"{prefix}.v"]
+        missing = [c for c in need if c not in chans]
+        if missing:
+            raise InputError(f"missing channel(s) {missing}; has {sorted(chans)}", path)
+        for c in need:
+            if chans[c].dtype != np.float32:
+                raise InputError(f"channel {c}: flow must be float32, got {chans[c].dtype}", path)
+            if not np.all(np.isfinite(chans[c])):
+                raise InputError(f"channel {c}: {int(np.count_nonzero(~np.isfinite(chans[c])))} "
+                                 f"non-finite values", path)
+        return np.dstack([chans[need[0]], chans[need[1]]])
+
+    masks, flows = {}, {}
+    for n in sorted(levels):
+        if n == 0:
+            continue
+        c = f"M{n}.mask"
+        if c not in chans:
+            raise InputError(f"level {n} has flow but no channel {c}", path)
+        a = chans[c]
+        if a.dtype not in (np.float32, np.uint32):
+            raise InputError(f"channel {c}: mask must be float32 (probability) or uint32, got {a.dtype}", path)
+        if a.dtype == np.float32 and not np.all(np.isfinite(a)):
+            raise InputError(f"channel {c}: {int(np.count_nonzero(~np.isfinite(a)))} non-finite values", path)
+        masks[n] = a
+        if not masks_only:
+            flows[n] = flow(f"M{n}")
+    full = None
+    if not masks_only:
+        flows[0] = flow("M0")
+        full = flow("full")
+    if masks_only and not masks:
+        raise InputError(f"no M{{n}}.mask channel (n = 1..{NUM_LEVELS - 1}); has {sorted(chans)}", path)
+    return Prediction(key=key or path.name[: -len(SUFFIX)], path=str(path), shape=tuple(shape),
+                      full=full, flows=dict(sorted(flows.items())), masks=masks)
+
+
+def write_prediction(root, key: str, *, full: np.ndarray, flows: dict, masks: dict,
+                     compression: str = "zip") -> Path:
+    """Write one prediction atomically (temporary name, then rename); returns its path.
+
+    full : (H, W, 2) float32 px; flows : ``{n: (H, W, 2)}`` with n = 0 required; masks :
+    ``{n: (H, W) float32 or uint32}`` for every n >= 1 in ``flows``."""
+    if 0 not in flows:
+        raise ValueError("flows must hold the background level 0")
+    chans = {"full.u": np.asarray(full[..., 0], np.float32), "full.v": np.asarray(full[..., 1], np.float32)}
+    for n, f in flows.items():
+        chans[f"M{n}.u"] = np.asarray(f[..., 0], np.float32)
+        chans[f"M{n}.v"] = np.asarray(f[..., 1], np.float32)
+        if n >= 1:
+            if n not in masks:
+                raise ValueError(f"level {n} has a flow but no mask")
+            chans[f"M{n}.mask"] = masks[n]
+    path = prediction_path(root, key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}.exr")
+    try:
+        write_channels(tmp, chans, compression)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path

@@ -1,0 +1,170 @@
+"""``asdflow-gt baseline`` and ``asdflow-gt evaluate`` end to end on real samples of the analytic scene."""
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+from asdflow_gt.analytic import default_capture
+from asdflow_gt.cli import main
+from asdflow_gt.dataset import iter_samples
+from asdflow_gt.errors import InputError
+from asdflow_gt.eval.afq import level_weights
+from asdflow_gt.eval.predictions import find_predictions, read_prediction, write_prediction
+from asdflow_gt.exr import write_channels
+from asdflow_gt.pipeline import run_capture
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("eval")
+    run_capture(default_capture(96, 72, 3), root / "samples")
+    return root / "samples"
+
+
+def evaluate(gt, pred, out, *extra):
+    rc = main(["evaluate", "--gt", str(gt), "--pred", str(pred), "--out", str(out), *extra])
+    return rc, (json.loads(out.read_text()) if rc == 0 else None)
+
+
+def test_ground_truth_as_prediction_scores_100(data, tmp_path, capsys):
+    for protocol in ("reference", "paper"):
+        rc, rep = evaluate(data, data, tmp_path / f"{protocol}.json", "--protocol", protocol)
+        assert rc == 0
+        assert (rep["AFQ"], rep["mWAUC"], rep["mIoU"], rep["protocol"]) == (100.0, 100.0, 100.0, protocol)
+        assert rep["full"]["EPE"] == 0.0 and rep["missing"] == [] and rep["extra"] == []
+    out = capsys.readouterr().out
+    assert "AFQ 100.00" in out and "not penalised" in out
+
+
+@pytest.mark.parametrize("method", ["mean", "near-boundary"])
+def test_baseline_then_evaluate(data, tmp_path, method, capsys):
+    pred = tmp_path / method
+    assert main(["baseline", method, "--data", str(data), "--out", str(pred)]) == 0
+    keys = [s.key for s in iter_samples(data)]
+    assert list(find_predictions(pred)) == keys
+    assert json.loads((pred / "baseline.json").read_text())["method"] == method
+    rc, rep = evaluate(data, pred, tmp_path / "r.json")
+    assert rc == 0
+    assert set(rep) >= {"AFQ", "mWAUC", "mIoU", "protocol", "levels", "full", "missing", "extra"}
+    assert rep["mIoU"] == 100.0                       # ground-truth masks
+    assert rep["full"]["WAUC"] == 100.0               # the standard flow is copied
+    assert 50.0 < rep["AFQ"] < 100.0
+    assert rep["AFQ"] == pytest.approx(math.sqrt(rep["mWAUC"] * rep["mIoU"]), abs=1e-5)
+    levels = {int(k[1:]): v for k, v in rep["levels"].items()}
+    w = level_weights()
+    assert rep["mWAUC"] == pytest.approx(sum(w[n] * v["WAUC"] for n, v in levels.items())
+                                         / sum(w[n] for n in levels), abs=1e-5)
+    # visible pixels carry the standard flow, which is the amodal ground truth there
+    for s in iter_samples(data):
+        p = read_prediction(find_predictions(pred)[s.key])
+        for n in s.levels[1:]:
+            vis = s.channels[f"M{n}.visible"] > 0
+            np.testing.assert_array_equal(p.flows[n][vis], s.flow(f"M{n}")[vis])
+    # deterministic: a second run writes byte-identical files
+    again = tmp_path / "again"
+    assert main(["baseline", method, "--data", str(data), "--out", str(again)]) == 0
+    for k, path in find_predictions(pred).items():
+        assert path.read_bytes() == (again / f"{k}.flow.exr").read_bytes()
+    rc, rep2 = evaluate(data, again, tmp_path / "r2.json")
+    assert (tmp_path / "r.json").read_bytes() == (tmp_path / "r2.json").read_bytes()
+    # prediction-format masks (here the ground truth's files) give the same masks
+    via = tmp_path / "via-masks"
+    assert main(["baseline", method, "--data", str(data), "--out", str(via), "--masks", str(data)]) == 0
+    rc, rep3 = evaluate(data, via, tmp_path / "r3.json")
+    assert rc == 0 and rep3["mIoU"] == 100.0
+
+
+def test_protocols_on_real_samples(data, tmp_path):
+    pred = tmp_path / "nb"
+    assert main(["baseline", "near-boundary", "--data", str(data), "--out", str(pred)]) == 0
+    _, ref = evaluate(data, pred, tmp_path / "ref.json")
+    _, paper = evaluate(data, pred, tmp_path / "paper.json", "--protocol", "paper")
+    samples = list(iter_samples(data))
+    # reference: M0 at every pixel; paper: where the background has a surface (M0.mask)
+    assert ref["levels"]["M0"]["pixels"] == sum(s.shape[0] * s.shape[1] for s in samples)
+    assert paper["levels"]["M0"]["pixels"] == sum(int(s.channels["M0.mask"].sum()) for s in samples)
+    assert ref["levels"]["M1"]["TP"] == paper["levels"]["M1"]["TP"]
+    # same errors, other WAUC weights and comparison
+    assert paper["levels"]["M2"]["WAUC"] != ref["levels"]["M2"]["WAUC"]
+    assert paper["levels"]["M2"]["EPE"] == ref["levels"]["M2"]["EPE"]
+
+
+def test_missing_and_extra_predictions_are_listed(data, tmp_path, capsys):
+    pred = tmp_path / "p"
+    shutil.copytree(data, pred)
+    keys = [s.key for s in iter_samples(data)]
+    (pred / f"{keys[0]}.flow.exr").unlink()
+    extra = pred / "other_seq" / "front" / "000009.flow.exr"
+    extra.parent.mkdir(parents=True)
+    shutil.copy(pred / f"{keys[1]}.flow.exr", extra)
+    rc, rep = evaluate(data, pred, tmp_path / "r.json")
+    assert rc == 0
+    assert rep["missing"] == [keys[0]] and rep["extra"] == ["other_seq/front/000009"]
+    assert rep["samples"] == {"ground_truth": len(keys), "evaluated": len(keys) - 1}
+    out = capsys.readouterr().out
+    assert f"missing predictions: {keys[0]}" in out and "extra predictions: other_seq/front/000009" in out
+    # nothing matches at all: an error
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["evaluate", "--gt", str(data), "--pred", str(empty)]) == 2
+    assert "no prediction matches" in capsys.readouterr().err
+
+
+def test_float_probability_masks(data, tmp_path):
+    pred = tmp_path / "prob"
+    for s in iter_samples(data):
+        flows = {n: s.flow(f"M{n}") for n in s.levels}
+        masks = {n: np.where(s.channels[f"M{n}.mask"] > 0, 0.8, 0.2).astype(np.float32) for n in s.levels[1:]}
+        write_prediction(pred, s.key, full=s.flow("full"), flows=flows, masks=masks)
+    rc, rep = evaluate(data, pred, tmp_path / "r.json")
+    assert rc == 0 and rep["AFQ"] == 100.0
+
+
+def malformed_cases(s):
+    base = {"full.u": s.channels["full.u"], "full.v": s.channels["full.v"],
+            "M0.u": s.channels["M0.u"], "M0.v": s.channels["M0.v"],
+            "M1.u": s.channels["M1.u"], "M1.v": s.channels["M1.v"], "M1.mask": s.channels["M1.mask"]}
+    no_full = {k: v for k, v in base.items() if not k.startswith("full")}
+    no_mask = {k: v for k, v in base.items() if k != "M1.mask"}
+    nan = dict(base, **{"M1.u": np.full_like(base["M1.u"], np.nan)})
+    small = {k: v[:10, :10].copy() for k, v in base.items()}
+    m8 = dict(base, **{"M8.u": base["M1.u"], "M8.v": base["M1.v"], "M8.mask": base["M1.mask"]})
+    return [(no_full, "full.u"), (no_mask, "M1.mask"), (nan, "non-finite"), (small, "10x10"),
+            (m8, "beyond M7")]
+
+
+def test_malformed_prediction_is_an_error_naming_the_file(data, tmp_path, capsys):
+    s = next(iter(iter_samples(data)))
+    for i, (chans, why) in enumerate(malformed_cases(s)):
+        pred = tmp_path / f"bad{i}"
+        path = pred / f"{s.key}.flow.exr"
+        path.parent.mkdir(parents=True)
+        write_channels(path, chans)
+        out = tmp_path / f"bad{i}.json"
+        assert main(["evaluate", "--gt", str(data), "--pred", str(pred), "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert str(path) in err and why in err and "Traceback" not in err, err
+        assert not out.exists()
+    pred = tmp_path / "garbage"
+    path = pred / f"{s.key}.flow.exr"
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"not an exr")
+    assert main(["evaluate", "--gt", str(data), "--pred", str(pred)]) == 2
+    assert str(path) in capsys.readouterr().err
+    # a --masks file without any mask channel
+    path = tmp_path / "nomask.flow.exr"
+    write_channels(path, {"full.u": s.channels["full.u"], "full.v": s.channels["full.v"]})
+    with pytest.raises(InputError, match="no M"):
+        read_prediction(path, masks_only=True)
+
+
+def test_bad_arguments(data, tmp_path, capsys):
+    assert main(["evaluate", "--gt", str(tmp_path / "nope"), "--pred", str(data)]) == 2
+    assert "missing" in capsys.readouterr().err
+    assert main(["evaluate", "--gt", str(data), "--pred", str(data), "--protocol", "kitti"]) == 2
+    assert main(["baseline", "median", "--data", str(data), "--out", str(tmp_path / "x")]) == 2
+    assert main(["baseline", "mean", "--data", str(data), "--out", str(tmp_path / "x"),
+                 "--masks", str(tmp_path / "nomasks")]) == 2
+    assert "mask directory is missing" in capsys.readouterr().err
