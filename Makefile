@@ -24,3 +24,14 @@ demo: $(STAMP)
 
 clean:
 	rm -rf out build .pytest_cache
+
+# Both non-learned baselines (ground-truth masks) on DATA, scored by `evaluate` (reference protocol):
+# predictions in $(BASELINES_OUT)/{mean,near-boundary}/, reports in $(BASELINES_OUT)/{method}.json
+BASELINES_OUT ?= out/baselines
+.PHONY: baselines
+baselines: $(STAMP)
+	@test -n "$(DATA)" || { echo "usage: make baselines DATA=<sample directory or shards> [BASELINES_OUT=out/baselines]" >&2; exit 2; }
+	@for m in mean near-boundary; do \
+	  $(PY) -m asdflow_gt.cli baseline $$m --data "$(DATA)" --out "$(BASELINES_OUT)/$$m" && \
+	  $(PY) -m asdflow_gt.cli evaluate --gt "$(DATA)" --pred "$(BASELINES_OUT)/$$m" --out "$(BASELINES_OUT)/$$m.json" || exit 1; \
+	done

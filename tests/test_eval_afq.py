@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from asdflow_gt.eval.afq import (LevelSums, add_sums, frame_sums, frame_wauc, level_weights, summarise,
-                                 wauc_weights)
+from asdflow_gt.eval.afq import (LevelSums, add_sums, endpoint_error, frame_sums, frame_wauc, level_sums,
+                                 level_weights, summarise, wauc_weights)
 
 H, W = 6, 8
 
@@ -221,5 +221,19 @@ def test_bad_arrays_are_errors():
         frame_sums({0: np.zeros((H, W))}, {}, {0: flow()}, {})
     with pytest.raises(ValueError, match="mask"):
         frame_sums({0: flow(), 1: flow()}, {1: np.ones((2, 2))}, {0: flow()}, {})
+    with pytest.raises(ValueError, match="differ in shape"):
+        frame_sums({1: flow()}, {1: block(0, 1, 0, 1)}, {1: np.zeros((2, 2, 2), np.float32)}, {})
     with pytest.raises(ValueError, match="beyond M7"):
         frame_sums({8: flow()}, {8: block(0, 1, 0, 1)}, {}, {})
+
+
+def test_level_sums_of_full_arrays_equal_frame_sums():
+    rng = np.random.default_rng(2)
+    g, p = rng.normal(0, 2, (H, W, 2)).astype(np.float32), rng.normal(0, 2, (H, W, 2)).astype(np.float32)
+    gm, pm = block(0, 4, 0, 5), block(2, 6, 3, 8)
+    gi, pi = gm[..., None] > 0, pm[..., None] > 0
+    e = endpoint_error(np.where(pi, p, 0), np.where(gi, g, 0))
+    want = level_sums(e, gm > 0, gt_mask=gm, pred_mask=pm)
+    got = frame_sums({0: g, 1: g}, {1: gm}, {0: g, 1: p}, {1: pm})[1]
+    assert (got.tp, got.fp, got.fn) == (want.tp, want.fp, want.fn) == (4, 16, 16)
+    assert got.wauc == pytest.approx(want.wauc, abs=1e-15) and got.epe == pytest.approx(want.epe, abs=1e-12)

@@ -4,6 +4,7 @@ import math
 import shutil
 
 import numpy as np
+import OpenEXR
 import pytest
 
 from asdflow_gt.analytic import default_capture
@@ -147,6 +148,15 @@ def test_malformed_prediction_is_an_error_naming_the_file(data, tmp_path, capsys
         err = capsys.readouterr().err
         assert str(path) in err and why in err and "Traceback" not in err, err
         assert not out.exists()
+    pred = tmp_path / "half"                   # float16 flow (write_channels refuses to write it)
+    path = pred / f"{s.key}.flow.exr"
+    path.parent.mkdir(parents=True)
+    chans = dict(malformed_cases(s)[0][0], **{"full.u": s.channels["full.u"].astype(np.float16),
+                                                "full.v": s.channels["full.v"]})
+    OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, chans).write(str(path))
+    assert main(["evaluate", "--gt", str(data), "--pred", str(pred)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "float32" in err
     pred = tmp_path / "garbage"
     path = pred / f"{s.key}.flow.exr"
     path.parent.mkdir(parents=True)

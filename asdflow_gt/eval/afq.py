@@ -110,13 +110,28 @@ def endpoint_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
 
 def frame_wauc(errors: np.ndarray, protocol: str = "reference") -> float:
     """WAUC in [0, 1] of the 1-D float64 errors of the evaluated pixels of one frame (NaN if empty)."""
-    e = np.sort(np.asarray(errors, np.float64).ravel())
+    e = np.asarray(errors, np.float64).ravel()
     if e.size == 0:
         return float("nan")
-    side = "left" if check_protocol(protocol) == "reference" else "right"   # '<' counts e < delta
-    counts = np.searchsorted(e, THRESHOLDS, side=side).astype(np.float64)
+    # index of the first threshold that counts the pixel: e < delta (reference), e <= delta (paper)
+    side = "right" if check_protocol(protocol) == "reference" else "left"
+    first = np.searchsorted(THRESHOLDS, e, side=side)
+    counts = np.cumsum(np.bincount(first, minlength=THRESHOLDS.size + 1)[:THRESHOLDS.size]).astype(np.float64)
     w = wauc_weights(protocol)
     return float(np.sum(w * counts) / (e.size * np.sum(w)))
+
+
+def pixel_sums(errors: np.ndarray, *, protocol: str = "reference", tp: int = 0, fp: int = 0,
+               fn: int = 0) -> LevelSums | None:
+    """Sums of one level in one frame from the 1-D float64 errors (px) of its evaluated pixels P_n
+    (None when there are none: nothing recorded) and its mask counts."""
+    e = np.asarray(errors, np.float64).ravel()
+    n = e.size
+    if n == 0:
+        return None
+    px = [float(np.count_nonzero(e < t)) / n for t in PX_LIMITS]
+    return LevelSums(frames=1, pixels=n, wauc=frame_wauc(e, protocol), epe=float(e.sum() / n),
+                     px1=px[0], px3=px[1], px5=px[2], tp=int(tp), fp=int(fp), fn=int(fn))
 
 
 def level_sums(errors: np.ndarray, region: np.ndarray, *, protocol: str = "reference",
@@ -127,19 +142,13 @@ def level_sums(errors: np.ndarray, region: np.ndarray, *, protocol: str = "refer
     gt_mask, pred_mask : (H, W) masks (any numeric dtype, > 0.5 = inside) for the IoU counts, or None
     (no mask figure: background, standard flow)."""
     region = np.asarray(region, bool)
-    n = int(np.count_nonzero(region))
-    if n == 0:
-        return None
-    e = np.asarray(errors, np.float64)[region]
-    px = [float(np.count_nonzero(e < t)) / n for t in PX_LIMITS]
     tp = fp = fn = 0
     if gt_mask is not None:
         g, p = np.asarray(gt_mask) > 0.5, np.asarray(pred_mask) > 0.5
         tp = int(np.count_nonzero(g & p))
         fp = int(np.count_nonzero(~g & p))
         fn = int(np.count_nonzero(g & ~p))
-    return LevelSums(frames=1, pixels=n, wauc=frame_wauc(e, protocol), epe=float(e.sum() / n),
-                     px1=px[0], px3=px[1], px5=px[2], tp=tp, fp=fp, fn=fn)
+    return pixel_sums(np.asarray(errors, np.float64)[region], protocol=protocol, tp=tp, fp=fp, fn=fn)
 
 
 def _as_levels(x) -> dict:
@@ -177,6 +186,8 @@ def frame_sums(gt_flows, gt_masks, pred_flows, pred_masks=None, *, gt_full=None,
             raise ValueError(f"level {n} has a ground-truth mask but no ground-truth flow")
         shape = g.shape[:2]
         p = _check_flow(f"predicted flow of level {n}", pf[n]) if n in pf else np.zeros(g.shape, np.float32)
+        if p.shape != g.shape:
+            raise ValueError(f"level {n}: predicted flow {p.shape} and ground-truth flow {g.shape} differ in shape")
         if n == 0:
             surface = gm.get(0)
             region = (np.ones(shape, bool) if protocol == "reference" or surface is None
@@ -188,8 +199,12 @@ def frame_sums(gt_flows, gt_masks, pred_flows, pred_masks=None, *, gt_full=None,
             g_in = _check_mask(f"ground-truth mask of level {n}", gm[n], shape) > 0.5
             p_in = (_check_mask(f"predicted mask of level {n}", pm[n], shape) > 0.5 if n in pm
                     else np.zeros(shape, bool))
-            e = endpoint_error(np.where(p_in[..., None], p, 0.0), np.where(g_in[..., None], g, 0.0))
-            rec = level_sums(e, g_in, protocol=protocol, gt_mask=g_in, pred_mask=p_in)
+            # on P_n = the GT mask the GT flow counts as it is; the prediction's only where its mask is
+            inside = p_in[g_in]
+            d = np.where(inside[:, None], p[g_in], 0.0).astype(np.float64) - g[g_in].astype(np.float64)
+            tp = int(np.count_nonzero(inside))
+            rec = pixel_sums(np.hypot(d[:, 0], d[:, 1]), protocol=protocol, tp=tp,
+                             fp=int(np.count_nonzero(p_in)) - tp, fn=inside.size - tp)
         if rec is not None:
             out[n] = rec
     if gt_full is not None and pred_full is not None:
