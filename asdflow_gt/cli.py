@@ -16,6 +16,8 @@ from .errors import InputError
 COMMANDS = {
     "from-capture": "asdflow_gt.commands.from_capture:from_capture",
     "stats": "asdflow_gt.commands.stats:stats",
+    "evaluate": "asdflow_gt.commands.evaluate:evaluate",
+    "baseline": "asdflow_gt.commands.baseline:baseline",
 }
 
 
