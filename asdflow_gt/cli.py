@@ -18,6 +18,7 @@ COMMANDS = {
     "stats": "asdflow_gt.commands.stats:stats",
     "evaluate": "asdflow_gt.commands.evaluate:evaluate",
     "baseline": "asdflow_gt.commands.baseline:baseline",
+    "build-split": "asdflow_gt.commands.build_split:build_split",
 }
 
 

@@ -1,0 +1,15 @@
+# The paper's test split (AmodalSynthDrive: 105 train / 15 val / 30 test sequences, 4 cameras, 1920x1080).
+# Sequence i's seed is SeedSequence([seed, i]): any one sequence can be rebuilt alone
+# (asdflow-gt build-split pipelines/splits/test.yaml --out DATA --sequences i).
+format: asdflow-split/1
+name: test
+seed: 3003
+sequences: 30
+frames: 100
+cameras: [front, back, left, right]
+resolution: 1920x1080
+source: town
+direction: forward
+shard_size: 1GB
+compression: zip
+flow: {levels: 8, overflow: drop, min_visible_pixels: 1}
