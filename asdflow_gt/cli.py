@@ -15,6 +15,10 @@ from .errors import InputError
 
 COMMANDS = {
     "from-capture": "asdflow_gt.commands.from_capture:from_capture",
+    "pack": "asdflow_gt.commands.pack:pack",
+    "verify": "asdflow_gt.commands.verify:verify",
+    "export": "asdflow_gt.commands.export:export",
+    "show": "asdflow_gt.commands.show:show",
 }
 
 
@@ -37,7 +41,9 @@ def cli():
 
 def main(argv=None) -> int:
     try:
-        cli.main(args=argv, prog_name="asdflow-gt", standalone_mode=False)
+        rv = cli.main(args=argv, prog_name="asdflow-gt", standalone_mode=False)
+        if isinstance(rv, int) and not isinstance(rv, bool):   # ctx.exit(n) comes back as n
+            return rv
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return 130

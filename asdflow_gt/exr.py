@@ -28,6 +28,8 @@ def write_channels(path, channels: dict, compression: str = "zip",
                    display_size: tuple[int, int] | None = None) -> None:
     """Write 2-D arrays ``{name: (h, w) float32|uint32}`` to ``path`` (overwrites; not atomic).
 
+    ``path`` may also be a binary stream (e.g. ``io.BytesIO``); the bytes are those of the file.
+
     ``data_window = (x0, y0, x1, y1)`` inclusive and ``display_size = (width, height)`` write a
     crop placed inside a larger display window.
     """
@@ -51,21 +53,24 @@ def write_channels(path, channels: dict, compression: str = "zip",
         w, h = display_size
         header["dataWindow"] = (np.array([x0, y0], np.int32), np.array([x1, y1], np.int32))
         header["displayWindow"] = (np.array([0, 0], np.int32), np.array([w - 1, h - 1], np.int32))
-    OpenEXR.File(header, arrays).write(str(path))
+    OpenEXR.File(header, arrays).write(path if hasattr(path, "write") else str(path))
 
 
-def read_channels(path, names=None, full_frame: bool = False):
+def read_channels(path, names=None, full_frame: bool = False, *, stream=None):
     """Read an EXR; returns ``(channels, (x0, y0), (width, height))``.
+
+    With ``stream`` (a binary file object, e.g. a tar member) the image is read from it and
+    ``path`` only names it in error messages.
 
     ``channels`` holds the data window only, unless ``full_frame`` is true, in which case each
     channel is placed into a zero-filled display-window array and the offset is (0, 0).
     Raises :class:`InputError` naming the file for a missing, truncated or unreadable file.
     """
     path = Path(path)
-    if not path.is_file():
+    if stream is None and not path.is_file():
         raise InputError("file is missing", path)
     try:
-        f = OpenEXR.File(str(path), separate_channels=True)
+        f = OpenEXR.File(str(path) if stream is None else stream, separate_channels=True)
         header = f.header()
         chans = {n: np.asarray(c.pixels) for n, c in f.channels().items()}
     except Exception as exc:  # OpenEXR raises plain Exceptions for truncated/corrupt files

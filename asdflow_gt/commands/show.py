@@ -1,0 +1,32 @@
+"""``asdflow-gt show``: the picture of one sample."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..dataset.reader import DataSet
+from ..errors import InputError
+from ..sample import read_sample
+from ..viz import write_picture
+
+
+@click.command("show")
+@click.argument("target", nargs=-1, required=True)
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write")
+@click.option("--direction", default="forward", show_default=True, type=click.Choice(["forward", "backward"]),
+              help="with DATA KEY: which sample of the key")
+def show(target, out, direction):
+    """Draw SAMPLE (a .flow.exr / .meta.json path) or DATA KEY (data set or sample directory and
+    {sequence}/{camera}/{frame}) to --out: frames, standard flow, every level, composite, visibility."""
+    if len(target) == 1:
+        sample = read_sample(target[0])
+    elif len(target) == 2:
+        samples = DataSet(target[0]).get(target[1], direction)
+        if not samples:
+            raise InputError(f"key {target[1]!r} has no {direction} sample", target[0])
+        sample = samples[0]
+    else:
+        raise click.UsageError("give SAMPLE_FILE or DATA KEY")
+    path = write_picture(sample, Path(out))
+    click.echo(f"show {sample.key} ({sample.direction}, levels {sample.levels}) -> {path}")

@@ -1,0 +1,451 @@
+"""Tar shards (WebDataset convention) with a manifest: format ``asdflow-shards/1``.
+
+A data set directory ``DATA/`` holds::
+
+    manifest.json        format version, shards (name, sha256, bytes, keys, counts), config, seed
+    shard-000000.tar     POSIX (pax) tar; members {key}.{ext}, all members of one key adjacent
+    shard-000001.tar     ...
+
+The key is ``{sequence}/{camera}/{frame}`` and the member extensions are those of a sample
+directory (``EXTENSIONS``, in that order within a key)::
+
+    {key}.flow.exr  {key}.meta.json  {key}.rgb.png  {key}.rgb1.png
+    {key}.backward.flow.exr  {key}.backward.meta.json
+
+so ``webdataset.WebDataset(urls)`` yields one dict per key with those extensions as fields (the
+backward sample of frame t+1 -> t shares the key of frame t+1, as in a sample directory).
+
+Tar bytes are deterministic: keys in sorted order, members in ``EXTENSIONS`` order, every header
+with mtime 0, uid/gid 0, empty user/group names, mode 0444; no timestamps or host names anywhere.
+A shard is written under a temporary name and renamed when complete; ``manifest.json`` is written
+last (also atomically), so a data set with a manifest is always complete.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import logging
+import os
+import re
+import tarfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from ..exr import write_channels
+from ..sample import SAMPLE_FORMAT, SUFFIX, Sample, meta_bytes
+
+log = logging.getLogger(__name__)
+
+FORMAT = "asdflow-shards/1"
+MANIFEST = "manifest.json"
+SHARD_NAME = "shard-{:06d}.tar"
+SHARD_RE = re.compile(r"^shard-\d{6}\.tar$")
+EXTENSIONS = ("flow.exr", "meta.json", "rgb.png", "rgb1.png", "backward.flow.exr", "backward.meta.json")
+DEFAULT_SHARD_SIZE = 10 ** 9
+_UNITS = {"": 1, "b": 1, "kb": 10 ** 3, "mb": 10 ** 6, "gb": 10 ** 9, "tb": 10 ** 12,
+          "kib": 2 ** 10, "mib": 2 ** 20, "gib": 2 ** 30, "tib": 2 ** 40}
+_MEMBER_RE = re.compile(r"^((?:.*/|)[^./]+)\.([^/]+)$")   # webdataset's key / extension split
+
+
+def parse_size(text) -> int:
+    """Bytes of ``'1GB'`` (10^9), ``'500MB'``, ``'64KiB'`` (2^16), ``'1.5GB'`` or a plain integer."""
+    if isinstance(text, int):
+        size = text
+    else:
+        m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([a-zA-Z]*)\s*", str(text))
+        if not m or m.group(2).lower() not in _UNITS:
+            raise ValueError(f"shard size must look like 1GB, 500MB, 64KiB or a number of bytes, got {text!r}")
+        size = int(float(m.group(1)) * _UNITS[m.group(2).lower()])
+    if size < 1:
+        raise ValueError(f"shard size must be positive, got {text!r}")
+    return size
+
+
+def check_key(key: str) -> str:
+    """A key ``{sequence}/{camera}/{frame}``: three non-empty parts, no '.' in the frame, no '..'."""
+    parts = key.split("/")
+    if len(parts) != 3 or any(p in ("", ".", "..") for p in parts) or "." in parts[2]:
+        raise ValueError(f"key must be {{sequence}}/{{camera}}/{{frame}} without '.' in the frame, got {key!r}")
+    return key
+
+
+def split_member(name: str) -> tuple[str, str]:
+    """``'seq/cam/000001.backward.flow.exr'`` -> ``('seq/cam/000001', 'backward.flow.exr')``."""
+    m = _MEMBER_RE.match(name)
+    if not m:
+        raise ValueError(f"tar member {name!r} is not {{key}}.{{extension}}")
+    return m.group(1), m.group(2)
+
+
+# ----------------------------------------------------------------------------- entries
+def sample_members(sample: Sample, compression: str = "zip") -> dict[str, bytes]:
+    """The members ``{extension: bytes}`` of one in-memory sample (what ``write_sample`` would write)."""
+    s = SUFFIX[sample.direction].lstrip(".")
+    pre = s + "." if s else ""
+    buf = io.BytesIO()
+    write_channels(buf, sample.channels, compression)
+    out = {pre + "flow.exr": buf.getvalue(), pre + "meta.json": meta_bytes(sample.meta)}
+    for name in ("rgb", "rgb1"):
+        img = getattr(sample, name)
+        if img is not None:
+            ok, png = cv2.imencode(".png", np.ascontiguousarray(img[..., ::-1]))
+            if not ok:
+                raise ValueError(f"{sample.key}: cannot encode {name} as PNG")
+            out[f"{name}.png"] = png.tobytes()
+    return out
+
+
+def directory_keys(root) -> list[str]:
+    """Sorted keys of every sample (forward or backward) in a sample directory."""
+    root = Path(root)
+    keys = set()
+    for pattern in ("*.flow.exr", "*.meta.json"):
+        for p in root.rglob(pattern):
+            rel = p.parent.relative_to(root).as_posix()
+            keys.add(f"{rel}/{p.name.split('.', 1)[0]}")
+    bad = [k for k in keys if len(k.split("/")) != 3]
+    if bad:
+        raise InputError(f"sample files must lie at {{sequence}}/{{camera}}/{{frame}}.*; found {sorted(bad)[:3]}", root)
+    return sorted(keys)
+
+
+def directory_entry(root, key: str) -> dict[str, bytes]:
+    """Raw file bytes ``{extension: bytes}`` of one key of a sample directory."""
+    base = Path(root) / key
+    out = {}
+    for ext in EXTENSIONS:
+        p = base.with_name(f"{base.name}.{ext}")
+        if p.is_file():
+            out[ext] = p.read_bytes()
+    return out
+
+
+def is_dataset(path) -> bool:
+    """Whether ``path`` is a shard data set (a directory with ``manifest.json``)."""
+    return (Path(path) / MANIFEST).is_file()
+
+
+def read_manifest(data) -> dict:
+    path = Path(data) / MANIFEST
+    if not path.is_file():
+        raise InputError("file is missing", path)
+    try:
+        m = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"not valid JSON ({exc})", path) from None
+    if not isinstance(m, dict) or m.get("format") != FORMAT or not isinstance(m.get("shards"), list):
+        raise InputError(f"not an {FORMAT} manifest (format {m.get('format') if isinstance(m, dict) else None!r})", path)
+    for s in m["shards"]:
+        if not isinstance(s, dict) or not SHARD_RE.match(str(s.get("name", ""))):
+            raise InputError(f"bad shard entry {s!r}", path)
+    return m
+
+
+def iter_tar_entries(path, fileobj=None) -> Iterator[tuple[str, dict[str, bytes]]]:
+    """``(key, {extension: bytes})`` of a shard in file order; members of a key must be adjacent."""
+    path = Path(path)
+    seen: set = set()
+    key, members = None, {}
+    try:
+        with tarfile.open(path if fileobj is None else None, mode="r|", fileobj=fileobj) as tf:
+            for info in tf:
+                if not info.isfile():
+                    raise InputError(f"tar member {info.name!r} is not a regular file", path)
+                try:
+                    k, ext = split_member(info.name)
+                except ValueError as exc:
+                    raise InputError(str(exc), path) from None
+                if k != key:
+                    if key is not None:
+                        yield key, members
+                    if k in seen:
+                        raise InputError(f"members of key {k!r} are not adjacent", path)
+                    seen.add(k)
+                    key, members = k, {}
+                if ext in members:
+                    raise InputError(f"duplicate member {info.name!r}", path)
+                members[ext] = tf.extractfile(info).read()
+    except (tarfile.TarError, EOFError, OSError) as exc:
+        raise InputError(f"cannot read tar ({exc.__class__.__name__}: {exc})", path) from None
+    if key is not None:
+        yield key, members
+
+
+def iter_entries(data) -> Iterator[tuple[str, str, dict[str, bytes]]]:
+    """``(where, key, {extension: bytes})`` of every key of a data set, a single shard or a sample dir.
+
+    ``where`` names the file the entry came from (shard path, or the sample directory)."""
+    data = Path(data)
+    if not data.exists():
+        raise InputError("data set is missing", data)
+    if data.is_file():
+        for key, members in iter_tar_entries(data):
+            yield str(data), key, members
+    elif is_dataset(data):
+        for s in read_manifest(data)["shards"]:
+            p = data / s["name"]
+            if not p.is_file():
+                raise InputError("shard listed in manifest.json is missing", p)
+            for key, members in iter_tar_entries(p):
+                yield str(p), key, members
+    else:
+        for key in directory_keys(data):
+            yield str(data), key, directory_entry(data, key)
+
+
+# ----------------------------------------------------------------------------- writing
+class _HashingFile:
+    """A write-only file wrapper that hashes and counts what goes through it."""
+
+    def __init__(self, f):
+        self.f, self.sha, self.n = f, hashlib.sha256(), 0
+
+    def write(self, b):
+        self.sha.update(b)
+        self.n += len(b)
+        return self.f.write(b)
+
+    def tell(self):
+        return self.n
+
+
+def _tarinfo(name: str, size: int) -> tarfile.TarInfo:
+    ti = tarfile.TarInfo(name)
+    ti.size, ti.mtime, ti.mode, ti.type = size, 0, 0o444, tarfile.REGTYPE
+    ti.uid = ti.gid = 0
+    ti.uname = ti.gname = ""
+    return ti
+
+
+@dataclass(frozen=True)
+class ShardInfo:
+    """One shard of a manifest: file name, sha256 (hex), size in bytes, keys in order, sample counts."""
+    name: str
+    sha256: str
+    bytes: int
+    keys: tuple
+    forward: int
+    backward: int
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "sha256": self.sha256, "bytes": self.bytes, "keys": list(self.keys),
+                "count": len(self.keys), "forward": self.forward, "backward": self.backward}
+
+
+class ShardWriter:
+    """Write a data set: shards + manifest.json, from in-memory samples or raw members.
+
+    Usage (this is what ``pack`` and split regeneration call)::
+
+        with ShardWriter(out, shard_size="1GB", config=cfg, seed=seed) as w:
+            for sample in samples:          # sorted by key; forward and backward of a key together
+                w.add_sample(sample)
+        w.manifest                          # the dict written to out/manifest.json
+
+    Keys must come in increasing order (the same key may be added several times in a row, e.g.
+    its forward and backward sample); that order and the fixed tar headers make the bytes a pure
+    function of the samples, ``config`` and ``seed``. A new shard starts before a key whose
+    members would take the current shard beyond ``shard_size`` bytes (a shard always holds at
+    least one key). ``config`` (JSON-serialisable) and ``seed`` go into the manifest as given.
+    If the block raises, temporary files are removed and no manifest is written.
+    """
+
+    def __init__(self, out, *, shard_size=DEFAULT_SHARD_SIZE, config: dict | None = None,
+                 seed: int | None = None, compression: str = "zip"):
+        self.out = Path(out)
+        self.shard_size = parse_size(shard_size)
+        self.config, self.seed, self.compression = config, seed, compression
+        if self.out.exists():
+            if not self.out.is_dir():
+                raise InputError("output exists and is not a directory", self.out)
+            other = [p.name for p in self.out.iterdir() if p.name != MANIFEST and not SHARD_RE.match(p.name)]
+            if other:
+                raise InputError(f"output directory is not empty and not a data set (holds {sorted(other)[:3]})",
+                                 self.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / MANIFEST).unlink(missing_ok=True)   # the data set is incomplete until close()
+        self.shards: list[ShardInfo] = []
+        self.generators: dict[str, dict] = {}
+        self.manifest: dict | None = None
+        self._key, self._members, self._last = None, {}, None
+        self._tar = self._raw = self._hash = self._tmp = None
+        self._keys: list = []
+        self._fb = [0, 0]
+
+    # --- adding
+    def add_sample(self, sample: Sample) -> None:
+        """Add one in-memory sample (forward or backward)."""
+        self.add(sample.key, sample_members(sample, self.compression))
+
+    def add(self, key: str, members: dict[str, bytes]) -> None:
+        """Add raw members ``{extension: bytes}`` (extensions of ``EXTENSIONS``) of ``key``."""
+        check_key(key)
+        bad = sorted(set(members) - set(EXTENSIONS))
+        if bad:
+            raise ValueError(f"{key}: unknown member extension(s) {bad}; expected some of {EXTENSIONS}")
+        if key != self._key:
+            if self._key is not None and key < self._key:
+                raise ValueError(f"keys must be added in increasing order: {key!r} after {self._key!r}")
+            self._flush()
+            self._key, self._members = key, {}
+        dup = sorted(set(members) & set(self._members))
+        if dup:
+            raise ValueError(f"{key}: member(s) {dup} added twice")
+        self._members.update(members)
+
+    def add_directory(self, root, progress=None) -> None:
+        """Add every key of a sample directory (raw file bytes, not re-encoded), in key order."""
+        keys = directory_keys(root)
+        for i, key in enumerate(keys):
+            self.add(key, directory_entry(root, key))
+            if progress:
+                progress(i + 1, len(keys))
+
+    # --- shards
+    def _flush(self) -> None:
+        if self._key is None or not self._members:
+            return
+        key, members = self._key, self._members
+        for ext in ("meta.json", "backward.meta.json"):
+            if ext in members:
+                try:
+                    gen = json.loads(members[ext]).get("generator")
+                except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+                    gen = None
+                if isinstance(gen, dict):
+                    self.generators.setdefault(json.dumps(gen, sort_keys=True), gen)
+        need = sum(512 + -(-len(b) // 512) * 512 + (1536 if len(key) + len(e) >= 99 else 0)
+                   for e, b in members.items())
+        if self._tar is not None and self._keys and self._tar.offset + need > self.shard_size:
+            self._close_shard()
+        if self._tar is None:
+            self._open_shard()
+        for ext in EXTENSIONS:
+            if ext in members:
+                data = members[ext]
+                self._tar.addfile(_tarinfo(f"{key}.{ext}", len(data)), io.BytesIO(data))
+        self._keys.append(key)
+        self._fb[0] += "flow.exr" in members or "meta.json" in members
+        self._fb[1] += "backward.flow.exr" in members or "backward.meta.json" in members
+        self._key, self._members = key, {}
+
+    def _open_shard(self) -> None:
+        name = SHARD_NAME.format(len(self.shards))
+        self._tmp = self.out / f".{name}.tmp{os.getpid()}"
+        self._raw = open(self._tmp, "wb")
+        self._hash = _HashingFile(self._raw)
+        self._tar = tarfile.open(fileobj=self._hash, mode="w", format=tarfile.PAX_FORMAT)
+        self._keys, self._fb = [], [0, 0]
+
+    def _close_shard(self) -> None:
+        self._tar.close()
+        self._raw.close()
+        name = SHARD_NAME.format(len(self.shards))
+        os.replace(self._tmp, self.out / name)
+        self.shards.append(ShardInfo(name, self._hash.sha.hexdigest(), self._hash.n, tuple(self._keys),
+                                     self._fb[0], self._fb[1]))
+        log.info("wrote %s: %d keys, %d bytes", name, len(self._keys), self._hash.n)
+        self._tar = self._raw = self._hash = self._tmp = None
+
+    def close(self) -> dict:
+        """Finish the last shard, write manifest.json, remove stale shards; returns the manifest."""
+        if self.manifest is not None:
+            return self.manifest
+        self._flush()
+        if self._tar is not None:
+            self._close_shard()
+        shards = [s.to_dict() for s in self.shards]
+        self.manifest = {
+            "format": FORMAT,
+            "sample_format": SAMPLE_FORMAT,
+            "shard_size": self.shard_size,
+            "config": self.config,
+            "seed": self.seed,
+            "generators": [self.generators[k] for k in sorted(self.generators)],
+            "counts": {"shards": len(shards), "keys": sum(s["count"] for s in shards),
+                       "forward": sum(s["forward"] for s in shards),
+                       "backward": sum(s["backward"] for s in shards),
+                       "bytes": sum(s["bytes"] for s in shards)},
+            "shards": shards,
+        }
+        tmp = self.out / f".{MANIFEST}.tmp{os.getpid()}"
+        tmp.write_bytes(meta_bytes(self.manifest))
+        os.replace(tmp, self.out / MANIFEST)
+        names = {s["name"] for s in shards}
+        for p in self.out.iterdir():
+            if SHARD_RE.match(p.name) and p.name not in names:
+                p.unlink()
+        return self.manifest
+
+    def abort(self) -> None:
+        """Drop the shard being written (temporary file) and write no manifest."""
+        if self._tar is not None:
+            try:
+                self._raw.close()
+            finally:
+                self._tmp.unlink(missing_ok=True)
+        self._tar = None
+        self.manifest = {}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+        return False
+
+
+def write_shards(samples: Iterable[Sample], out, *, shard_size=DEFAULT_SHARD_SIZE, config: dict | None = None,
+                 seed: int | None = None, compression: str = "zip") -> dict:
+    """Write in-memory samples (sorted by key) as a data set; returns the manifest."""
+    with ShardWriter(out, shard_size=shard_size, config=config, seed=seed, compression=compression) as w:
+        for s in samples:
+            w.add_sample(s)
+    return w.manifest
+
+
+def pack(data, out, *, shard_size=DEFAULT_SHARD_SIZE, progress=None) -> dict:
+    """Shards + manifest from a sample directory or another data set (raw bytes, re-sharded).
+
+    The manifest's ``config`` records the pack options; ``seed`` is the generators' seed when all
+    samples share one (else null); ``generators`` lists every distinct ``meta.json`` generator."""
+    data, out = Path(data), Path(out)
+    if not data.exists():
+        raise InputError("data set is missing", data)
+    if out.resolve() == data.resolve():
+        raise InputError("--out must differ from the input", out)
+    if data.is_dir() and not is_dataset(data):
+        keys = directory_keys(data)
+        source = "sample directory"
+    else:
+        keys = None
+        source = "shards"
+    w = ShardWriter(out, shard_size=shard_size, config={"command": "pack", "source": source})
+    try:
+        if keys is not None:
+            for i, key in enumerate(keys):
+                w.add(key, directory_entry(data, key))
+                if progress:
+                    progress(i + 1, len(keys))
+        else:
+            total = read_manifest(data)["counts"]["keys"] if data.is_dir() else 0
+            for i, (_, key, members) in enumerate(iter_entries(data)):
+                w.add(key, members)
+                if progress:
+                    progress(i + 1, max(total, i + 1))
+        w._flush()
+        seeds = {g.get("seed") for g in w.generators.values()}
+        w.seed = seeds.pop() if len(seeds) == 1 else None
+        return w.close()
+    except BaseException:
+        w.abort()
+        raise
