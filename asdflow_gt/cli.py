@@ -19,6 +19,10 @@ COMMANDS = {
     "evaluate": "asdflow_gt.commands.evaluate:evaluate",
     "baseline": "asdflow_gt.commands.baseline:baseline",
     "build-split": "asdflow_gt.commands.build_split:build_split",
+    "pack": "asdflow_gt.commands.pack:pack",
+    "verify": "asdflow_gt.commands.verify:verify",
+    "export": "asdflow_gt.commands.export:export",
+    "show": "asdflow_gt.commands.show:show",
 }
 
 
@@ -41,7 +45,9 @@ def cli():
 
 def main(argv=None) -> int:
     try:
-        cli.main(args=argv, prog_name="asdflow-gt", standalone_mode=False)
+        rv = cli.main(args=argv, prog_name="asdflow-gt", standalone_mode=False)
+        if isinstance(rv, int) and not isinstance(rv, bool):   # ctx.exit(n) comes back as n
+            return rv
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return 130
