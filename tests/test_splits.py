@@ -1,0 +1,136 @@
+"""Split regeneration: seeds, resumability (kill -9 mid-run), identical bytes for any backend."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from asdflow_gt.cli import main
+from asdflow_gt.dataset import iter_samples
+from asdflow_gt.errors import InputError
+from asdflow_gt.splits import SplitConfig, build_split, load_split, sequence_seed
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def write_split(path: Path, **over) -> Path:
+    cfg = {"format": "asdflow-split/1", "name": "tiny", "seed": 5, "sequences": 3, "frames": 3,
+           "cameras": ["front", "back"], "resolution": "64x48", "source": "analytic",
+           "shard_size": "40KB", "scene": {"n_objects": 6}}
+    cfg.update(over)
+    import yaml
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def data_digest(root: Path) -> dict:
+    """sha256 of every file of a data set, run facts (run/) excluded."""
+    return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file() and p.relative_to(root).parts[0] != "run"}
+
+
+def test_seeds_depend_only_on_split_seed_and_index():
+    assert sequence_seed(7, 3) == sequence_seed(7, 3)
+    assert len({sequence_seed(7, i) for i in range(50)}) == 50
+    assert sequence_seed(7, 0) != sequence_seed(8, 0)
+
+
+def test_shipped_split_files_load():
+    sizes = {}
+    for name in ("train", "val", "test", "mini"):
+        cfg = load_split(REPO / "pipelines" / "splits" / f"{name}.yaml")
+        assert cfg.name == name
+        sizes[name] = cfg.sequences
+    assert (sizes["train"], sizes["val"], sizes["test"]) == (105, 15, 30)
+    assert load_split(REPO / "pipelines/splits/train.yaml").resolution == (1920, 1080)
+
+
+@pytest.mark.parametrize("text,needle", [("name: x\nseed: 1\nsequences: 1\nbogus: 2\n", "unknown key(s) ['bogus']"),
+                                         ("name: x\nseed: 1\nsequences: 0\n", "sequences must be >= 1"),
+                                         ("name: [x\n", "not valid YAML"),
+                                         ("name: x\nseed: 1\nsequences: 1\nresolution: big\n", "key 'resolution'"),
+                                         ("name: x\nseed: 1\nsequences: 1\nsource: unreal\n", "source must be one of")])
+def test_bad_split_files_name_the_file(tmp_path, text, needle, capsys):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    with pytest.raises(InputError, match=None) as e:
+        load_split(p)
+    assert str(p) in str(e.value) and needle in str(e.value)
+    assert main(["build-split", str(p), "--out", str(tmp_path / "o")]) == 2
+    assert needle in capsys.readouterr().err
+
+
+def test_split_builds_a_data_set_that_every_reader_accepts(tmp_path):
+    split = write_split(tmp_path / "s.yaml")
+    out = tmp_path / "data"
+    assert main(["build-split", str(split), "--out", str(out)]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["counts"]["sequences"] == 3 and manifest["counts"]["forward"] == 3 * 2 * 2
+    assert manifest["seed"] == 5 and [s["seed"] for s in manifest["sequences"]] == [sequence_seed(5, i) for i in range(3)]
+    assert manifest["counts"]["shards"] > 3                      # 40 KB shards: several per sequence
+    keys = [s.key for s in iter_samples(out)]
+    assert keys == sorted(keys) and len(keys) == 12
+    assert main(["verify", str(out)]) == 0
+    text = (out / "manifest.json").read_text() + "".join(p.read_text() for p in out.glob("sequences/*/manifest.json"))
+    assert os.uname().nodename not in text and "finished" not in text
+    assert list((out / "run").glob("report-*.json"))
+
+
+def test_jobs_1_jobs_2_and_dask_give_identical_bytes(tmp_path):
+    cfg = load_split(write_split(tmp_path / "s.yaml", sequences=4))
+    build_split(cfg, tmp_path / "j1", jobs=1)
+    build_split(cfg, tmp_path / "j2", jobs=2)
+    build_split(cfg, tmp_path / "dask", jobs=2, cluster="local")
+    a, b, c = (data_digest(tmp_path / n) for n in ("j1", "j2", "dask"))
+    assert len(a) > 8 and a == b == c
+
+
+def test_one_sequence_can_be_regenerated_alone(tmp_path):
+    cfg = load_split(write_split(tmp_path / "s.yaml"))
+    build_split(cfg, tmp_path / "all")
+    build_split(cfg, tmp_path / "one", only=[1])
+    one = data_digest(tmp_path / "one")
+    assert one and all(k.startswith("sequences/tiny_0001/") for k in one)
+    assert {k: v for k, v in data_digest(tmp_path / "all").items() if k.startswith("sequences/tiny_0001/")} == one
+
+
+def test_rerun_skips_done_sequences_and_repairs_damage(tmp_path):
+    cfg = load_split(write_split(tmp_path / "s.yaml"))
+    out = tmp_path / "data"
+    build_split(cfg, out)
+    before = data_digest(out)
+    again = build_split(cfg, out)
+    assert again.built == 0 and again.skipped == 3 and data_digest(out) == before
+    shard = sorted(out.glob("sequences/tiny_0002/shard-*.tar"))[0]
+    shard.write_bytes(shard.read_bytes()[:-100])                 # a damaged shard is rebuilt
+    (out / "sequences" / ".tiny_0000.partial999").mkdir()         # left by a killed worker
+    fixed = build_split(cfg, out)
+    assert fixed.built == 1 and data_digest(out) == before
+
+
+def test_kill_9_mid_run_then_rerun_gives_identical_output(tmp_path):
+    split = write_split(tmp_path / "s.yaml", sequences=6, resolution="128x96", frames=4)
+    ref = tmp_path / "ref"
+    assert main(["build-split", str(split), "--out", str(ref)]) == 0
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "asdflow_gt.cli", "build-split", str(split), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.time()
+    while not list(out.glob("sequences/*/manifest.json")) and time.time() - t0 < 60:
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "manifest.json").exists(), "the run finished before it could be killed"
+    done = len(list(out.glob("sequences/*/manifest.json")))
+    assert 1 <= done < 6
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert f"{6 - done} built, {done} already done" in r.stdout
+    assert data_digest(out) == data_digest(ref)
