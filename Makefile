@@ -7,6 +7,8 @@ export PYOPENGL_PLATFORM ?= egl
 SPLIT ?= mini
 
 .PHONY: venv test demo bench split splits stats clean
+JOBS ?= 2
+DATA_ROOT ?= data
 
 venv: $(STAMP)
 
@@ -25,11 +27,22 @@ demo: $(STAMP)
 clean:
 	rm -rf out build .pytest_cache
 
+# issue 5: regenerate a split (resumable: rerun after an interruption), all three paper splits,
+# and the KITTI-comparison statistics of a built split.
+split: $(STAMP)
+	$(PY) -m asdflow_gt.cli build-split pipelines/splits/$(SPLIT).yaml --out $(DATA_ROOT)/$(SPLIT) --jobs $(JOBS) -v
+
+splits: $(STAMP)
+	for s in train val test; do $(MAKE) split SPLIT=$$s || exit 1; done
+
+stats: $(STAMP)
+	test -f $(DATA_ROOT)/$(SPLIT)/manifest.json || $(MAKE) split SPLIT=$(SPLIT)
+	$(PY) -m asdflow_gt.cli stats $(DATA_ROOT)/$(SPLIT) $(if $(wildcard $(KITTI)/flow_occ),--kitti $(KITTI)) --out $(DATA_ROOT)/$(SPLIT)-stats --jobs $(JOBS)
+
 # issue 6: KITTI-comparison statistics of the demo samples, against the shared KITTI 2015 flow_occ
 # files when they are there (beside the repository); the report goes to out/demo/stats.
 KITTI ?= ../shared/external/kitti/KittiSceneFlow_kitti2015/training
 .PHONY: stats-demo
-stats: stats-demo
 stats-demo: $(STAMP)
 	test -d out/demo/samples || $(MAKE) demo
 	$(PY) -m asdflow_gt.cli stats out/demo/samples $(if $(wildcard $(KITTI)/flow_occ),--kitti $(KITTI)) --out out/demo/stats
