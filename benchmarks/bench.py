@@ -1,0 +1,156 @@
+"""``make bench``: speed and size of each stage against what the machine allows, measured side by
+side in one run. Writes ``benchmarks/results.json`` and the table in ``BENCHMARKS.md``.
+
+    python benchmarks/bench.py [--quick] [--only flow,encode,render,end_to_end]
+
+Stages (see BENCHMARKS.md for the goals):
+- flow: ms per sample at 1920x1080 with 20 objects, against the memory floor (copying the bytes the
+  stage must read and write) and the obvious dense version (full-frame arrays per object).
+- encode: bytes and ms per sample (EXR, lossless) against raw float32 bytes and np.savez_compressed.
+- render: per-object crop passes against a full-frame render per object; all passes against
+  full-scene renders.
+- end_to_end: samples per second on the mini split, --jobs 1 vs --jobs 2; peak memory per worker.
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import platform
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from asdflow_gt.analytic import (AnalyticCapture, AnalyticObject, AnalyticScene, Box, Plane, Sphere,  # noqa: E402
+                                 camera_pose, pose, rot_z)
+from asdflow_gt.capture import Intrinsics  # noqa: E402
+
+
+def timed(fn, repeat=5):
+    """Median and best wall time (s) of ``fn()`` over ``repeat`` runs, and its last result."""
+    times, out = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), min(times), out
+
+
+def street_1080p(n_objects=20, width=1920, height=1080):
+    f = 0.8 * width
+    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
+    rng = np.random.default_rng(0)
+    objs = []
+    for i in range(n_objects):
+        x, y, r = rng.uniform(6, 40), rng.uniform(-6, 6), rng.uniform(0.5, 1.5)
+        shape = Box((2 * r, r, r)) if i % 2 else Sphere(r)
+        objs.append(AnalyticObject(i + 1, 3, shape, (pose(rot_z(0.1 * i), (x, y, r)),
+                                                     pose(rot_z(0.1 * i + 0.05), (x + 0.5, y + 0.1, r)))))
+    return AnalyticScene(cameras={"front": Intrinsics(width, height, K)},
+                         camera_poses={"front": (camera_pose((0, 0, 1.5)), camera_pose((1.0, 0.02, 1.5), 0.01))},
+                         background=(Plane((0, 0, 1), 0.0), Plane((1, 0, 0), 80.0)), objects=tuple(objs), n_frames=2)
+
+
+def memcpy_seconds(nbytes: int, repeat=5) -> float:
+    src = np.ones(nbytes // 8, np.float64)
+    dst = np.empty_like(src)
+    return min(timed(lambda: np.copyto(dst, src), repeat)[:2])
+
+
+def bench_flow(quick: bool) -> dict:
+    from asdflow_gt.flow import compute_sample
+    from asdflow_gt.reference import dense_layers
+    cap = AnalyticCapture(street_1080p())
+    cf0, cf1 = cap.camera_frame("000000", "front"), cap.camera_frame("000001", "front")
+    run = lambda: compute_sample(cap, "000000", "000001", "front", cf0=cf0, cf1=cf1)
+    med, best, sample = timed(run, 3 if quick else 7)
+    amodal = int(sum(o.mask.sum() for o in cf0.objects.values()))
+    read = cf0.depth.nbytes + cf0.instance.nbytes + cf0.background.nbytes + cf1.depth.nbytes + \
+        sum(o.depth.nbytes for o in cf0.objects.values())
+    written = sum(a.nbytes for a in sample.channels.values())
+    floor = memcpy_seconds(read + written)
+    dense_t, _, _ = timed(lambda: dense_layers(cap, "000000", "000001", "front"), 1 if quick else 2)
+    return {"ms_per_sample": round(med * 1e3, 1), "ms_best": round(best * 1e3, 1),
+            "resolution": [1920, 1080], "objects": len(cf0.objects), "levels": sample.levels,
+            "amodal_pixels": amodal, "bytes_read": read, "bytes_written": written,
+            "floor_ms": round(floor * 1e3, 1), "ratio_to_floor": round(med / floor, 2),
+            "dense_ms": round(dense_t * 1e3, 1), "speedup_vs_dense": round(dense_t / med, 1)}
+
+
+def bench_encode(quick: bool) -> dict:
+    from asdflow_gt.flow import compute_sample
+    from asdflow_gt.sample import write_sample
+    cap = AnalyticCapture(street_1080p())
+    s = compute_sample(cap, "000000", "000001", "front")
+    raw = sum(a.nbytes for a in s.channels.values())
+    out = {"raw_bytes": raw, "channels": len(s.channels)}
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        for comp in ("zip", "zstd"):
+            med, _, paths = timed(lambda: write_sample(s, tmp / comp, compression=comp), 2 if quick else 5)
+            size = paths["flow"].stat().st_size + paths["meta"].stat().st_size
+            out[comp] = {"bytes": size, "ms": round(med * 1e3, 1), "fraction_of_raw": round(size / raw, 4)}
+        buf = io.BytesIO()
+
+        def savez():
+            buf.seek(0)
+            buf.truncate()
+            np.savez_compressed(buf, **s.channels)
+        med, _, _ = timed(savez, 2 if quick else 3)
+        out["savez_compressed"] = {"bytes": buf.getbuffer().nbytes, "ms": round(med * 1e3, 1),
+                                   "fraction_of_raw": round(buf.getbuffer().nbytes / raw, 4)}
+    finally:
+        shutil.rmtree(tmp)
+    out["fraction_of_raw"] = out["zip"]["fraction_of_raw"]
+    out["speedup_vs_savez"] = round(out["savez_compressed"]["ms"] / out["zip"]["ms"], 2)
+    return out
+
+
+STAGES = {"flow": bench_flow, "encode": bench_encode}
+
+
+def versions() -> dict:
+    import importlib.metadata as md
+    return {p: md.version(p) for p in ("numpy", "OpenEXR", "opencv-python-headless", "pyrender", "trimesh",
+                                       "joblib", "dask")}
+
+
+def machine() -> dict:
+    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
+            "processor": platform.processor() or platform.machine()}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--only", default=None, help="comma-separated stages")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
+    a = ap.parse_args(argv)
+    stages = a.only.split(",") if a.only else list(STAGES)
+    path = Path(a.out)
+    results = json.loads(path.read_text()) if path.exists() else {}
+    for name in stages:
+        print(f"bench: {name} ...", file=sys.stderr, flush=True)
+        t = time.perf_counter()
+        results[name] = STAGES[name](a.quick)
+        print(f"bench: {name} done in {time.perf_counter() - t:.1f} s: {json.dumps(results[name])[:300]}",
+              file=sys.stderr, flush=True)
+    results["machine"] = machine()
+    results["versions"] = versions()
+    results["date"] = time.strftime("%Y-%m-%d")
+    path.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+    print(f"results in {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
