@@ -15,6 +15,7 @@ from .errors import InputError
 
 COMMANDS = {
     "from-capture": "asdflow_gt.commands.from_capture:from_capture",
+    "track": "asdflow_gt.commands.track:track",
 }
 
 

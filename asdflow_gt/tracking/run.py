@@ -1,0 +1,267 @@
+"""Mask-propagation tracking (Modal-MaskProp vs Amodal-MaskProp) over sample data, and its report.
+
+Per (sequence, camera), frames in order, each frame's detections (:mod:`.degrade`) get track ids:
+
+1. every live track's mask at t is propagated to t+1 (:func:`.propagate.warp_mask`) with the flow
+   of sample t: **modal** warps the visible mask with the standard flow ``full`` (valid where
+   ``full.valid``); **amodal** warps the amodal mask with the amodal layer M_n (n >= 1) that
+   overlaps it most (:func:`amodal_layer`: highest IoU with the layer's object under the mask;
+   M0 when it overlaps no object layer), valid where that layer's ``valid``;
+2. IoU of propagated masks and the detections at t+1 (visible masks for modal, amodal masks for
+   amodal), Hungarian assignment (:func:`.matching.match`, IoU > ``min_iou``, default 0.5);
+3. matched detections inherit the track id, unmatched detections start new ids (1, 2, ... per
+   sequence and camera); an unmatched track survives ``max_age`` frames (default 0: it ends),
+   coasting at constant velocity (the mean displacement of its last warp).
+
+Modal-MaskProp ignores detections with an empty visible mask. The predicted panoptic image of a
+frame paints every detection's visible mask with its track id (in detection order: a pixel two
+degraded masks claim goes to the later one) and is scored against ``full.instance`` with
+:class:`.metrics.PanopticTrackingEval`. Both methods see the same (degraded) detections.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from ..sample import Sample, meta_bytes
+from .degrade import DegradeOptions, Detection, degrade, gt_detections, object_classes
+from .matching import MIN_IOU, iou_matrix, match
+from .metrics import PanopticTrackingEval
+from .propagate import BoxMask, shift_mask, warp_mask
+
+log = logging.getLogger(__name__)
+METHODS = ("modal", "amodal")
+REPORT_FORMAT = "asdflow-track-report/1"
+
+
+@dataclass(frozen=True)
+class TrackOptions:
+    """Tracker and metric settings. ``degrade`` None = perfect ground-truth detections."""
+    min_iou: float = MIN_IOU
+    max_age: int = 0
+    close: int = 1
+    min_pixels: int = 10
+    degrade: DegradeOptions | None = None
+    seed: int = 0
+
+    def __post_init__(self):
+        if not 0.0 <= self.min_iou < 1.0:
+            raise ValueError(f"min_iou must be in [0, 1), got {self.min_iou}")
+        if self.max_age < 0 or self.close < 0 or self.min_pixels < 1:
+            raise ValueError("max_age and close must be >= 0, min_pixels >= 1")
+
+
+@dataclass
+class _Track:
+    track_id: int
+    mask: BoxMask                 # at the previous frame (detection mask, or coasted prediction)
+    age: int = 0                  # frames since the last matched detection
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+
+def amodal_layer(sample: Sample, mask: BoxMask) -> str:
+    """The object layer ('M1'..) that overlaps ``mask`` most, 'M0' if none does.
+
+    A layer's overlap is the IoU of ``mask`` with the layer's object covering most of it (object
+    areas from meta.json ``amodal_pixels``): a raw pixel count would not tell a hidden object
+    from the large occluder in front of it, whose amodal mask contains it. Ties: the lower level."""
+    best, name = 0.0, "M0"
+    win = mask.window
+    area = mask.area
+    sizes = {int(o["instance_id"]): int(o["amodal_pixels"]) for o in sample.meta.get("objects", [])}
+    for n in sample.levels:
+        if n == 0:
+            continue
+        inst = sample.channels[f"M{n}.instance"][win][mask.bits]
+        inst = inst[inst > 0]
+        if inst.size == 0:
+            continue
+        ids, counts = np.unique(inst, return_counts=True)
+        k = int(np.argmax(counts))
+        inter = int(counts[k])
+        iou = inter / (area + max(sizes.get(int(ids[k]), inter), inter) - inter)
+        if iou > best:
+            best, name = iou, f"M{n}"
+    return name
+
+
+def propagate(sample: Sample, mask: BoxMask, method: str, *, close: int = 1) -> tuple[BoxMask, np.ndarray]:
+    """``mask`` at frame t of ``sample`` warped to t+1 by ``method`` ('modal' | 'amodal')."""
+    layer = "full" if method == "modal" else amodal_layer(sample, mask)
+    return warp_mask(mask, sample.flow(layer), sample.channels[f"{layer}.valid"], close=close)
+
+
+class MaskPropTracker:
+    """Online tracker of one (sequence, camera); call :meth:`step` once per frame, in order."""
+
+    def __init__(self, method: str, *, min_iou: float = MIN_IOU, max_age: int = 0, close: int = 1):
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        self.method, self.min_iou, self.max_age, self.close = method, min_iou, max_age, close
+        self.tracks: list[_Track] = []
+        self.prev: Sample | None = None
+        self.next_id = 1
+
+    def _mask(self, d: Detection) -> BoxMask:
+        return d.visible if self.method == "modal" else d.amodal
+
+    def step(self, sample: Sample, detections: list[Detection]) -> list[int]:
+        """Track ids for ``detections`` of ``sample``'s frame (0 for a detection the method cannot
+        use: an empty visible mask in modal mode)."""
+        usable = [i for i, d in enumerate(detections) if not self._mask(d).is_empty]
+        predicted, moved = [], []
+        for tr in self.tracks:
+            if tr.age == 0:
+                m, v = propagate(self.prev, tr.mask, self.method, close=self.close)
+            else:
+                m, v = shift_mask(tr.mask, tr.velocity, close=self.close), tr.velocity
+            predicted.append(m)
+            moved.append(v)
+        iou = iou_matrix(predicted, [self._mask(detections[i]) for i in usable])
+        pairs = match(iou, min_iou=self.min_iou)
+        ids = [0] * len(detections)
+        taken = set()
+        new_tracks = []
+        for ti, dj in pairs:
+            tr = self.tracks[ti]
+            ids[usable[dj]] = tr.track_id
+            taken.add(ti)
+            new_tracks.append(_Track(tr.track_id, self._mask(detections[usable[dj]]), 0, moved[ti]))
+        matched = {usable[dj] for _, dj in pairs}
+        for i in usable:
+            if i not in matched:
+                ids[i] = self.next_id
+                new_tracks.append(_Track(self.next_id, self._mask(detections[i])))
+                self.next_id += 1
+        for ti, tr in enumerate(self.tracks):
+            if ti not in taken and tr.age < self.max_age and not predicted[ti].is_empty:
+                new_tracks.append(_Track(tr.track_id, predicted[ti], tr.age + 1, moved[ti]))
+        self.tracks = new_tracks
+        self.prev = sample
+        return ids
+
+
+def panoptic_image(detections: list[Detection], ids: list[int], shape) -> tuple[np.ndarray, dict]:
+    """(H, W) uint32 track-id image painting each detection's visible mask, and id -> class."""
+    out = np.zeros(shape, np.uint32)
+    classes = {}
+    for d, tid in zip(detections, ids):
+        if tid and not d.visible.is_empty:
+            out[d.visible.window][d.visible.bits] = tid
+            classes[tid] = d.class_id
+    present = set(np.unique(out).tolist()) - {0}
+    return out, {k: v for k, v in classes.items() if k in present}
+
+
+def id_colours(labels: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8: a fixed colour per id (golden-ratio hues), black for 0."""
+    ids = labels.astype(np.int64)
+    hue = ((ids * 0.61803398875) % 1.0 * 180).astype(np.uint8)
+    hsv = np.dstack([hue, np.full_like(hue, 200), np.full_like(hue, 255)])
+    rgb = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+    rgb[ids == 0] = 0
+    return rgb
+
+
+def write_picture(rows: list[list[np.ndarray]], path) -> Path:
+    """Grid PNG (rows = frames; columns = RGB if any, ground truth, modal, amodal ids)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    gap = 2
+    tiles = []
+    for row in rows:
+        cells = [c if c.ndim == 3 else id_colours(c) for c in row]
+        sep = np.full((cells[0].shape[0], gap, 3), 255, np.uint8)
+        tiles.append(np.hstack([x for c in cells for x in (c, sep)][:-1]))
+        tiles.append(np.full((gap, tiles[-1].shape[1], 3), 255, np.uint8))
+    img = np.vstack(tiles[:-1])
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}.png")
+    if not cv2.imwrite(str(tmp), np.ascontiguousarray(img[..., ::-1])):
+        raise OSError(f"cannot write {tmp}")
+    os.replace(tmp, path)
+    return path
+
+
+def track_samples(samples, *, options: TrackOptions = TrackOptions(), progress=None, pictures=None) -> dict:
+    """Run both methods over ``samples`` (an iterable of forward Samples, e.g.
+    :func:`asdflow_gt.dataset.iter_samples`, grouped by sequence and camera in frame order) and
+    return the report dict (PQ, TQ, PAT in percent per method). ``pictures``: a directory for one
+    PNG per (sequence, camera), or None. ``progress(n_done)`` after each sample."""
+    evals = {m: PanopticTrackingEval(min_pixels=options.min_pixels) for m in METHODS}
+    trackers: dict = {}
+    scenes: list[str] = []
+    frames = 0
+    current, last = None, None
+    picture_rows: list = []
+
+    def flush():
+        if pictures is not None and current is not None and picture_rows:
+            write_picture(picture_rows, Path(pictures) / f"{current.replace('/', '_')}.png")
+        picture_rows.clear()
+
+    for sample in samples:
+        if sample.direction != "forward":
+            raise InputError("tracking needs forward samples", sample.key)
+        scene = f"{sample.sequence}/{sample.camera}"
+        if scene != current:
+            if scene in trackers:
+                raise InputError(f"samples of {scene} are not contiguous (key order)", sample.key)
+            flush()
+            current, last = scene, None
+            scenes.append(scene)
+            trackers[scene] = {m: MaskPropTracker(m, min_iou=options.min_iou, max_age=options.max_age,
+                                                  close=options.close) for m in METHODS}
+        elif last is not None and last.meta.get("frame_target") != sample.frame:
+            raise InputError(f"sample follows frame {last.frame} whose target frame is "
+                             f"{last.meta.get('frame_target')!r}: the sequence has a gap", sample.key)
+        if last is not None and sample.shape != last.shape:
+            raise InputError(f"image size {sample.shape} differs from the previous frame's {last.shape}", sample.key)
+        dets = gt_detections(sample)
+        if options.degrade is not None:
+            dets = degrade(dets, sample.shape, key=sample.key, seed=options.seed, options=options.degrade)
+        gt = sample.channels["full.instance"]
+        gt_cls = object_classes(sample)
+        row = [sample.rgb] if sample.rgb is not None else []
+        row.append(gt)
+        for m in METHODS:
+            ids = trackers[scene][m].step(sample, dets)
+            pred, pred_cls = panoptic_image(dets, ids, sample.shape)
+            evals[m].add_frame(scene, gt, gt_cls, pred, pred_cls)
+            row.append(pred)
+        if pictures is not None:
+            picture_rows.append(row)
+        last = sample
+        frames += 1
+        if progress:
+            progress(frames)
+    flush()
+    if not frames:
+        raise InputError("no samples to track")
+    results = {m: evals[m].result() for m in METHODS}
+    if not results["modal"].tracks:
+        raise InputError("no ground-truth objects with at least min_pixels visible pixels in the data")
+    report = {"format": REPORT_FORMAT, "scenes": scenes, "frames": frames,
+              "options": dataclasses.asdict(options)}
+    for m in METHODS:
+        report[m] = results[m].to_dict()
+    report["amodal_minus_modal"] = {k: round(report["amodal"][k] - report["modal"][k], 4)
+                                    for k in ("PQ", "TQ", "PAT", "AQ", "IS")}
+    log.info("modal PAT %.2f, amodal PAT %.2f over %d frames", report["modal"]["PAT"], report["amodal"]["PAT"], frames)
+    return report
+
+
+def write_report(report: dict, path) -> Path:
+    """Write the report as canonical JSON (sorted keys) via a temporary name."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp.write_bytes(meta_bytes(report))
+    os.replace(tmp, path)
+    return path
