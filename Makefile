@@ -24,3 +24,17 @@ demo: $(STAMP)
 
 clean:
 	rm -rf out build .pytest_cache
+
+# Panoptic tracking (issue 9): Modal- vs Amodal-MaskProp on a sample directory.
+#   make track DATA=out/samples [TRACK_OUT=out/track.json] [TRACK_ARGS="--degrade --seed 0"]
+TRACK_OUT ?= out/track.json
+TRACK_ARGS ?=
+.PHONY: track track-data track-demo
+track-data:
+	@test -n "$(DATA)" || { echo "usage: make track DATA=SAMPLE_DIR [TRACK_OUT=...] [TRACK_ARGS=...]" >&2; exit 2; }
+
+track: track-data $(STAMP)
+	$(PY) -m asdflow_gt.cli track $(DATA) --out $(TRACK_OUT) $(TRACK_ARGS)
+
+track-demo: $(STAMP)
+	$(PY) examples/panoptic_tracking.py out/tracking --size 320x240 --seeds 0,1,2,3,4

@@ -170,8 +170,9 @@ def id_colours(labels: np.ndarray) -> np.ndarray:
     return rgb
 
 
-def write_picture(rows: list[list[np.ndarray]], path) -> Path:
-    """Grid PNG (rows = frames; columns = RGB if any, ground truth, modal, amodal ids)."""
+def write_picture(rows: list[list[np.ndarray]], path, names=None) -> Path:
+    """Grid PNG, rows = frames, columns = ``names`` (a header strip), e.g. RGB, ground truth,
+    modal, amodal ids (id images are coloured by :func:`id_colours`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     gap = 2
@@ -181,6 +182,12 @@ def write_picture(rows: list[list[np.ndarray]], path) -> Path:
         sep = np.full((cells[0].shape[0], gap, 3), 255, np.uint8)
         tiles.append(np.hstack([x for c in cells for x in (c, sep)][:-1]))
         tiles.append(np.full((gap, tiles[-1].shape[1], 3), 255, np.uint8))
+    if names:
+        head = np.full((18, tiles[0].shape[1], 3), 255, np.uint8)
+        w = rows[0][0].shape[1] + gap
+        for k, name in enumerate(names):
+            cv2.putText(head, name, (k * w + 3, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        tiles.insert(0, head)
     img = np.vstack(tiles[:-1])
     tmp = path.with_name(path.name + f".tmp{os.getpid()}.png")
     if not cv2.imwrite(str(tmp), np.ascontiguousarray(img[..., ::-1])):
@@ -203,7 +210,8 @@ def track_samples(samples, *, options: TrackOptions = TrackOptions(), progress=N
 
     def flush():
         if pictures is not None and current is not None and picture_rows:
-            write_picture(picture_rows, Path(pictures) / f"{current.replace('/', '_')}.png")
+            names = (["rgb"] if len(picture_rows[0]) == 4 else []) + ["ground truth", *METHODS]
+            write_picture(picture_rows, Path(pictures) / f"{current.replace('/', '_')}.png", names)
         picture_rows.clear()
 
     for sample in samples:
