@@ -87,9 +87,8 @@ def gt_detections(sample: Sample) -> list[Detection]:
             continue
         x0, y0, x1, y1 = (int(v) for v in o["bbox"])
         win = (slice(y0, y1), slice(x0, x1))
-        vis = np.zeros(shape, bool)
-        vis[win] = inst[win] == oid
-        visible = box_mask(vis)
+        vis = inst[win] == oid
+        visible = box_mask(vis, y0, x0, shape)
         if visible.area != visible_count.get(oid, 0):
             raise InputError(f"object {oid}: visible pixels lie outside its bbox {o['bbox']}", where)
         if level is None:
@@ -98,10 +97,8 @@ def gt_detections(sample: Sample) -> list[Detection]:
             name = f"M{int(level)}"
             if f"{name}.mask" not in sample.channels:
                 raise InputError(f"object {oid}: level {level} is not in the sample's layers", where)
-            am = np.zeros(shape, bool)
-            am[win] = (sample.channels[f"{name}.mask"][win] != 0) & (sample.channels[f"{name}.instance"][win] == oid)
-            am |= vis
-            amodal = box_mask(am)
+            am = (sample.channels[f"{name}.mask"][win] != 0) & (sample.channels[f"{name}.instance"][win] == oid)
+            amodal = box_mask(am | vis, y0, x0, shape)
         out.append(Detection(oid, int(o["class_id"]), visible, amodal))
     return out
 

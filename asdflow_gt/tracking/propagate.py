@@ -80,16 +80,18 @@ class BoxMask:
         return out
 
 
-def box_mask(mask: np.ndarray) -> BoxMask:
-    """Tight :class:`BoxMask` of a (H, W) mask (any dtype; nonzero = inside)."""
+def box_mask(mask: np.ndarray, y0: int = 0, x0: int = 0, shape=None) -> BoxMask:
+    """Tight :class:`BoxMask` of a mask (any dtype; nonzero = inside): a whole (H, W) image, or a
+    window of an image of ``shape`` whose top-left pixel is (x0, y0)."""
     m = np.asarray(mask) != 0
     if m.ndim != 2:
         raise ValueError(f"expected an (H, W) mask, got shape {m.shape}")
+    shape = m.shape if shape is None else tuple(shape)
     rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
     if rows.size == 0:
-        return BoxMask.empty(m.shape)
-    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-    return BoxMask(int(y0), int(x0), m[y0:y1, x0:x1].copy(), m.shape)
+        return BoxMask.empty(shape)
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    return BoxMask(int(r0) + y0, int(c0) + x0, m[r0:r1, c0:c1].copy(), shape)
 
 
 def close_mask(mask: BoxMask, iterations: int = 1) -> BoxMask:

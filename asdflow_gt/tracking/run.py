@@ -92,10 +92,15 @@ def amodal_layer(sample: Sample, mask: BoxMask) -> str:
     return name
 
 
-def propagate(sample: Sample, mask: BoxMask, method: str, *, close: int = 1) -> tuple[BoxMask, np.ndarray]:
-    """``mask`` at frame t of ``sample`` warped to t+1 by ``method`` ('modal' | 'amodal')."""
+def propagate(sample: Sample, mask: BoxMask, method: str, *, close: int = 1,
+              fields: dict | None = None) -> tuple[BoxMask, np.ndarray]:
+    """``mask`` at frame t of ``sample`` warped to t+1 by ``method`` ('modal' | 'amodal').
+    ``fields``: a dict kept per sample that caches each layer's (H, W, 2) flow."""
     layer = "full" if method == "modal" else amodal_layer(sample, mask)
-    return warp_mask(mask, sample.flow(layer), sample.channels[f"{layer}.valid"], close=close)
+    fields = {} if fields is None else fields
+    if layer not in fields:
+        fields[layer] = sample.flow(layer)
+    return warp_mask(mask, fields[layer], sample.channels[f"{layer}.valid"], close=close)
 
 
 class MaskPropTracker:
@@ -117,9 +122,10 @@ class MaskPropTracker:
         use: an empty visible mask in modal mode)."""
         usable = [i for i, d in enumerate(detections) if not self._mask(d).is_empty]
         predicted, moved = [], []
+        fields: dict = {}
         for tr in self.tracks:
             if tr.age == 0:
-                m, v = propagate(self.prev, tr.mask, self.method, close=self.close)
+                m, v = propagate(self.prev, tr.mask, self.method, close=self.close, fields=fields)
             else:
                 m, v = shift_mask(tr.mask, tr.velocity, close=self.close), tr.velocity
             predicted.append(m)
