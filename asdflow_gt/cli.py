@@ -23,6 +23,7 @@ COMMANDS = {
     "verify": "asdflow_gt.commands.verify:verify",
     "export": "asdflow_gt.commands.export:export",
     "show": "asdflow_gt.commands.show:show",
+    "track": "asdflow_gt.commands.track:track",
 }
 
 
