@@ -215,6 +215,11 @@ class _HashingFile:
         return self.n
 
 
+def _tar_size(offset: int) -> int:
+    """Bytes of a tar whose members end at ``offset``: + 2 zero blocks, padded to 20 blocks."""
+    return -(-(offset + 2 * tarfile.BLOCKSIZE) // tarfile.RECORDSIZE) * tarfile.RECORDSIZE
+
+
 def _tarinfo(name: str, size: int) -> tarfile.TarInfo:
     ti = tarfile.TarInfo(name)
     ti.size, ti.mtime, ti.mode, ti.type = size, 0, 0o444, tarfile.REGTYPE
@@ -322,7 +327,7 @@ class ShardWriter:
                     self.generators.setdefault(json.dumps(gen, sort_keys=True), gen)
         need = sum(512 + -(-len(b) // 512) * 512 + (1536 if len(key) + len(e) >= 99 else 0)
                    for e, b in members.items())
-        if self._tar is not None and self._keys and self._tar.offset + need > self.shard_size:
+        if self._tar is not None and self._keys and _tar_size(self._tar.offset + need) > self.shard_size:
             self._close_shard()
         if self._tar is None:
             self._open_shard()

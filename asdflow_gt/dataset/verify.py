@@ -69,8 +69,9 @@ def check_sample(sample: Sample, key: str | None = None) -> list[str]:
     level's mask is the disjoint union of its objects)."""
     out = []
     ch, meta = sample.channels, sample.meta
-    if key is not None and key != sample.key:
-        out.append(f"meta says {sample.key!r}, stored under key {key!r}")
+    meta_key = f"{meta.get('sequence')}/{meta.get('camera')}/{meta.get('frame')}"
+    if key is not None and key != meta_key:
+        out.append(f"meta says {meta_key!r}, stored under key {key!r}")
     if meta.get("direction", "forward") != sample.direction:
         out.append(f"meta direction {meta.get('direction')!r} but stored as {sample.direction} sample")
     levels = meta.get("levels")

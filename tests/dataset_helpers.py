@@ -1,0 +1,42 @@
+"""Small sample directories for the data-set tests (analytic scene, 96 x 72, 3 frames, 2 cameras)."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from asdflow_gt.analytic import default_capture
+from asdflow_gt.pipeline import run_capture
+from asdflow_gt.sample import find_samples, read_sample, write_sample
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+EXTERNAL = SHARED / "external"
+
+
+def make_samples(root: Path, direction: str = "both") -> Path:
+    """Forward and backward samples of the default analytic capture under ``root``."""
+    run_capture(default_capture(96, 72, 3), root, direction=direction)
+    return root
+
+
+def synthetic_rgb(key: str, shape, frame: int) -> np.ndarray:
+    """A deterministic (H, W, 3) uint8 test frame: smooth gradients that JPEG keeps well."""
+    h, w = shape
+    y, x = np.mgrid[0:h, 0:w]
+    seed = sum(map(ord, key)) % 50
+    return np.dstack([(x * 2 + frame * 20 + seed) % 256, (y * 3 + 40) % 256,
+                      np.full((h, w), 90 + 30 * frame)]).astype(np.uint8)
+
+
+def add_rgb(root: Path) -> Path:
+    """Give every forward sample its frame t (and frame t+1 at a sequence end) as RGB."""
+    for p in find_samples(root, "forward"):
+        s = read_sample(p)
+        cam = f"{s.sequence}/{s.camera}"
+        t0, t1 = int(s.frame), int(s.meta["frame_target"])
+        last = not (p.parent / f"{s.meta['frame_target']}.flow.exr").exists()
+        s = dataclasses.replace(s, rgb=synthetic_rgb(cam, s.shape, t0),
+                                rgb1=synthetic_rgb(cam, s.shape, t1) if last else None)
+        write_sample(s, root)
+    return root

@@ -1,0 +1,158 @@
+"""verify: flipped bytes anywhere in a shard, broken data sets, every sample-spec invariant."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from asdflow_gt.cli import main
+from asdflow_gt.dataset import iter_samples, pack
+from asdflow_gt.dataset.shards import MANIFEST
+from asdflow_gt.dataset.verify import check_sample, verify
+from asdflow_gt.sample import read_sample, sample_paths, write_sample
+
+from dataset_helpers import make_samples
+
+KEY = "analytic_0000/front/000000"     # levels 0..4; objects 10, 20, 30 at level 1
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    root = tmp_path_factory.mktemp("verify")
+    samples = make_samples(root / "samples")
+    pack(samples, root / "data", shard_size="150KB")
+    return root
+
+
+def test_clean_data_passes(base):
+    for data in (base / "samples", base / "data"):
+        r = verify(data)
+        assert r.ok, [p.line() for p in r.problems]
+        assert r.samples == 8
+    for s in iter_samples(base / "samples", "both"):
+        assert check_sample(s, s.key) == []
+
+
+@pytest.mark.parametrize("where", ["first", "150", "600", "middle", "last"])
+def test_flipped_byte_is_caught(base, tmp_path, where):
+    data = tmp_path / "data"
+    shutil.copytree(base / "data", data)
+    m = json.loads((data / MANIFEST).read_text())
+    name = m["shards"][1]["name"]
+    raw = bytearray((data / name).read_bytes())
+    offset = {"first": 0, "150": 150, "600": 600, "middle": len(raw) // 2, "last": len(raw) - 1}[where]
+    raw[offset] ^= 0x01
+    (data / name).write_bytes(bytes(raw))
+    r = verify(data)
+    assert not r.ok
+    assert any(p.where == str(data / name) and "sha256" in p.message for p in r.problems)
+    assert all(p.where.startswith(str(data / name)) for p in r.problems)       # only that shard is blamed
+    assert main(["verify", str(data)]) == 1
+
+
+def test_broken_data_sets(base, tmp_path):
+    data = tmp_path / "data"
+    shutil.copytree(base / "data", data)
+    m = json.loads((data / MANIFEST).read_text())
+    first, last = m["shards"][0]["name"], m["shards"][-1]["name"]
+    (data / last).write_bytes((data / last).read_bytes()[:3000])           # truncated
+    shutil.copy(data / first, data / "shard-000099.tar")                   # not in the manifest
+    r = verify(data)
+    msgs = {(p.where, p.message.split(" ")[0]) for p in r.problems}
+    assert (str(data / last), "size") in msgs and (str(data / last), "sha256") in msgs
+    assert any(p.where == str(data / "shard-000099.tar") and "not listed" in p.message for p in r.problems)
+    (data / first).unlink()
+    assert any(p.where == str(data / first) and p.message == "shard is missing" for p in verify(data).problems)
+    (data / MANIFEST).write_text("{ not json")
+    r = verify(data)
+    assert not r.ok and r.problems[0].where == str(data / MANIFEST)
+
+
+def _replace(sample, channels=None, meta=None):
+    ch = dict(sample.channels)
+    ch.update(channels or {})
+    return dataclasses.replace(sample, channels=ch, meta=meta or sample.meta)
+
+
+def _off_mask(sample, layer):
+    ys, xs = np.nonzero(sample.channels[f"{layer}.mask"] == 0)
+    return ys[0], xs[0]
+
+
+def _first(mask):
+    ys, xs = np.nonzero(mask)
+    return ys[0], xs[0]
+
+
+def _set(sample, name, value, at):
+    a = sample.channels[name].copy()
+    a[at] = value
+    return {name: a}
+
+
+def _merge_level2_into_1(s):
+    """Put the level-2 object into M1 on top of the level-1 object it is occluded by: an overlap."""
+    ch = {k: v for k, v in s.channels.items() if not k.startswith("M2.")}
+    m2 = s.channels["M2.mask"] > 0
+    for f in ("u", "v", "mask", "valid", "visible", "instance", "class"):
+        a = s.channels[f"M1.{f}"].copy()
+        a[m2] = s.channels[f"M2.{f}"][m2]
+        ch[f"M1.{f}"] = a
+    meta = json.loads(json.dumps(s.meta))
+    meta["levels"] = [n for n in meta["levels"] if n != 2]
+    for o in meta["objects"]:
+        if o["level"] == 2:
+            o["level"] = 1
+    return dataclasses.replace(s, channels=ch, meta=meta)
+
+
+CASES = {
+    "valid outside mask": (lambda s: _replace(s, _set(s, "M1.valid", 1, _off_mask(s, "M1"))), "M1.valid set at 1"),
+    "visible outside mask": (lambda s: _replace(s, _set(s, "M2.visible", 1, _off_mask(s, "M2"))),
+                             "M2.visible set at 1"),
+    "flow outside valid": (lambda s: _replace(s, _set(s, "M1.u", np.float32(0.25), _off_mask(s, "M1"))),
+                           "M1: u, v nonzero at 1 pixels outside valid"),
+    "noc outside valid": (lambda s: _replace(s, _set(s, "full.valid", 0, _first(s.channels["full.noc"] > 0))),
+                          "full.noc set at 1"),
+    "non-binary mask": (lambda s: _replace(s, {"M1.mask": s.channels["M1.mask"] * 2}), "M1.mask must be 0/1"),
+    "same-level overlap": (_merge_level2_into_1, "objects of level 1 overlap"),
+    "object lost from its level": (lambda s: _replace(s, {"M3.instance": np.where(
+        s.channels["M3.instance"] == 12, 99, s.channels["M3.instance"]).astype(np.uint32)}),
+        "M3 holds instance(s) [99]"),
+    "key differs from meta": (lambda s: _replace(s, meta={**s.meta, "frame": "000005"}),
+                              "meta says 'analytic_0000/front/000005'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_invariant_violations(base, tmp_path, case):
+    make, message = CASES[case]
+    good = read_sample(sample_paths(base / "samples", *KEY.split("/"))["flow"])
+    bad = make(good)
+    assert any(message in m for m in check_sample(bad, KEY)), check_sample(bad, KEY)
+    samples = tmp_path / "samples"
+    shutil.copytree(base / "samples", samples)
+    write_sample(bad, samples)                      # replaces the good sample of KEY
+    pack(samples, tmp_path / "data")
+    for data in (samples, tmp_path / "data"):
+        r = verify(data)
+        assert not r.ok
+        assert {p.where.rsplit(":", 1)[-1] for p in r.problems} == {KEY}, [p.line() for p in r.problems]
+        assert any(message in p.message for p in r.problems)
+
+
+def test_meta_levels_not_matching_channels(base, tmp_path):
+    samples = tmp_path / "samples"
+    shutil.copytree(base / "samples", samples)
+    meta_path = sample_paths(samples, *KEY.split("/"))["meta"]
+    meta = json.loads(meta_path.read_text())
+    meta["levels"] = [0, 1, 2, 3]
+    meta_path.write_text(json.dumps(meta))
+    pack(samples, tmp_path / "data")
+    for data in (samples, tmp_path / "data"):
+        r = verify(data)
+        assert [p.where.rsplit(":", 1)[-1] for p in r.problems] == [KEY]
+        assert "cannot decode" in r.problems[0].message and "M4" in r.problems[0].message

@@ -1,0 +1,230 @@
+"""Exports (kitti, flo, asd) round-trip through their readers; clamping is counted; the asd layout is
+read the way the paper authors' loader reads it (mirrored below from robot-learning-freiburg/
+amodal-optical-flow, core/datasets.py ``AmSynthDrive`` + core/utils/frame_utils.py ``readFlowKITTI``)."""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import re
+import shutil
+from glob import glob
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from PIL import Image
+
+from asdflow_gt.cli import main
+from asdflow_gt.dataset import iter_samples, pack
+from asdflow_gt.dataset.export import REPORT, export
+from asdflow_gt.dataset.flo import read_flo
+from asdflow_gt.dataset.kitti import read_kitti_flow
+from asdflow_gt.errors import InputError
+from asdflow_gt.sample import write_sample
+
+from dataset_helpers import add_rgb, make_samples
+
+BIG_KEY = "analytic_0000/front/000001"
+ASD_STEP = (695 - (-1687)) / 65535          # 0.0363 px per code
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    """Samples with RGB, one of them with flow values beyond the formats' ranges; and its shards."""
+    root = tmp_path_factory.mktemp("export")
+    samples = add_rgb(make_samples(root / "samples"))
+    s = next(x for x in iter_samples(samples) if x.key == BIG_KEY)
+    ch = dict(s.channels)
+    injected = {}
+    full_valid = np.flatnonzero(ch["full.valid"].ravel())
+    u = ch["full.u"].copy().ravel()
+    u[full_valid[:5]] = 600.0          # beyond KITTI's +-512, inside asd's range
+    u[full_valid[5:8]] = 800.0         # beyond both
+    ch["full.u"] = u.reshape(s.shape)
+    m1 = np.flatnonzero(ch["M1.valid"].ravel())
+    v = ch["M1.v"].copy().ravel()
+    v[m1[:4]] = -1200.0                # encodable for asd, but |v| >= 1000: the loader calls it invalid
+    v[m1[4:6]] = -2000.0               # beyond asd's range
+    ch["M1.v"] = v.reshape(s.shape)
+    injected.update(kitti=8, asd_full=3, asd_amodal_clamped=2, asd_amodal_loader_invalid=6)
+    write_sample(dataclasses.replace(s, channels=ch), samples)
+    pack(samples, root / "data", shard_size="100KB")
+    return {"samples": samples, "data": root / "data", "injected": injected, "root": root}
+
+
+def test_kitti_export_round_trip(data, tmp_path):
+    r = export(data["data"], tmp_path / "k", "kitti")
+    assert r.counts["samples"] == 4
+    assert r.counts["occ_clamped"] == data["injected"]["kitti"]
+    assert json.loads((tmp_path / "k" / REPORT).read_text())["counts"] == r.counts
+    for s in iter_samples(data["samples"]):
+        name = f"{s.sequence}_{s.camera}_{s.frame}.png"
+        flow, valid = read_kitti_flow(tmp_path / "k" / "flow_occ" / name)
+        assert np.array_equal(valid, s.channels["full.valid"] > 0)
+        ref = np.clip(s.flow("full"), -512, 511.984375)
+        assert np.abs(flow[valid] - ref[valid]).max() <= 1 / 128 + 1e-5
+        _, noc = read_kitti_flow(tmp_path / "k" / "flow_noc" / name)
+        assert np.array_equal(noc, s.channels["full.noc"] > 0)
+    n_noc = sum(int(((s.channels["full.noc"] > 0) & (np.abs(s.flow("full")) > 511.99).any(-1)).sum())
+                for s in iter_samples(data["samples"]))
+    assert r.counts["noc_clamped"] == n_noc
+
+
+def test_flo_export_round_trip(data, tmp_path):
+    r = export(data["samples"], tmp_path / "f", "flo")
+    assert r.counts["samples"] == 4 and r.counts["clamped"] == 0
+    for s in iter_samples(data["samples"]):
+        flow, valid = read_flo(tmp_path / "f" / f"{s.sequence}_{s.camera}_{s.frame}.flo")
+        assert np.array_equal(valid, s.channels["full.valid"] > 0)
+        assert np.array_equal(flow, s.flow("full"))           # float32: exact
+    assert "1e10" in r.line()
+
+
+def test_export_from_shards_equals_export_from_directory(data, tmp_path):
+    export(data["samples"], tmp_path / "a", "asd")
+    export(data["data"], tmp_path / "b", "asd")
+    fa = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
+    fb = sorted(p.relative_to(tmp_path / "b") for p in (tmp_path / "b").rglob("*") if p.is_file())
+    assert fa == fb and len(fa) > 30
+    assert all((tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes() for f in fa)
+
+
+def test_export_refuses_and_leaves_nothing(data, tmp_path):
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("x")
+    with pytest.raises(InputError, match="not empty"):
+        export(data["data"], tmp_path / "full", "kitti")
+    plain = data["root"] / "plain"
+    if not plain.exists():
+        make_samples(plain, "forward")                        # no RGB
+    with pytest.raises(InputError, match="no RGB"):
+        export(plain, tmp_path / "asd", "asd")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["full"]     # no partial export, no temp dir
+    r = export(plain, tmp_path / "asd", "asd", missing_rgb="grey")
+    assert r.counts["placeholder_images"] == 6 and r.counts["images"] == 0     # 3 frames x 2 cameras
+    assert main(["export", str(data["data"]), "--format", "png", "--out", str(tmp_path / "z")]) == 2
+
+
+# ------------------------------------------------------------------ the authors' loader, mirrored
+# Path templates as in AmSynthDrive (core/datasets.py); kept here on purpose, not imported.
+T_IMG = "full/images/{camera}/{sequence}/{camera}_full_{frame}_rgb.jpg"
+T_FLOW_FULL = "full/flow/{camera}/{sequence}/{camera}_full_{frame}_flow.png"
+T_FLOW_EMPTY = "empty/flow/{camera}/{sequence}/{camera}_empty_{frame}_flow.png"
+T_AMFLOW = "full/amodal_optical_flow/{camera}/{sequence}/{frame}/{camera}_full_{frame}_amflow.json"
+T_SSEG_FULL = "full/semantic_seg/{camera}/{sequence}/{camera}_full_{frame}_seg.png"
+T_SSEG_EMPTY = "empty/semantic_seg/{camera}/{sequence}/{camera}_empty_{frame}_seg.png"
+T_AMSSEG = "full/amodal_semantic_seg_for_flow/{camera}/{sequence}/{frame}/{camera}_full_{frame}_amsemseg.json"
+LABEL_IDS = range(37)                     # keys of ID_MAP_FULL / ID_MAP_AMODAL (core/utils/labels.py)
+AMODAL_IDS = {24: 1, 25: 2, 26: 3, 27: 4, 28: 5, 29: 6, 30: 7, 31: 8, 32: 9, 33: 10}
+
+
+def _parse_amflow(path: str) -> dict:
+    """What ``parse.parse(PATH_AMFLOW, path)`` returns: repeated fields must match the same text."""
+    m = re.fullmatch(r"full/amodal_optical_flow/(?P<camera>.+?)/(?P<sequence>.+?)/(?P<frame>.+?)/"
+                     r"(?P=camera)_full_(?P=frame)_amflow\.json", path)
+    assert m, path
+    return m.groupdict()
+
+
+def _read_flow_kitti_like_authors(path: str):
+    """frame_utils.readFlowKITTI: OpenCV ANYDEPTH|COLOR, BGR -> RGB, linear map of 0..65535."""
+    flow = cv2.imread(path, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_COLOR)
+    flow = flow[:, :, ::-1].astype(np.float32)
+    flow, valid = flow[:, :, :2], flow[:, :, 2]
+    return (flow / np.iinfo(np.uint16).max) * (695 - -1687) + -1687, valid
+
+
+def _semantic_like_authors(path: str, amodal: bool):
+    s = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    table = {i: (AMODAL_IDS.get(i, 0) if amodal else i) for i in LABEL_IDS}
+    return np.vectorize(table.__getitem__)(s)           # KeyError for an id outside the table
+
+
+def load_like_authors(root: Path, split_cfg: Path, cameras, split="train"):
+    """AmSynthDrive.__init__ + FlowDataset.__getitem__ (amodal=True), without torch and augmentation."""
+    sequences = json.loads(split_cfg.read_text())[split]
+    paths = set()
+    for camera, sequence, frame in itertools.product(cameras, sequences, ["*"]):
+        paths |= set(glob(str(root / T_AMFLOW.format(camera=camera, sequence=sequence, frame=frame))))
+    items = []
+    for path in sorted(Path(p).relative_to(root) for p in paths):
+        attr = _parse_amflow(str(path))
+        frame1 = attr["frame"]
+        frame2 = str(int(frame1, 10) + 1).zfill(4)
+        img1 = root / T_IMG.format_map({**attr, "frame": frame1})
+        img2 = root / T_IMG.format_map({**attr, "frame": frame2})
+        full, empty = root / T_FLOW_FULL.format_map(attr), root / T_FLOW_EMPTY.format_map(attr)
+        sseg_full, sseg_empty = root / T_SSEG_FULL.format_map(attr), root / T_SSEG_EMPTY.format_map(attr)
+        amsseg_info = root / T_AMSSEG.format_map(attr)
+        am_flow_info = json.loads((root / path).read_text())
+        am_sseg_info = json.loads(amsseg_info.read_text())
+        amflow = sorted((k, v["file_name"]) for k, v in am_flow_info["flow"].items())
+        paths_amflow = [(root / path).parent / f for _, f in amflow]
+        amsseg = sorted((k, v["file_name"]) for k, v in am_sseg_info["seg"].items())
+        paths_amsseg = [amsseg_info.parent / f for _, f in amsseg]
+        for p in [img1, img2, full, empty, sseg_full, sseg_empty, *paths_amflow, *paths_amsseg]:
+            assert p.exists(), p
+        flows = [_read_flow_kitti_like_authors(str(p)) for p in [full, empty, *paths_amflow]]
+        flow, bvalid = zip(*flows)
+        sseg = [_semantic_like_authors(str(p), False) for p in (sseg_full, sseg_empty)] + \
+               [_semantic_like_authors(str(p), True) for p in paths_amsseg]
+        valid = [(np.abs(f[..., 0]) < 1000) & (np.abs(f[..., 1]) < 1000) for f in flow]
+        items.append({"attr": attr, "img1": np.array(Image.open(img1)).astype(np.uint8)[..., :3],
+                      "img2": np.array(Image.open(img2)).astype(np.uint8)[..., :3],
+                      "flow": list(flow), "mask": list(bvalid), "valid": valid, "sseg": sseg})
+    return items
+
+
+def test_asd_export_reads_with_the_authors_loader(data, tmp_path):
+    out = tmp_path / "asd"
+    r = export(data["data"], out, "asd", split="train")
+    inj = data["injected"]
+    assert r.counts["full_clamped"] == inj["asd_full"]
+    assert r.counts["amodal_clamped"] == inj["asd_amodal_clamped"]
+    assert r.counts["amodal_loader_invalid"] == inj["asd_amodal_loader_invalid"]
+    assert r.counts["M0_clamped"] == 0 and r.counts["unmapped_classes"] == []
+    items = load_like_authors(out, out / "amsynthdrive.json", ["front", "back"])
+    samples = {s.key: s for s in iter_samples(data["samples"])}
+    assert len(items) == len(samples) == 4
+    assert load_like_authors(out, out / "amsynthdrive.json", ["front"], "val") == []
+    tol = ASD_STEP / 2 + 1e-3
+    compared = 0
+    for it in items:
+        a = it["attr"]
+        s = samples[f"{a['sequence']}/{a['camera']}/{int(a['frame']):06d}"]
+        ch = s.channels
+        assert len(it["flow"]) == 2 + len(s.levels) - 1
+        layers = [("full", ch["full.valid"] > 0), ("M0", ch["M0.valid"] > 0)] + \
+                 [(f"M{n}", ch[f"M{n}.valid"] > 0) for n in s.levels[1:]]
+        for i, (name, ok) in enumerate(layers):
+            ref = s.flow(name).astype(np.float64)
+            in_range = ok & (np.abs(ref) < 695).all(-1)
+            assert np.abs(it["flow"][i][in_range] - ref[in_range]).max(initial=0) <= tol, name
+            compared += int(in_range.sum())
+            loader_ok = ok & (ref > -1000).all(-1) & (ref < 1000).all(-1)
+            assert np.array_equal(it["valid"][i], loader_ok), name
+            if i >= 2:
+                assert np.array_equal(it["mask"][i] > 0, ch[f"{name}.mask"] > 0)   # B = amodal mask
+                classes = it["sseg"][i][ch[f"{name}.mask"] > 0]
+                assert set(np.unique(classes).tolist()) <= set(range(1, 6))    # person..bus, amodal ids
+            elif i == 0:
+                assert np.array_equal(it["mask"][0] > 0, ok)
+        vis = ch["full.instance"] > 0
+        assert set(np.unique(it["sseg"][0][vis]).tolist()) <= {24, 25, 26, 27, 28}
+        assert (it["sseg"][1] == 0).all()                                       # every pixel has a surface
+        assert np.abs(it["img1"].astype(int) - s.rgb.astype(int)).mean() < 3    # JPEG of frame t
+        nxt = samples.get(f"{s.sequence}/{s.camera}/{int(s.frame) + 1:06d}")
+        ref1 = nxt.rgb if nxt is not None else s.rgb1
+        assert np.abs(it["img2"].astype(int) - ref1.astype(int)).mean() < 3    # frame t+1
+    assert compared > 4 * 96 * 72
+
+
+def test_cli_export_and_show(data, tmp_path, capsys):
+    assert main(["export", str(data["data"]), "--format", "kitti", "--out", str(tmp_path / "k")]) == 0
+    assert "8 occ" in capsys.readouterr().out
+    shutil.rmtree(tmp_path / "k")
+    assert main(["export", str(data["samples"]), "--format", "asd", "--out", str(tmp_path / "a"),
+                 "--split", "val"]) == 0
+    assert json.loads((tmp_path / "a" / "amsynthdrive.json").read_text())["val"] == ["analytic_0000"]

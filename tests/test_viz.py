@@ -1,0 +1,84 @@
+"""Pictures: the colour wheel, the panels of a sample, ``show`` on a sample file and on DATA KEY."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from asdflow_gt.cli import main
+from asdflow_gt.dataset import DataSet, pack
+from asdflow_gt.viz import (flow_scale, flow_to_rgb, picture_shape, sample_panels, sample_picture, wheel_legend,
+                            write_picture)
+
+from dataset_helpers import add_rgb, make_samples
+
+KEY = "analytic_0000/front/000001"
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("viz")
+    samples = add_rgb(make_samples(root / "samples"))
+    pack(samples, root / "data")
+    return root
+
+
+def test_flow_to_rgb_wheel():
+    flow = np.array([[[0, 0], [4, 0], [-4, 0], [0, 4], [2, 0]]], np.float32)
+    valid = np.array([[1, 1, 1, 1, 0]], bool)
+    rgb = flow_to_rgb(flow, valid, 4.0)
+    assert rgb[0, 0].tolist() == [255, 255, 255]            # zero flow: white
+    assert rgb[0, 1].tolist() == [255, 0, 0]                # +u at full scale: red (Middlebury wheel)
+    assert rgb[0, 2, 2] > 200 and rgb[0, 2, 0] < 60         # -u: cyan / blue side
+    assert rgb[0, 4].tolist() == [0, 0, 0]                  # invalid: black
+    # continuous across the +u direction (no seam at angle +-pi)
+    a = 1e-3
+    up = flow_to_rgb(np.array([[[np.cos(a), np.sin(a)], [np.cos(a), -np.sin(a)]]], np.float32), None, 1.0)
+    assert np.abs(up[0, 0].astype(int) - up[0, 1].astype(int)).max() <= 2
+    legend = wheel_legend(33)
+    assert legend.shape == (33, 33, 3) and legend[16, 16].tolist() == [255, 255, 255]
+    assert legend[16, 32].tolist() == [255, 0, 0]           # rim, pointing right
+
+
+def test_panels_and_shared_scale(data):
+    s = DataSet(data / "data").get(KEY, "forward")[0]
+    names = [n for n, _ in sample_panels(s)]
+    assert s.rgb1 is not None                                # last pair of the sequence: frame t+1 stored
+    assert names[:4] == ["frame t", "frame t+1", "standard flow", "M0 background"]
+    assert [n.split(" ")[0] for n in names[4:4 + len(s.levels) - 1]] == [f"M{n}" for n in s.levels[1:]]
+    assert names[-3:-1] == [f"composite M0..M{s.levels[-1]}", "visible / occluded"]
+    mags = [np.hypot(*np.moveaxis(s.flow(l), -1, 0))[s.channels[f"{l}.valid"] > 0].max()
+            for l in ["full"] + [f"M{n}" for n in s.levels]]
+    assert flow_scale(s) == pytest.approx(max(mags))
+    assert names[-1] == f"wheel radius {max(mags):.2f} px"
+    panels = dict(sample_panels(s))
+    vis = panels["visible / occluded"]
+    occluded = np.zeros(s.shape, bool)
+    for n in s.levels[1:]:
+        occluded |= (s.channels[f"M{n}.mask"] > 0) & (s.channels[f"M{n}.visible"] == 0)
+    assert occluded.any() and ((vis == (220, 0, 0)).all(-1) <= occluded).all()   # red only where occluded
+
+
+def test_show_writes_picture(data, tmp_path, capsys):
+    s = DataSet(data / "data").get(KEY, "forward")[0]
+    n_panels = len(sample_panels(s))
+    assert picture_shape(s) == (-(-n_panels // 4) * 72, 4 * 96)
+    assert main(["show", str(data / "data"), KEY, "--out", str(tmp_path / "a.png")]) == 0
+    img = cv2.imread(str(tmp_path / "a.png"))
+    assert img.shape == picture_shape(s) + (3,)
+    assert np.array_equal(img[..., ::-1], sample_picture(s))
+    f = data / "samples" / "analytic_0000" / "front" / "000001.backward.flow.exr"
+    assert main(["show", str(f), "--out", str(tmp_path / "b.png")]) == 0
+    assert "backward" in capsys.readouterr().out
+    assert cv2.imread(str(tmp_path / "b.png")).shape[1] == 4 * 96
+    assert main(["show", str(data / "samples"), KEY, "--direction", "backward", "--out", str(tmp_path / "c.png")]) == 0
+    assert main(["show", str(data / "data"), "no/such/key", "--out", str(tmp_path / "d.png")]) == 2
+    assert not (tmp_path / "d.png").exists()
+
+
+def test_large_frames_are_shrunk(data, tmp_path):
+    s = DataSet(data / "data").get(KEY, "forward")[0]
+    h, w = picture_shape(s, max_panel_width=48)
+    assert w == 4 * 48 and h % 36 == 0
+    assert sample_picture(s, max_panel_width=48).shape == (h, w, 3)
+    assert write_picture(s, tmp_path / "p" / "x.png").is_file()
