@@ -5,6 +5,8 @@ import click
 
 from ..dataset.asd import SPLITS
 from ..dataset.export import FORMATS, export as export_data
+from ..dataset.reader import count_samples
+from .from_capture import progress_bar
 
 
 @click.command("export")
@@ -17,12 +19,11 @@ from ..dataset.export import FORMATS, export as export_data
               help="asd: samples without RGB frames are an error, or get counted mid-grey placeholders")
 def export(data, fmt, out, split, missing_rgb):
     """Export the forward samples of DATA (data set or sample directory) to --out."""
-    state = {}
-
-    def progress(n):
-        state["n"] = n
-        if n % 50 == 0:
-            click.echo(f"  {n} samples", err=True)
-
-    report = export_data(data, out, fmt, split=split, missing_rgb=missing_rgb, progress=progress)
+    total = count_samples(data, "forward")
+    update, close = progress_bar(f"export {fmt}")
+    try:
+        report = export_data(data, out, fmt, split=split, missing_rgb=missing_rgb,
+                             progress=lambda n: update(n, max(total, n)))
+    finally:
+        close()
     click.echo(report.line())

@@ -97,6 +97,18 @@ def iter_samples(data, direction: str = "forward") -> Iterator[Sample]:
         yield from decode_entry(key, members, where=where, directions=dirs)
 
 
+def count_samples(data, direction: str = "forward") -> int:
+    """Number of samples :func:`iter_samples` will yield (from the manifest or the file names)."""
+    data = Path(data)
+    dirs = _directions(direction)
+    if data.is_dir() and is_dataset(data):
+        c = read_manifest(data)["counts"]
+        return sum(int(c.get(d, 0)) for d in dirs)
+    if data.is_dir():
+        return sum(len(find_samples(data, d)) for d in dirs)
+    return sum(1 for _ in iter_samples(data, direction))
+
+
 def to_record(sample: Sample) -> dict:
     """A sample as plain numpy data::
 
@@ -159,6 +171,7 @@ class DataSet:
             self.keys = sorted(self._index)
         else:
             self.keys = directory_keys(self.data)
+        self._keyset = set(self.keys)
 
     def __len__(self) -> int:
         return len(self.keys)
@@ -176,7 +189,7 @@ class DataSet:
                         f.seek(offs[ext][0])
                         out[ext] = f.read(offs[ext][1])
             return str(path), out
-        if key not in set(self.keys):
+        if key not in self._keyset:
             raise InputError(f"no key {key!r} in the data set", self.data)
         return str(self.data), directory_entry(self.data, key)
 
@@ -188,4 +201,4 @@ class DataSet:
         return self.get(self.keys[i])
 
 
-__all__ = ["iter_samples", "iter_records", "to_record", "decode_entry", "DataSet", "MANIFEST"]
+__all__ = ["iter_samples", "count_samples", "iter_records", "to_record", "decode_entry", "DataSet", "MANIFEST"]
