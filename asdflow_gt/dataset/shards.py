@@ -46,6 +46,9 @@ FORMAT = "asdflow-shards/1"
 MANIFEST = "manifest.json"
 SHARD_NAME = "shard-{:06d}.tar"
 SHARD_RE = re.compile(r"^shard-\d{6}\.tar$")
+#: a shard's name in a manifest: ``shard-NNNNNN.tar``, optionally in sub-folders of the data set
+#: (split data sets keep each sequence's shards in ``sequences/{name}/``)
+SHARD_PATH_RE = re.compile(r"^(?:[A-Za-z0-9_][A-Za-z0-9_.-]*/)*shard-\d{6}\.tar$")
 EXTENSIONS = ("flow.exr", "meta.json", "rgb.png", "rgb1.png", "backward.flow.exr", "backward.meta.json")
 DEFAULT_SHARD_SIZE = 10 ** 9
 _UNITS = {"": 1, "b": 1, "kb": 10 ** 3, "mb": 10 ** 6, "gb": 10 ** 9, "tb": 10 ** 12,
@@ -142,7 +145,7 @@ def read_manifest(data) -> dict:
     if not isinstance(m, dict) or m.get("format") != FORMAT or not isinstance(m.get("shards"), list):
         raise InputError(f"not an {FORMAT} manifest (format {m.get('format') if isinstance(m, dict) else None!r})", path)
     for s in m["shards"]:
-        if not isinstance(s, dict) or not SHARD_RE.match(str(s.get("name", ""))):
+        if not isinstance(s, dict) or not SHARD_PATH_RE.match(str(s.get("name", ""))):
             raise InputError(f"bad shard entry {s!r}", path)
     return m
 

@@ -201,8 +201,8 @@ def verify(data, *, progress=None) -> VerifyReport:
             return report
         shards = manifest["shards"]
         listed = {s["name"] for s in shards}
-        for p in sorted(data.iterdir()):
-            if SHARD_RE.match(p.name) and p.name not in listed:
+        for p in sorted(data.rglob("shard-*.tar")):
+            if SHARD_RE.match(p.name) and p.relative_to(data).as_posix() not in listed:
                 report.problems.append(Problem(str(p), "shard not listed in manifest.json"))
         counts = manifest.get("counts", {})
         n_keys = sum(len(s.get("keys", [])) for s in shards)
