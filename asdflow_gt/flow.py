@@ -92,17 +92,27 @@ def window_flow(depth: np.ndarray, x0: int, y0: int, K0, K1, cam1_from_cam0) -> 
     R, t = cam1_from_cam0[:3, :3], cam1_from_cam0[:3, 3]
     A = K1 @ R @ np.linalg.inv(K0)
     b = K1 @ t
-    us = np.arange(x0, x0 + w, dtype=np.float64)[None, :]
-    vs = np.arange(y0, y0 + h, dtype=np.float64)[:, None]
+    us = np.arange(x0, x0 + w, dtype=np.float64)
+    vs = np.arange(y0, y0 + h, dtype=np.float64)
     d = depth.astype(np.float64)
-    q = [(A[i, 0] * us + A[i, 1] * vs + A[i, 2]) * d + b[i] for i in range(3)]
-    z1 = q[2]
-    ok = (z1 > 0) & (depth > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(ok, 1.0 / np.where(ok, z1, 1.0), 0.0)
-        du = np.where(ok, q[0] * inv - us, 0.0).astype(np.float32)
-        dv = np.where(ok, q[1] * inv - vs, 0.0).astype(np.float32)
-    return WindowFlow(x0, y0, du, dv, ok, np.where(ok, z1, 0.0).astype(np.float32))
+    q = np.empty((3, h, w))
+    for i in range(3):                                   # q_i = (A p)_i d + b_i, in place
+        np.add((A[i, 0] * us + A[i, 2])[None, :], (A[i, 1] * vs)[:, None], out=q[i])
+        q[i] *= d
+        q[i] += b[i]
+    ok = q[2] > 0
+    ok &= depth > 0
+    z1 = np.where(ok, q[2], 0.0).astype(np.float32)
+    inv = np.divide(1.0, q[2], out=q[2], where=ok)       # q[2] now holds 1 / z1 where ok
+    q[0] *= inv
+    q[1] *= inv
+    q[0] -= us[None, :]
+    q[1] -= vs[:, None]
+    du, dv = q[0].astype(np.float32), q[1].astype(np.float32)
+    bad = ~ok
+    du[bad] = 0
+    dv[bad] = 0
+    return WindowFlow(x0, y0, du, dv, ok, z1)
 
 
 def max_depth_2x2(depth1: np.ndarray) -> np.ndarray:
