@@ -118,20 +118,25 @@ def config_digest(cfg: SplitConfig) -> str:
 
 
 def sequence_capture(cfg: SplitConfig, index: int):
-    """The capture source of one sequence (in memory)."""
+    """The capture source of one sequence (in memory) and the renderer's seconds per pass."""
     seed, name = sequence_seed(cfg.seed, index), sequence_name(cfg, index)
     w, h = cfg.resolution
     if cfg.source == "analytic":
         from .analytic import AnalyticCapture, random_street
         scene = random_street(seed, w, h, cfg.frames, sequence=name, **cfg.scene)
         cap = AnalyticCapture(scene, seed=seed)
+        seconds = {}
     else:
-        from .render.sequence import render_split_sequence
-        cap = render_split_sequence(seed=seed, sequence=name, frames=cfg.frames, cameras=cfg.cameras,
-                                    resolution=(w, h), **cfg.scene)
+        import dataclasses
+        from .render.capture import render_capture
+        from .render.town import town_scene
+        scene = town_scene(seed, n_frames=cfg.frames, width=w, height=h, **cfg.scene)
+        scene = dataclasses.replace(scene, name=name).with_overrides(cameras=list(cfg.cameras))
+        rendered = render_capture(scene)
+        cap, seconds = rendered.capture, dict(rendered.seconds)
     cap.info.extra["config_hash"] = config_digest(cfg)
     cap.info.extra["seed"] = seed
-    return cap
+    return cap, seconds
 
 
 def build_sequence(config: dict, index: int, out: str) -> dict:
@@ -147,11 +152,11 @@ def build_sequence(config: dict, index: int, out: str) -> dict:
     work = Path(out) / "sequences" / f".{name}.partial{os.getpid()}"
     shutil.rmtree(work, ignore_errors=True)
     t0 = time.perf_counter()
-    source = sequence_capture(cfg, index)
+    source, render_seconds = sequence_capture(cfg, index)
     options = FlowOptions(**cfg.flow)
     jobs = sorted(sample_pairs(source, cfg.cameras, None, cfg.direction),
                   key=lambda j: (j[2], j[0] if j[3] == "forward" else j[0], j[3]))
-    timings = {"render": 0.0, "flow": 0.0, "encode": 0.0}
+    timings = {"render": time.perf_counter() - t0, "flow": 0.0, "encode": 0.0}
     samples = []
     for f0, f1, cam, d in jobs:
         t = time.perf_counter()
@@ -173,6 +178,7 @@ def build_sequence(config: dict, index: int, out: str) -> dict:
     return {"sequence": name, "index": index, "samples": len(samples),
             "bytes": manifest["counts"]["bytes"], "seconds": {k: round(v, 3) for k, v in timings.items()},
             "seconds_total": round(time.perf_counter() - t0, 3),
+            "render_passes": {k: round(v, 3) for k, v in render_seconds.items()},
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             "pid": os.getpid()}
 
