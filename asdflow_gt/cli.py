@@ -15,6 +15,7 @@ from .errors import InputError
 
 COMMANDS = {
     "from-capture": "asdflow_gt.commands.from_capture:from_capture",
+    "render-sequence": "asdflow_gt.commands.render_sequence:render_sequence",
 }
 
 

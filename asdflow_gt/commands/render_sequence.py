@@ -1,0 +1,88 @@
+"""``asdflow-gt render-sequence``: render a synthetic driving sequence and its ground truth."""
+from __future__ import annotations
+
+import logging
+import time
+
+import click
+
+from ..errors import InputError
+from ..flow import FlowOptions
+from .from_capture import progress_bar
+
+
+def _resolution(value: str | None):
+    if value is None:
+        return None
+    try:
+        w, h = (int(x) for x in value.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--resolution must look like WIDTHxHEIGHT (e.g. 960x540), got {value!r}") from None
+    if not (2 <= w <= 8192 and 2 <= h <= 8192):
+        raise InputError(f"--resolution must be between 2x2 and 8192x8192, got {value!r}")
+    return w, h
+
+
+@click.command("render-sequence")
+@click.option("--seed", type=int, default=None, help="procedural town seed (default 0 unless --scene)")
+@click.option("--scene", "scene_file", type=click.Path(dir_okay=False), default=None,
+              help="scene file (YAML or JSON, asdflow-scene/1) instead of a generated town")
+@click.option("--frames", type=click.IntRange(2), default=None, help="number of frames [default: 10, or the scene's]")
+@click.option("--cameras", default=None, help="comma-separated camera names [default: all of the rig]")
+@click.option("--resolution", default=None, help="WIDTHxHEIGHT of every camera [default: 480x270, or the scene's]")
+@click.option("--out", default="out/render", show_default=True, type=click.Path(file_okay=False),
+              help="sample directory (samples, {sequence}/report.json, {sequence}/pictures)")
+@click.option("--capture-dir", default=None, type=click.Path(file_okay=False),
+              help="also write the capture (asdflow-capture/1) here")
+@click.option("--save-scene", default=None, type=click.Path(dir_okay=False),
+              help="write the scene that is rendered to this YAML/JSON file")
+@click.option("--direction", default="forward", show_default=True, type=click.Choice(["forward", "backward", "both"]))
+@click.option("--levels", default=8, show_default=True, type=click.IntRange(2, 8))
+@click.option("--compare-full-frame", is_flag=True,
+              help="also render every object of frame 0 at full frame and report the comparison with its crop")
+@click.option("--no-pictures", is_flag=True, help="skip the PNG pictures")
+def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_dir, save_scene, direction,
+                    levels, compare_full_frame, no_pictures):
+    """Render a driving sequence (procedural town or scene file) and write its ground-truth samples."""
+    from ..render.capture import RenderOptions
+    from ..render.scene import load_scene, save_scene as write_scene
+    from ..render.sequence import render_sequence as run
+    from ..render.town import town_scene
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if seed is not None and scene_file is not None:
+        raise InputError("give --seed or --scene, not both")
+    res = _resolution(resolution)
+    cams = [c for c in cameras.split(",") if c] if cameras else None
+    t = time.perf_counter()
+    if scene_file is not None:
+        scene = load_scene(scene_file)
+    else:
+        w, h = res or (480, 270)
+        scene = town_scene(seed or 0, n_frames=frames or 10, width=w, height=h)
+    try:
+        scene = scene.with_overrides(n_frames=frames, cameras=cams, resolution=res)
+    except ValueError as exc:
+        raise InputError(str(exc), scene_file) from None
+    seconds = {"scene": time.perf_counter() - t}
+    if save_scene:
+        write_scene(scene, save_scene)
+    render_update, render_close = progress_bar(f"render {scene.name}")
+    sample_update, sample_close = progress_bar("samples")
+    try:
+        report = run(scene, out, capture_dir=capture_dir, direction=direction,
+                     flow_options=FlowOptions(levels=levels),
+                     render_options=RenderOptions(compare_full_frame=compare_full_frame),
+                     pictures=not no_pictures, extra_seconds=seconds,
+                     render_progress=lambda d, n: (render_update(d, n), d == n and render_close()),
+                     sample_progress=sample_update)
+    finally:
+        render_close()
+        sample_close()
+    c = report["consistency"]["sequence"]
+    lv = " ".join(f"{k}:{v}" for k, v in report["levels"]["objects_per_level"].items()) or "none"
+    photo = c.get("photometric", {})
+    click.echo(f"{scene.name}: {report['samples']} samples, {report['objects']['total']} objects, "
+               f"objects per level {lv}; depth within 1e-3: {c.get('fraction_within_1e-3', 0):.4f}, "
+               f"photometric warped/unwarped {photo.get('warped_mae', 0):.2f}/{photo.get('unwarped_mae', 0):.2f}; "
+               f"{report['seconds']['total']:.1f} s -> {out}/{scene.name}/report.json")

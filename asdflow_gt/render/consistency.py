@@ -1,0 +1,149 @@
+"""Proof that the flow matches the rendered frames, computed for every rendered sequence.
+
+Depth consistency (per forward sample t -> t+1): take the pixels p with ``full.noc = 1``, move
+their 3-D point with its surface's rigid motion into camera t+1 (predicted depth z1) and land at
+q = p + flow. Where the four pixels around q at t+1 all show the same plane as p (the renderer's
+plane ids: one planar face group of one object or background item), the depth rendered at t+1 is
+interpolated bilinearly in *inverse* depth there (exact on a plane: 1/z is affine in the pixel
+coordinates) and compared with z1: relative error ``|z1 - z_interp| / z_interp``. Instance agreement: the instance
+at t+1 at the pixel nearest to q equals the instance at p (over all noc pixels landing inside).
+
+Why 1e-3 relative is a defensible bound: the depth buffer's step is ``z^2 / znear * 2^-24``
+(relative ``z / znear * 6e-8``, 1.2e-5 at 200 m with znear 1 m), float32 flow adds ~1e-7, and
+the compared pixels lie on one plane, so a correct flow stays ~100x below 1e-3; a half-pixel error moves q by 0.5 px, which on
+a road seen at 20 m changes depth by several per cent. Tests require >= 99% of compared pixels
+within 1e-3 (:data:`DEPTH_REL_TOL`, :data:`MIN_FRACTION_WITHIN`).
+
+Photometric check: frame t+1 warped back to t with the flow (bilinear at q) against frame t, mean
+absolute RGB error on noc pixels, versus the unwarped error |I_{t+1}(p) - I_t(p)| on the same
+pixels. Shading is nearly Lambertian (view-dependent specular is small) and there are no cast
+shadows, so the warped error is limited by texture filtering and edges: it must be well below the
+unwarped error (ratio <= :data:`MAX_PHOTOMETRIC_RATIO`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..flow import folded_transform, rigid_flow
+from ..sample import Sample
+
+DEPTH_REL_TOL = 1e-3
+MIN_FRACTION_WITHIN = 0.99
+MAX_PHOTOMETRIC_RATIO = 0.5
+
+
+def _predicted(sample: Sample, cf0, cf1, poses0, poses1, rows, cols):
+    """Predicted depth z1 (float64) at t+1 of pixels (rows, cols), per surface's folded transform."""
+    camera = sample.camera
+    wc0, wc1 = poses0.world_from_camera[camera], poses1.world_from_camera[camera]
+    inst = cf0.instance[rows, cols]
+    z1 = np.full(rows.shape, np.nan)
+    for oid in np.unique(inst):
+        sel = inst == oid
+        if oid == 0:
+            T = folded_transform(wc0, wc1)
+        else:
+            T = folded_transform(wc0, wc1, poses0.objects[oid].world_from_object,
+                                 poses1.objects[oid].world_from_object)
+        r, c = rows[sel], cols[sel]
+        *_, z = rigid_flow(c.astype(np.float64), r.astype(np.float64), cf0.depth[r, c], cf0.intrinsics.K,
+                           cf1.intrinsics.K, T)
+        z1[sel] = z
+    return z1
+
+
+def _bilinear_setup(qx, qy, W, H):
+    x0, y0 = np.floor(qx).astype(np.int64), np.floor(qy).astype(np.int64)
+    inside = (x0 >= 0) & (y0 >= 0) & (x0 + 1 <= W - 1) & (y0 + 1 <= H - 1)
+    return x0, y0, qx - x0, qy - y0, inside
+
+
+def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.ndarray,
+                       surface1: np.ndarray) -> dict:
+    """Raw figures of one forward sample: relative depth errors (1-D float64) and counts."""
+    noc = sample.channels["full.noc"] > 0
+    rows, cols = np.nonzero(noc)
+    u, v = sample.channels["full.u"][rows, cols], sample.channels["full.v"][rows, cols]
+    qx, qy = cols + u.astype(np.float64), rows + v.astype(np.float64)
+    H, W = noc.shape
+    x0, y0, fx, fy, inside = _bilinear_setup(qx, qy, W, H)
+    xi, yi = np.where(inside, x0, 0), np.where(inside, y0, 0)
+    s0 = surface0[rows, cols]
+    corners = [(yi, xi), (yi, xi + 1), (yi + 1, xi), (yi + 1, xi + 1)]
+    weights = [(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy]
+    same = inside.copy()
+    for r, c in corners:
+        same &= (surface1[r, c] == s0) & (cf1.depth[r, c] > 0)
+    inv = sum(w / np.where(same, cf1.depth[r, c], 1.0).astype(np.float64) for (r, c), w in zip(corners, weights))
+    z1 = _predicted(sample, cf0, cf1, poses0, poses1, rows[same], cols[same])
+    z_interp = 1.0 / inv[same]
+    rel = np.abs(z1 - z_interp) / z_interp
+
+    # instance agreement at the nearest pixel
+    xr, yr = np.rint(qx).astype(np.int64), np.rint(qy).astype(np.int64)
+    land = (xr >= 0) & (xr < W) & (yr >= 0) & (yr < H)
+    agree = cf1.instance[yr[land], xr[land]] == cf0.instance[rows[land], cols[land]]
+
+    # photometric: warp t+1 back to t
+    photo = None
+    if cf0.rgb is not None and cf1.rgb is not None and inside.any():
+        img0, img1 = cf0.rgb.astype(np.float64), cf1.rgb.astype(np.float64)
+        r, c = rows[inside], cols[inside]
+        a, b, wx, wy = yi[inside], xi[inside], fx[inside][:, None], fy[inside][:, None]
+        warped = ((1 - wx) * (1 - wy) * img1[a, b] + wx * (1 - wy) * img1[a, b + 1] +
+                  (1 - wx) * wy * img1[a + 1, b] + wx * wy * img1[a + 1, b + 1])
+        photo = (float(np.abs(warped - img0[r, c]).sum()), float(np.abs(img1[r, c] - img0[r, c]).sum()),
+                 3 * int(inside.sum()))
+    return {"noc": int(noc.sum()), "compared": int(same.sum()), "rel": rel,
+            "landed": int(land.sum()), "agree": int(agree.sum()), "photo": photo}
+
+
+def _summary(rel: np.ndarray, noc: int, landed: int, agree: int, photo) -> dict:
+    out = {"noc_pixels": noc, "compared_pixels": int(rel.size),
+           "compared_fraction_of_noc": rel.size / noc if noc else 0.0}
+    if rel.size:
+        out.update({"median_rel_error": float(np.median(rel)), "p99_rel_error": float(np.quantile(rel, 0.99)),
+                    "max_rel_error": float(rel.max()),
+                    "fraction_within_1e-3": float(np.mean(rel <= 1e-3)),
+                    "fraction_within_1e-4": float(np.mean(rel <= 1e-4))})
+    out["instance_agreement"] = agree / landed if landed else None
+    if photo and photo[2]:
+        warped, unwarped = photo[0] / photo[2], photo[1] / photo[2]
+        out["photometric"] = {"warped_mae": warped, "unwarped_mae": unwarped,
+                              "ratio": warped / unwarped if unwarped else None}
+    return out
+
+
+def sequence_consistency(rendered, samples) -> dict:
+    """Figures of every forward sample and of the whole sequence (pooled), with pass/fail flags.
+
+    ``rendered``: a :class:`~asdflow_gt.render.capture.RenderedSequence`; ``samples``: forward
+    :class:`Sample` records of its capture."""
+    cap = rendered.capture
+    per, rels = [], []
+    tot = {"noc": 0, "landed": 0, "agree": 0}
+    photo_tot = [0.0, 0.0, 0]
+    for s in samples:
+        if s.direction != "forward":
+            continue
+        f0, f1 = s.meta["frame"], s.meta["frame_target"]
+        raw = sample_consistency(s, cap.camera_frame(f0, s.camera), cap.camera_frame(f1, s.camera),
+                                 cap.poses(f0), cap.poses(f1), rendered.surfaces[(f0, s.camera)],
+                                 rendered.surfaces[(f1, s.camera)])
+        rels.append(raw["rel"])
+        for k in tot:
+            tot[k] += raw[k]
+        if raw["photo"]:
+            photo_tot = [a + b for a, b in zip(photo_tot, raw["photo"])]
+        row = _summary(raw["rel"], raw["noc"], raw["landed"], raw["agree"], raw["photo"])
+        row["key"] = f"{s.sequence}/{s.camera}/{f0}"
+        per.append(row)
+    rel = np.concatenate(rels) if rels else np.zeros(0)
+    pooled = _summary(rel, tot["noc"], tot["landed"], tot["agree"], tuple(photo_tot))
+    ok_depth = bool(rel.size) and pooled["fraction_within_1e-3"] >= MIN_FRACTION_WITHIN
+    ratio = pooled.get("photometric", {}).get("ratio")
+    pooled["thresholds"] = {"depth_rel_tol": DEPTH_REL_TOL, "min_fraction_within": MIN_FRACTION_WITHIN,
+                            "max_photometric_ratio": MAX_PHOTOMETRIC_RATIO}
+    pooled["depth_ok"] = ok_depth
+    pooled["photometric_ok"] = ratio is not None and ratio <= MAX_PHOTOMETRIC_RATIO
+    return {"sequence": pooled, "samples": per}

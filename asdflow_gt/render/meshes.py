@@ -1,0 +1,210 @@
+"""Triangle meshes of scene shapes, in the item's own frame, with normals and texture coordinates.
+
+A shape becomes a list of :class:`MeshPart` (one per material role: ``body`` takes the item's
+material, the others — glass, tyre, skin, ... — fixed materials of :data:`ROLE_MATERIALS`). Faces
+are flat-shaded (vertices unshared), texture coordinates are a box projection in metres: a face
+whose normal is mostly along z uses (x, y), along x uses (y, z), along y uses (x, z), then
+``uv = coords / uv_scale + uv_offset``. Everything is deterministic (no random state).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import trimesh
+
+from ..errors import InputError
+from .scene import Material, Shape
+
+ROLE_MATERIALS = {
+    "glass": Material("glass", (1.0, 1.0, 1.0)),
+    "tyre": Material("tyre", (1.0, 1.0, 1.0)),
+    "skin": Material("skin", (1.0, 1.0, 1.0)),
+    "pants": Material("cloth", (0.22, 0.26, 0.4)),
+    "metal": Material("metal", (1.0, 1.0, 1.0)),
+    "bark": Material("bark", (1.0, 1.0, 1.0), uv_scale=(0.5, 1.0)),
+    "light": Material("plain", (0.95, 0.9, 0.6)),
+}
+
+
+@dataclass(frozen=True)
+class MeshPart:
+    """One material's triangles: vertices/normals (N, 3) float32 metres (item frame), uv (N, 2)
+    float32, faces (M, 3) uint32 (N = 3 M, flat shading); ``role`` picks the material."""
+    role: str
+    vertices: np.ndarray
+    normals: np.ndarray
+    uv: np.ndarray
+    faces: np.ndarray
+
+
+def _box(extent, centre):
+    return trimesh.creation.box(extents=extent, transform=trimesh.transformations.translation_matrix(centre))
+
+
+def _cyl(radius, height, centre, axis="z", sections=16):
+    T = trimesh.transformations.translation_matrix(centre)
+    if axis == "y":
+        T = T @ trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0])
+    elif axis == "x":
+        T = T @ trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0])
+    return trimesh.creation.cylinder(radius=radius, height=height, sections=sections, transform=T)
+
+
+def _sphere(radius, centre, subdivisions=2):
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    m.apply_translation(centre)
+    return m
+
+
+def _wheels(length, width, r, x_front, x_back, thickness=0.22):
+    y = width / 2 - thickness / 2 - 0.02
+    return [_cyl(r, thickness, (x, s * y, r), "y") for x in (x_front, x_back) for s in (-1, 1)]
+
+
+def _car(l, w, h):
+    r = 0.21 * h
+    body = _box((l, w, 0.42 * h), (0, 0, 0.17 * h + 0.21 * h))
+    cabin = _box((0.52 * l, 0.88 * w, 0.4 * h), (-0.05 * l, 0, 0.6 * h + 0.2 * h))
+    lights = [_box((0.04, 0.2 * w, 0.08 * h), (l / 2 + 0.01, s * 0.35 * w, 0.45 * h)) for s in (-1, 1)]
+    return {"body": [body], "glass": [cabin], "tyre": _wheels(l, w, r, 0.33 * l, -0.33 * l),
+            "light": lights}
+
+
+def _truck(l, w, h):
+    r = 0.16 * h
+    cab_l = 0.22 * l
+    cab = _box((cab_l, w, 0.55 * h), (l / 2 - cab_l / 2, 0, 0.12 * h + 0.275 * h))
+    window = _box((0.05, 0.9 * w, 0.2 * h), (l / 2 + 0.02, 0, 0.55 * h))
+    cargo = _box((0.74 * l, w, 0.82 * h), (-l / 2 + 0.37 * l, 0, 0.15 * h + 0.41 * h))
+    return {"body": [cab, cargo], "glass": [window],
+            "tyre": _wheels(l, w, r, 0.36 * l, -0.3 * l) + _wheels(l, w, r, 0.36 * l, -0.15 * l)[2:]}
+
+
+def _bus(l, w, h):
+    r = 0.15 * h
+    body = _box((l, w, 0.82 * h), (0, 0, 0.13 * h + 0.41 * h))
+    band = _box((0.96 * l, w + 0.04, 0.25 * h), (0, 0, 0.65 * h))
+    front = _box((0.04, 0.9 * w, 0.35 * h), (l / 2 + 0.01, 0, 0.62 * h))
+    return {"body": [body], "glass": [band, front], "tyre": _wheels(l, w, r, 0.35 * l, -0.3 * l)}
+
+
+def _person(h):
+    leg_h, torso_h, head_r = 0.47 * h, 0.31 * h, 0.065 * h
+    legs = [_box((0.15, 0.13, leg_h), (0, s * 0.09, leg_h / 2)) for s in (-1, 1)]
+    torso = _box((0.22, 0.38, torso_h), (0, 0, leg_h + torso_h / 2))
+    arms = [_box((0.1, 0.08, 0.33 * h), (0, s * 0.24, leg_h + torso_h - 0.165 * h)) for s in (-1, 1)]
+    head = _sphere(head_r, (0, 0, leg_h + torso_h + 0.02 * h + head_r))
+    return {"pants": legs, "body": [torso] + arms, "skin": [head]}
+
+
+def _rider(h):
+    seat = 0.95
+    thigh = _box((0.42, 0.34, 0.14), (0.05, 0, seat + 0.05))
+    shins = [_box((0.12, 0.11, 0.5), (0.25, s * 0.14, seat - 0.2)) for s in (-1, 1)]
+    torso_h = 0.31 * h
+    torso = _box((0.22, 0.38, torso_h), (-0.05, 0, seat + 0.12 + torso_h / 2))
+    arms = [_box((0.45, 0.08, 0.08), (0.2, s * 0.22, seat + 0.12 + torso_h - 0.1)) for s in (-1, 1)]
+    head_r = 0.065 * h
+    head = _sphere(head_r, (-0.03, 0, seat + 0.12 + torso_h + 0.02 * h + head_r))
+    return {"pants": [thigh] + shins, "body": [torso] + arms, "skin": [head]}
+
+
+def _bicycle(l, h):
+    r = 0.34
+    wheels = [_cyl(r, 0.05, (x, 0, r), "y", sections=20) for x in (l / 2 - r, -l / 2 + r)]
+    frame = [_box((l - 2 * r, 0.05, 0.05), (0, 0, r + 0.12)),
+             _box((0.05, 0.05, h - r - 0.1), (l / 2 - r - 0.05, 0, (h + r) / 2)),
+             _box((0.06, 0.06, 0.45), (-0.1, 0, r + 0.35)),
+             _box((0.25, 0.12, 0.05), (-0.1, 0, 0.88)),
+             _box((0.06, 0.55, 0.04), (l / 2 - r - 0.05, 0, h))]
+    return {"tyre": wheels, "body": frame}
+
+
+def _motorcycle(l, h):
+    r = 0.32
+    wheels = [_cyl(r, 0.14, (x, 0, r), "y", sections=20) for x in (l / 2 - r, -l / 2 + r)]
+    body = [_box((l - 2 * r + 0.2, 0.32, 0.35), (0, 0, r + 0.25)),
+            _box((0.7, 0.3, 0.12), (-0.15, 0, 0.85)),
+            _box((0.08, 0.7, 0.05), (l / 2 - r - 0.1, 0, h))]
+    return {"tyre": wheels, "body": body, "metal": [_box((0.5, 0.1, 0.1), (-0.4, 0.18, 0.35))]}
+
+
+def _tree(trunk_h, crown_r):
+    trunk = _cyl(0.13, trunk_h + 0.3 * crown_r, (0, 0, (trunk_h + 0.3 * crown_r) / 2), sections=10)
+    crown = _sphere(crown_r, (0, 0, trunk_h + crown_r * 0.9), subdivisions=2)
+    return {"bark": [trunk], "body": [crown]}
+
+
+def _parts(shape: Shape) -> dict:
+    k, s = shape.kind, shape.size
+    if k == "box":
+        return {"body": [_box(s, (0, 0, 0))]}
+    if k == "slab":
+        return {"body": [_box(s, (0, 0, -s[2] / 2))]}
+    if k == "sphere":
+        return {"body": [_sphere(s[0], (0, 0, 0), subdivisions=4)]}
+    if k == "cylinder":
+        return {"body": [_cyl(s[0], s[1], (0, 0, 0), sections=48)]}
+    if k == "plane":
+        lx, wy = s[0] / 2, s[1] / 2
+        v = np.array([[-lx, -wy, 0], [lx, -wy, 0], [lx, wy, 0], [-lx, wy, 0]], float)
+        return {"body": [trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]], process=False)]}
+    if k == "building":
+        return {"body": [_box(s, (0, 0, s[2] / 2))]}
+    if k == "pole":
+        return {"body": [_cyl(0.07, s[0], (0, 0, s[0] / 2), sections=10)]}
+    if k == "mesh":
+        try:
+            m = trimesh.load(shape.mesh, force="mesh", process=False)
+        except Exception as exc:      # trimesh raises many kinds for unreadable files
+            raise InputError(f"cannot read mesh ({exc})", shape.mesh) from None
+        if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
+            raise InputError("mesh has no triangles", shape.mesh)
+        return {"body": [m]}
+    return {"car": _car, "truck": _truck, "bus": _bus, "person": _person, "rider": _rider,
+            "bicycle": _bicycle, "motorcycle": _motorcycle, "tree": _tree}[k](*s)
+
+
+def _finish(role: str, meshes: list, material: Material) -> MeshPart:
+    m = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+    tri = np.asarray(m.vertices, np.float64)[np.asarray(m.faces)]           # (M, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    axis = np.argmax(np.abs(n), axis=1)
+    pairs = np.array([[1, 2], [0, 2], [0, 1]])[axis]                        # (M, 2)
+    coords = np.take_along_axis(tri, np.repeat(pairs[:, None, :], 3, axis=1), axis=2)
+    uv = coords / np.asarray(material.uv_scale) + np.asarray(material.uv_offset)
+    verts = tri.reshape(-1, 3)
+    return MeshPart(role, verts.astype(np.float32), np.repeat(n, 3, axis=0).astype(np.float32),
+                    uv.reshape(-1, 2).astype(np.float32),
+                    np.arange(len(verts), dtype=np.uint32).reshape(-1, 3))
+
+
+def part_material(role: str, material: Material) -> Material:
+    """The material of a part: the item's own for ``body``, else the role's, varied by the item's seed."""
+    if role == "body":
+        return material
+    m = ROLE_MATERIALS[role]
+    return Material(m.texture, m.color, material.seed, m.uv_scale, m.uv_offset)
+
+
+@lru_cache(maxsize=512)
+def shape_parts(shape: Shape, material: Material) -> tuple:
+    """The mesh parts of ``shape`` (cached: shapes and materials are frozen, hashable records)."""
+    return tuple(_finish(role, meshes, part_material(role, material))
+                 for role, meshes in _parts(shape).items())
+
+
+def hull_points(parts) -> tuple[np.ndarray, np.ndarray]:
+    """Unique vertices (N, 3) float64 and edges (E, 2) int of all parts: what a projected
+    bounding box (clipped at the near plane) is computed from."""
+    verts = np.concatenate([p.vertices for p in parts]).astype(np.float64)
+    uniq, inv = np.unique(verts, axis=0, return_inverse=True)
+    faces = np.concatenate([p.faces for p in parts]) if len(parts) == 1 else np.concatenate(
+        [p.faces + off for p, off in zip(parts, np.cumsum([0] + [len(p.vertices) for p in parts[:-1]]))])
+    f = inv.ravel()[faces]
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    return uniq, edges

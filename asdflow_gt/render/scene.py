@@ -1,0 +1,514 @@
+"""The scene description (``asdflow-scene/1``): what the renderer draws, frozen and serialisable.
+
+A scene is static background geometry, traffic participants with trajectories, an ego vehicle
+carrying a camera rig, lighting, a frame rate and a number of frames. It is written by
+:mod:`asdflow_gt.render.town` from a seed, or by hand as a YAML or JSON file
+(:func:`load_scene` / :func:`save_scene`, chosen by the file's extension). Every record converts
+to a plain dict with one generic :func:`scene_to_dict` and back with :func:`scene_from_dict`, so a
+saved scene reloads into an equal record and re-renders byte-identically.
+
+World frame: x forward along the road, y left, z up (right-handed), metres. An object's own frame
+has its origin on the ground under its centre, x forward, y left, z up; its pose at time t is
+``translation(xyz(t)) @ rot_z(yaw(t))``. Times are seconds, frame i is at ``t = i / frame_rate_hz``.
+
+File layout (every key is listed; ``[]`` = list)::
+
+    format: asdflow-scene/1
+    name: town_0007                  # the capture's sequence name
+    seed: 7                          # or null for a hand-written scene
+    frame_rate_hz: 10.0
+    n_frames: 10
+    lighting: {sun_direction: [x, y, z], sun_intensity: 3.0, ambient: 0.35, sky_color: [r, g, b]}
+    rig:
+      trajectory: {waypoints: [{t: 0.0, xyz: [x, y, z], yaw_deg: 0.0}, ...]}   # the ego vehicle
+      cameras: [{name: front, xyz: [1.5, 0, 1.6], yaw_deg: 0, pitch_deg: 0, hfov_deg: 90,
+                 width: 480, height: 270}, ...]                               # xyz, yaw in the ego frame
+    background: [{class_name: building, shape: SHAPE, material: MATERIAL, xyz: [x, y, z], yaw_deg: 0}, ...]
+    objects: [{instance_id: 1, class_name: car, shape: SHAPE, material: MATERIAL,
+               trajectory: {waypoints: [...]}}, ...]
+
+    SHAPE:    {kind: car, size: [4.4, 1.8, 1.5], mesh: null}   # see SHAPE_SIZES; kind 'mesh' reads
+              the file ``mesh`` (any format trimesh reads; relative to the scene file), in the object frame
+    MATERIAL: {texture: paint, color: [r, g, b], seed: 3, uv_scale: [1.0, 1.0], uv_offset: [0.0, 0.0]}
+
+Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
+objects must be traffic participants, background items must not. An object exists from its first
+to its last waypoint time (inclusive); between waypoints position and yaw are interpolated
+linearly. Camera yaw 0 looks forward, 90 left, 180 back, -90 right; pitch > 0 looks up.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..analytic import CAMERA_AXES_FORWARD, rot_z
+from ..capture.records import Intrinsics, to_dict
+from ..errors import InputError
+
+SCENE_FORMAT = "asdflow-scene/1"
+
+#: semantic ids (Cityscapes-style, as in the paper's data); also the class ids of objects.
+CLASS_IDS = {"road": 7, "sidewalk": 8, "building": 11, "wall": 12, "fence": 13, "pole": 18,
+             "traffic light": 19, "traffic sign": 20, "vegetation": 21, "terrain": 22, "sky": 23,
+             "person": 24, "rider": 25, "car": 26, "truck": 27, "bus": 28, "caravan": 29,
+             "trailer": 30, "train": 31, "motorcycle": 32, "bicycle": 33}
+PARTICIPANT_CLASSES = ("person", "rider", "car", "truck", "bus", "caravan", "trailer", "train",
+                       "motorcycle", "bicycle")
+SKY_ID = CLASS_IDS["sky"]
+
+#: shape kind -> the meaning of its ``size`` (metres). Generic primitives are centred on their
+#: origin; the named kinds stand on the ground (origin under their centre, x forward).
+SHAPE_SIZES = {
+    "box": ("length_x", "width_y", "height_z"),
+    "sphere": ("radius",),
+    "cylinder": ("radius", "height_z"),
+    "plane": ("length_x", "width_y"),          # a rectangle in the z = 0 plane, seen from both sides
+    "slab": ("length_x", "width_y", "thickness"),   # a box whose top face is at z = 0
+    "car": ("length", "width", "height"),
+    "truck": ("length", "width", "height"),
+    "bus": ("length", "width", "height"),
+    "person": ("height",),
+    "rider": ("height",),                      # a person sitting on a bicycle/motorcycle saddle
+    "bicycle": ("length", "height"),
+    "motorcycle": ("length", "height"),
+    "building": ("length", "width", "height"),
+    "tree": ("trunk_height", "crown_radius"),
+    "pole": ("height",),
+    "mesh": (),
+}
+
+MAX_INSTANCE_ID = 65535      # instance.png is uint16
+
+
+def _vec(x, n: int, name: str) -> tuple:
+    try:
+        t = tuple(float(v) for v in x)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected {n} numbers, got {x!r}") from None
+    if len(t) != n or not all(np.isfinite(t)):
+        raise ValueError(f"{name}: expected {n} finite numbers, got {x!r}")
+    return t
+
+
+@dataclass(frozen=True)
+class Shape:
+    """Geometry of an item in its own frame: ``kind`` (a key of ``SHAPE_SIZES``), ``size`` in
+    metres, ``mesh`` a file path for kind ``'mesh'``."""
+    kind: str
+    size: tuple = ()
+    mesh: str | None = None
+
+    def __post_init__(self):
+        if self.kind not in SHAPE_SIZES:
+            raise ValueError(f"shape kind {self.kind!r} is unknown; known: {', '.join(SHAPE_SIZES)}")
+        size = _vec(self.size, len(SHAPE_SIZES[self.kind]), f"{self.kind} size "
+                    f"({', '.join(SHAPE_SIZES[self.kind]) or 'none'})")
+        if any(s <= 0 for s in size):
+            raise ValueError(f"{self.kind} size must be positive, got {size}")
+        object.__setattr__(self, "size", size)
+        if (self.kind == "mesh") != (self.mesh is not None):
+            raise ValueError("a 'mesh' file is given exactly for shapes of kind 'mesh'")
+
+
+@dataclass(frozen=True)
+class Material:
+    """Surface look: a procedural ``texture`` (see :mod:`.textures`) times ``color`` (linear RGB
+    0..1), variant ``seed``; texture coordinates are ``local_metres / uv_scale + uv_offset``."""
+    texture: str = "plain"
+    color: tuple = (0.6, 0.6, 0.6)
+    seed: int = 0
+    uv_scale: tuple = (1.0, 1.0)
+    uv_offset: tuple = (0.0, 0.0)
+
+    def __post_init__(self):
+        from .textures import TEXTURES
+        if self.texture not in TEXTURES:
+            raise ValueError(f"texture {self.texture!r} is unknown; known: {', '.join(sorted(TEXTURES))}")
+        c = _vec(self.color, 3, "material color")
+        if not all(0.0 <= v <= 1.0 for v in c):
+            raise ValueError(f"material color must be in 0..1, got {c}")
+        object.__setattr__(self, "color", c)
+        object.__setattr__(self, "seed", int(self.seed))
+        s = _vec(self.uv_scale, 2, "material uv_scale")
+        if any(v == 0 for v in s):
+            raise ValueError("material uv_scale must be non-zero")
+        object.__setattr__(self, "uv_scale", s)
+        object.__setattr__(self, "uv_offset", _vec(self.uv_offset, 2, "material uv_offset"))
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """Position (metres, world) and heading (degrees about +z) at time ``t`` (seconds)."""
+    t: float
+    xyz: tuple
+    yaw_deg: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "t", float(self.t))
+        object.__setattr__(self, "xyz", _vec(self.xyz, 3, "waypoint xyz"))
+        object.__setattr__(self, "yaw_deg", float(self.yaw_deg))
+        if not (np.isfinite(self.t) and np.isfinite(self.yaw_deg)):
+            raise ValueError("waypoint t and yaw_deg must be finite")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Piecewise-linear motion through ``waypoints`` (strictly increasing times). The item exists
+    from the first to the last waypoint time; a single waypoint = exists only at that time."""
+    waypoints: tuple
+
+    def __post_init__(self):
+        wps = tuple(w if isinstance(w, Waypoint) else Waypoint(**w) for w in self.waypoints)
+        if not wps:
+            raise ValueError("a trajectory needs at least one waypoint")
+        ts = [w.t for w in wps]
+        if any(b <= a for a, b in zip(ts[:-1], ts[1:])):
+            raise ValueError(f"waypoint times must increase strictly, got {ts}")
+        object.__setattr__(self, "waypoints", wps)
+
+    @classmethod
+    def constant(cls, xyz, yaw_deg: float, speed_mps: float, t0: float, t1: float) -> "Trajectory":
+        """Straight motion at constant speed along the heading, from time t0 to t1."""
+        a = np.deg2rad(yaw_deg)
+        d = np.array([np.cos(a), np.sin(a), 0.0]) * speed_mps * (t1 - t0)
+        p0 = tuple(float(v) for v in xyz)
+        p1 = tuple(float(v) for v in np.asarray(p0) + d)
+        return cls((Waypoint(t0, p0, yaw_deg), Waypoint(t1, p1, yaw_deg)))
+
+    def exists(self, t: float) -> bool:
+        return self.waypoints[0].t <= t <= self.waypoints[-1].t
+
+    def pose(self, t: float) -> np.ndarray | None:
+        """``world_from_object`` (4, 4) at time t, or None where the item does not exist."""
+        if not self.exists(t):
+            return None
+        wps = self.waypoints
+        k = max(0, min(len(wps) - 2, int(np.searchsorted([w.t for w in wps], t, side="right")) - 1))
+        if len(wps) == 1:
+            xyz, yaw = np.asarray(wps[0].xyz), wps[0].yaw_deg
+        else:
+            a, b = wps[k], wps[k + 1]
+            f = (t - a.t) / (b.t - a.t)
+            xyz = (1 - f) * np.asarray(a.xyz) + f * np.asarray(b.xyz)
+            yaw = (1 - f) * a.yaw_deg + f * b.yaw_deg
+        return placement(xyz, yaw)
+
+
+def placement(xyz, yaw_deg: float, pitch_deg: float = 0.0) -> np.ndarray:
+    """``translation(xyz) @ rot_z(yaw) @ rot_y(-pitch)`` (pitch > 0 turns +x towards +z)."""
+    m = np.eye(4)
+    p = np.deg2rad(pitch_deg)
+    rot_pitch = np.array([[np.cos(p), 0.0, -np.sin(p)], [0.0, 1.0, 0.0], [np.sin(p), 0.0, np.cos(p)]])
+    m[:3, :3] = rot_z(np.deg2rad(yaw_deg)) @ rot_pitch
+    m[:3, 3] = xyz
+    return m
+
+
+@dataclass(frozen=True)
+class StaticItem:
+    """A piece of the static world (background): its semantic class, shape, material and pose."""
+    class_name: str
+    shape: Shape
+    material: Material = Material()
+    xyz: tuple = (0.0, 0.0, 0.0)
+    yaw_deg: float = 0.0
+
+    def __post_init__(self):
+        if self.class_name not in CLASS_IDS or self.class_name in PARTICIPANT_CLASSES + ("sky",):
+            raise ValueError(f"background class {self.class_name!r} must be a static class of the table "
+                             f"({', '.join(c for c in CLASS_IDS if c not in PARTICIPANT_CLASSES)})")
+        _coerce(self, "shape", Shape)
+        _coerce(self, "material", Material)
+        object.__setattr__(self, "xyz", _vec(self.xyz, 3, "background xyz"))
+        object.__setattr__(self, "yaw_deg", float(self.yaw_deg))
+
+    @property
+    def world_from_item(self) -> np.ndarray:
+        return placement(self.xyz, self.yaw_deg)
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """A traffic participant: instance id (1..65535), class, shape, material and trajectory."""
+    instance_id: int
+    class_name: str
+    shape: Shape
+    trajectory: Trajectory
+    material: Material = Material()
+
+    def __post_init__(self):
+        if not 1 <= int(self.instance_id) <= MAX_INSTANCE_ID:
+            raise ValueError(f"instance_id must be 1..{MAX_INSTANCE_ID}, got {self.instance_id}")
+        object.__setattr__(self, "instance_id", int(self.instance_id))
+        if self.class_name not in PARTICIPANT_CLASSES:
+            raise ValueError(f"object {self.instance_id}: class {self.class_name!r} is not a traffic "
+                             f"participant ({', '.join(PARTICIPANT_CLASSES)})")
+        _coerce(self, "shape", Shape)
+        _coerce(self, "material", Material)
+        _coerce(self, "trajectory", Trajectory)
+
+    @property
+    def class_id(self) -> int:
+        return CLASS_IDS[self.class_name]
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """One camera of the rig: pose in the ego frame, horizontal field of view, image size.
+
+    The principal point is the image centre ``((W - 1) / 2, (H - 1) / 2)``, square pixels."""
+    name: str
+    xyz: tuple = (1.5, 0.0, 1.6)
+    yaw_deg: float = 0.0
+    pitch_deg: float = 0.0
+    hfov_deg: float = 90.0
+    width: int = 480
+    height: int = 270
+
+    def __post_init__(self):
+        if not self.name or not str(self.name).replace("_", "").replace("-", "").isalnum():
+            raise ValueError(f"camera name must be letters, digits, '-' or '_', got {self.name!r}")
+        object.__setattr__(self, "xyz", _vec(self.xyz, 3, f"camera {self.name} xyz"))
+        for k in ("yaw_deg", "pitch_deg", "hfov_deg"):
+            object.__setattr__(self, k, float(getattr(self, k)))
+        if not 1.0 <= self.hfov_deg <= 170.0:
+            raise ValueError(f"camera {self.name}: hfov_deg must be 1..170, got {self.hfov_deg}")
+        if int(self.width) < 2 or int(self.height) < 2:
+            raise ValueError(f"camera {self.name}: image size must be at least 2x2")
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        f = (self.width / 2.0) / np.tan(np.deg2rad(self.hfov_deg) / 2.0)
+        K = np.array([[f, 0.0, (self.width - 1) / 2.0], [0.0, f, (self.height - 1) / 2.0], [0.0, 0.0, 1.0]])
+        return Intrinsics(self.width, self.height, K)
+
+    @property
+    def ego_from_camera(self) -> np.ndarray:
+        """OpenCV camera -> ego frame (x forward, y left, z up)."""
+        m = placement(self.xyz, self.yaw_deg, self.pitch_deg)
+        m[:3, :3] = m[:3, :3] @ CAMERA_AXES_FORWARD
+        return m
+
+
+@dataclass(frozen=True)
+class Rig:
+    """The ego vehicle's trajectory and the cameras it carries."""
+    trajectory: Trajectory
+    cameras: tuple
+
+    def __post_init__(self):
+        _coerce(self, "trajectory", Trajectory)
+        cams = tuple(c if isinstance(c, CameraSpec) else CameraSpec(**c) for c in self.cameras)
+        if not cams:
+            raise ValueError("the rig needs at least one camera")
+        names = [c.name for c in cams]
+        if len(set(names)) != len(names):
+            raise ValueError(f"camera names must be unique, got {names}")
+        object.__setattr__(self, "cameras", cams)
+
+    def camera(self, name: str) -> CameraSpec:
+        for c in self.cameras:
+            if c.name == name:
+                return c
+        raise InputError(f"unknown camera {name!r}; the rig has {', '.join(c.name for c in self.cameras)}")
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """A sun (directional light travelling along ``-sun_direction``), ambient light, sky colour."""
+    sun_direction: tuple = (0.4, 0.3, 0.85)
+    sun_intensity: float = 3.0
+    ambient: float = 0.35
+    sky_color: tuple = (0.62, 0.75, 0.92)
+
+    def __post_init__(self):
+        d = np.asarray(_vec(self.sun_direction, 3, "sun_direction"))
+        if np.linalg.norm(d) == 0:
+            raise ValueError("sun_direction must be non-zero")
+        object.__setattr__(self, "sun_direction", tuple(float(v) for v in d))
+        object.__setattr__(self, "sky_color", _vec(self.sky_color, 3, "sky_color"))
+        object.__setattr__(self, "sun_intensity", float(self.sun_intensity))
+        object.__setattr__(self, "ambient", float(self.ambient))
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A whole sequence to render (see the module docstring for the file layout)."""
+    name: str
+    rig: Rig
+    background: tuple = ()
+    objects: tuple = ()
+    frame_rate_hz: float = 10.0
+    n_frames: int = 10
+    lighting: Lighting = Lighting()
+    seed: int | None = None
+    format: str = field(default=SCENE_FORMAT)
+
+    def __post_init__(self):
+        if self.format != SCENE_FORMAT:
+            raise ValueError(f"format must be {SCENE_FORMAT!r}, got {self.format!r}")
+        if not self.name or "/" in self.name or self.name.startswith("."):
+            raise ValueError(f"scene name must be a plain file name, got {self.name!r}")
+        _coerce(self, "rig", Rig)
+        _coerce(self, "lighting", Lighting)
+        bg = tuple(b if isinstance(b, StaticItem) else StaticItem(**b) for b in self.background)
+        objs = tuple(o if isinstance(o, SceneObject) else SceneObject(**o) for o in self.objects)
+        ids = [o.instance_id for o in objs]
+        if len(set(ids)) != len(ids):
+            raise ValueError("instance ids must be unique")
+        object.__setattr__(self, "background", bg)
+        object.__setattr__(self, "objects", objs)
+        if not self.frame_rate_hz > 0:
+            raise ValueError(f"frame_rate_hz must be positive, got {self.frame_rate_hz}")
+        object.__setattr__(self, "frame_rate_hz", float(self.frame_rate_hz))
+        if int(self.n_frames) < 2:
+            raise ValueError(f"n_frames must be at least 2, got {self.n_frames}")
+        object.__setattr__(self, "n_frames", int(self.n_frames))
+        if self.seed is not None:
+            object.__setattr__(self, "seed", int(self.seed))
+        t_last = (self.n_frames - 1) / self.frame_rate_hz
+        if not (self.rig.trajectory.exists(0.0) and self.rig.trajectory.exists(t_last)):
+            raise ValueError(f"the rig trajectory must cover t = 0 .. {t_last} s (all frames)")
+
+    def time(self, frame: int) -> float:
+        return frame / self.frame_rate_hz
+
+    @staticmethod
+    def frame_name(frame: int) -> str:
+        return f"{frame:06d}"
+
+    def world_from_camera(self, camera: str, frame: int) -> np.ndarray:
+        return self.rig.trajectory.pose(self.time(frame)) @ self.rig.camera(camera).ego_from_camera
+
+    def with_overrides(self, *, n_frames: int | None = None, cameras=None,
+                       resolution: tuple[int, int] | None = None) -> "Scene":
+        """The same scene with fewer/more frames, a subset of cameras, or every camera resized."""
+        rig = self.rig
+        if cameras:
+            rig = dataclasses.replace(rig, cameras=tuple(rig.camera(c) for c in cameras))
+        if resolution:
+            w, h = resolution
+            rig = dataclasses.replace(rig, cameras=tuple(dataclasses.replace(c, width=w, height=h)
+                                                         for c in rig.cameras))
+        return dataclasses.replace(self, rig=rig, n_frames=self.n_frames if n_frames is None else n_frames)
+
+
+def _coerce(record, name: str, cls) -> None:
+    v = getattr(record, name)
+    if not isinstance(v, cls):
+        if not isinstance(v, dict):
+            raise ValueError(f"{name}: expected a mapping, got {type(v).__name__}")
+        object.__setattr__(record, name, _from_dict(cls, v, name))
+
+
+def _from_dict(cls, data: dict, where: str):
+    """Build dataclass ``cls`` from a plain dict, naming the key path in every error."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {', '.join(map(str, unknown))} "
+                         f"(known: {', '.join(sorted(names))})")
+    kwargs = {}
+    for k, v in data.items():
+        hint = hints[k]
+        sub = f"{where}.{k}" if where else k
+        if dataclasses.is_dataclass(hint):
+            v = _from_dict(hint, v, sub)
+        elif k in _LISTS:
+            if not isinstance(v, list):
+                raise ValueError(f"{sub}: expected a list, got {type(v).__name__}")
+            v = tuple(_from_dict(_LISTS[k], x, f"{sub}[{i}]") for i, x in enumerate(v))
+        kwargs[k] = v
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise ValueError(f"{where or 'scene'}: {exc}") from None
+    except ValueError as exc:
+        raise ValueError(f"{where or 'scene'}: {exc}") from None
+
+
+#: list-valued keys and the record type of their items.
+_LISTS = {"waypoints": Waypoint, "cameras": CameraSpec, "background": StaticItem, "objects": SceneObject}
+
+
+def scene_to_dict(scene: Scene) -> dict:
+    """Plain dict (lists, numbers, strings) of a scene: the file layout of the module docstring."""
+    return to_dict(scene)
+
+
+def scene_from_dict(data: dict, where: str = "") -> Scene:
+    """Inverse of :func:`scene_to_dict`; raises ``ValueError`` naming the offending key."""
+    return _from_dict(Scene, data, where)
+
+
+def scene_hash(scene: Scene) -> str:
+    """sha256 (first 16 hex digits) of the scene's canonical JSON."""
+    return hashlib.sha256(json.dumps(scene_to_dict(scene), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def load_scene(path) -> Scene:
+    """Read a scene file (``.yaml``/``.yml`` or ``.json``); mesh paths become absolute (relative
+    to the file). Raises :class:`InputError` naming the file and the problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("scene file is missing", path)
+    try:
+        text = path.read_text()
+        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError, UnicodeDecodeError) as exc:
+        kind = "JSON" if path.suffix.lower() == ".json" else "YAML"
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"not valid {kind} ({first})", path) from None
+    if not isinstance(data, dict):
+        raise InputError(f"expected a mapping at the top level, got {type(data).__name__}", path)
+    try:
+        scene = scene_from_dict(data)
+    except ValueError as exc:
+        raise InputError(str(exc), path) from None
+    return _resolve_meshes(scene, path.parent)
+
+
+def _resolve_meshes(scene: Scene, base: Path) -> Scene:
+    def fix(x):
+        if x.shape.kind != "mesh":
+            return x
+        p = Path(x.shape.mesh)
+        p = p if p.is_absolute() else (base / p).resolve()
+        if not p.is_file():
+            raise InputError(f"mesh file {x.shape.mesh!r} is missing", p)
+        return dataclasses.replace(x, shape=dataclasses.replace(x.shape, mesh=str(p)))
+    return dataclasses.replace(scene, background=tuple(fix(b) for b in scene.background),
+                               objects=tuple(fix(o) for o in scene.objects))
+
+
+def save_scene(scene: Scene, path) -> Path:
+    """Write a scene file (YAML unless the extension is ``.json``), atomically."""
+    path = Path(path)
+    body = scene_to_dict(scene)
+    data = {"format": body.pop("format"), **body}
+    if path.suffix.lower() == ".json":
+        text = json.dumps(data, indent=1, sort_keys=False) + "\n"
+    else:
+        text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path
+
+
+__all__ = ["CLASS_IDS", "PARTICIPANT_CLASSES", "SCENE_FORMAT", "SHAPE_SIZES", "CameraSpec", "Lighting",
+           "Material", "Rig", "Scene", "SceneObject", "Shape", "StaticItem", "Trajectory", "Waypoint",
+           "load_scene", "placement", "save_scene", "scene_from_dict", "scene_hash", "scene_to_dict"]
