@@ -24,3 +24,15 @@ demo: $(STAMP)
 
 clean:
 	rm -rf out build .pytest_cache
+
+# render-sequence (issue 3): one procedural town sequence, e.g. `make render SEED=7 RES=960x540`
+SEED ?= 0
+FRAMES ?= 10
+RES ?= 480x270
+.PHONY: render demo-analytic
+render: $(STAMP)
+	$(PY) -m asdflow_gt.cli render-sequence --seed $(SEED) --frames $(FRAMES) --resolution $(RES) \
+		--out out/render --capture-dir out/render-capture/town_$(SEED) --compare-full-frame
+
+demo-analytic: $(STAMP)
+	$(PY) -m asdflow_gt.demo --analytic --out out/demo-analytic

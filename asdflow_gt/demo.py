@@ -1,25 +1,23 @@
-"""``make demo``: the main job on the embedded default scene, with pictures.
+"""``make demo``: the main job on a default scene, with pictures.
 
-Writes the analytic example capture, runs ``asdflow-gt from-capture`` on it and draws a picture
-of every sample; prints where everything is.
+By default renders the procedural town of seed 0 (four cameras, 320x180, 4 frames, about 10 s on
+two CPU cores without a GPU) with ``asdflow-gt render-sequence``, writing the capture, the samples
+(forward and backward), ``report.json`` and pictures. ``--analytic`` runs the earlier exact
+ray-cast example instead: writes its capture, runs ``from-capture`` and draws every sample.
 """
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from .analytic import default_capture
-from .capture import write_capture
 from .cli import main as cli_main
-from .sample import find_samples, read_sample
-from .viz import write_picture
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--out", default="out/demo")
-    a = ap.parse_args(argv)
-    out = Path(a.out)
+def analytic_demo(out: Path) -> int:
+    from .analytic import default_capture
+    from .capture import write_capture
+    from .sample import find_samples, read_sample
+    from .viz import write_picture
     capture = write_capture(default_capture(), out / "capture")
     rc = cli_main(["from-capture", str(capture), "--out", str(out / "samples"), "--direction", "both"])
     if rc:
@@ -29,6 +27,33 @@ def main(argv=None) -> int:
             for p in find_samples(out / "samples")]
     print(f"capture:  {capture}\nsamples:  {out / 'samples'}\npictures: {', '.join(map(str, pics))}")
     return 0
+
+
+def render_demo(out: Path, seed: int, frames: int, resolution: str) -> int:
+    rc = cli_main(["render-sequence", "--seed", str(seed), "--frames", str(frames), "--resolution", resolution,
+                   "--out", str(out / "samples"), "--capture-dir", str(out / "capture"),
+                   "--save-scene", str(out / "scene.yaml"), "--direction", "both"])
+    if rc:
+        return rc
+    seq = out / "samples" / f"town_{seed:04d}"
+    pics = sorted((seq / "pictures").glob("*.png"))
+    print(f"scene:    {out / 'scene.yaml'}\ncapture:  {out / 'capture'}\nsamples:  {out / 'samples'}\n"
+          f"report:   {seq / 'report.json'}\npictures: {', '.join(map(str, pics))}")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--out", default="out/demo")
+    ap.add_argument("--analytic", action="store_true", help="the exact ray-cast example instead of the town")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--frames", type=int, default=4)
+    ap.add_argument("--resolution", default="320x180")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    if a.analytic:
+        return analytic_demo(out)
+    return render_demo(out, a.seed, a.frames, a.resolution)
 
 
 if __name__ == "__main__":

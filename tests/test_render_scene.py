@@ -1,0 +1,112 @@
+"""Scene description: save/load round trips, hand-written files, errors naming file and key."""
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from asdflow_gt.errors import InputError
+from asdflow_gt.render.scene import (Scene, Trajectory, Waypoint, load_scene, save_scene, scene_from_dict,
+                                     scene_hash, scene_to_dict)
+from asdflow_gt.render.textures import TEXTURES, texture
+from asdflow_gt.render.town import town_scene
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
+HAND_WRITTEN = (EXAMPLES / "by_hand.yaml").read_text()
+
+
+def _copy_mesh(tmp_path):
+    shutil.copy(EXAMPLES / "box.obj", tmp_path / "box.obj")
+
+
+def test_town_round_trip_yaml_and_json(tmp_path):
+    scene = town_scene(5, n_frames=4, width=64, height=48)
+    for name in ("s.yaml", "s.json"):
+        path = save_scene(scene, tmp_path / name)
+        back = load_scene(path)
+        assert back == scene
+        assert scene_hash(back) == scene_hash(scene)
+        assert scene_to_dict(back) == scene_to_dict(scene)
+    assert json.loads((tmp_path / "s.json").read_text())["format"] == "asdflow-scene/1"
+
+
+def test_town_is_deterministic_and_seeded():
+    a, b, c = town_scene(11, n_frames=3), town_scene(11, n_frames=3), town_scene(12, n_frames=3)
+    assert a == b and scene_hash(a) == scene_hash(b)
+    assert scene_hash(a) != scene_hash(c)
+    classes = {o.class_name for o in a.objects}
+    assert {"car", "person", "rider", "bicycle"} <= classes
+    assert len(a.objects) > 40
+    speeds = {round(np.linalg.norm(np.subtract(o.trajectory.waypoints[-1].xyz, o.trajectory.waypoints[0].xyz)), 3)
+              for o in a.objects if o.class_name == "car"}
+    assert 0.0 in speeds and len(speeds) > 2          # parked and moving cars
+
+
+def test_hand_written_scene_loads(tmp_path):
+    _copy_mesh(tmp_path)
+    (tmp_path / "scene.yaml").write_text(HAND_WRITTEN)
+    scene = load_scene(tmp_path / "scene.yaml")
+    assert scene.name == "by_hand" and scene.n_frames == 3
+    assert scene.objects[1].shape.mesh == str((tmp_path / "box.obj").resolve())
+    # trajectory: linear between waypoints, absent after the last one
+    pose = scene.objects[0].trajectory.pose(0.2)
+    assert np.allclose(pose[:3, 3], [13, -1.7, 0])
+    yaw = np.degrees(np.arctan2(pose[1, 0], pose[0, 0]))
+    assert yaw == pytest.approx(5.0)
+    assert scene.objects[1].trajectory.pose(0.4) is None
+    # camera: OpenCV axes, z forward along the ego's x
+    wc = scene.world_from_camera("front", 0)
+    assert np.allclose(wc[:3, 2], [1, 0, 0]) and np.allclose(wc[:3, 1], [0, 0, -1])
+    assert np.allclose(wc[:3, 3], [1.5, 0, 1.6])
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("name: [unclosed", "not valid YAML"),
+    ("- a list", "mapping at the top level"),
+    (HAND_WRITTEN.replace("class_name: car", "class_name: tree"), "objects[0]"),
+    (HAND_WRITTEN.replace("kind: car", "kind: spaceship"), "spaceship"),
+    (HAND_WRITTEN.replace("{t: 0.4, xyz: [14", "{t: 0.0, xyz: [14"), "increase strictly"),
+    (HAND_WRITTEN.replace("frame_rate_hz: 5.0", "frame_rate: 5.0"), "unknown key(s) frame_rate"),
+    (HAND_WRITTEN.replace("n_frames: 3", "n_frames: 30"), "rig trajectory must cover"),
+    (HAND_WRITTEN.replace("box.obj", "missing.obj"), "missing.obj"),
+    (HAND_WRITTEN.replace("instance_id: 9", "instance_id: 7"), "unique"),
+])
+def test_bad_scene_files_name_the_file_and_problem(tmp_path, text, needle):
+    _copy_mesh(tmp_path)
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as exc:
+        load_scene(path)
+    assert needle in str(exc.value)
+    assert "bad.yaml" in str(exc.value) or "missing.obj" in str(exc.value)
+
+
+def test_missing_scene_file(tmp_path):
+    with pytest.raises(InputError, match="scene file is missing"):
+        load_scene(tmp_path / "nope.yaml")
+
+
+def test_trajectory_constant_speed():
+    tr = Trajectory.constant((1.0, 2.0, 0.0), 90.0, 3.0, 0.0, 2.0)
+    assert np.allclose(tr.pose(1.0)[:3, 3], [1.0, 5.0, 0.0])
+    assert tr.pose(2.5) is None and tr.pose(-0.1) is None
+    with pytest.raises(ValueError):
+        Trajectory((Waypoint(1.0, (0, 0, 0)), Waypoint(1.0, (1, 0, 0))))
+
+
+def test_scene_from_dict_names_key_path():
+    d = scene_to_dict(town_scene(1, n_frames=2))
+    d["rig"]["cameras"][0]["hfov_deg"] = 500
+    with pytest.raises(ValueError, match=r"rig.cameras\[0\]"):
+        scene_from_dict(d)
+    assert isinstance(scene_from_dict(scene_to_dict(town_scene(1, n_frames=2))), Scene)
+
+
+def test_textures_deterministic_and_tiling():
+    for name in TEXTURES:
+        a = texture(name, 3)
+        assert a.dtype == np.uint8 and a.ndim == 3 and a.shape[2] == 3
+        assert np.array_equal(a, texture.__wrapped__(name, 3))
+        assert a.std() > 1.0, name                       # carries detail
+    assert not np.array_equal(texture("asphalt", 1), texture("asphalt", 2))

@@ -1,0 +1,128 @@
+"""render-sequence end to end: determinism, scene files, consistency figures, CLI errors."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from asdflow_gt.capture import open_capture
+from asdflow_gt.cli import main
+from asdflow_gt.pipeline import run_capture
+from asdflow_gt.render.consistency import DEPTH_REL_TOL, MAX_PHOTOMETRIC_RATIO, MIN_FRACTION_WITHIN
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
+
+ARGS = ["--frames", "3", "--cameras", "front,left", "--resolution", "120x68"]
+
+
+def _files(root: Path, skip=("report.json",)) -> dict:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and p.name not in skip}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    base = tmp_path_factory.mktemp("render")
+    a = ["render-sequence", "--seed", "3", *ARGS, "--out", str(base / "a"), "--capture-dir", str(base / "cap_a"),
+         "--save-scene", str(base / "scene.yaml")]
+    assert main(a) == 0
+    assert main(["render-sequence", "--seed", "3", *ARGS, "--out", str(base / "b"),
+                 "--capture-dir", str(base / "cap_b")]) == 0
+    assert main(["render-sequence", "--scene", str(base / "scene.yaml"), "--out", str(base / "c"),
+                 "--capture-dir", str(base / "cap_c")]) == 0
+    return base
+
+
+def test_same_seed_gives_byte_identical_capture_and_samples(runs):
+    a, b = _files(runs / "a"), _files(runs / "b")
+    assert any(k.endswith(".flow.exr") for k in a) and any(k.endswith(".png") for k in a)
+    assert a.keys() == b.keys() and all(a[k] == b[k] for k in a)
+    ca, cb = _files(runs / "cap_a"), _files(runs / "cap_b")
+    assert any("/objects/" in k for k in ca)
+    assert ca == cb
+
+
+def test_saved_scene_re_renders_byte_identically(runs):
+    assert _files(runs / "a") == _files(runs / "c")
+    assert _files(runs / "cap_a") == _files(runs / "cap_c")
+
+
+def test_written_capture_gives_the_same_samples(runs, tmp_path):
+    """The capture on disk (asdflow-capture/1) read back by the capture reader yields the same
+    samples, byte for byte, as the in-process run."""
+    run_capture(open_capture(runs / "cap_a"), tmp_path / "s")
+    mine = {k: v for k, v in _files(tmp_path / "s").items()}
+    theirs = {k: v for k, v in _files(runs / "a").items() if "/pictures/" not in k}
+    assert mine == theirs
+
+
+def test_report_and_consistency_thresholds(runs):
+    rep = json.loads((runs / "a" / "town_0003" / "report.json").read_text())
+    for stage in ("scene", "render", "flow_and_write_samples", "write_capture", "consistency", "total"):
+        assert rep["seconds"][stage] >= 0
+    for p in ("full", "rgb", "background", "objects"):
+        assert rep["render_seconds"][p] > 0
+    assert rep["samples"] == 4 and rep["objects"]["total"] > 40
+    assert rep["levels"]["objects_per_level"]["M1"] > 0 and "M2" in rep["levels"]["objects_per_level"]
+    c = rep["consistency"]["sequence"]
+    assert c["compared_pixels"] > 0.6 * c["noc_pixels"] > 1000       # small images: many edge pixels
+    assert c["fraction_within_1e-3"] >= MIN_FRACTION_WITHIN and DEPTH_REL_TOL == 1e-3
+    assert c["p99_rel_error"] < 1e-4                         # ~depth-buffer steps, far below 1e-3
+    assert c["instance_agreement"] >= 0.98
+    assert c["photometric"]["warped_mae"] < MAX_PHOTOMETRIC_RATIO * c["photometric"]["unwarped_mae"]
+    assert c["depth_ok"] and c["photometric_ok"]
+    pics = sorted(p.name for p in (runs / "a" / "town_0003" / "pictures").glob("*.png"))
+    assert pics == ["front_000000_flow.png", "front_000000_passes.png", "left_000000_flow.png",
+                    "left_000000_passes.png"]
+
+
+def test_consistency_catches_a_wrong_flow(runs):
+    """The same check on a flow shifted by half a pixel fails: the figures can fail."""
+    from asdflow_gt.render.consistency import sequence_consistency
+    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.scene import load_scene
+    from asdflow_gt.flow import compute_sample
+    import dataclasses
+    scene = load_scene(runs / "scene.yaml").with_overrides(n_frames=2, cameras=["front"])
+    rendered = render_capture(scene)
+    s = compute_sample(rendered.capture, "000000", "000001", "front")
+    good = sequence_consistency(rendered, [s])["sequence"]
+    ch = dict(s.channels)
+    ch["full.u"] = ch["full.u"] + np.float32(0.5)
+    bad = sequence_consistency(rendered, [dataclasses.replace(s, channels=ch)])["sequence"]
+    assert good["depth_ok"] and good["photometric_ok"]
+    assert not bad["depth_ok"]
+    assert bad["photometric"]["warped_mae"] > 1.2 * good["photometric"]["warped_mae"]
+
+
+def test_hand_written_scene_renders(tmp_path):
+    assert main(["render-sequence", "--scene", str(EXAMPLES / "by_hand.yaml"), "--out", str(tmp_path / "o"),
+                 "--no-pictures"]) == 0
+    rep = json.loads((tmp_path / "o" / "by_hand" / "report.json").read_text())
+    assert rep["samples"] == 2 and rep["resolution"] == [64, 48]
+    meta = json.loads((tmp_path / "o" / "by_hand" / "front" / "000000.meta.json").read_text())
+    ids = {o["instance_id"]: o for o in meta["objects"]}
+    assert ids[7]["class_id"] == 26 and ids[7]["class_name"] == "car"
+    assert ids[9]["has_pose_t1"]
+    meta1 = json.loads((tmp_path / "o" / "by_hand" / "front" / "000001.meta.json").read_text())
+    assert {o["instance_id"]: o["has_pose_t1"] for o in meta1["objects"]}.get(9) is False
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--scene", "MISSING/nope.yaml"], "scene file is missing"),
+    (["--scene", "BAD"], "not valid YAML"),
+    (["--seed", "1", "--scene", "BAD"], "not both"),
+    (["--resolution", "640by480"], "WIDTHxHEIGHT"),
+    (["--cameras", "front,roof", "--frames", "2"], "unknown camera 'roof'"),
+])
+def test_cli_bad_input_exits_2(tmp_path, capsys, args, needle):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("rig: [unclosed\n")
+    args = [str(bad) if a == "BAD" else str(tmp_path / "nope" / "nope.yaml") if a.startswith("MISSING") else a
+            for a in args]
+    rc = main(["render-sequence", *args, "--resolution" if "--resolution" not in args else "--frames",
+               "32x24" if "--resolution" not in args else "2", "--out", str(tmp_path / "out")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
