@@ -113,10 +113,8 @@ def test_crop_pass_equals_full_frame_pass(renderer):
     x0, y0, x1, y1 = box
     crop = renderer.depth(view.crop(*box))
     assert crop.shape == (y1 - y0, x1 - x0)
-    assert np.array_equal(crop > 0, full[y0:y1, x0:x1] > 0)
-    assert (full > 0).sum() == (crop > 0).sum()           # nothing outside the box
-    both = crop > 0
-    assert np.all(np.abs(crop[both] - full[y0:y1, x0:x1][both]) <= _quantum(full[y0:y1, x0:x1][both]))
+    assert (full > 0).sum() == (crop > 0).sum() > 100     # nothing outside the box
+    assert np.array_equal(crop, full[y0:y1, x0:x1])         # bit-identical (scissored full-frame pass)
 
 
 def test_id_pass_round_trips_24_bit_ids(renderer):
@@ -132,8 +130,8 @@ def _obj(iid, kind, size, xyz, yaw=0.0, cls="car"):
 
 
 def test_render_capture_crops_equal_full_frame_renders():
-    """Objects partly behind the camera, partly outside the image, far and near: every crop
-    mask equals the full-frame mask exactly, depth to a few depth-buffer steps."""
+    """Objects partly behind the camera, partly outside the image, far and near: every windowed
+    object pass equals the full-frame render of the object exactly (mask and depth)."""
     cam = CameraSpec("front", (0.0, 0.0, 1.5), 0.0, 0.0, 90.0, 80, 60)
     objects = (_obj(1, "car", (4.5, 1.8, 1.5), (6.0, 0.0, 0.0)),
                _obj(2, "person", (1.8,), (9.0, -1.0, 0.0), 20.0, "person"),
@@ -148,8 +146,7 @@ def test_render_capture_crops_equal_full_frame_renders():
     cmp = r.stats["full_frame_comparison"]
     assert cmp["objects"] >= 5
     assert cmp["mask_mismatch_pixels"] == 0
-    znear = r.stats["znear_m"]["min"]
-    assert 0.05 < znear < 1.0                        # object 3 is close: znear adapts below 1 m
-    assert cmp["max_depth_difference_m"] <= 4.0 * 60.0 ** 2 / znear * 2.0 ** -24
+    assert cmp["max_depth_difference_m"] == 0.0
+    assert 0.05 < r.stats["znear_m"]["min"] < 1.0        # object 3 is close: znear adapts below 1 m
     cf = r.capture.camera_frame("000000", "front")
     assert 3 in cf.objects and cf.objects[3].x0 == 0      # clipped at the near plane, reaches the left edge

@@ -10,11 +10,16 @@
   setup uses 4, which makes depth come from sample 0, not the pixel centre, and blends ids at edges).
   Each pixel therefore shows exactly the surface through its centre.
 * Conventions: OpenCV poses and intrinsics come in; :func:`geometry.opengl_from_opencv_pose` and
-  :func:`geometry.opengl_principal_point` convert them, nowhere else. A crop of the image (x0, y0,
-  w, h) is rendered with the principal point shifted by (-x0, -y0) and a w x h viewport, so its
-  pixels are exactly those of the full frame.
-* Depth is pyrender's planar z-depth from the 24-bit depth buffer (float32 metres, 0 = nothing).
-  Its quantisation step is about ``z^2 / znear * 2^-24``: callers pass the largest safe znear.
+  :func:`geometry.opengl_principal_point` convert them, nowhere else.
+* Windows: a pass can be restricted to a pixel window (x0, y0, w, h) of the image. The camera and
+  the framebuffer stay those of the full image; a scissor limits rasterisation (and the clear) to
+  the window and only the window is read back. The window's pixels are therefore bit-identical to
+  the same pixels of a full-frame pass, at the cost of the window only. (A crop camera — principal
+  point shifted by (-x0, -y0), a w x h viewport — clips triangles differently and changed depth at
+  grazing pixels by up to 1.6e-3 relative at 1920x1080, beyond the capture's agreement rule.)
+* Depth is the planar z-depth from the 24-bit depth buffer, linearised in float64 and stored as
+  float32 metres, 0 = nothing. Its quantisation step is about ``z^2 / znear * 2^-24``: callers
+  pass the largest safe znear.
 """
 from __future__ import annotations
 
@@ -77,8 +82,42 @@ def _single_sample_framebuffer(self) -> None:
     self._main_fb_dims = dims
 
 
+def _forward_viewport_with_scissor(self, flags) -> None:
+    """pyrender's forward-pass viewport setup, then the scissor of the current window (if any)."""
+    type(self)._configure_forward_pass_viewport(self, flags)
+    win = getattr(self, "_asdflow_window", None)
+    if win is None:
+        GL.glDisable(GL.GL_SCISSOR_TEST)
+        return
+    x0, y0, w, h = win
+    GL.glEnable(GL.GL_SCISSOR_TEST)
+    GL.glScissor(int(x0), int(self.viewport_height - y0 - h), int(w), int(h))
+
+
+def _read_window(self, scene, flags):
+    """pyrender's framebuffer read-back, limited to the current window; depth linearised in float64.
+
+    Returns depth (h, w) float32 for DEPTH_ONLY passes, else (color (h, w, 3) uint8, depth)."""
+    W, H = self._main_fb_dims
+    x0, y0, w, h = getattr(self, "_asdflow_window", None) or (0, 0, W, H)
+    gl_y = H - y0 - h
+    GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb_ms)     # single-sampled: read directly
+    raw = GL.glReadPixels(x0, gl_y, w, h, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT)
+    d = np.flip(np.frombuffer(raw, dtype=np.float32).reshape(h, w), axis=0).astype(np.float64)
+    cam = scene.main_camera_node.camera
+    n, f = float(cam.znear), float(cam.zfar)
+    hit = d < 1.0
+    ndc = 2.0 * d - 1.0
+    depth = np.where(hit, 2.0 * n * f / np.where(hit, f + n - ndc * (f - n), 1.0), 0.0).astype(np.float32)
+    if flags & pyrender.RenderFlags.DEPTH_ONLY:
+        return depth
+    raw = GL.glReadPixels(x0, gl_y, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
+    color = np.flip(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3), axis=0)
+    return np.ascontiguousarray(color), depth
+
+
 def offscreen_renderer() -> pyrender.OffscreenRenderer:
-    """The process's renderer (created once; MSAA patched off on every GL renderer it builds)."""
+    """The process's renderer (created once; its GL renderer patched: MSAA off, windowed passes)."""
     r = _STATE.get("renderer")
     if r is None:
         try:
@@ -95,11 +134,14 @@ def offscreen_renderer() -> pyrender.OffscreenRenderer:
 
 def _patch(r: pyrender.OffscreenRenderer) -> None:
     inner = r._renderer
-    if getattr(inner, "_asdflow_single_sample", False):
+    if getattr(inner, "_asdflow_patched", False):
         return
     inner._configure_main_framebuffer = types.MethodType(_single_sample_framebuffer, inner)
+    inner._configure_forward_pass_viewport = types.MethodType(_forward_viewport_with_scissor, inner)
+    inner._read_main_framebuffer = types.MethodType(_read_window, inner)
     inner._delete_main_framebuffer()
-    inner._asdflow_single_sample = True
+    inner._asdflow_window = None
+    inner._asdflow_patched = True
 
 
 def gl_info(r: pyrender.OffscreenRenderer | None = None) -> dict:
@@ -117,7 +159,8 @@ def gl_info(r: pyrender.OffscreenRenderer | None = None) -> dict:
 @dataclass(frozen=True)
 class View:
     """A camera for one pass: OpenCV ``K`` (3, 3) (no skew) of the full image, ``world_from_camera``
-    (4, 4), the full image size, near/far planes (metres) and the rendered window (x0, y0, w, h)."""
+    (4, 4), the full image size, near/far planes (metres) and the window (x0, y0, w, h) of the
+    image that is rendered and read back (None = the whole image)."""
     K: np.ndarray
     world_from_camera: np.ndarray
     width: int
@@ -231,18 +274,28 @@ class SceneRenderer:
         if K[0, 1] != 0:
             raise ValueError("the renderer takes intrinsics without skew (K[0, 1] = 0)")
         cx, cy = opengl_principal_point(K)
-        x0, y0, w, h = view.window or (0, 0, view.width, view.height)
         cam = self.camera
         cam.fx, cam.fy = float(K[0, 0]), float(K[1, 1])
-        cam.cx, cam.cy = cx - x0, cy - y0
+        cam.cx, cam.cy = cx, cy
         cam.znear, cam.zfar = float(view.znear), float(view.zfar)
         self.scene.set_pose(self.camera_node, opengl_from_opencv_pose(view.world_from_camera))
-        self.renderer.viewport_width, self.renderer.viewport_height = int(w), int(h)
+        self.renderer.viewport_width, self.renderer.viewport_height = int(view.width), int(view.height)
 
-    def _render(self, view: View, flags, seg_node_map=None):
+    def _render(self, view: View, flags):
         self._set_view(view)
         _patch(self.renderer)
-        return self.renderer.render(self.scene, flags=flags | FLAGS, seg_node_map=seg_node_map)
+        inner = self.renderer._renderer
+        inner._asdflow_window = view.window
+        try:
+            out = self.renderer.render(self.scene, flags=flags | FLAGS)
+        finally:
+            inner._asdflow_window = None
+        if view.window is not None and not self.renderer._platform.supports_framebuffers():
+            # OSMesa draws into its default buffer, read back whole by pyrender: cut the window out
+            x0, y0, w, h = view.window
+            cut = lambda a: np.ascontiguousarray(a[y0:y0 + h, x0:x0 + w])
+            out = cut(out) if isinstance(out, np.ndarray) else tuple(cut(a) for a in out)
+        return out
 
     # -- passes --------------------------------------------------------------------------------
     def depth(self, view: View) -> np.ndarray:

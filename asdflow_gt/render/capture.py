@@ -9,10 +9,11 @@ Per camera and frame, with MSAA off (see :mod:`.backend`):
    tell the consistency check where depth is exactly affine in inverse;
 2. *rgb*: the lit, textured meshes;
 3. *background*: depth of the empty scene (every traffic participant hidden);
-4. *objects*: each participant in view alone, rendered only inside its projected bounding box (a
-   crop camera: principal point (cx - x0, cy - y0), a w x h viewport), never at full frame. The box
-   is the projection of the object's mesh clipped at the near plane, one pixel wider on each side;
-   an object mask that reaches an inner edge of its box is a renderer error.
+4. *objects*: each participant in view alone, rendered only inside its projected bounding box
+   (a scissor window of the full-frame camera, see :mod:`.backend`: bit-identical to the same
+   pixels of a full-frame render, at the cost of the window), never a full frame per object. The
+   box is the projection of the object's mesh clipped at the near plane, one pixel wider on each
+   side; an object mask that reaches an inner edge of its box is a renderer error.
 
 Objects whose box is empty (out of view) are hidden in every pass of that view.
 
@@ -365,6 +366,9 @@ def render_capture(scene: Scene, *, options: RenderOptions = RenderOptions(), pr
             "objects": len(comparison),
             "mask_mismatch_pixels": int(sum(c[0] for c in comparison)),
             "max_depth_difference_m": float(max(c[1] for c in comparison)),
+            "max_relative_depth_difference": float(max(c[2] for c in comparison)),
+            "pixels_compared": int(sum(c[4] for c in comparison)),
+            "pixels_over_1e-4_relative": int(sum(c[3] for c in comparison)),
             "crop_ms_per_object": round(1000 * timer.mean("objects"), 3),
             "full_frame_ms_per_object": round(1000 * timer.mean("objects_full_frame"), 3)}
     return RenderedSequence(capture, surfaces, dict(timer.seconds), stats)
@@ -378,11 +382,16 @@ def _check_inside(od: ObjectDepth, box, W: int, H: int, where: str) -> None:
                            f"the projected bounding box is too small")
 
 
-def _compare(full: np.ndarray, od: ObjectDepth) -> tuple[int, float]:
-    """(mask mismatch pixels, max |depth difference| on common pixels) of a full-frame object render."""
+def _compare(full: np.ndarray, od: ObjectDepth) -> tuple:
+    """A full-frame render of one object against its crop: (mask mismatch pixels, max |depth
+    difference| m, max relative difference, pixels over 1e-4 relative, pixels compared)."""
     x0, y0, x1, y1 = od.window
     placed = np.zeros_like(full)
     placed[y0:y1, x0:x1] = od.depth
     mismatch = int(np.count_nonzero((full > 0) != (placed > 0)))
     both = (full > 0) & (placed > 0)
-    return mismatch, float(np.abs(full[both] - placed[both]).max()) if both.any() else 0.0
+    if not both.any():
+        return mismatch, 0.0, 0.0, 0, 0
+    diff = np.abs(full[both] - placed[both])
+    rel = diff / full[both]
+    return mismatch, float(diff.max()), float(rel.max()), int(np.count_nonzero(rel > 1e-4)), int(both.sum())

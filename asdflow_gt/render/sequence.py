@@ -108,35 +108,39 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
         write_capture(rendered.capture, capture_dir)
         seconds["write_capture"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    forward = [read_sample(p, "forward") for p in summary.paths if not p.name.endswith(".backward.flow.exr")]
-    consistency = sequence_consistency(rendered, forward)
-    seconds["consistency"] = time.perf_counter() - t
-
     seq_dir = out / scene.name
-    seq_dir.mkdir(parents=True, exist_ok=True)
+    pic_dir = seq_dir / "pictures"
+    (pic_dir if pictures else seq_dir).mkdir(parents=True, exist_ok=True)
+    first = scene.frame_name(0)
+    levels, deepest = Counter(), Counter()
+    t_pictures = 0.0
+
+    def forward_samples():
+        """Read the forward samples back one at a time (a 1920x1080 sample holds ~0.5 GB)."""
+        nonlocal t_pictures
+        for p in summary.paths:
+            if p.name.endswith(".backward.flow.exr"):
+                continue
+            s = read_sample(p, "forward")
+            lv = [o["level"] for o in s.meta["objects"] if o["level"] is not None]
+            levels.update(lv)
+            deepest[max(lv, default=0)] += 1
+            if pictures and s.frame == first:
+                t0 = time.perf_counter()
+                write_picture(s, pic_dir / f"{s.camera}_{first}_flow.png")
+                t_pictures += time.perf_counter() - t0
+            yield s
+
+    t = time.perf_counter()
+    consistency = sequence_consistency(rendered, forward_samples())
+    seconds["consistency"] = time.perf_counter() - t - t_pictures
     if pictures:
         t = time.perf_counter()
-        pic_dir = seq_dir / "pictures"
-        pic_dir.mkdir(exist_ok=True)
-        first = scene.frame_name(0)
         for cam in scene.rig.cameras:
             cf = rendered.capture.camera_frame(first, cam.name)
             cv2.imwrite(str(pic_dir / f"{cam.name}_{first}_passes.png"), frame_picture(cf)[..., ::-1])
-            s = next((x for x in forward if x.camera == cam.name and x.frame == first), None)
-            if s is not None:
-                write_picture(s, pic_dir / f"{cam.name}_{first}_flow.png")
-        seconds["pictures"] = time.perf_counter() - t
-
-    levels = Counter()
-    deepest = Counter()
-    in_view = []
-    for s in forward:
-        lv = [o["level"] for o in s.meta["objects"] if o["level"] is not None]
-        levels.update(lv)
-        deepest[max(lv, default=0)] += 1
-    for cf in rendered.capture.frames_by_camera.values():
-        in_view.append(len(cf.objects))
+        seconds["pictures"] = time.perf_counter() - t + t_pictures
+    in_view = [len(cf.objects) for cf in rendered.capture.frames_by_camera.values()]
     seconds["total"] = time.perf_counter() - t_start + sum((extra_seconds or {}).values())
     report = {
         "sequence": scene.name, "seed": scene.seed, "scene_hash": scene_hash(scene),
