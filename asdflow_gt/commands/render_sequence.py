@@ -69,16 +69,25 @@ def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_
         write_scene(scene, save_scene)
     render_update, render_close = progress_bar(f"render {scene.name}")
     sample_update, sample_close = progress_bar("samples")
+    open_bars = {"render": render_close, "samples": sample_close}
+
+    def close(name):
+        if name in open_bars:
+            open_bars.pop(name)()
+
+    def on_render(done, total):
+        render_update(done, total)
+        if done == total:
+            close("render")
     try:
         report = run(scene, out, capture_dir=capture_dir, direction=direction,
                      flow_options=FlowOptions(levels=levels),
                      render_options=RenderOptions(compare_full_frame=compare_full_frame),
                      pictures=not no_pictures, extra_seconds=seconds,
-                     render_progress=lambda d, n: (render_update(d, n), d == n and render_close()),
-                     sample_progress=sample_update)
+                     render_progress=on_render, sample_progress=sample_update)
     finally:
-        render_close()
-        sample_close()
+        close("render")
+        close("samples")
     c = report["consistency"]["sequence"]
     lv = " ".join(f"{k}:{v}" for k, v in report["levels"]["objects_per_level"].items()) or "none"
     photo = c.get("photometric", {})
