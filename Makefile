@@ -82,3 +82,15 @@ demo-data: $(STAMP)
 	$(VENV)/bin/asdflow-gt export out/demo/data --format flo --out out/demo/export/flo
 	$(VENV)/bin/asdflow-gt export out/demo/data --format asd --out out/demo/export/asd --missing-rgb grey
 	$(VENV)/bin/asdflow-gt show out/demo/data analytic_0000/front/000000 --out out/demo/pictures/show_front_000000.png
+
+# render-sequence (issue 3): one procedural town sequence, e.g. `make render SEED=7 RES=960x540`
+SEED ?= 0
+FRAMES ?= 10
+RES ?= 480x270
+.PHONY: render demo-analytic
+render: $(STAMP)
+	$(PY) -m asdflow_gt.cli render-sequence --seed $(SEED) --frames $(FRAMES) --resolution $(RES) \
+		--out out/render --capture-dir out/render-capture/town_$(SEED) --compare-full-frame
+
+demo-analytic: $(STAMP)
+	$(PY) -m asdflow_gt.demo --analytic --out out/demo-analytic

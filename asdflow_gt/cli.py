@@ -24,6 +24,7 @@ COMMANDS = {
     "export": "asdflow_gt.commands.export:export",
     "show": "asdflow_gt.commands.show:show",
     "track": "asdflow_gt.commands.track:track",
+    "render-sequence": "asdflow_gt.commands.render_sequence:render_sequence",
 }
 
 
