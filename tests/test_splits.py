@@ -134,3 +134,28 @@ def test_kill_9_mid_run_then_rerun_gives_identical_output(tmp_path):
     assert r.returncode == 0, r.stderr
     assert f"{6 - done} built, {done} already done" in r.stdout
     assert data_digest(out) == data_digest(ref)
+
+
+def test_mini_split_end_to_end(tmp_path):
+    """The shipped mini split, rendered by the procedural town, verified and read back."""
+    cfg = load_split(REPO / "pipelines" / "splits" / "mini.yaml")
+    out = tmp_path / "mini"
+    summary = build_split(cfg, out, jobs=2)
+    n = cfg.sequences * (cfg.frames - 1) * len(cfg.cameras)
+    assert summary.samples == n and summary.built == cfg.sequences
+    assert set(summary.stages) == {"render", "flow", "encode"} and summary.peak_rss_mb
+    assert main(["verify", str(out)]) == 0
+    samples = list(iter_samples(out))
+    assert len(samples) == n
+    assert {s.sequence for s in samples} == {f"mini_{i:04d}" for i in range(cfg.sequences)}
+    assert max(max(s.levels) for s in samples) >= 3          # occlusions several levels deep
+    assert all(s.rgb is not None for s in samples)
+
+
+def test_town_split_is_identical_across_backends(tmp_path):
+    cfg = load_split(write_split(tmp_path / "s.yaml", source="town", sequences=2, frames=2,
+                                 resolution="96x54", scene={}))
+    build_split(cfg, tmp_path / "j1", jobs=1)
+    build_split(cfg, tmp_path / "dask", jobs=2, cluster="local")
+    a, b = data_digest(tmp_path / "j1"), data_digest(tmp_path / "dask")
+    assert len(a) >= 4 and a == b

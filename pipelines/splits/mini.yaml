@@ -1,9 +1,9 @@
-# A quick check of the whole pipeline: a few short, small sequences (about a minute on 2 CPU cores).
+# A quick check of the whole pipeline: a few short, small sequences (about 20 s on 2 CPU cores).
 format: asdflow-split/1
 name: mini
 seed: 7
-sequences: 3
-frames: 4
+sequences: 4
+frames: 6
 cameras: [front, back]
 resolution: 320x180
 source: town
