@@ -115,7 +115,61 @@ def bench_encode(quick: bool) -> dict:
     return out
 
 
-STAGES = {"flow": bench_flow, "encode": bench_encode}
+def bench_render(quick: bool) -> dict:
+    """Town 0 at 1920x1080, front camera, 2 frames: every pass timed by the renderer itself; every
+    object of frame 0 also rendered at full frame to compare (crop pixels are bit-identical)."""
+    import dataclasses
+    from asdflow_gt.render.capture import RenderOptions, render_capture
+    from asdflow_gt.render.town import town_scene
+    scene = town_scene(0, n_frames=2, width=1920, height=1080).with_overrides(cameras=["front"])
+    scene = dataclasses.replace(scene, name="bench_render")
+    r = render_capture(scene, options=RenderOptions(compare_full_frame=True))
+    ms, calls = r.stats["mean_ms"], r.stats["passes"]
+    cmp_ = r.stats["full_frame_comparison"]
+    frames = calls["full"]
+    objects_per_frame = calls["objects"] / frames
+    crop_all = ms["objects"] * objects_per_frame
+    full_all = cmp_["full_frame_ms_per_object"] * objects_per_frame
+    passes = ms["full"] + ms["rgb"] + ms["background"] + crop_all
+    return {"resolution": [1920, 1080], "camera_frames": frames, "objects_per_camera_frame": objects_per_frame,
+            "mean_crop_pixels": round(r.stats["mean_crop_pixels"]),
+            "pass_ms": {k: ms[k] for k in ("full", "rgb", "background", "objects", "objects_full_frame")},
+            "objects_ms_per_camera_frame": round(crop_all, 1),
+            "objects_full_frame_ms_per_camera_frame": round(full_all, 1),
+            "crop_speedup": round(full_all / crop_all, 2),
+            "all_passes_ms_per_camera_frame": round(passes, 1),
+            "full_render_equivalents": round(passes / ms["rgb"], 2),
+            "full_render_equivalents_vs_id_pass": round(passes / ms["full"], 2),
+            "crop_vs_full_frame": {k: cmp_[k] for k in ("objects", "mask_mismatch_pixels", "max_depth_difference_m")}}
+
+
+def bench_end_to_end(quick: bool) -> dict:
+    """The mini split built from scratch by the CLI (a fresh process each, as a user runs it) with
+    --jobs 1 and --jobs 2, on the same machine in the same run; the run report gives the stages."""
+    import subprocess
+    split = ROOT / "pipelines" / "splits" / "mini.yaml"
+    out = {}
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        for jobs in (1, 2):
+            data = tmp / f"j{jobs}"
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "build-split", str(split), "--out", str(data),
+                            "--jobs", str(jobs)], check=True, capture_output=True, cwd=ROOT)
+            dt = time.perf_counter() - t
+            report = json.loads(next((data / "run").glob("report-*.json")).read_text())["summary"]
+            out[f"jobs_{jobs}"] = {"seconds": round(dt, 2), "samples": report["samples"],
+                                   "samples_per_second": round(report["samples"] / dt, 2),
+                                   "stage_seconds": {k: round(v, 2) for k, v in report["stages"].items()},
+                                   "peak_rss_mb_per_worker": report["peak_rss_mb"]}
+    finally:
+        shutil.rmtree(tmp)
+    out["scaling_2_jobs"] = round(out["jobs_2"]["samples_per_second"] / out["jobs_1"]["samples_per_second"], 2)
+    out["split"] = "mini"
+    return out
+
+
+STAGES = {"flow": bench_flow, "encode": bench_encode, "render": bench_render, "end_to_end": bench_end_to_end}
 
 
 def versions() -> dict:

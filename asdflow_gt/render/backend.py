@@ -116,6 +116,32 @@ def _read_window(self, scene, flags):
     return np.ascontiguousarray(color), depth
 
 
+def _update_context_once_per_scene(self, scene, flags) -> None:
+    """pyrender's ``_update_context`` (upload new meshes and textures), skipped while the scene and
+    its mesh and light sets are those of the last pass: our scenes only toggle visibility and move
+    nodes, and the stock version walks every primitive's textures on every pass."""
+    key = (len(scene.meshes), len(scene.lights), int(flags) & int(pyrender.RenderFlags.SHADOWS_ALL))
+    if getattr(self, "_asdflow_ctx_scene", None) is scene and self._asdflow_ctx_key == key:
+        return
+    type(self)._update_context(self, scene, flags)
+    self._asdflow_ctx_scene, self._asdflow_ctx_key = scene, key
+
+
+def _sorted_visible_mesh_nodes(self, scene):
+    """pyrender's draw order (solid then transparent, far to near) over the visible nodes only.
+    Python's sort is stable, so the visible nodes keep exactly the order the stock function gives
+    them among all nodes: the same draws, the same pixels, without sorting hidden nodes."""
+    cam_loc = scene.get_pose(scene.main_camera_node)[:3, 3]
+    solid, trans = [], []
+    for node in scene.mesh_nodes:
+        if node.mesh.is_visible:
+            (trans if node.mesh.is_transparent else solid).append(node)
+    key = lambda n: -np.linalg.norm(scene.get_pose(n)[:3, 3] - cam_loc)
+    trans.sort(key=key)
+    solid.sort(key=key)
+    return solid + trans
+
+
 def offscreen_renderer() -> pyrender.OffscreenRenderer:
     """The process's renderer (created once; its GL renderer patched: MSAA off, windowed passes)."""
     r = _STATE.get("renderer")
@@ -139,6 +165,8 @@ def _patch(r: pyrender.OffscreenRenderer) -> None:
     inner._configure_main_framebuffer = types.MethodType(_single_sample_framebuffer, inner)
     inner._configure_forward_pass_viewport = types.MethodType(_forward_viewport_with_scissor, inner)
     inner._read_main_framebuffer = types.MethodType(_read_window, inner)
+    inner._update_context = types.MethodType(_update_context_once_per_scene, inner)
+    inner._sorted_mesh_nodes = types.MethodType(_sorted_visible_mesh_nodes, inner)
     inner._delete_main_framebuffer()
     inner._asdflow_window = None
     inner._asdflow_patched = True
