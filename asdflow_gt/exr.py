@@ -25,10 +25,12 @@ _threads_set = False
 
 
 def _use_threads() -> None:
-    """Let OpenEXR compress scanline blocks on every core (the bytes do not depend on it)."""
+    """Let OpenEXR compress scanline blocks on every core (the bytes do not depend on it), or on
+    ``ASDFLOW_EXR_THREADS`` threads (split workers run one each, so as not to oversubscribe)."""
     global _threads_set
     if not _threads_set:
-        OpenEXR.set_global_thread_count(min(os.cpu_count() or 1, 8))
+        n = int(os.environ.get("ASDFLOW_EXR_THREADS") or min(os.cpu_count() or 1, 8))
+        OpenEXR.set_global_thread_count(max(n, 0))
         _threads_set = True
 
 

@@ -274,6 +274,10 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
     facts = []
     if todo:
         client = local = None
+        saved_env = os.environ.get("ASDFLOW_EXR_THREADS")
+        if jobs > 1 or scheduler or cluster:
+            # each worker compresses with one thread; set before the workers start (they inherit it)
+            os.environ["ASDFLOW_EXR_THREADS"] = saved_env or "1"
         if scheduler or cluster:
             from dask.distributed import Client, LocalCluster
             if cluster == "local":
@@ -299,6 +303,8 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
                 client.close()
             if local is not None:
                 local.close()
+            if saved_env is None:
+                os.environ.pop("ASDFLOW_EXR_THREADS", None)
     if only is None:
         manifest = split_manifest(cfg, out)
         from .sample import meta_bytes
