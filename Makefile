@@ -24,6 +24,9 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m asdflow_gt.demo --out out/demo
 
+bench: $(STAMP)
+	$(PY) benchmarks/bench.py
+
 clean:
 	rm -rf out build .pytest_cache
 

@@ -139,6 +139,18 @@ def sequence_capture(cfg: SplitConfig, index: int):
     return cap, seconds
 
 
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process in MB (VmHWM: ru_maxrss survives exec on Linux, so
+    a process started from a large one would report its parent's peak)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return round(int(line.split()[1]) / 1024, 1)
+    except OSError:
+        pass
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+
+
 def build_sequence(config: dict, index: int, out: str) -> dict:
     """One task (run in a worker): render, compute and shard sequence ``index`` of the split.
 
@@ -179,7 +191,7 @@ def build_sequence(config: dict, index: int, out: str) -> dict:
             "bytes": manifest["counts"]["bytes"], "seconds": {k: round(v, 3) for k, v in timings.items()},
             "seconds_total": round(time.perf_counter() - t0, 3),
             "render_passes": {k: round(v, 3) for k, v in render_seconds.items()},
-            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+            "peak_rss_mb": peak_rss_mb(),
             "pid": os.getpid()}
 
 

@@ -183,11 +183,58 @@ def machine() -> dict:
             "processor": platform.processor() or platform.machine()}
 
 
+def table(r: dict) -> str:
+    """The results table of BENCHMARKS.md (goal column as in the issue)."""
+    f, e, rd, ee = r.get("flow", {}), r.get("encode", {}), r.get("render", {}), r.get("end_to_end", {})
+    ok = lambda c: "met" if c else "**not met**"
+    rows = ["| stage | measured | compared with (same run) | goal | status |", "|---|---|---|---|---|"]
+    if f:
+        rows.append(f"| flow (unproject -> stratify), 1920x1080, {f['objects']} objects, {f['amodal_pixels']:,} amodal px, "
+                    f"levels {f['levels'][-1]} | {f['ms_per_sample']} ms/sample (best {f['ms_best']}) | memory floor "
+                    f"{f['floor_ms']} ms ({(f['bytes_read'] + f['bytes_written']) / 1e6:.0f} MB read+written): "
+                    f"**{f['ratio_to_floor']}x**; dense version {f['dense_ms']:.0f} ms: **{f['speedup_vs_dense']}x faster** "
+                    f"| <= 3x floor; >= 10x dense | {ok(f['ratio_to_floor'] <= 3)}; {ok(f['speedup_vs_dense'] >= 10)} |")
+    if rd:
+        rows.append(f"| per-object rendering, 1920x1080, {rd['objects_per_camera_frame']:.0f} objects per camera-frame | "
+                    f"{rd['objects_ms_per_camera_frame']} ms per camera-frame for all objects | full-frame render per "
+                    f"object {rd['objects_full_frame_ms_per_camera_frame']} ms: **{rd['crop_speedup']}x faster**; all passes "
+                    f"{rd['all_passes_ms_per_camera_frame']} ms = **{rd['full_render_equivalents']} full-scene (RGB) renders** "
+                    f"({rd['full_render_equivalents_vs_id_pass']} id passes) | >= 5x; <= 3 full-scene renders | "
+                    f"{ok(rd['crop_speedup'] >= 5)}; {ok(rd['full_render_equivalents'] <= 3)} |")
+    if e:
+        rows.append(f"| encoding, 1080p sample ({e['channels']} channels) | ZIP {e['zip']['bytes'] / 1e6:.1f} MB, "
+                    f"{e['zip']['ms']} ms (zstd {e['zstd']['bytes'] / 1e6:.1f} MB, {e['zstd']['ms']} ms) | raw "
+                    f"{e['raw_bytes'] / 1e6:.0f} MB: **{100 * e['fraction_of_raw']:.1f}%**; savez_compressed "
+                    f"{e['savez_compressed']['bytes'] / 1e6:.1f} MB, {e['savez_compressed']['ms']} ms: "
+                    f"**{e['speedup_vs_savez']}x faster** | <= 10% of raw, lossless, faster than savez | "
+                    f"{ok(e['fraction_of_raw'] <= 0.1)}; {ok(e['speedup_vs_savez'] > 1)} |")
+    if ee:
+        j1, j2 = ee["jobs_1"], ee["jobs_2"]
+        mem = max(j2["peak_rss_mb_per_worker"].values())
+        rows.append(f"| end to end, mini split ({j1['samples']} samples) | --jobs 2: {j2['samples_per_second']} samples/s "
+                    f"({j2['seconds']} s), peak {mem:.0f} MB per worker | --jobs 1: {j1['samples_per_second']} samples/s "
+                    f"({j1['seconds']} s): **{ee['scaling_2_jobs']}x** | >= 1.7x | {ok(ee['scaling_2_jobs'] >= 1.7)} |")
+    return "\n".join(rows)
+
+
+def write_markdown(results: dict, path: Path) -> None:
+    """Replace the generated block of BENCHMARKS.md (between the markers) with the current table."""
+    text = path.read_text() if path.exists() else "<!-- results -->\n<!-- /results -->\n"
+    head, rest = text.split("<!-- results -->", 1)
+    _, tail = rest.split("<!-- /results -->", 1)
+    m = results["machine"]
+    block = (f"Measured {results['date']} on {m['cpus']} CPU cores ({m['processor']}, {m['platform']}), "
+             f"Python {m['python']}, no GPU; " + ", ".join(f"{k} {v}" for k, v in results["versions"].items()) +
+             ".\n\n" + table(results) + "\n")
+    path.write_text(head + "<!-- results -->\n" + block + "<!-- /results -->" + tail)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--only", default=None, help="comma-separated stages")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
+    ap.add_argument("--markdown", default=str(ROOT / "BENCHMARKS.md"), help="'' to skip")
     a = ap.parse_args(argv)
     stages = a.only.split(",") if a.only else list(STAGES)
     path = Path(a.out)
@@ -202,7 +249,9 @@ def main(argv=None) -> int:
     results["versions"] = versions()
     results["date"] = time.strftime("%Y-%m-%d")
     path.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
-    print(f"results in {path}", file=sys.stderr)
+    if a.markdown:
+        write_markdown(results, Path(a.markdown))
+    print(f"results in {path}" + (f", table in {a.markdown}" if a.markdown else ""), file=sys.stderr)
     return 0
 
 
