@@ -81,6 +81,9 @@ class WindowFlow:
     z1: np.ndarray
 
 
+BLOCK_PIXELS = 1 << 15
+
+
 def window_flow(depth: np.ndarray, x0: int, y0: int, K0, K1, cam1_from_cam0) -> WindowFlow:
     """:func:`rigid_flow` of every pixel of a depth window, folded into one 3x3 map per surface.
 
@@ -94,44 +97,85 @@ def window_flow(depth: np.ndarray, x0: int, y0: int, K0, K1, cam1_from_cam0) -> 
     b = K1 @ t
     us = np.arange(x0, x0 + w, dtype=np.float64)
     vs = np.arange(y0, y0 + h, dtype=np.float64)
-    d = depth.astype(np.float64)
-    q = np.empty((3, h, w))
-    for i in range(3):                                   # q_i = (A p)_i d + b_i, in place
-        np.add((A[i, 0] * us + A[i, 2])[None, :], (A[i, 1] * vs)[:, None], out=q[i])
-        q[i] *= d
-        q[i] += b[i]
-    ok = q[2] > 0
-    ok &= depth > 0
-    z1 = np.where(ok, q[2], 0.0).astype(np.float32)
-    inv = np.divide(1.0, q[2], out=q[2], where=ok)       # q[2] now holds 1 / z1 where ok
-    q[0] *= inv
-    q[1] *= inv
-    q[0] -= us[None, :]
-    q[1] -= vs[:, None]
-    du, dv = q[0].astype(np.float32), q[1].astype(np.float32)
-    bad = ~ok
-    du[bad] = 0
-    dv[bad] = 0
+    row = [A[i, 0] * us + A[i, 2] for i in range(3)]     # the u part of (A p)_i, per column
+    du = np.empty((h, w), np.float32)
+    dv = np.empty((h, w), np.float32)
+    z1 = np.empty((h, w), np.float32)
+    ok = np.empty((h, w), bool)
+    step = max(1, BLOCK_PIXELS // max(w, 1))            # row blocks whose scratch stays in cache
+    q = np.empty((3, step, w))
+    for r0 in range(0, h, step):
+        r1 = min(r0 + step, h)
+        n = r1 - r0
+        qq, d = q[:, :n], depth[r0:r1]
+        for i in range(3):                               # q_i = (A p)_i d + b_i, in place
+            np.add(row[i][None, :], (A[i, 1] * vs[r0:r1])[:, None], out=qq[i])
+            qq[i] *= d
+            qq[i] += b[i]
+        o = ok[r0:r1]
+        np.greater(qq[2], 0, out=o)
+        o &= d > 0
+        np.copyto(z1[r0:r1], qq[2])
+        np.divide(1.0, qq[2], out=qq[2], where=o)       # qq[2] now holds 1 / z1 where ok
+        qq[0] *= qq[2]
+        qq[1] *= qq[2]
+        qq[0] -= us[None, :]
+        qq[1] -= vs[r0:r1, None]
+        np.copyto(du[r0:r1], qq[0], casting="same_kind")
+        np.copyto(dv[r0:r1], qq[1], casting="same_kind")
+        bad = ~o
+        du[r0:r1][bad] = 0
+        dv[r0:r1][bad] = 0
+        z1[r0:r1][bad] = 0
     return WindowFlow(x0, y0, du, dv, ok, z1)
+
+
+def _where(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero`` of a 2-D mask, skipping the scan when nothing is set (the usual case)."""
+    if not mask.any():
+        return np.empty(0, np.intp), np.empty(0, np.intp)
+    return np.nonzero(mask)
 
 
 def max_depth_2x2(depth1: np.ndarray) -> np.ndarray:
     """D[y, x] = largest of the depths at (x, y), (x+1, y), (x, y+1), (x+1, y+1) (clamped at the
     border; no surface = +inf): the bound used by the occlusion test, computed once per frame."""
-    far = np.where(depth1 > 0, depth1, np.float32(np.inf)).astype(np.float32)
-    far = np.pad(far, ((0, 1), (0, 1)), mode="edge")
-    return np.maximum(np.maximum(far[:-1, :-1], far[:-1, 1:]), np.maximum(far[1:, :-1], far[1:, 1:]))
+    far = np.where(depth1 > 0, depth1, np.float32(np.inf)).astype(np.float32, copy=False)
+    out = np.empty_like(far)
+    np.maximum(far[:, :-1], far[:, 1:], out=out[:, :-1])      # horizontal pairs
+    out[:, -1] = far[:, -1]
+    np.maximum(out[:-1], out[1:], out=out[:-1])                # then vertical pairs (row r with r+1)
+    return out
 
 
-def not_occluded(u1, v1, z1, dmax: np.ndarray, rel_tol: float, abs_tol: float) -> np.ndarray:
-    """Inside the image at t+1 and not behind the surface rendered there (see module doc).
-    ``dmax`` is :func:`max_depth_2x2` of the depth at t+1; inputs are arrays of one shape."""
-    h, w = dmax.shape
-    inside = (u1 >= -0.5) & (u1 < w - 0.5) & (v1 >= -0.5) & (v1 < h - 0.5)
-    x = np.clip(np.floor(np.where(inside, u1, 0)).astype(np.int64), 0, w - 1)
-    y = np.clip(np.floor(np.where(inside, v1, 0)).astype(np.int64), 0, h - 1)
-    d = dmax[y, x]
-    return inside & (z1 <= d * (1.0 + rel_tol) + abs_tol)
+def noc_map(du: np.ndarray, dv: np.ndarray, z1: np.ndarray, ok: np.ndarray, dmax: np.ndarray,
+            rel_tol: float, abs_tol: float) -> np.ndarray:
+    """Inside the image at t+1 and not behind the surface rendered there (see module doc), for
+    every pixel of a frame's flow (du, dv px, z1 metres, ok: (H, W)); ``dmax`` is
+    :func:`max_depth_2x2` of the depth at t+1. Row blocks keep the scratch in cache."""
+    h, w = du.shape
+    out = np.empty((h, w), bool)
+    flat = dmax.ravel()
+    us = np.arange(w, dtype=np.float32)[None, :]
+    step = max(1, BLOCK_PIXELS // max(w, 1))
+    for r0 in range(0, h, step):
+        r1 = min(r0 + step, h)
+        u1 = du[r0:r1] + us
+        v1 = dv[r0:r1] + np.arange(r0, r1, dtype=np.float32)[:, None]
+        o = out[r0:r1]
+        np.greater_equal(u1, -0.5, out=o)
+        o &= u1 < w - 0.5
+        o &= v1 >= -0.5
+        o &= v1 < h - 0.5
+        o &= ok[r0:r1]
+        xi = np.floor(u1, out=u1).astype(np.int32)
+        yi = np.floor(v1, out=v1).astype(np.int32)
+        np.clip(xi, 0, w - 1, out=xi)
+        np.clip(yi, 0, h - 1, out=yi)
+        yi *= w
+        yi += xi
+        o &= z1[r0:r1] <= flat[yi] * np.float32(1.0 + rel_tol) + np.float32(abs_tol)
+    return out
 
 
 @dataclass
@@ -196,7 +240,7 @@ def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0
     v = np.where(bg, background.dv, np.float32(0))
     ok = bg & background.ok
     z1 = np.where(bg, background.z1, np.float32(0))
-    redo = [(None, np.nonzero(bg & ~depth_agrees(depth, cf0.background)))]
+    redo = [(None, _where(bg & ~depth_agrees(depth, cf0.background)))]
     for o in objects:
         h, w = o.mask.shape
         win = (slice(o.y0, o.y0 + h), slice(o.x0, o.x0 + w))
@@ -206,7 +250,7 @@ def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0
         # recompute from the full-scene depth: visible pixels whose depth disagrees with the
         # object's, and visible pixels of this id outside its amodal mask (tolerated by the check)
         bad = (m & ~depth_agrees(depth[win], o.depth)) | ((inst[win] == o.instance_id) & ~o.mask & surface[win])
-        rows, cols = np.nonzero(bad)
+        rows, cols = _where(bad)
         redo.append((o, (rows + o.y0, cols + o.x0)))
     wc0 = poses0.world_from_camera[cf0.camera]
     for o, (rows, cols) in redo:
@@ -224,11 +268,36 @@ def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0
         du, dv, okk, _, _, zz = rigid_flow(cols.astype(np.float64), rows.astype(np.float64),
                                            depth[rows, cols], cf0.intrinsics.K, K1, T)
         u[rows, cols], v[rows, cols], ok[rows, cols], z1[rows, cols] = du, dv, okk, np.where(okk, zz, 0)
-    us = np.arange(depth.shape[1], dtype=np.float32)[None, :]
-    vs = np.arange(depth.shape[0], dtype=np.float32)[:, None]
-    noc = ok & not_occluded(us + u, vs + v, z1, dmax1, opts.noc_rel_tol, opts.noc_abs_tol)
+    noc = noc_map(u, v, z1, ok, dmax1, opts.noc_rel_tol, opts.noc_abs_tol)
     return {"full.u": u, "full.v": v, "full.valid": ok.astype(np.uint32), "full.noc": noc.astype(np.uint32),
             "full.instance": inst.astype(np.uint32)}
+
+
+def _level_layer(objects: list, H: int, W: int) -> dict:
+    """The seven (H, W) channels of one occlusion level from its objects' crops. Objects of a level
+    never overlap, so a crop whose box meets no other box of the level is copied as a block (its
+    arrays are 0 outside the mask); otherwise only its mask pixels are copied."""
+    layer = {f: np.zeros((H, W), np.float32 if f in ("u", "v") else np.uint32)
+             for f in ("u", "v", "mask", "valid", "visible", "instance", "class")}
+    boxes = [(o.x0, o.y0, o.x0 + o.mask.shape[1], o.y0 + o.mask.shape[0]) for o in objects]
+    for i, o in enumerate(objects):
+        x0, y0, x1, y1 = boxes[i]
+        win = (slice(y0, y1), slice(x0, x1))
+        m = o.mask
+        alone = not any(j != i and x0 < b[2] and b[0] < x1 and y0 < b[3] and b[1] < y1 for j, b in enumerate(boxes))
+        if alone:
+            layer["u"][win] = o.flow.du
+            layer["v"][win] = o.flow.dv
+            layer["mask"][win] = m
+            layer["valid"][win] = o.flow.ok
+            layer["visible"][win] = o.visible
+            np.multiply(m, o.instance_id, out=layer["instance"][win], casting="unsafe")
+            np.multiply(m, o.class_id, out=layer["class"][win], casting="unsafe")
+        else:
+            for f, src in (("u", o.flow.du), ("v", o.flow.dv), ("mask", m), ("valid", o.flow.ok),
+                           ("visible", o.visible), ("instance", o.instance_id), ("class", o.class_id)):
+                np.copyto(layer[f][win], src, where=m, casting="unsafe")
+    return layer
 
 
 def config_hash(config: dict) -> str:
@@ -259,18 +328,8 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
     H, W = cf0.intrinsics.shape
     present = sorted(set(strat.levels.values()))
     for n in present:
-        layer = {f: np.zeros((H, W), np.float32 if f in ("u", "v") else np.uint32)
-                 for f in ("u", "v", "mask", "valid", "visible", "instance", "class")}
-        for o in take:
-            if strat.levels.get(o.instance_id) != n:
-                continue
-            h, w = o.mask.shape
-            win = (slice(o.y0, o.y0 + h), slice(o.x0, o.x0 + w))
-            m = o.mask
-            for f, src in (("u", o.flow.du), ("v", o.flow.dv), ("mask", m), ("valid", o.flow.ok),
-                           ("visible", o.visible), ("instance", o.instance_id), ("class", o.class_id)):
-                np.copyto(layer[f][win], src, where=m, casting="unsafe")
-        channels.update({f"M{n}.{f}": a for f, a in layer.items()})
+        channels.update({f"M{n}.{f}": a for f, a in
+                         _level_layer([o for o in take if strat.levels.get(o.instance_id) == n], H, W).items()})
 
     meta = _meta(source, cf0, cf1, frame0, frame1, camera, poses0, poses1, objects, take, strat,
                  present, options, direction)
@@ -287,7 +346,7 @@ def _meta(source, cf0, cf1, frame0, frame1, camera, poses0, poses1, objects, tak
     dropped = dict(strat.dropped)
     obj_meta = []
     for o in objects:
-        ys, xs = np.nonzero(o.mask)
+        ys, xs = np.flatnonzero(o.mask.any(axis=1)), np.flatnonzero(o.mask.any(axis=0))
         amodal = int(o.mask.sum())
         visible = int(o.visible.sum())
         entry = {"instance_id": o.instance_id, "class_id": o.class_id,

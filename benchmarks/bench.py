@@ -61,9 +61,22 @@ def street_1080p(n_objects=20, width=1920, height=1080):
 
 
 def memcpy_seconds(nbytes: int, repeat=5) -> float:
+    """Best time to copy ``nbytes`` between two arrays already in memory (the strict floor)."""
     src = np.ones(nbytes // 8, np.float64)
     dst = np.empty_like(src)
+    np.copyto(dst, src)
     return min(timed(lambda: np.copyto(dst, src), repeat)[:2])
+
+
+def fresh_copy_seconds(nbytes: int, repeat=3) -> float:
+    """Best time to copy ``nbytes`` into newly allocated memory (what producing new arrays costs:
+    the kernel must supply and clear every page)."""
+    src = np.ones(nbytes // 8, np.float64)
+
+    def copy():
+        dst = np.empty_like(src)
+        np.copyto(dst, src)
+    return min(timed(copy, repeat)[:2])
 
 
 def bench_flow(quick: bool) -> dict:
@@ -78,11 +91,13 @@ def bench_flow(quick: bool) -> dict:
         sum(o.depth.nbytes for o in cf0.objects.values())
     written = sum(a.nbytes for a in sample.channels.values())
     floor = memcpy_seconds(read + written)
+    fresh = fresh_copy_seconds(read + written)
     dense_t, _, _ = timed(lambda: dense_layers(cap, "000000", "000001", "front"), 1 if quick else 2)
     return {"ms_per_sample": round(med * 1e3, 1), "ms_best": round(best * 1e3, 1),
             "resolution": [1920, 1080], "objects": len(cf0.objects), "levels": sample.levels,
             "amodal_pixels": amodal, "bytes_read": read, "bytes_written": written,
             "floor_ms": round(floor * 1e3, 1), "ratio_to_floor": round(med / floor, 2),
+            "fresh_copy_ms": round(fresh * 1e3, 1), "ratio_to_fresh_copy": round(med / fresh, 2),
             "dense_ms": round(dense_t * 1e3, 1), "speedup_vs_dense": round(dense_t / med, 1)}
 
 
@@ -191,8 +206,9 @@ def table(r: dict) -> str:
     if f:
         rows.append(f"| flow (unproject -> stratify), 1920x1080, {f['objects']} objects, {f['amodal_pixels']:,} amodal px, "
                     f"levels {f['levels'][-1]} | {f['ms_per_sample']} ms/sample (best {f['ms_best']}) | memory floor "
-                    f"{f['floor_ms']} ms ({(f['bytes_read'] + f['bytes_written']) / 1e6:.0f} MB read+written): "
-                    f"**{f['ratio_to_floor']}x**; dense version {f['dense_ms']:.0f} ms: **{f['speedup_vs_dense']}x faster** "
+                    f"{f['floor_ms']} ms ({(f['bytes_read'] + f['bytes_written']) / 1e6:.0f} MB read+written, hot memory): "
+                    f"**{f['ratio_to_floor']}x** (copy into new memory {f['fresh_copy_ms']} ms: "
+                    f"{f['ratio_to_fresh_copy']}x); dense version {f['dense_ms']:.0f} ms: **{f['speedup_vs_dense']}x faster** "
                     f"| <= 3x floor; >= 10x dense | {ok(f['ratio_to_floor'] <= 3)}; {ok(f['speedup_vs_dense'] >= 10)} |")
     if rd:
         rows.append(f"| per-object rendering, 1920x1080, {rd['objects_per_camera_frame']:.0f} objects per camera-frame | "
