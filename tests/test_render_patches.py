@@ -29,3 +29,23 @@ def test_patched_passes_equal_stock_pyrender():
             assert np.array_equal(a.objects[oid].depth, b.objects[oid].depth)
             objects += 1
     assert objects > 10
+
+
+def test_object_passes_give_exactly_the_full_scene_depth_where_visible():
+    """Every pass uses the id pass's shader program, so at a visible pixel the object-alone depth
+    is bit-identical to the full-scene depth (pyrender's depth-only program once differed on a
+    face seen edge-on, which the capture check rightly rejected)."""
+    compared = 0
+    for seed, density in ((3466196061, 0.3), (5, 1.0)):
+        scene = town_scene(seed, n_frames=2, width=160, height=90, density=density)
+        cap = render_capture(scene).capture
+        for (frame, cam), cf in cap.frames_by_camera.items():
+            for oid, od in cf.objects.items():
+                x0, y0, x1, y1 = od.window
+                vis = (cf.instance[y0:y1, x0:x1] == oid)
+                assert (od.depth[vis] > 0).all(), (frame, cam, oid)
+                assert np.array_equal(cf.depth[y0:y1, x0:x1][vis], od.depth[vis]), (frame, cam, oid)
+                compared += int(vis.sum())
+            bg = cf.instance == 0
+            assert np.array_equal(cf.depth[bg], cf.background[bg]), (frame, cam)
+    assert compared > 1000

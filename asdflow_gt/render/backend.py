@@ -109,7 +109,7 @@ def _read_window(self, scene, flags):
     hit = d < 1.0
     ndc = 2.0 * d - 1.0
     depth = np.where(hit, 2.0 * n * f / np.where(hit, f + n - ndc * (f - n), 1.0), 0.0).astype(np.float32)
-    if flags & pyrender.RenderFlags.DEPTH_ONLY:
+    if flags & pyrender.RenderFlags.DEPTH_ONLY or getattr(self, "_asdflow_depth_only", False):
         return depth
     raw = GL.glReadPixels(x0, gl_y, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
     color = np.flip(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3), axis=0)
@@ -327,8 +327,21 @@ class SceneRenderer:
 
     # -- passes --------------------------------------------------------------------------------
     def depth(self, view: View) -> np.ndarray:
-        """z-depth of the visible nodes, (h, w) float32 metres, 0 = nothing."""
-        return np.ascontiguousarray(self._render(view, pyrender.RenderFlags.DEPTH_ONLY), np.float32)
+        """z-depth of the visible nodes, (h, w) float32 metres, 0 = nothing.
+
+        Drawn with the id pass's (FLAT) shader program, colour not read back: a surface's
+        fragments, and so its depth, are then exactly those of the full-scene id pass. pyrender's
+        depth-only program rounds vertex positions differently, so a face seen edge-on could
+        cover a pixel in one pass and not in the other (seen: a rider's frame along the centre
+        column, 7 pixels 1 cm apart)."""
+        inner = self.renderer._renderer
+        inner._asdflow_depth_only = True
+        try:
+            out = self._render(view, pyrender.RenderFlags.FLAT)
+        finally:
+            inner._asdflow_depth_only = False
+        depth = out[1] if isinstance(out, tuple) else out
+        return np.ascontiguousarray(depth, np.float32)
 
     def ids(self, view: View) -> tuple[np.ndarray, np.ndarray]:
         """Unlit (FLAT) pass over id-coloured nodes: ids (h, w) uint32 (see

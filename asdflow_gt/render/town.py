@@ -124,7 +124,7 @@ def _background(rng) -> list:
 
 
 def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int = 480,
-               height: int = 270, hfov_deg: float = 90.0, density: float = 1.0) -> Scene:
+               height: int = 270, hfov_deg: float = 90.0, density: float = 0.7) -> Scene:
     """The town street of ``seed`` (see the module docstring); ``density`` scales the traffic."""
     rng = np.random.default_rng(int(seed))
     t1 = (n_frames - 1) / frame_rate_hz
