@@ -33,7 +33,7 @@ clean:
 # issue 5: regenerate a split (resumable: rerun after an interruption), all three paper splits,
 # and the KITTI-comparison statistics of a built split.
 split: $(STAMP)
-	$(PY) -m asdflow_gt.cli build-split pipelines/splits/$(SPLIT).yaml --out $(DATA_ROOT)/$(SPLIT) --jobs $(JOBS) -v
+	$(PY) -m asdflow_gt.cli build-split pipelines/splits/$(SPLIT).yaml --out $(DATA_ROOT)/$(SPLIT) --jobs $(JOBS)
 
 splits: $(STAMP)
 	for s in train val test; do $(MAKE) split SPLIT=$$s || exit 1; done

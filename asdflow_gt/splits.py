@@ -306,8 +306,10 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
                 tasks = (joblib.delayed(build_sequence)(config, i, str(out)) for i in todo)
                 for k, fact in enumerate(joblib.Parallel(return_as="generator_unordered", n_jobs=jobs)(tasks)):
                     facts.append(fact)
-                    log.info("sequence %s: %d samples, %.1f s", fact["sequence"], fact["samples"],
-                             fact["seconds_total"])
+                    log.info("[%d/%d] sequence %s: %d samples, %.1f s (render %.1f, flow %.1f, encode %.1f), "
+                             "peak %.0f MB", k + 1, len(todo), fact["sequence"], fact["samples"],
+                             fact["seconds_total"], fact["seconds"]["render"], fact["seconds"]["flow"],
+                             fact["seconds"]["encode"], fact["peak_rss_mb"])
                     if progress:
                         progress(k + 1, len(todo))
         finally:

@@ -167,3 +167,11 @@ def test_cli_subprocess_has_no_traceback(tmp_path, cap):
     assert r.returncode == 2
     assert "Traceback" not in r.stderr and "depth.exr: file is missing" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_frames_must_be_decimal_strings(tmp_path, cap, capsys):
+    p = cap / "capture.json"
+    raw = json.loads(p.read_text())
+    raw["frames"] = ["000000", "frame1", "000002"]
+    p.write_text(json.dumps(raw))
+    expect_error(capsys, run(cap, tmp_path / "out"), str(p), "key 'frames'", "frame1")

@@ -84,12 +84,19 @@ def test_split_builds_a_data_set_that_every_reader_accepts(tmp_path):
 
 
 def test_jobs_1_jobs_2_and_dask_give_identical_bytes(tmp_path):
+    from dask.distributed import LocalCluster
     cfg = load_split(write_split(tmp_path / "s.yaml", sequences=4))
     build_split(cfg, tmp_path / "j1", jobs=1)
     build_split(cfg, tmp_path / "j2", jobs=2)
     build_split(cfg, tmp_path / "dask", jobs=2, cluster="local")
-    a, b, c = (data_digest(tmp_path / n) for n in ("j1", "j2", "dask"))
-    assert len(a) > 8 and a == b == c
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        # an existing scheduler on loopback, reached by address (--scheduler)
+        assert main(["build-split", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "sched"),
+                     "--scheduler", cluster.scheduler_address]) == 0
+    a, b, c, d = (data_digest(tmp_path / n) for n in ("j1", "j2", "dask", "sched"))
+    assert len(a) > 8 and a == b == c == d
+    report = json.loads(next((tmp_path / "sched" / "run").glob("report-*.json")).read_text())
+    assert report["scheduler"].startswith("tcp://127.0.0.1")
 
 
 def test_one_sequence_can_be_regenerated_alone(tmp_path):

@@ -186,7 +186,10 @@ class CaptureInfo:
         object.__setattr__(self, "cameras", cams)
         frames = tuple(str(f) for f in self.frames)
         if len(set(frames)) != len(frames):
-            raise ValueError("frames are listed twice")
+            raise ValueError("key 'frames': a frame is listed twice")
+        bad = [f for f in frames if not f.isdigit()]
+        if bad:
+            raise ValueError(f"key 'frames': frames are zero-padded decimal strings, got {bad[:3]}")
         object.__setattr__(self, "frames", frames)
         object.__setattr__(self, "classes", {int(k): str(v) for k, v in self.classes.items()})
 

@@ -18,12 +18,13 @@ from .from_capture import progress_bar
               help="start a dask LocalCluster with --jobs workers")
 @click.option("--sequences", "only", default=None,
               help="only these sequence indices (e.g. 0,3,7); the split manifest is then not written")
-@click.option("-v", "--verbose", is_flag=True, help="log every finished sequence")
-def build_split(split, out, jobs, scheduler, cluster, only, verbose):
+@click.option("-q", "--quiet", is_flag=True, help="no line per finished sequence")
+@click.option("-v", "--verbose", is_flag=True, hidden=True, help="(the default; kept for old scripts)")
+def build_split(split, out, jobs, scheduler, cluster, only, quiet, verbose):
     """Build the data set of SPLIT (a pipelines/splits/*.yaml file) under --out."""
     if scheduler and cluster:
         raise click.UsageError("give --scheduler or --cluster, not both")
-    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, format="%(message)s")
+    logging.basicConfig(level=logging.WARNING if quiet else logging.INFO, format="%(message)s")
     cfg = load_split(split)
     indices = None
     if only:
