@@ -55,7 +55,7 @@ def write_channels(path, channels: dict, compression: str = "zip",
         if shape is not None and a.shape != shape:
             raise ValueError(f"EXR channel {name!r}: shape {a.shape} differs from {shape}")
         shape = a.shape
-        arrays[name] = np.ascontiguousarray(a).copy()
+        arrays[name] = np.ascontiguousarray(a)     # OpenEXR replaces the dict values, not the data
     _use_threads()
     header = {"compression": COMPRESSION[compression], "type": OpenEXR.scanlineimage}
     if data_window is not None:

@@ -21,7 +21,9 @@ def digest_tree(root: Path) -> dict:
 
 def test_write_read_round_trip(tmp_path, small_capture):
     s = compute_sample(small_capture, "000000", "000001", "front")
+    before = {k: a.copy() for k, a in s.channels.items()}
     paths = write_sample(s, tmp_path)
+    assert all(np.array_equal(before[k], a) for k, a in s.channels.items())   # the writer copies nothing, changes nothing
     assert paths["flow"].name == "000000.flow.exr" and paths["meta"].name == "000000.meta.json"
     r = read_sample(paths["flow"])
     assert r.key == s.key == "analytic_0000/front/000000"
