@@ -22,7 +22,7 @@ import numpy as np
 
 from . import GENERATOR, __version__
 from .capture.records import CameraFrame, CaptureSource, FramePoses, to_dict
-from .geometry import invert_pose, pixel_grid, project, transform_points, unproject
+from .geometry import invert_pose, project, transform_points, unproject
 from .sample import NUM_LEVELS, SAMPLE_FORMAT, Sample
 from .stratify import Footprint, stratify
 

@@ -15,7 +15,7 @@ import pytest
 from asdflow_gt.cli import main
 from asdflow_gt.dataset import iter_samples
 from asdflow_gt.errors import InputError
-from asdflow_gt.splits import SplitConfig, build_split, load_split, sequence_seed
+from asdflow_gt.splits import build_split, load_split, sequence_seed
 
 REPO = Path(__file__).resolve().parents[1]
 
