@@ -110,7 +110,7 @@ def test_missing_and_extra_predictions_are_listed(data, tmp_path, capsys):
     empty = tmp_path / "empty"
     empty.mkdir()
     assert main(["evaluate", "--gt", str(data), "--pred", str(empty)]) == 2
-    assert "no prediction matches" in capsys.readouterr().err
+    assert "no forward prediction matches" in capsys.readouterr().err
 
 
 def test_float_probability_masks(data, tmp_path):
@@ -178,3 +178,72 @@ def test_bad_arguments(data, tmp_path, capsys):
     assert main(["baseline", "mean", "--data", str(data), "--out", str(tmp_path / "x"),
                  "--masks", str(tmp_path / "nomasks")]) == 2
     assert "mask directory is missing" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def both(tmp_path_factory):
+    root = tmp_path_factory.mktemp("eval-both")
+    run_capture(default_capture(96, 72, 3), root / "samples", direction="both")
+    return root / "samples"
+
+
+def test_backward_samples_are_evaluated_with_direction_backward(both, tmp_path, capsys):
+    back = list(iter_samples(both, "backward"))
+    assert back and all(s.direction == "backward" for s in back)
+    rc, rep = evaluate(both, both, tmp_path / "b.json", "--direction", "backward")
+    assert rc == 0 and (rep["AFQ"], rep["direction"]) == (100.0, "backward")
+    assert rep["samples"] == {"ground_truth": len(back), "evaluated": len(back)} and rep["extra"] == []
+    # the backward baseline: .backward.flow.exr files, scored against the backward ground truth
+    pred = tmp_path / "nb"
+    assert main(["baseline", "near-boundary", "--data", str(both), "--out", str(pred), "--direction", "backward"]) == 0
+    assert sorted(find_predictions(pred, "backward")) == sorted(s.key for s in back)
+    assert find_predictions(pred) == {}
+    assert json.loads((pred / "baseline.json").read_text())["direction"] == "backward"
+    rc, rep = evaluate(both, pred, tmp_path / "nb.json", "--direction", "backward")
+    assert rc == 0 and rep["mIoU"] == 100.0 and rep["AFQ"] < 100.0
+    # the backward baseline is the backward ground truth's, not the forward one's
+    for s in back:
+        p = read_prediction(find_predictions(pred, "backward")[s.key])
+        np.testing.assert_array_equal(p.full, s.flow("full"))
+    # forward evaluation of backward-only predictions says what to do
+    capsys.readouterr()
+    assert main(["evaluate", "--gt", str(both), "--pred", str(pred)]) == 2
+    err = capsys.readouterr().err
+    assert "no forward prediction matches" in err and "--direction backward" in err, err
+
+
+def test_no_ground_truth_of_the_direction_is_an_error_naming_the_data(data, capsys):
+    assert main(["evaluate", "--gt", str(data), "--pred", str(data), "--direction", "backward"]) == 2
+    err = capsys.readouterr().err
+    assert f"{data}: no backward ground-truth samples found" in err and "Traceback" not in err, err
+    assert main(["baseline", "mean", "--data", str(data), "--out", str(data.parent / "nb"),
+                 "--direction", "backward"]) == 2
+    assert "no backward ground-truth samples" in capsys.readouterr().err
+    assert not (data.parent / "nb").exists()
+
+
+def test_baseline_output_is_complete_or_absent(data, tmp_path, capsys):
+    keys = [s.key for s in iter_samples(data)]
+    # an error half-way (no mask file for the second sample) leaves nothing behind
+    masks = tmp_path / "masks"
+    shutil.copytree(data, masks)
+    (masks / f"{keys[1]}.flow.exr").unlink()
+    out = tmp_path / "out"
+    assert main(["baseline", "mean", "--data", str(data), "--out", str(out), "--masks", str(masks)]) == 2
+    assert keys[1] in capsys.readouterr().err
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["masks"]
+    # a folder that is not an earlier baseline output is refused and left alone
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert main(["baseline", "mean", "--data", str(data), "--out", str(other)]) == 2
+    assert "earlier baseline output" in capsys.readouterr().err
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+    # an earlier baseline output is replaced as a whole: no stale prediction survives
+    assert main(["baseline", "mean", "--data", str(data), "--out", str(out)]) == 0
+    stale = out / "old_seq" / "front" / "000000.flow.exr"
+    stale.parent.mkdir(parents=True)
+    shutil.copy(out / f"{keys[0]}.flow.exr", stale)
+    assert main(["baseline", "near-boundary", "--data", str(data), "--out", str(out)]) == 0
+    assert list(find_predictions(out)) == keys
+    assert json.loads((out / "baseline.json").read_text())["method"] == "near-boundary"

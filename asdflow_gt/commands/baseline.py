@@ -7,16 +7,24 @@ import click
 
 from ..dataset import iter_samples
 from ..eval.baselines import METHODS, run_baseline
+from ..eval.predictions import DIRECTIONS
+from .evaluate import sample_count
 
 
 @click.command("baseline")
 @click.argument("method", type=click.Choice(METHODS))
 @click.option("--data", required=True, type=click.Path(), help="ground-truth data set (standard flow and masks)")
-@click.option("--out", required=True, type=click.Path(file_okay=False), help="prediction directory to write")
+@click.option("--out", required=True, type=click.Path(file_okay=False),
+              help="prediction directory to write (new, empty, or an earlier baseline output, which is replaced)")
 @click.option("--masks", default="gt", show_default=True,
               help="'gt' (ground-truth masks) or a prediction-format directory with M{n}.mask channels")
-def baseline(method, data, out, masks):
+@click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTIONS),
+              help="which samples of DATA (backward ones are written as {frame}.backward.flow.exr)")
+def baseline(method, data, out, masks, direction):
     """Fill each object's occluded region from its visible standard flow (METHOD: mean | near-boundary)."""
-    with click.progressbar(iter_samples(data), label="samples", file=sys.stderr) as samples:
-        summary = run_baseline(samples, out, method, masks_root=None if masks == "gt" else masks)
+    samples = iter_samples(data, direction)
+    with click.progressbar(samples, length=sample_count(data, direction), label=f"{direction} samples",
+                           file=sys.stderr) as bar:
+        summary = run_baseline(bar, out, method, masks_root=None if masks == "gt" else masks,
+                               direction=direction, data=data)
     click.echo(f"{summary.line()} -> {out}")

@@ -21,6 +21,8 @@ mask minus the masks of levels 1..n-1 (lower levels lie in front), and objects a
 from __future__ import annotations
 
 import logging
+import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -143,33 +145,66 @@ class BaselineSummary:
     samples: int
     objects: int
     unfilled: tuple   # (key, level, object label, occluded pixels)
+    direction: str = "forward"
 
     def to_dict(self) -> dict:
-        return {"method": self.method, "masks": self.masks, "samples": self.samples, "objects": self.objects,
+        return {"method": self.method, "masks": self.masks, "direction": self.direction,
+                "samples": self.samples, "objects": self.objects,
                 "objects_without_visible_flow": [dict(zip(("key", "level", "object", "occluded_pixels"), u))
                                                  for u in self.unfilled]}
 
     def line(self) -> str:
-        return (f"{self.method}: {self.samples} samples, {self.objects} objects, "
+        return (f"{self.method}: {self.samples} {self.direction} samples, {self.objects} objects, "
                 f"{len(self.unfilled)} without a visible pixel of defined flow (filled with 0), masks {self.masks}")
 
 
-def run_baseline(samples: Iterable[Sample], out, method: str, *, masks_root=None) -> BaselineSummary:
+def _check_out(out: Path) -> None:
+    """``out`` must be new, empty, or an earlier baseline output (it holds ``baseline.json``)."""
+    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / SUMMARY).is_file())):
+        raise InputError(f"output exists and is neither empty nor an earlier baseline output (no {SUMMARY}); "
+                         f"remove it or choose another --out", out)
+
+
+def run_baseline(samples: Iterable[Sample], out, method: str, *, masks_root=None, direction: str = "forward",
+                 data=None) -> BaselineSummary:
     """Write the ``method`` baseline's prediction of every sample under ``out`` (prediction format)
     and its summary ``out/baseline.json``.
 
-    ``masks_root``: a prediction-format directory whose ``M{n}.mask`` channels replace the ground
-    truth's masks (a missing file for a key is an error); None = ground-truth masks."""
+    ``samples`` are the ground truth of one ``direction`` (backward predictions are written as
+    ``{frame}.backward.flow.exr``). ``masks_root``: a prediction-format directory whose ``M{n}.mask``
+    channels replace the ground truth's masks (a missing file for a key is an error); None =
+    ground-truth masks. ``out`` must be new, empty or an earlier baseline output; everything is
+    written to a temporary directory beside it, which replaces ``out`` only when complete (on an
+    error nothing changes). ``data`` only names the data set in errors."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
     if masks_root is not None and not Path(masks_root).is_dir():
         raise InputError("mask directory is missing", masks_root)
+    out = Path(out)
+    _check_out(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        summary = _write_baseline(samples, tmp, method, masks_root=masks_root, direction=direction, data=data)
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return summary
+
+
+def _write_baseline(samples, out: Path, method: str, *, masks_root, direction: str, data) -> BaselineSummary:
     n, n_obj, unfilled = 0, 0, []
     for sample in samples:
+        if sample.direction != direction:
+            raise InputError(f"sample {sample.key} is {sample.direction}, expected {direction}", data)
         if masks_root is None:
             levels = gt_level_masks(sample)
         else:
-            p = prediction_path(masks_root, sample.key)
+            p = prediction_path(masks_root, sample.key, direction)
             if not p.is_file():
                 raise InputError(f"no mask file for ground-truth sample {sample.key}", p)
             pred = read_prediction(p, sample.key, masks_only=True)
@@ -183,11 +218,11 @@ def run_baseline(samples: Iterable[Sample], out, method: str, *, masks_root=None
         for u in unf:
             log.info("%s: level %d object %d has no visible pixel of defined flow; occluded part left 0",
                      sample.key, u[0], u[1])
-        write_prediction(out, sample.key, full=full, flows=flows, masks=masks)
+        write_prediction(out, sample.key, full=full, flows=flows, masks=masks, direction=direction)
         n += 1
     if n == 0:
-        raise InputError("no ground-truth samples found")
+        raise InputError(f"no {direction} ground-truth samples found", data)
     summary = BaselineSummary(method=method, masks="gt" if masks_root is None else str(masks_root),
-                           samples=n, objects=n_obj, unfilled=tuple(unfilled))
-    write_report(summary.to_dict(), Path(out) / SUMMARY)
+                              samples=n, objects=n_obj, unfilled=tuple(unfilled), direction=direction)
+    write_report(summary.to_dict(), out / SUMMARY)
     return summary

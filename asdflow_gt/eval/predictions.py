@@ -1,7 +1,8 @@
 """Predictions of amodal flow: the sample layout and EXR channel names, without the sample's rules.
 
 A prediction directory holds one EXR per sample, ``{root}/{sequence}/{camera}/{frame}.flow.exr``
-(the ground truth's key and file name), with the channels
+(the ground truth's key and file name; ``{frame}.backward.flow.exr`` for a backward sample), with the
+channels
 
 | channel | dtype | meaning |
 |---|---|---|
@@ -28,6 +29,8 @@ from ..exr import read_channels, write_channels
 from .afq import NUM_LEVELS
 
 SUFFIX = ".flow.exr"
+SUFFIXES = {"forward": SUFFIX, "backward": ".backward" + SUFFIX}
+DIRECTIONS = tuple(SUFFIXES)
 _LEVEL_CHANNEL = re.compile(r"^M(\d+)\.(u|v|mask)$")
 
 
@@ -43,22 +46,31 @@ class Prediction:
     masks: dict
 
 
-def prediction_path(root, key: str) -> Path:
-    """``{root}/{sequence}/{camera}/{frame}.flow.exr`` of a key ``sequence/camera/frame``."""
-    return Path(root) / f"{key}{SUFFIX}"
+def _suffix(direction: str) -> str:
+    if direction not in SUFFIXES:
+        raise ValueError(f"direction must be one of {list(DIRECTIONS)}, got {direction!r}")
+    return SUFFIXES[direction]
 
 
-def find_predictions(root) -> dict:
-    """``{key: path}`` of every forward prediction under ``root``, sorted by key."""
+def prediction_path(root, key: str, direction: str = "forward") -> Path:
+    """``{root}/{sequence}/{camera}/{frame}.flow.exr`` (``.backward.flow.exr`` for ``direction``
+    'backward') of a key ``sequence/camera/frame``."""
+    return Path(root) / f"{key}{_suffix(direction)}"
+
+
+def find_predictions(root, direction: str = "forward") -> dict:
+    """``{key: path}`` of every ``direction`` prediction under ``root``, sorted by key."""
+    suffix = _suffix(direction)
     root = Path(root)
     if not root.is_dir():
         raise InputError("prediction directory is missing", root)
     found = {}
-    for p in root.rglob(f"*{SUFFIX}"):
-        if p.name.endswith(".backward" + SUFFIX) or not p.is_file():
+    for p in root.rglob(f"*{suffix}"):
+        backward = p.name.endswith(SUFFIXES["backward"])
+        if backward != (direction == "backward") or not p.is_file():
             continue
         rel = p.relative_to(root).as_posix()
-        found[rel[: -len(SUFFIX)]] = p
+        found[rel[: -len(suffix)]] = p
     return dict(sorted(found.items()))
 
 
@@ -110,13 +122,17 @@ def read_prediction(path, key: str | None = None, *, masks_only: bool = False) -
         full = flow("full")
     if masks_only and not masks:
         raise InputError(f"no M{{n}}.mask channel (n = 1..{NUM_LEVELS - 1}); has {sorted(chans)}", path)
-    return Prediction(key=key or path.name[: -len(SUFFIX)], path=str(path), shape=tuple(shape),
+    if key is None:
+        name = path.name
+        key = name[: -len(SUFFIXES["backward"])] if name.endswith(SUFFIXES["backward"]) else name[: -len(SUFFIX)]
+    return Prediction(key=key, path=str(path), shape=tuple(shape),
                       full=full, flows=dict(sorted(flows.items())), masks=masks)
 
 
 def write_prediction(root, key: str, *, full: np.ndarray, flows: dict, masks: dict,
-                     compression: str = "zip") -> Path:
-    """Write one prediction atomically (temporary name, then rename); returns its path.
+                     compression: str = "zip", direction: str = "forward") -> Path:
+    """Write one prediction atomically (temporary name, then rename) at
+    :func:`prediction_path` ``(root, key, direction)``; returns its path.
 
     full : (H, W, 2) float32 px; flows : ``{n: (H, W, 2)}`` with n = 0 required; masks :
     ``{n: (H, W) float32 or uint32}`` for every n >= 1 in ``flows``."""
@@ -130,7 +146,7 @@ def write_prediction(root, key: str, *, full: np.ndarray, flows: dict, masks: di
             if n not in masks:
                 raise ValueError(f"level {n} has a flow but no mask")
             chans[f"M{n}.mask"] = masks[n]
-    path = prediction_path(root, key)
+    path = prediction_path(root, key, direction)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".tmp{os.getpid()}.exr")
     try:

@@ -11,7 +11,7 @@ from typing import Iterable
 from ..errors import InputError
 from ..sample import Sample
 from .afq import FULL, NOT_PENALISED, AFQResult, add_sums, check_protocol, frame_sums, summarise
-from .predictions import Prediction, find_predictions, read_prediction
+from .predictions import SUFFIXES, Prediction, find_predictions, read_prediction
 
 log = logging.getLogger(__name__)
 
@@ -29,25 +29,32 @@ def sample_sums(sample: Sample, pred: Prediction, *, protocol: str = "reference"
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Result of :func:`evaluate_predictions`: the figures, and which keys had no prediction
-    (``missing``) or no ground truth (``extra``)."""
+    """Result of :func:`evaluate_predictions`: the figures, which direction was evaluated, and which
+    keys had no prediction (``missing``) or no ground truth (``extra``)."""
     result: AFQResult
     ground_truth: int
     evaluated: int
     missing: tuple
     extra: tuple
+    direction: str = "forward"
 
 
-def evaluate_predictions(samples: Iterable[Sample], pred_root, *, protocol: str = "reference") -> Evaluation:
-    """AFQ of the predictions under ``pred_root`` for the ground-truth ``samples`` (forward).
+def evaluate_predictions(samples: Iterable[Sample], pred_root, *, protocol: str = "reference",
+                         direction: str = "forward", gt=None) -> Evaluation:
+    """AFQ of the ``direction`` predictions under ``pred_root`` (``{key}.flow.exr``, or
+    ``{key}.backward.flow.exr`` for 'backward') for the ground-truth ``samples`` of that direction.
 
     Predictions are matched by key; a ground-truth sample without a prediction is listed in
-    ``missing`` and left out of the figures, a prediction without ground truth in ``extra``."""
+    ``missing`` and left out of the figures, a prediction without ground truth in ``extra``. A sample
+    of the other direction is an error; ``gt`` (the data set's path) only names it in errors."""
     check_protocol(protocol)
-    preds = find_predictions(pred_root)
+    preds = find_predictions(pred_root, direction)
     total, seen, missing = {}, set(), []
     n_gt = 0
     for sample in samples:
+        if sample.direction != direction:
+            raise InputError(f"ground-truth sample {sample.key} is {sample.direction}; evaluating {direction} "
+                             f"predictions", gt)
         n_gt += 1
         seen.add(sample.key)
         if sample.key not in preds:
@@ -56,16 +63,23 @@ def evaluate_predictions(samples: Iterable[Sample], pred_root, *, protocol: str 
         total = add_sums(total, sample_sums(sample, read_prediction(preds[sample.key], sample.key),
                                             protocol=protocol))
     extra = sorted(set(preds) - seen)
+    other = "backward" if direction == "forward" else "forward"
     if n_gt == 0:
-        raise InputError("no ground-truth samples found")
+        raise InputError(f"no {direction} ground-truth samples found"
+                         + (" (try --direction backward)" if direction == "forward" else ""), gt)
     if n_gt == len(missing):
-        raise InputError(f"no prediction matches any of the {n_gt} ground-truth samples "
-                         f"(expected e.g. {missing[0]}.flow.exr)", pred_root)
+        hint = ""
+        n_other = len(find_predictions(pred_root, other))
+        if n_other:
+            hint = f"; it holds {n_other} {other} prediction(s): evaluate them with --direction {other}"
+        raise InputError(f"no {direction} prediction matches any of the {n_gt} ground-truth samples "
+                         f"(expected e.g. {missing[0]}{SUFFIXES[direction]}){hint}", pred_root)
     for what, keys in (("missing", missing), ("extra", extra)):
         if keys:
             log.warning("%d %s prediction(s), e.g. %s", len(keys), what, keys[0])
     return Evaluation(result=summarise(total, protocol=protocol), ground_truth=n_gt,
-                      evaluated=n_gt - len(missing), missing=tuple(missing), extra=tuple(extra))
+                      evaluated=n_gt - len(missing), missing=tuple(missing), extra=tuple(extra),
+                      direction=direction)
 
 
 def _round(x):
@@ -73,7 +87,7 @@ def _round(x):
 
 
 def report_dict(ev: Evaluation) -> dict:
-    """The JSON report: ``AFQ``, ``mWAUC``, ``mIoU`` (percent), ``protocol``, ``levels`` (``M0``..),
+    """The JSON report: ``AFQ``, ``mWAUC``, ``mIoU`` (percent), ``protocol``, ``direction``, ``levels`` (``M0``..),
     ``full``, ``missing``, ``extra``, sample counts and notes. Figures rounded to 1e-6."""
     r = ev.result
 
@@ -82,6 +96,7 @@ def report_dict(ev: Evaluation) -> dict:
 
     return {
         "AFQ": _round(r.afq), "mWAUC": _round(r.mwauc), "mIoU": _round(r.miou), "protocol": r.protocol,
+        "direction": ev.direction,
         "levels": {f"M{n}": fig(f) for n, f in r.levels.items()},
         "full": None if r.full is None else fig(r.full),
         "samples": {"ground_truth": ev.ground_truth, "evaluated": ev.evaluated},
@@ -97,8 +112,11 @@ def write_report(report: dict, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(report, indent=1, sort_keys=True, allow_nan=False) + "\n")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(report, indent=1, sort_keys=True, allow_nan=False) + "\n")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
@@ -109,7 +127,7 @@ def _f(x, fmt="6.2f"):
 def report_table(ev: Evaluation) -> str:
     """Human-readable table of the figures (percent; EPE px)."""
     r = ev.result
-    lines = [f"AFQ {_f(r.afq)}  mWAUC {_f(r.mwauc)}  mIoU {_f(r.miou)}   protocol {r.protocol}; "
+    lines = [f"AFQ {_f(r.afq)}  mWAUC {_f(r.mwauc)}  mIoU {_f(r.miou)}   protocol {r.protocol}, {ev.direction}; "
              f"{ev.evaluated} of {ev.ground_truth} samples evaluated, {len(ev.missing)} missing, "
              f"{len(ev.extra)} extra",
              "level  weight  frames    WAUC     IoU     EPE     1px     3px     5px"]
