@@ -566,7 +566,7 @@ def run_stats(data, out, *, kitti=None, direction: str = "forward", n_jobs: int 
     for d in dirs:
         acc = accumulate_samples(wrap(f"{d} samples", iter_samples(data, d)), n_jobs=n_jobs, acc=acc)
     if acc.occlusion.samples == 0:
-        raise InputError("no samples found", data)
+        raise InputError(f"no {' or '.join(dirs)} samples found", data)
     if kitti_files:
         acc = accumulate_kitti(wrap("KITTI", kitti_files), acc=acc)
     doc = report(acc, data=str(data), kitti=None if kitti is None else str(kitti),

@@ -328,7 +328,8 @@ def test_cli_bad_input_exits_2_and_writes_nothing(samples_dir, tmp_path, capsys)
     cv2.imwrite(str(eight_bit / "000000_10.png"), np.zeros((4, 5, 3), np.uint8))
     cases = [
         ([str(tmp_path / "nope"), "--out"], "missing"),
-        ([str(empty), "--out"], "no samples"),
+        ([str(empty), "--out"], "no forward samples found"),
+        ([data, "--direction", "backward", "--out"], "no backward samples found"),
         ([data, "--kitti", str(tmp_path / "nokitti"), "--out"], "KITTI folder is missing"),
         ([data, "--kitti", str(empty), "--out"], "no KITTI flow PNGs"),
         ([data, "--kitti", str(eight_bit), "--out"], "16-bit"),
@@ -340,3 +341,14 @@ def test_cli_bad_input_exits_2_and_writes_nothing(samples_dir, tmp_path, capsys)
         assert msg in err and "Traceback" not in err, err
         assert not (out / "stats.json").exists()
     assert main(["stats", data, "--out", str(tmp_path / "x"), "--jobs", "0"]) == 2
+
+
+def test_shard_data_set_gives_the_counts_of_its_sample_directory(samples_dir, samples, tmp_path):
+    """The same samples packed as tar shards (several, with a manifest) count exactly the same."""
+    from asdflow_gt.dataset import pack
+    shards = tmp_path / "shards"
+    manifest = pack(samples_dir[0], shards, shard_size=1)
+    assert len(list(shards.rglob("*.tar"))) > 1
+    doc = stats.run_stats(shards, tmp_path / "r")
+    assert doc["sources"] == stats.accumulate_samples(samples).to_dict()["sources"]
+    assert doc["occlusion"]["samples"] == len(samples) == manifest["counts"]["forward"]
