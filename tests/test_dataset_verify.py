@@ -124,7 +124,46 @@ CASES = {
         "M3 holds instance(s) [99]"),
     "key differs from meta": (lambda s: _replace(s, meta={**s.meta, "frame": "000005"}),
                               "meta says 'analytic_0000/front/000005'"),
+    # per-object invariants (object 11 at level 2: 110 amodal, 71 visible pixels)
+    "visible count differs from meta": (lambda s: _replace(s, _set(s, "M2.visible", 1, _first(
+        (s.channels["M2.mask"] > 0) & (s.channels["M2.visible"] == 0)))), "M2 object 11: 72 visible pixels, meta visible_pixels 71"),
+    "visible is not the modal part": (lambda s: _replace(s, {"M2.visible": _swap_visible(s, "M2")}),
+                                      "M2 object 11: M2.visible disagrees with full.instance == 11 at 2 pixels"),
+    "valid count differs from meta": (lambda s: _replace(s, {**_set(s, "M1.valid", 0, _first(s.channels["M1.instance"] == 10)),
+                                                            **_set(s, "M1.u", 0, _first(s.channels["M1.instance"] == 10)),
+                                                            **_set(s, "M1.v", 0, _first(s.channels["M1.instance"] == 10))}),
+                                      "M1 object 10: 111 valid pixels, meta valid_pixels 112"),
+    "class differs from meta": (lambda s: _replace(s, _set(s, "M1.class", 7, _first(s.channels["M1.instance"] == 10))),
+                                "M1 object 10: M1.class holds 1..7, meta class_id 1"),
+    "bbox differs from meta": (lambda s: _replace(s, meta=_edit_object(s.meta, 20, bbox=[60, 36, 83, 47])),
+                               "M1 object 20: pixels span [x0, y0, x1, y1) [60, 36, 83, 46], meta bbox [60, 36, 83, 47]"),
+    "occluded count differs from meta": (lambda s: _replace(s, meta=_edit_object(s.meta, 12, occluded_pixels=62)),
+                                         "M3 object 12: meta occluded_pixels 62 != amodal 107 - visible 44"),
+    "unknown visible instance": (lambda s: _replace(s, _set(s, "full.instance", 77, _first(s.channels["full.instance"] == 0))),
+                                 "full.instance holds instance(s) [77] that meta does not list"),
+    "level not from its occluders": (lambda s: _replace(s, meta={**s.meta, "occlusion_edges": [
+        e for e in s.meta["occlusion_edges"] if (e["occluder"], e["occluded"]) != (11, 12)]}),
+        "object 12 at level 3, but its occluders [10] put it at level 2"),
+    "image size differs from meta": (lambda s: _replace(s, meta={**s.meta, "image_size": [72, 96]}),
+                                     "meta image_size [72, 96] but the channels are 96x72"),
 }
+
+
+def _swap_visible(s, layer):
+    """Move one visible pixel of the level's first object to one of its occluded pixels (counts kept)."""
+    a = s.channels[f"{layer}.visible"].copy()
+    mask = s.channels[f"{layer}.mask"] > 0
+    on, off = _first(mask & (a > 0)), _first(mask & (a == 0))
+    a[on], a[off] = 0, 1
+    return a
+
+
+def _edit_object(meta, instance_id, **fields):
+    meta = json.loads(json.dumps(meta))
+    for o in meta["objects"]:
+        if o["instance_id"] == instance_id:
+            o.update(fields)
+    return meta
 
 
 @pytest.mark.parametrize("case", sorted(CASES))

@@ -165,7 +165,11 @@ class DataSet:
                     with tarfile.open(p, "r:") as tf:
                         for info in tf:
                             key, ext = split_member(info.name)
-                            self._index.setdefault(key, (p, {}))[1][ext] = (info.offset_data, info.size)
+                            where, offs = self._index.setdefault(key, (p, {}))
+                            if where != p or ext in offs:
+                                raise InputError(f"key {key!r} is stored twice ({where} and {p}); "
+                                                 f"run asdflow-gt verify", self.data)
+                            offs[ext] = (info.offset_data, info.size)
                 except (tarfile.TarError, ValueError, OSError) as exc:
                     raise InputError(f"cannot index tar ({exc})", p) from None
             self.keys = sorted(self._index)

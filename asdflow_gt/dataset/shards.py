@@ -191,11 +191,15 @@ def iter_entries(data) -> Iterator[tuple[str, str, dict[str, bytes]]]:
         for key, members in iter_tar_entries(data):
             yield str(data), key, members
     elif is_dataset(data):
+        seen: dict[str, Path] = {}
         for s in read_manifest(data)["shards"]:
             p = data / s["name"]
             if not p.is_file():
                 raise InputError("shard listed in manifest.json is missing", p)
             for key, members in iter_tar_entries(p):
+                if key in seen:
+                    raise InputError(f"key {key!r} is stored in {seen[key]} too; run asdflow-gt verify", p)
+                seen[key] = p
                 yield str(p), key, members
     else:
         for key in directory_keys(data):

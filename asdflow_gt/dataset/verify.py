@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..sample import NUM_LEVELS, Sample
+from ..sample import NUM_LEVELS, SAMPLE_FORMAT, Sample
 from .reader import decode_entry
 from .shards import (EXTENSIONS, MANIFEST, SHARD_RE, check_key, directory_entry, directory_keys, is_dataset,
                      iter_tar_entries, read_manifest)
@@ -61,19 +61,32 @@ def _count(mask: np.ndarray) -> int:
 def check_sample(sample: Sample, key: str | None = None) -> list[str]:
     """Violations of the sample spec's invariants, as messages (empty = fine).
 
-    Checked: the key and direction agree with meta; meta ``levels`` starts at 0, increases, stays
-    below 8 and equals the levels of the channels and of the stratified objects; 0/1 masks; finite
-    flow; u = v = 0 outside ``valid`` (every layer); ``noc`` within ``valid``; ``valid`` and
+    Checked: meta ``format``, key and direction agree with the sample; ``image_size`` is the
+    channels' (W, H) and the RGB frames are (H, W, 3); meta ``levels`` starts at 0, increases,
+    stays below 8 and equals the levels of the channels and of the stratified objects; 0/1 masks;
+    finite flow; u = v = 0 outside ``valid`` (every layer); ``noc`` within ``valid``; ``valid`` and
     ``visible`` within ``mask``; instance > 0 exactly on the mask; objects of one level do not
     overlap (each object's pixel count in its level equals its meta ``amodal_pixels``, and the
-    level's mask is the disjoint union of its objects)."""
+    level's mask is the disjoint union of its objects); per object (:func:`_check_objects`) the
+    meta counts, bounding box and class match the channels, its visible part is where
+    ``full.instance`` shows it; ``full.instance`` names only objects of meta; and the levels follow
+    the stratification rule from meta's edges (:func:`_check_levels`)."""
     out = []
     ch, meta = sample.channels, sample.meta
+    if meta.get("format", SAMPLE_FORMAT) != SAMPLE_FORMAT:
+        out.append(f"meta format {meta.get('format')!r}, expected {SAMPLE_FORMAT!r}")
     meta_key = f"{meta.get('sequence')}/{meta.get('camera')}/{meta.get('frame')}"
     if key is not None and key != meta_key:
         out.append(f"meta says {meta_key!r}, stored under key {key!r}")
     if meta.get("direction", "forward") != sample.direction:
         out.append(f"meta direction {meta.get('direction')!r} but stored as {sample.direction} sample")
+    H, W = sample.shape
+    if "image_size" in meta and list(meta["image_size"]) != [W, H]:
+        out.append(f"meta image_size {meta['image_size']} but the channels are {W}x{H}")
+    for name in ("rgb", "rgb1"):
+        img = getattr(sample, name)
+        if img is not None and img.shape != (H, W, 3):
+            out.append(f"{name}.png is {img.shape[1]}x{img.shape[0]}, the flow {W}x{H}")
     levels = meta.get("levels")
     if not (isinstance(levels, list) and levels and levels[0] == 0 and all(isinstance(n, int) for n in levels)
             and levels == sorted(set(levels)) and levels[-1] < NUM_LEVELS):
@@ -136,6 +149,113 @@ def check_sample(sample: Sample, key: str | None = None) -> list[str]:
         total = sum(expected.values())
         if total != _count(mask) and not short:
             out.append(f"{layer}.mask has {_count(mask)} pixels, its objects {total}: objects overlap")
+        out.extend(_check_objects(ch, layer, by_level.get(lvl, [])))
+    known = {int(o["instance_id"]) for o in objects if "instance_id" in o}
+    unknown = sorted(set(np.unique(ch["full.instance"]).tolist()) - known - {0})
+    if unknown:
+        out.append(f"full.instance holds instance(s) {unknown[:10]} that meta does not list")
+    out.extend(_check_levels(meta))
+    return out
+
+
+def _check_objects(ch: dict, layer: str, objects: list) -> list[str]:
+    """Per-object checks of one level ``layer`` ('M1'..'M7') against its meta ``objects``.
+
+    For every object, over its pixels in the level (``{layer}.instance`` == id): the number of
+    ``visible`` pixels is meta ``visible_pixels``, ``occluded_pixels`` = amodal - visible, the
+    number of ``valid`` pixels is ``valid_pixels``, the box [x0, y0, x1, y1) of its pixels is
+    ``bbox``, ``class`` is ``class_id`` everywhere, and ``visible`` is 1 exactly where
+    ``full.instance`` is the object (the visible, modal part). One pass over the level's mask
+    pixels (ids mapped to 0..k-1), whatever the number of objects."""
+    out = []
+    inst = ch[f"{layer}.instance"]
+    ys, xs = np.nonzero(inst)
+    if ys.size == 0 or not objects:
+        return out
+    ids, inv = np.unique(inst[ys, xs], return_inverse=True)
+    k = ids.size
+    vis = ch[f"{layer}.visible"][ys, xs] > 0
+    n_vis = np.bincount(inv, weights=vis, minlength=k)
+    n_valid = np.bincount(inv, weights=ch[f"{layer}.valid"][ys, xs] > 0, minlength=k)
+    modal = ch["full.instance"][ys, xs] == ids[inv]
+    n_modal_diff = np.bincount(inv, weights=vis != modal, minlength=k)
+    cls = ch[f"{layer}.class"][ys, xs].astype(np.int64)
+    box = np.stack([np.full(k, np.iinfo(np.int64).max), np.full(k, np.iinfo(np.int64).max),
+                    np.full(k, -1), np.full(k, -1), np.full(k, np.iinfo(np.int64).max), np.full(k, -1)])
+    np.minimum.at(box[0], inv, xs)
+    np.minimum.at(box[1], inv, ys)
+    np.maximum.at(box[2], inv, xs + 1)
+    np.maximum.at(box[3], inv, ys + 1)
+    np.minimum.at(box[4], inv, cls)
+    np.maximum.at(box[5], inv, cls)
+    index = {int(i): j for j, i in enumerate(ids.tolist())}
+    for o in objects:
+        oid = int(o["instance_id"])
+        j = index.get(oid)
+        if j is None:
+            continue                                  # reported above as lost pixels
+        name = f"{layer} object {oid}"
+        if "visible_pixels" in o and int(n_vis[j]) != int(o["visible_pixels"]):
+            out.append(f"{name}: {int(n_vis[j])} visible pixels, meta visible_pixels {o['visible_pixels']}")
+        if "occluded_pixels" in o and "visible_pixels" in o and \
+                int(o["occluded_pixels"]) != int(o["amodal_pixels"]) - int(o["visible_pixels"]):
+            out.append(f"{name}: meta occluded_pixels {o['occluded_pixels']} != amodal {o['amodal_pixels']} "
+                       f"- visible {o['visible_pixels']}")
+        if "valid_pixels" in o and int(n_valid[j]) != int(o["valid_pixels"]):
+            out.append(f"{name}: {int(n_valid[j])} valid pixels, meta valid_pixels {o['valid_pixels']}")
+        bbox = [int(b) for b in box[:4, j]]
+        if "bbox" in o and list(o["bbox"]) != bbox:
+            out.append(f"{name}: pixels span [x0, y0, x1, y1) {bbox}, meta bbox {o['bbox']}")
+        if "class_id" in o and not (box[4, j] == box[5, j] == int(o["class_id"])):
+            out.append(f"{name}: {layer}.class holds {int(box[4, j])}..{int(box[5, j])}, meta class_id {o['class_id']}")
+        if n_modal_diff[j]:
+            out.append(f"{name}: {layer}.visible disagrees with full.instance == {oid} at {int(n_modal_diff[j])} "
+                       f"pixels (visible must be the object's modal part)")
+    return out
+
+
+def _check_levels(meta: dict) -> list[str]:
+    """The stratification rule of the spec from meta's graph: with the edges ``occlusion_edges``
+    minus ``broken_cycle_edges`` plus ``implied_edges``, an object's level is 1 without occluders,
+    else 1 + the highest level of its occluders; objects beyond the last level are listed in
+    ``dropped_objects`` (with that level) and have no level; broken edges are edges found."""
+    out = []
+    objects = [o for o in meta.get("objects", []) if "instance_id" in o]
+    if "occlusion_edges" not in meta:
+        return out
+    def pairs(name):
+        return {(int(e["occluder"]), int(e["occluded"])) for e in meta.get(name, [])}
+    found, broken, implied = pairs("occlusion_edges"), pairs("broken_cycle_edges"), pairs("implied_edges")
+    if broken - found:
+        out.append(f"broken_cycle_edges {sorted(broken - found)[:5]} are not among occlusion_edges")
+    dropped = {int(d["instance_id"]): int(d["level"]) for d in meta.get("dropped_objects", [])}
+    level = {}
+    for o in objects:
+        oid = int(o["instance_id"])
+        if "excluded" in o or oid in dropped:
+            if o.get("level") is not None:
+                out.append(f"object {oid} is {'excluded' if 'excluded' in o else 'dropped'} but has level {o['level']}")
+            if oid in dropped:
+                level[oid] = dropped[oid]
+        elif o.get("level") is None:
+            out.append(f"object {oid} has no level and is neither excluded nor dropped")
+        else:
+            level[oid] = int(o["level"])
+    occluders: dict[int, list] = {}
+    for a, b in (found - broken) | implied:
+        occluders.setdefault(b, []).append(a)
+    for oid, lv in sorted(level.items()):
+        occ = occluders.get(oid, [])
+        missing = sorted(a for a in occ if a not in level)
+        if missing:
+            out.append(f"object {oid} is occluded by {missing}, which have no level")
+            continue
+        want = 1 + max((level[a] for a in occ), default=0)
+        if lv != want:
+            what = "dropped at level" if oid in dropped else "at level"
+            out.append(f"object {oid} {what} {lv}, but its occluders {sorted(occ)} put it at level {want}")
+        if oid in dropped and lv < NUM_LEVELS:
+            out.append(f"object {oid} dropped at level {lv}, which the format has")
     return out
 
 
@@ -189,8 +309,8 @@ def verify(data, *, progress=None) -> VerifyReport:
 
     report = VerifyReport(str(data), "shards")
     if data.is_file():
-        shards, manifest = [{"name": data.name}], None
-        root = data.parent
+        root, manifest = data.parent, None
+        shards = [_enclosing_entry(data) or {"name": data.name}]
     else:
         root = data
         try:
@@ -200,33 +320,31 @@ def verify(data, *, progress=None) -> VerifyReport:
             report.seconds = time.perf_counter() - t0
             return report
         shards = manifest["shards"]
-        listed = {s["name"] for s in shards}
-        for p in sorted(data.rglob("shard-*.tar")):
-            if SHARD_RE.match(p.name) and p.relative_to(data).as_posix() not in listed:
-                report.problems.append(Problem(str(p), "shard not listed in manifest.json"))
-        counts = manifest.get("counts", {})
-        n_keys = sum(len(s.get("keys", [])) for s in shards)
-        if counts.get("shards") != len(shards) or counts.get("keys") != n_keys:
-            report.problems.append(Problem(str(data / MANIFEST),
-                                           f"counts {counts} disagree with {len(shards)} shards / {n_keys} keys listed"))
-    total = sum(len(s.get("keys", [])) for s in shards) if manifest else 0
+        _check_manifest(report, data, manifest)
+    total = sum(len(s.get("keys", [])) for s in shards)
     done = 0
+    first_shard: dict[str, Path] = {}
     for s in shards:
-        path = root / s["name"]
+        path = data if data.is_file() else root / s["name"]
         report.shards += 1
         if not path.is_file():
             report.problems.append(Problem(str(path), "shard is missing"))
             continue
-        if manifest is not None:
+        if "sha256" in s:
             sha, size = _sha256(path)
             if size != s.get("bytes"):
                 report.problems.append(Problem(str(path), f"size {size} bytes, manifest says {s.get('bytes')}"))
             if sha != s.get("sha256"):
                 report.problems.append(Problem(str(path), f"sha256 {sha} differs from the manifest's {s.get('sha256')}"))
-        keys = []
+        keys, fb = [], [0, 0]
         try:
             for key, members in iter_tar_entries(path):
                 keys.append(key)
+                fb[0] += "flow.exr" in members or "meta.json" in members
+                fb[1] += "backward.flow.exr" in members or "backward.meta.json" in members
+                if key in first_shard:
+                    report.problems.append(Problem(f"{path}:{key}", f"key also stored in {first_shard[key]}"))
+                first_shard.setdefault(key, path)
                 report.keys += 1
                 _check_entry(report, str(path), key, members)
                 done += 1
@@ -235,13 +353,82 @@ def verify(data, *, progress=None) -> VerifyReport:
         except InputError as exc:
             report.problems.append(Problem(str(path), f"tar unreadable after {len(keys)} keys: {exc}"))
             continue
-        if manifest is not None and keys != list(s.get("keys", [])):
+        if "keys" not in s:
+            continue
+        if keys != list(s.get("keys", [])):
             missing = sorted(set(s.get("keys", [])) - set(keys))
             extra = sorted(set(keys) - set(s.get("keys", [])))
             report.problems.append(Problem(str(path), f"keys differ from the manifest (missing {missing[:5]}, "
                                                       f"unlisted {extra[:5]}, or out of order)"))
+        have = {"count": len(keys), "forward": fb[0], "backward": fb[1]}
+        wrong = {k: (s.get(k), v) for k, v in have.items() if s.get(k) != v}
+        if wrong:
+            detail = ", ".join(f"{k} {m!r} (holds {v})" for k, (m, v) in wrong.items())
+            report.problems.append(Problem(str(path), f"manifest counts disagree with the shard: {detail}"))
     report.seconds = time.perf_counter() - t0
     return report
+
+
+def _enclosing_entry(shard: Path) -> dict | None:
+    """The entry of the nearest ``manifest.json`` in ``shard``'s folder or above that lists it (so a
+    lone shard is checked against its sha256 too); None when no manifest lists it."""
+    shard = shard.resolve()
+    for folder in shard.parents:
+        if not (folder / MANIFEST).is_file():
+            continue
+        rel = shard.relative_to(folder).as_posix()
+        try:
+            entries = read_manifest(folder)["shards"]
+        except InputError:
+            continue
+        for e in entries:
+            if e.get("name") == rel:
+                return dict(e)
+    return None
+
+
+def _check_manifest(report: VerifyReport, data: Path, manifest: dict) -> None:
+    """Manifest-level checks: no shard listed twice, every ``shard-*.tar`` below DATA listed,
+    ``counts`` equal to the sums of the shard entries, and every other manifest below DATA (a
+    split's ``sequences/{name}/manifest.json``) agreeing with this one on its shards' sha256,
+    bytes and keys."""
+    where = str(data / MANIFEST)
+    shards = manifest["shards"]
+    names = [s["name"] for s in shards]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        report.problems.append(Problem(where, f"shard(s) listed more than once: {dup[:5]}"))
+    listed = {s["name"]: s for s in shards}
+    for p in sorted(data.rglob("shard-*.tar")):
+        if SHARD_RE.match(p.name) and p.relative_to(data).as_posix() not in listed:
+            report.problems.append(Problem(str(p), "shard not listed in manifest.json"))
+    counts = manifest.get("counts", {})
+    want = {"shards": len(shards), "keys": sum(len(s.get("keys", [])) for s in shards)}
+    for k in ("forward", "backward", "bytes"):
+        want[k] = sum(int(s.get(k, 0)) for s in shards)
+    if isinstance(manifest.get("sequences"), list) and "sequences" in counts:
+        want["sequences"] = len(manifest["sequences"])
+    wrong = {k: (counts.get(k), v) for k, v in want.items() if counts.get(k) != v}
+    if wrong:
+        detail = ", ".join(f"{k} {m!r} (entries give {v})" for k, (m, v) in wrong.items())
+        report.problems.append(Problem(where, f"counts disagree with the shards listed: {detail}"))
+    for sub in sorted(data.rglob(MANIFEST)):
+        if sub.parent == data:
+            continue
+        prefix = sub.parent.relative_to(data).as_posix() + "/"
+        try:
+            entries = read_manifest(sub.parent)["shards"]
+        except InputError as exc:
+            report.problems.append(Problem(str(sub), str(exc)))
+            continue
+        for e in entries:
+            top = listed.get(prefix + e["name"])
+            if top is None:
+                report.problems.append(Problem(str(sub), f"lists {e['name']}, which {where} does not list"))
+                continue
+            diff = [k for k in ("sha256", "bytes", "keys") if e.get(k) != top.get(k)]
+            if diff:
+                report.problems.append(Problem(str(sub), f"{e['name']}: {', '.join(diff)} differ from {where}"))
 
 
 def report_dict(report: VerifyReport) -> dict:
