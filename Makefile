@@ -75,16 +75,17 @@ track: track-data $(STAMP)
 track-demo: $(STAMP)
 	$(PY) examples/panoptic_tracking.py out/tracking --size 320x240 --seeds 0,1,2,3,4
 
-# issue 4: pack, verify, export (all three formats) and draw the demo samples (run `make demo` first)
+# issue 4: pack, verify, export (all three formats) and draw the demo samples (runs `make demo` if needed)
 .PHONY: demo-data
 demo-data: $(STAMP)
+	test -d out/demo/samples || $(MAKE) demo
 	rm -rf out/demo/data out/demo/export
 	$(VENV)/bin/asdflow-gt pack out/demo/samples --out out/demo/data --shard-size 1MB
 	$(VENV)/bin/asdflow-gt verify out/demo/data
 	$(VENV)/bin/asdflow-gt export out/demo/data --format kitti --out out/demo/export/kitti
 	$(VENV)/bin/asdflow-gt export out/demo/data --format flo --out out/demo/export/flo
-	$(VENV)/bin/asdflow-gt export out/demo/data --format asd --out out/demo/export/asd --missing-rgb grey
-	$(VENV)/bin/asdflow-gt show out/demo/data analytic_0000/front/000000 --out out/demo/pictures/show_front_000000.png
+	$(VENV)/bin/asdflow-gt export out/demo/data --format asd --out out/demo/export/asd
+	$(VENV)/bin/asdflow-gt show out/demo/data town_0000/front/000000 --out out/demo/pictures/show_front_000000.png
 
 # render-sequence (issue 3): one procedural town sequence, e.g. `make render SEED=7 RES=960x540`
 SEED ?= 0

@@ -62,8 +62,10 @@ def wheel_legend(size: int = 96) -> np.ndarray:
 
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
+    """``img`` with ``text`` in white on a black box at the top left; the font grows with the
+    panel (about 1/20 of its width for a 16-character label), never beyond the panel."""
     out = img.copy()
-    scale = max(0.3, min(1.0, out.shape[1] / 300))
+    scale = max(0.35, min(0.8, out.shape[1] / 800))
     (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
     cv2.rectangle(out, (0, 0), (min(out.shape[1], tw + 6), th + base + 4), (0, 0, 0), -1)
     cv2.putText(out, text, (3, th + 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
@@ -88,17 +90,20 @@ def flow_scale(sample: Sample) -> float:
     return max([float(m.max()) for m in mags if m.size] + [1e-3])
 
 
-def sample_panels(sample: Sample) -> list[tuple[str, np.ndarray]]:
-    """Labelled (H, W, 3) uint8 RGB panels of one sample, all flow on one scale (:func:`flow_scale`):
+def sample_panels(sample: Sample, *, max_flow: float | None = None) -> list[tuple[str, np.ndarray]]:
+    """Labelled (H, W, 3) uint8 RGB panels of one sample, all flow on one scale (:func:`flow_scale`,
+    or ``max_flow`` px when given: longer flow is drawn at full saturation):
 
     frame t (and t+1 when stored), the standard flow, every level M0, M1, ... (objects' amodal
-    extent; grey off the mask, black where invalid), the layered composite (M0 below, then
-    M1, M2, ... painted on top in order, each object outlined in white, as in the paper's
-    figures), visible (green) vs occluded (red) parts of every object over the dimmed frame, and
-    the colour-wheel legend whose radius is the shared scale."""
+    extent over the dimmed frame, or dark grey without RGB; black where invalid), the layered
+    composite (M0 below, then M1, M2, ... painted on top in order, each object outlined in black,
+    as in the paper's figures), visible (green) vs occluded (red) parts of every object over the
+    dimmed frame (outlined in yellow), and the colour-wheel legend whose radius is the scale."""
     H, W = sample.shape
     ch = sample.channels
-    scale = flow_scale(sample)
+    scale = flow_scale(sample) if max_flow is None else float(max_flow)
+    if not scale > 0:
+        raise ValueError(f"max_flow must be a positive number of pixels, got {max_flow!r}")
     panels = []
     if sample.rgb is not None:
         panels.append(("frame t", sample.rgb))
@@ -108,9 +113,10 @@ def sample_panels(sample: Sample) -> list[tuple[str, np.ndarray]]:
     composite = np.zeros((H, W, 3), np.uint8)
     if sample.rgb is not None:
         grey = cv2.cvtColor(sample.rgb, cv2.COLOR_RGB2GRAY)[..., None] // 3
-        vis = np.repeat(grey, 3, axis=2).astype(np.uint8)
+        dimmed = np.repeat(grey, 3, axis=2).astype(np.uint8)
     else:
-        vis = np.zeros((H, W, 3), np.uint8)
+        dimmed = np.full((H, W, 3), 40, np.uint8)
+    vis = dimmed.copy()
     for n in sample.levels:
         img = flow_to_rgb(sample.flow(f"M{n}"), ch[f"M{n}.valid"], scale)
         mask = ch[f"M{n}.mask"] > 0
@@ -120,42 +126,63 @@ def sample_panels(sample: Sample) -> list[tuple[str, np.ndarray]]:
             occ = mask & (ch[f"M{n}.visible"] == 0)
             vis[mask & ~occ] = (0, 200, 0)
             vis[occ] = (220, 0, 0)
-            _outline(composite, ch[f"M{n}.instance"])
+            _outline(composite, ch[f"M{n}.instance"], (0, 0, 0))
             _outline(vis, ch[f"M{n}.instance"], (255, 255, 0))
-            img = img.copy()
-            img[~mask] = 40
+            img = np.where(mask[..., None], img, dimmed)
             k = len(np.unique(ch[f"M{n}.instance"][mask]))
             name = f"M{n} ({k} object{'s' if k != 1 else ''})"
         panels.append((name, img))
     panels.append(("composite M0.." + f"M{sample.levels[-1]}", composite))
-    panels.append(("visible / occluded", vis))
-    legend = np.full((H, W, 3), 255, np.uint8)
-    s = max(min(H, W) - 8, 2)
-    legend[4:4 + s, 4:4 + s] = wheel_legend(s)
-    panels.append((f"wheel radius {scale:.2f} px", legend))
+    panels.append(("visible (green) / occluded (red)", vis))
+    panels.append((f"wheel radius {scale:.2f} px", _legend_panel(H, W)))
     return panels
 
 
-def picture_shape(sample: Sample, columns: int = 4, *, max_panel_width: int = 640) -> tuple[int, int]:
+def _panel_size(H: int, W: int, max_panel_width: int, min_panel_width: int) -> tuple[int, int]:
+    """(h, w) of a panel in the picture: shrunk to ``max_panel_width`` when wider, enlarged by an
+    integer factor to at least ``min_panel_width`` when narrower (pixels stay square blocks)."""
+    if W > max_panel_width:
+        f = max_panel_width / W
+        return max(1, round(H * f)), max(1, round(W * f))
+    k = max(1, -(-min(min_panel_width, max_panel_width) // W))
+    return H * k, W * k
+
+
+def picture_shape(sample: Sample, columns: int = 4, *, max_panel_width: int = 640,
+                  min_panel_width: int = 480) -> tuple[int, int]:
     """(height, width) of :func:`sample_picture`: ceil(panels / columns) rows of panels."""
-    H, W = sample.shape
-    f = min(1.0, max_panel_width / W)
-    h, w = max(1, round(H * f)), max(1, round(W * f))
+    h, w = _panel_size(*sample.shape, max_panel_width, min_panel_width)
     rows = -(-len(sample_panels(sample)) // columns)
     return rows * h, columns * w
 
 
-def sample_picture(sample: Sample, columns: int = 4, *, max_panel_width: int = 640) -> np.ndarray:
-    """All panels of :func:`sample_panels` in a grid, (rows*h, columns*w, 3) uint8 RGB; panels wider
-    than ``max_panel_width`` are shrunk (area interpolation, nearest for flow would alias less but
-    the picture is for looking, not measuring)."""
+def _legend_panel(h: int, w: int) -> np.ndarray:
+    """(h, w, 3) uint8 white panel with the colour wheel (diameter min(h, w) - 8) at its centre."""
+    legend = np.full((h, w, 3), 255, np.uint8)
+    s = max(min(h, w) - 8, 2)
+    y0, x0 = (h - s) // 2, (w - s) // 2
+    legend[y0:y0 + s, x0:x0 + s] = wheel_legend(s)
+    return legend
+
+
+def sample_picture(sample: Sample, columns: int = 4, *, max_panel_width: int = 640, min_panel_width: int = 480,
+                   max_flow: float | None = None) -> np.ndarray:
+    """All panels of :func:`sample_panels` in a grid, (rows*h, columns*w, 3) uint8 RGB.
+
+    Panels wider than ``max_panel_width`` are shrunk (area interpolation: the picture is for
+    looking, not measuring); panels narrower than ``min_panel_width`` are enlarged by an integer
+    factor (nearest neighbour, so every sample pixel is a square block); labels and the wheel are
+    drawn at the final size. ``max_flow``: the shared colour scale in px (default
+    :func:`flow_scale`)."""
     H, W = sample.shape
-    f = min(1.0, max_panel_width / W)
-    h, w = max(1, round(H * f)), max(1, round(W * f))
+    h, w = _panel_size(H, W, max_panel_width, min_panel_width)
+    named = sample_panels(sample, max_flow=max_flow)
     panels = []
-    for name, img in sample_panels(sample):
-        if (h, w) != (H, W):
-            img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+    for i, (name, img) in enumerate(named):
+        if i == len(named) - 1:
+            img = _legend_panel(h, w)
+        elif (h, w) != (H, W):
+            img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if w < W else cv2.INTER_NEAREST)
         panels.append(_label(img, name))
     rows = -(-len(panels) // columns)
     grid = np.full((rows * h, columns * w, 3), 255, np.uint8)
@@ -165,12 +192,12 @@ def sample_picture(sample: Sample, columns: int = 4, *, max_panel_width: int = 6
     return grid
 
 
-def write_picture(sample: Sample, path) -> Path:
+def write_picture(sample: Sample, path, *, max_flow: float | None = None) -> Path:
     """Write :func:`sample_picture` as a PNG (atomically); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-    if not cv2.imwrite(str(tmp), np.ascontiguousarray(sample_picture(sample)[..., ::-1])):
+    if not cv2.imwrite(str(tmp), np.ascontiguousarray(sample_picture(sample, max_flow=max_flow)[..., ::-1])):
         raise OSError(f"cannot write {path}")
     os.replace(tmp, path)
     return path

@@ -46,13 +46,13 @@ def test_panels_and_shared_scale(data):
     assert s.rgb1 is not None                                # last pair of the sequence: frame t+1 stored
     assert names[:4] == ["frame t", "frame t+1", "standard flow", "M0 background"]
     assert [n.split(" ")[0] for n in names[4:4 + len(s.levels) - 1]] == [f"M{n}" for n in s.levels[1:]]
-    assert names[-3:-1] == [f"composite M0..M{s.levels[-1]}", "visible / occluded"]
+    assert names[-3:-1] == [f"composite M0..M{s.levels[-1]}", "visible (green) / occluded (red)"]
     mags = [np.hypot(*np.moveaxis(s.flow(l), -1, 0))[s.channels[f"{l}.valid"] > 0].max()
             for l in ["full"] + [f"M{n}" for n in s.levels]]
     assert flow_scale(s) == pytest.approx(max(mags))
     assert names[-1] == f"wheel radius {max(mags):.2f} px"
     panels = dict(sample_panels(s))
-    vis = panels["visible / occluded"]
+    vis = panels["visible (green) / occluded (red)"]
     occluded = np.zeros(s.shape, bool)
     for n in s.levels[1:]:
         occluded |= (s.channels[f"M{n}.mask"] > 0) & (s.channels[f"M{n}.visible"] == 0)
@@ -62,7 +62,7 @@ def test_panels_and_shared_scale(data):
 def test_show_writes_picture(data, tmp_path, capsys):
     s = DataSet(data / "data").get(KEY, "forward")[0]
     n_panels = len(sample_panels(s))
-    assert picture_shape(s) == (-(-n_panels // 4) * 72, 4 * 96)
+    assert picture_shape(s) == (-(-n_panels // 4) * 72 * 5, 4 * 96 * 5)       # 96 px panels enlarged 5x
     assert main(["show", str(data / "data"), KEY, "--out", str(tmp_path / "a.png")]) == 0
     img = cv2.imread(str(tmp_path / "a.png"))
     assert img.shape == picture_shape(s) + (3,)
@@ -70,7 +70,7 @@ def test_show_writes_picture(data, tmp_path, capsys):
     f = data / "samples" / "analytic_0000" / "front" / "000001.backward.flow.exr"
     assert main(["show", str(f), "--out", str(tmp_path / "b.png")]) == 0
     assert "backward" in capsys.readouterr().out
-    assert cv2.imread(str(tmp_path / "b.png")).shape[1] == 4 * 96
+    assert cv2.imread(str(tmp_path / "b.png")).shape[1] == 4 * 480
     assert main(["show", str(data / "samples"), KEY, "--direction", "backward", "--out", str(tmp_path / "c.png")]) == 0
     assert main(["show", str(data / "data"), "no/such/key", "--out", str(tmp_path / "d.png")]) == 2
     assert not (tmp_path / "d.png").exists()
@@ -82,3 +82,43 @@ def test_large_frames_are_shrunk(data, tmp_path):
     assert w == 4 * 48 and h % 36 == 0
     assert sample_picture(s, max_panel_width=48).shape == (h, w, 3)
     assert write_picture(s, tmp_path / "p" / "x.png").is_file()
+
+
+def test_small_frames_are_enlarged_pixel_blocks(data):
+    s = DataSet(data / "data").get(KEY, "forward")[0]
+    panels = sample_panels(s)
+    grid = sample_picture(s, min_panel_width=300)             # 96 px -> ceil(300 / 96) = 4x
+    assert grid.shape[1] == 4 * 384
+    i = [n for n, _ in panels].index("standard flow")
+    r, c = divmod(i, 4)
+    block = grid[r * 288:(r + 1) * 288, c * 384:(c + 1) * 384]
+    expect = np.repeat(np.repeat(panels[i][1], 4, axis=0), 4, axis=1)
+    assert np.array_equal(block[40:], expect[40:])             # below the label: every pixel a 4x4 block
+    assert sample_picture(s, min_panel_width=1).shape[1] == 4 * 96
+
+
+def test_shared_scale_can_be_set(data, tmp_path):
+    s = DataSet(data / "data").get(KEY, "forward")[0]
+    panels = dict(sample_panels(s, max_flow=0.5))
+    assert np.array_equal(panels["standard flow"], flow_to_rgb(s.flow("full"), s.channels["full.valid"], 0.5))
+    assert "wheel radius 0.50 px" in panels
+    assert main(["show", str(data / "data"), KEY, "--max-flow", "0.5", "--out", str(tmp_path / "m.png")]) == 0
+    assert np.array_equal(cv2.imread(str(tmp_path / "m.png"))[..., ::-1], sample_picture(s, max_flow=0.5))
+    assert main(["show", str(data / "data"), KEY, "--max-flow", "0", "--out", str(tmp_path / "z.png")]) == 2
+    assert not (tmp_path / "z.png").exists()
+
+
+def test_levels_over_the_dimmed_frame_and_dark_outlines(data):
+    s = DataSet(data / "data").get(KEY, "forward")[0]
+    panels = dict(sample_panels(s))
+    dimmed = (cv2.cvtColor(s.rgb, cv2.COLOR_RGB2GRAY) // 3)[..., None].repeat(3, axis=2)
+    m1 = s.channels["M1.mask"] > 0
+    level1 = next(img for n, img in panels.items() if n.startswith("M1 "))
+    assert np.array_equal(level1[~m1], dimmed[~m1])           # off the mask: where the objects are in the frame
+    inst = s.channels[f"M{s.levels[-1]}.instance"]             # painted last: its outlines stay whole
+    edge = np.zeros(inst.shape, bool)
+    edge[:, 1:] |= inst[:, 1:] != inst[:, :-1]
+    edge[:, :-1] |= inst[:, 1:] != inst[:, :-1]
+    edge &= inst > 0
+    comp = panels[f"composite M0..M{s.levels[-1]}"]
+    assert edge.any() and (comp[edge] == 0).all()             # black outlines: visible on pale, slow flow

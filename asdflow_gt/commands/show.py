@@ -16,7 +16,9 @@ from ..viz import write_picture
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write")
 @click.option("--direction", default="forward", show_default=True, type=click.Choice(["forward", "backward"]),
               help="with DATA KEY: which sample of the key")
-def show(target, out, direction):
+@click.option("--max-flow", type=float, default=None,
+              help="colour-wheel radius in px shared by every flow panel (default: the sample's largest valid |flow|)")
+def show(target, out, direction, max_flow):
     """Draw SAMPLE (a .flow.exr / .meta.json path) or DATA KEY (data set or sample directory and
     {sequence}/{camera}/{frame}) to --out: frames, standard flow, every level, composite, visibility."""
     if len(target) == 1:
@@ -28,5 +30,5 @@ def show(target, out, direction):
         sample = samples[0]
     else:
         raise click.UsageError("give SAMPLE_FILE or DATA KEY")
-    path = write_picture(sample, Path(out))
+    path = write_picture(sample, Path(out), max_flow=max_flow)
     click.echo(f"show {sample.key} ({sample.direction}, levels {sample.levels}) -> {path}")
