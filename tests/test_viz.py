@@ -122,3 +122,8 @@ def test_levels_over_the_dimmed_frame_and_dark_outlines(data):
     edge &= inst > 0
     comp = panels[f"composite M0..M{s.levels[-1]}"]
     assert edge.any() and (comp[edge] == 0).all()             # black outlines: visible on pale, slow flow
+
+
+def test_show_data_without_key_names_a_key(data, tmp_path, capsys):
+    assert main(["show", str(data / "data"), "--out", str(tmp_path / "a.png")]) == 2
+    assert "needs a KEY" in capsys.readouterr().err and not (tmp_path / "a.png").exists()

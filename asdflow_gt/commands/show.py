@@ -21,6 +21,10 @@ from ..viz import write_picture
 def show(target, out, direction, max_flow):
     """Draw SAMPLE (a .flow.exr / .meta.json path) or DATA KEY (data set or sample directory and
     {sequence}/{camera}/{frame}) to --out: frames, standard flow, every level, composite, visibility."""
+    if len(target) == 1 and (Path(target[0]).is_dir() or Path(target[0]).suffix == ".tar"):
+        keys = DataSet(target[0]).keys
+        raise InputError(f"a data set needs a KEY: show DATA KEY (its first key: {keys[0] if keys else 'none'})",
+                         target[0])
     if len(target) == 1:
         sample = read_sample(target[0])
     elif len(target) == 2:

@@ -438,6 +438,8 @@ def pack(data, out, *, shard_size=DEFAULT_SHARD_SIZE, progress=None) -> dict:
     if data.is_dir() and not is_dataset(data):
         keys = directory_keys(data)
         source = "sample directory"
+        if not keys:
+            raise InputError("no samples ({sequence}/{camera}/{frame}.flow.exr) to pack", data)
     else:
         keys = None
         source = "shards"

@@ -304,6 +304,8 @@ def verify(data, *, progress=None) -> VerifyReport:
             _check_entry(report, str(data), key, directory_entry(data, key))
             if progress:
                 progress(i + 1, len(keys))
+        if not keys:
+            report.problems.append(Problem(str(data), "no samples ({sequence}/{camera}/{frame}.flow.exr) found"))
         report.seconds = time.perf_counter() - t0
         return report
 
@@ -365,6 +367,8 @@ def verify(data, *, progress=None) -> VerifyReport:
         if wrong:
             detail = ", ".join(f"{k} {m!r} (holds {v})" for k, (m, v) in wrong.items())
             report.problems.append(Problem(str(path), f"manifest counts disagree with the shard: {detail}"))
+    if report.keys == 0 and not report.problems:
+        report.problems.append(Problem(str(data), "the data set holds no samples"))
     report.seconds = time.perf_counter() - t0
     return report
 
