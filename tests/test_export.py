@@ -228,3 +228,14 @@ def test_cli_export_and_show(data, tmp_path, capsys):
     assert main(["export", str(data["samples"]), "--format", "asd", "--out", str(tmp_path / "a"),
                  "--split", "val"]) == 0
     assert json.loads((tmp_path / "a" / "amsynthdrive.json").read_text())["val"] == ["analytic_0000"]
+
+
+def test_keys_that_flatten_to_one_file_name_are_refused(data, tmp_path):
+    s = next(iter(iter_samples(data["samples"])))
+    for seq, cam in (("a_b", "c"), ("a", "b_c")):
+        meta = {**s.meta, "sequence": seq, "camera": cam}
+        write_sample(dataclasses.replace(s, sequence=seq, camera=cam, meta=meta), tmp_path / "samples")
+    for fmt in ("kitti", "flo"):
+        with pytest.raises(InputError, match="both become the file name 'a_b_c_000000'"):
+            export(tmp_path / "samples", tmp_path / fmt, fmt)
+        assert not (tmp_path / fmt).exists()

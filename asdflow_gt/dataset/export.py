@@ -56,6 +56,18 @@ def _key_name(sample) -> str:
     return f"{sample.sequence}_{sample.camera}_{sample.frame}"
 
 
+def _unique_names(samples):
+    """The samples, refusing two keys that flatten to one file name (``a_b/c`` and ``a/b_c``)."""
+    seen: dict[str, str] = {}
+    for s in samples:
+        name = _key_name(s)
+        if name in seen:
+            raise InputError(f"keys {seen[name]!r} and {s.key!r} both become the file name {name!r}; "
+                             f"rename a sequence or camera")
+        seen[name] = s.key
+        yield s
+
+
 def _kitti(samples, out: Path, progress) -> dict:
     counts = {"samples": 0, "occ_valid_pixels": 0, "noc_valid_pixels": 0, "occ_clamped": 0, "noc_clamped": 0}
     (out / "flow_occ").mkdir(parents=True)
@@ -112,9 +124,9 @@ def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "err
     samples = iter_samples(data, "forward")
     try:
         if fmt == "kitti":
-            counts = _kitti(samples, tmp, progress)
+            counts = _kitti(_unique_names(samples), tmp, progress)
         elif fmt == "flo":
-            counts = _flo(samples, tmp, progress)
+            counts = _flo(_unique_names(samples), tmp, progress)
         else:
             counts = _asd(samples, tmp, progress, split, missing_rgb)
         if counts["samples"] == 0:

@@ -106,7 +106,9 @@ def count_samples(data, direction: str = "forward") -> int:
         return sum(int(c.get(d, 0)) for d in dirs)
     if data.is_dir():
         return sum(len(find_samples(data, d)) for d in dirs)
-    return sum(1 for _ in iter_samples(data, direction))
+    pre = {"forward": "", "backward": "backward."}
+    return sum(sum(f"{pre[d]}flow.exr" in m or f"{pre[d]}meta.json" in m for d in dirs)
+               for _, _, m in iter_entries(data))
 
 
 def to_record(sample: Sample) -> dict:
