@@ -16,9 +16,15 @@ from ..viz import write_picture
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write")
 @click.option("--direction", default="forward", show_default=True, type=click.Choice(["forward", "backward"]),
               help="with DATA KEY: which sample of the key")
-def show(target, out, direction):
+@click.option("--max-flow", type=float, default=None,
+              help="colour-wheel radius in px shared by every flow panel (default: the sample's largest valid |flow|)")
+def show(target, out, direction, max_flow):
     """Draw SAMPLE (a .flow.exr / .meta.json path) or DATA KEY (data set or sample directory and
     {sequence}/{camera}/{frame}) to --out: frames, standard flow, every level, composite, visibility."""
+    if len(target) == 1 and (Path(target[0]).is_dir() or Path(target[0]).suffix == ".tar"):
+        keys = DataSet(target[0]).keys
+        raise InputError(f"a data set needs a KEY: show DATA KEY (its first key: {keys[0] if keys else 'none'})",
+                         target[0])
     if len(target) == 1:
         sample = read_sample(target[0])
     elif len(target) == 2:
@@ -28,5 +34,5 @@ def show(target, out, direction):
         sample = samples[0]
     else:
         raise click.UsageError("give SAMPLE_FILE or DATA KEY")
-    path = write_picture(sample, Path(out))
+    path = write_picture(sample, Path(out), max_flow=max_flow)
     click.echo(f"show {sample.key} ({sample.direction}, levels {sample.levels}) -> {path}")

@@ -106,7 +106,9 @@ def count_samples(data, direction: str = "forward") -> int:
         return sum(int(c.get(d, 0)) for d in dirs)
     if data.is_dir():
         return sum(len(find_samples(data, d)) for d in dirs)
-    return sum(1 for _ in iter_samples(data, direction))
+    pre = {"forward": "", "backward": "backward."}
+    return sum(sum(f"{pre[d]}flow.exr" in m or f"{pre[d]}meta.json" in m for d in dirs)
+               for _, _, m in iter_entries(data))
 
 
 def to_record(sample: Sample) -> dict:
@@ -165,7 +167,11 @@ class DataSet:
                     with tarfile.open(p, "r:") as tf:
                         for info in tf:
                             key, ext = split_member(info.name)
-                            self._index.setdefault(key, (p, {}))[1][ext] = (info.offset_data, info.size)
+                            where, offs = self._index.setdefault(key, (p, {}))
+                            if where != p or ext in offs:
+                                raise InputError(f"key {key!r} is stored twice ({where} and {p}); "
+                                                 f"run asdflow-gt verify", self.data)
+                            offs[ext] = (info.offset_data, info.size)
                 except (tarfile.TarError, ValueError, OSError) as exc:
                     raise InputError(f"cannot index tar ({exc})", p) from None
             self.keys = sorted(self._index)
