@@ -58,17 +58,19 @@ def sample_pairs(source: CaptureSource, cameras=None, frames: str | None = None,
     return jobs
 
 
-def run_capture(source: CaptureSource, out, *, cameras=None, frames: str | None = None,
-                options: FlowOptions = FlowOptions(), direction: str = "forward",
-                progress=None, compression: str = "zip") -> Summary:
-    """Compute and write every sample of ``source``; ``progress(n_done, n_total)`` after each."""
-    t_start = time.perf_counter()
-    jobs = sample_pairs(source, cameras, frames, direction)
+def compute_samples(source: CaptureSource, jobs, *, options: FlowOptions = FlowOptions(),
+                    timings: dict | None = None):
+    """Yield the sample of every job ``(frame0, frame1, camera, direction)`` (see
+    :func:`sample_pairs`) in order. Camera frames are read once each (a small cache covers
+    consecutive pairs); the last forward pair of each camera carries frame t+1's RGB (``rgb1``).
+    ``timings``, when given, accumulates seconds under 'render' (reading or rendering camera
+    frames) and 'flow' (computing samples)."""
     last = {}
     for f0, f1, cam, d in jobs:
         if d == "forward":
             last[cam] = max(last.get(cam, f1), f1, key=source.info.frames.index)
     cache: dict = {}
+    timings = {} if timings is None else timings
 
     def camera_frame(frame, cam):
         key = (frame, cam)
@@ -78,12 +80,26 @@ def run_capture(source: CaptureSource, out, *, cameras=None, frames: str | None 
             cache[key] = source.camera_frame(frame, cam)
         return cache[key]
 
-    summary = Summary()
-    for k, (f0, f1, cam, d) in enumerate(jobs):
+    for f0, f1, cam, d in jobs:
+        t = time.perf_counter()
         cf0, cf1 = camera_frame(f0, cam), camera_frame(f1, cam)
+        t1 = time.perf_counter()
         sample = compute_sample(source, f0, f1, cam, options=options, direction=d, cf0=cf0, cf1=cf1)
         if d == "forward" and f1 == last.get(cam) and cf1.rgb is not None:
             sample = dataclasses.replace(sample, rgb1=cf1.rgb)
+        timings["render"] = timings.get("render", 0.0) + t1 - t
+        timings["flow"] = timings.get("flow", 0.0) + time.perf_counter() - t1
+        yield sample
+
+
+def run_capture(source: CaptureSource, out, *, cameras=None, frames: str | None = None,
+                options: FlowOptions = FlowOptions(), direction: str = "forward",
+                progress=None, compression: str = "zip") -> Summary:
+    """Compute and write every sample of ``source``; ``progress(n_done, n_total)`` after each."""
+    t_start = time.perf_counter()
+    jobs = sample_pairs(source, cameras, frames, direction)
+    summary = Summary()
+    for k, sample in enumerate(compute_samples(source, jobs, options=options)):
         summary.paths.append(write_sample(sample, out, compression)["flow"])
         summary.samples += 1
         for o in sample.meta["objects"]:

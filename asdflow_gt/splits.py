@@ -31,8 +31,8 @@ import numpy as np
 import yaml
 
 from .errors import InputError
-from .flow import FlowOptions, compute_sample
-from .pipeline import sample_pairs
+from .flow import FlowOptions
+from .pipeline import compute_samples, sample_pairs
 
 log = logging.getLogger(__name__)
 
@@ -166,17 +166,9 @@ def build_sequence(config: dict, index: int, out: str) -> dict:
     t0 = time.perf_counter()
     source, render_seconds = sequence_capture(cfg, index)
     options = FlowOptions(**cfg.flow)
-    jobs = sorted(sample_pairs(source, cfg.cameras, None, cfg.direction),
-                  key=lambda j: (j[2], j[0] if j[3] == "forward" else j[0], j[3]))
+    jobs = sample_pairs(source, cfg.cameras, None, cfg.direction)
     timings = {"render": time.perf_counter() - t0, "flow": 0.0, "encode": 0.0}
-    samples = []
-    for f0, f1, cam, d in jobs:
-        t = time.perf_counter()
-        cf0, cf1 = source.camera_frame(f0, cam), source.camera_frame(f1, cam)
-        timings["render"] += time.perf_counter() - t
-        t = time.perf_counter()
-        samples.append(compute_sample(source, f0, f1, cam, options=options, direction=d, cf0=cf0, cf1=cf1))
-        timings["flow"] += time.perf_counter() - t
+    samples = list(compute_samples(source, jobs, options=options, timings=timings))
     samples.sort(key=lambda s: (s.key, s.direction != "forward"))
     t = time.perf_counter()
     with ShardWriter(work, shard_size=cfg.shard_size, config=cfg.to_dict(), seed=sequence_seed(cfg.seed, index),

@@ -166,3 +166,13 @@ def test_town_split_is_identical_across_backends(tmp_path):
     build_split(cfg, tmp_path / "dask", jobs=2, cluster="local")
     a, b = data_digest(tmp_path / "j1"), data_digest(tmp_path / "dask")
     assert len(a) >= 4 and a == b
+
+
+def test_split_sequences_end_with_frame_t1_rgb(tmp_path):
+    """Like a sample directory, each sequence's last pair per camera carries frame t+1 (rgb1)."""
+    cfg = load_split(write_split(tmp_path / "s.yaml", source="town", sequences=1, frames=3,
+                                 resolution="64x36", cameras=["front"], scene={}))
+    build_split(cfg, tmp_path / "d")
+    samples = list(iter_samples(tmp_path / "d"))
+    assert [s.frame for s in samples] == ["000000", "000001"]
+    assert samples[0].rgb1 is None and samples[1].rgb1 is not None and samples[1].rgb is not None
