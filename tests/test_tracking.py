@@ -13,7 +13,7 @@ from asdflow_gt.pipeline import run_capture
 from asdflow_gt.tracking.degrade import DegradeOptions, Detection, degrade, gt_detections, morph
 from asdflow_gt.tracking.matching import iou_matrix, match
 from asdflow_gt.tracking.propagate import BoxMask, box_mask, shift_mask, warp_mask
-from asdflow_gt.tracking.run import TrackOptions, amodal_layer, track_samples
+from asdflow_gt.tracking.run import TrackOptions, amodal_layer, propagate, track_samples
 from asdflow_gt.tracking.scene import occlusion_capture
 
 SHAPE = (40, 50)
@@ -178,7 +178,22 @@ def test_gt_detections_match_the_sample(occlusion_samples):
         assert np.array_equal(x.visible.full(), s.channels["full.instance"] == oid)
     assert amodal_layer(s, d[2].amodal) == "M2"                # not the truck's M1 that contains it
     assert amodal_layer(s, d[1].amodal) == "M1"
-    assert amodal_layer(s, rect(0, 2, 0, 2, s.shape)) == "M0"
+    assert amodal_layer(s, rect(0, 2, 0, 2, s.shape)) == "full"     # background: the standard flow
+
+
+def test_unlevelled_object_moves_with_its_own_flow(tmp_path):
+    # with 2 levels the half-hidden car of frame 1 (level 2) is dropped: visible, but without a
+    # layer; Amodal-MaskProp must warp it with `full` (its motion), not M0 (the static world: zero)
+    run_capture(occlusion_capture(96, 72, 7), tmp_path / "s", options=FlowOptions(levels=2))
+    s = list(iter_samples(tmp_path / "s"))[1]
+    car = next(o for o in s.meta["objects"] if o["instance_id"] == 2)
+    assert car["level"] is None and car["visible_pixels"] > 0
+    d = next(x for x in gt_detections(s) if x.instance_id == 2)
+    assert amodal_layer(s, d.amodal) == "full"
+    amodal, v_amodal = propagate(s, d.amodal, "amodal")
+    modal, v_modal = propagate(s, d.visible, "modal")
+    assert np.array_equal(amodal.full(), modal.full()) and abs(v_amodal[0]) > 2
+    assert np.array_equal(v_amodal, v_modal)
 
 
 def track_of(report, method, oid):
@@ -259,3 +274,25 @@ def test_cli_bad_input_exits_2(occlusion_samples, tmp_path, capsys):
     assert "000001.meta.json" in err and "Traceback" not in err
     assert main(["track", str(bad), "--out", str(out), "--min-iou", "1.5"]) == 2
     assert not out.exists()
+
+
+def test_shards_give_the_directory_report_with_progress(occlusion_samples, tmp_path, monkeypatch):
+    from asdflow_gt.commands import track as track_cmd
+    from asdflow_gt.dataset import pack
+    calls = []
+
+    def recording_bar(label):
+        return (lambda done, total: calls.append((done, total))), (lambda: None)
+    monkeypatch.setattr(track_cmd, "progress_bar", recording_bar)
+    shards = tmp_path / "shards"
+    pack(occlusion_samples / "mv0", shards)
+    tar, = shards.rglob("*.tar")
+    reports = {}
+    for name, data in (("dir", occlusion_samples / "mv0"), ("shards", shards), ("tar", tar)):
+        calls.clear()
+        out = tmp_path / f"{name}.json"
+        assert main(["track", str(data), "--out", str(out), "--degrade", "--seed", "1"]) == 0
+        reports[name] = out.read_bytes()
+        if name != "tar":      # a lone .tar is not counted in advance: no bar
+            assert calls[-1] == (6, 6) and len(calls) == 6
+    assert reports["dir"] == reports["shards"] == reports["tar"]

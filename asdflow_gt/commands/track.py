@@ -6,7 +6,7 @@ from pathlib import Path
 import click
 
 from ..dataset import iter_samples
-from ..sample import find_samples
+from ..dataset.reader import count_samples
 from ..tracking.degrade import DegradeOptions
 from ..tracking.run import TrackOptions, track_samples, write_report
 from .from_capture import progress_bar
@@ -32,11 +32,14 @@ from .from_capture import progress_bar
 @click.option("--pictures", default=None, type=click.Path(file_okay=False),
               help="directory for one PNG per sequence and camera (frames x [rgb, GT, modal, amodal] ids)")
 def track(data, out, degrade, seed, p_drop, spurious_rate, max_radius, min_iou, max_age, min_pixels, pictures):
-    """Track the objects of DATA (a sample directory) by mask propagation with the standard flow
-    (modal) and with the amodal layers (amodal); write PQ, TQ and PAT (percent) to --out."""
+    """Track the objects of DATA (a sample directory, shard data set, split or one .tar) by mask
+    propagation with the standard flow (modal) and with the amodal layers (amodal); write PQ, TQ
+    and PAT (percent) to --out."""
     deg = DegradeOptions(p_drop=p_drop, spurious_rate=spurious_rate, max_radius=max_radius) if degrade else None
     opts = TrackOptions(min_iou=min_iou, max_age=max_age, min_pixels=min_pixels, degrade=deg, seed=seed)
-    total = len(find_samples(data)) if Path(data).is_dir() else 0
+    # the total from the manifest (shard data set) or the file names (sample directory); a lone
+    # .tar would have to be read twice to count it, so it runs without a bar
+    total = count_samples(data) if Path(data).is_dir() else 0
     update, close = progress_bar("frames")
     try:
         report = track_samples(iter_samples(data), options=opts, pictures=pictures,

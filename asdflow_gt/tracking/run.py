@@ -5,8 +5,10 @@ Per (sequence, camera), frames in order, each frame's detections (:mod:`.degrade
 1. every live track's mask at t is propagated to t+1 (:func:`.propagate.warp_mask`) with the flow
    of sample t: **modal** warps the visible mask with the standard flow ``full`` (valid where
    ``full.valid``); **amodal** warps the amodal mask with the amodal layer M_n (n >= 1) that
-   overlaps it most (:func:`amodal_layer`: highest IoU with the layer's object under the mask;
-   M0 when it overlaps no object layer), valid where that layer's ``valid``;
+   overlaps it most (:func:`amodal_layer`: highest IoU with the layer's object under the mask),
+   valid where that layer's ``valid``; a mask that overlaps no object layer (an object without a
+   level, e.g. dropped beyond level 7, or a spurious detection) is warped with ``full``, which
+   holds its own motion at its visible pixels (M0 would move it with the static world);
 2. IoU of propagated masks and the detections at t+1 (visible masks for modal, amodal masks for
    amodal), Hungarian assignment (:func:`.matching.match`, IoU > ``min_iou``, default 0.5);
 3. matched detections inherit the track id, unmatched detections start new ids (1, 2, ... per
@@ -67,12 +69,15 @@ class _Track:
 
 
 def amodal_layer(sample: Sample, mask: BoxMask) -> str:
-    """The object layer ('M1'..) that overlaps ``mask`` most, 'M0' if none does.
+    """The object layer ('M1'..) that overlaps ``mask`` most, 'full' if none does.
 
     A layer's overlap is the IoU of ``mask`` with the layer's object covering most of it (object
     areas from meta.json ``amodal_pixels``): a raw pixel count would not tell a hidden object
-    from the large occluder in front of it, whose amodal mask contains it. Ties: the lower level."""
-    best, name = 0.0, "M0"
+    from the large occluder in front of it, whose amodal mask contains it. Ties: the lower level.
+    No object layer under the mask means the mask is background or an object without a level
+    (dropped beyond the last level): the standard flow ``full`` moves both as they move, M0 would
+    move an unlevelled object with the static world."""
+    best, name = 0.0, "full"
     win = mask.window
     area = mask.area
     sizes = {int(o["instance_id"]): int(o["amodal_pixels"]) for o in sample.meta.get("objects", [])}
