@@ -296,3 +296,57 @@ def test_shards_give_the_directory_report_with_progress(occlusion_samples, tmp_p
         if name != "tar":      # a lone .tar is not counted in advance: no bar
             assert calls[-1] == (6, 6) and len(calls) == 6
     assert reports["dir"] == reports["shards"] == reports["tar"]
+
+
+# ---------------------------------------------------------------- pictures
+
+def test_render_tile_by_hand():
+    from asdflow_gt.tracking.pictures import IdTile, id_colour, render_tile
+    labels = np.zeros((6, 5), np.uint32)
+    labels[2:4, 1:3] = 5
+    ring = rect(1, 5, 1, 4, (6, 5))                  # 4 x 3 box: every pixel but (2..3, 2) on its boundary
+    img = render_tile(IdTile(labels, new_boxes=((1, 2, 3, 4),), outlines=((9, ring),)), band=(1, 5), scale=2)
+    assert img.shape == (8, 10, 3)
+    white = np.all(img == 255, axis=2)
+    # the box of rows 2..3, cols 1..2 one pixel outside at x2: rows (2-1)*2-1 = 1 .. 6, cols 1 .. 6
+    expected = np.zeros((8, 10), bool)
+    expected[1, 1:7] = expected[6, 1:7] = expected[1:7, 1] = expected[1:7, 6] = True
+    assert np.array_equal(white, expected)
+    # row 1 (band row 0) is the outline's top: colour 9 across cols 1..3 -> enlarged cols 2..7
+    assert np.all(img[0, 2:8] == id_colour(9)) and np.all(img[0, :2] == 0)
+    # the interior pixel (2, 2) of the ring keeps the label's colour 5 (inside the white box)
+    assert np.all(img[2:4, 4:6] == id_colour(5))
+
+
+def picture_cells(path, n_cols, n_rows, width):
+    import cv2
+    img = cv2.imread(str(path))[..., ::-1]
+    h = (img.shape[0] - 18 - 2 * (n_rows - 1)) // n_rows
+    assert img.shape[0] == 18 + n_rows * h + 2 * (n_rows - 1) and img.shape[1] == n_cols * width + 2 * (n_cols - 1)
+    return [[img[18 + r * (h + 2):18 + r * (h + 2) + h, c * (width + 2):c * (width + 2) + width]
+             for c in range(n_cols)] for r in range(n_rows)]
+
+
+def test_picture_shows_hidden_tracks_and_new_ids(occlusion_samples, tmp_path):
+    from asdflow_gt.tracking.pictures import id_colour
+    track_samples(iter_samples(occlusion_samples / "mv0"), pictures=tmp_path)
+    cells = picture_cells(tmp_path / "occlusion_0000_front.png", 3, 6, 96 * 4)   # 96 px wide: x4
+    has = lambda cell, colour: bool(np.any(np.all(cell == colour, axis=2)))
+    car = id_colour(2)                  # track ids follow instance order at frame 0: the car is 2
+    for r in (2, 3, 4):                 # hidden: amodal outlines it, modal has lost it
+        assert has(cells[r][2], car) and not has(cells[r][1], car) and not has(cells[r][0], car)
+    white = (255, 255, 255)
+    # modal starts new ids for the car at frames 1 and 5; ground truth and amodal start none
+    assert [has(cells[r][1], white) for r in range(6)] == [False, True, False, False, False, True]
+    assert not any(has(cells[r][c], white) for r in range(6) for c in (0, 2))
+
+
+def test_pictures_removed_on_error(tmp_path):
+    from asdflow_gt.analytic import default_capture
+    data = tmp_path / "s"
+    run_capture(default_capture(64, 48, 3), data)
+    bad = sorted(data.rglob("000001.meta.json"))[-1]   # the second camera's: the first's picture exists
+    bad.write_text("{not json")
+    with pytest.raises(InputError):
+        track_samples(iter_samples(data), pictures=tmp_path / "pics")
+    assert list((tmp_path / "pics").glob("*")) == []

@@ -2,8 +2,8 @@
 
 ``propagate`` (masks on their box, forward splatting) -> ``degrade`` (detections from ground truth,
 optionally spoiled) -> ``matching`` (IoU, Hungarian) -> ``run`` (Modal-/Amodal-MaskProp over sample
-data) -> ``metrics`` (PQ, TQ, PAT as in the nuScenes panoptic-tracking devkit). ``scene`` holds an
-analytic scene where a car passes fully behind a truck.
+data) -> ``metrics`` (PQ, TQ, PAT as in the nuScenes panoptic-tracking devkit); ``pictures`` draws a
+run. ``scene`` holds an analytic scene where a car passes fully behind a truck.
 """
 from .degrade import DegradeOptions, Detection, degrade, gt_detections
 from .matching import iou_matrix, match

@@ -28,7 +28,6 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..errors import InputError
@@ -36,6 +35,7 @@ from ..sample import Sample, meta_bytes
 from .degrade import DegradeOptions, Detection, degrade, gt_detections, object_classes
 from .matching import MIN_IOU, iou_matrix, match
 from .metrics import PanopticTrackingEval
+from .pictures import IdTile, picture_scale, row_band, write_picture
 from .propagate import BoxMask, shift_mask, warp_mask
 
 log = logging.getLogger(__name__)
@@ -171,101 +171,128 @@ def panoptic_image(detections: list[Detection], ids: list[int], shape) -> tuple[
     return out, {k: v for k, v in classes.items() if k in present}
 
 
-def id_colours(labels: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8: a fixed colour per id (golden-ratio hues), black for 0."""
-    ids = labels.astype(np.int64)
-    hue = ((ids * 0.61803398875) % 1.0 * 180).astype(np.uint8)
-    hsv = np.dstack([hue, np.full_like(hue, 200), np.full_like(hue, 255)])
-    rgb = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
-    rgb[ids == 0] = 0
-    return rgb
+def _box(mask: BoxMask):
+    """(x0, y0, x1, y1) bounding box (exclusive ends) of a non-empty mask, None for an empty one."""
+    if mask.is_empty:
+        return None
+    rs, cs = mask.window
+    return cs.start, rs.start, cs.stop, rs.stop
 
 
-def write_picture(rows: list[list[np.ndarray]], path, names=None) -> Path:
-    """Grid PNG, rows = frames, columns = ``names`` (a header strip), e.g. RGB, ground truth,
-    modal, amodal ids (id images are coloured by :func:`id_colours`)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    gap = 2
-    tiles = []
-    for row in rows:
-        cells = [c if c.ndim == 3 else id_colours(c) for c in row]
-        sep = np.full((cells[0].shape[0], gap, 3), 255, np.uint8)
-        tiles.append(np.hstack([x for c in cells for x in (c, sep)][:-1]))
-        tiles.append(np.full((gap, tiles[-1].shape[1], 3), 255, np.uint8))
-    if names:
-        head = np.full((18, tiles[0].shape[1], 3), 255, np.uint8)
-        w = rows[0][0].shape[1] + gap
-        for k, name in enumerate(names):
-            cv2.putText(head, name, (k * w + 3, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-        tiles.insert(0, head)
-    img = np.vstack(tiles[:-1])
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}.png")
-    if not cv2.imwrite(str(tmp), np.ascontiguousarray(img[..., ::-1])):
-        raise OSError(f"cannot write {tmp}")
-    os.replace(tmp, path)
-    return path
+def _boxes(masks: dict, ids) -> tuple:
+    """Boxes of ``masks[i]`` (BoxMask) for the ids in ``ids`` that have a non-empty mask."""
+    boxes = (_box(masks[i]) for i in sorted(ids) if i in masks)
+    return tuple(b for b in boxes if b is not None)
+
+
+class _PictureRows:
+    """Rows of one (sequence, camera) picture, and the ids seen so far (to mark new ones)."""
+
+    def __init__(self, with_rgb: bool):
+        self.with_rgb = with_rgb
+        self.rows: list = []
+        self.names: list = []
+        self.seen = {"gt": set(), **{m: set() for m in METHODS}}
+        self.boxes: list = []       # every ground-truth amodal and detected mask: the row band
+
+    def add(self, sample: Sample, gt_dets: list, labels: dict, per_method: dict) -> None:
+        """labels: column -> (H, W) ids; per_method: method -> (detections, track ids)."""
+        first = not self.rows
+        row = []
+        if self.with_rgb:
+            row.append(sample.rgb if sample.rgb is not None else np.zeros(sample.shape + (3,), np.uint8))
+        boxes = (_box(d.amodal) for d in gt_dets + per_method["amodal"][0])
+        self.boxes += [b for b in boxes if b is not None]
+        gt_masks = {d.instance_id: d.visible for d in gt_dets if not d.visible.is_empty}
+        new = set(gt_masks) - self.seen["gt"]
+        self.seen["gt"] |= set(gt_masks)
+        row.append(IdTile(labels["gt"], () if first else _boxes(gt_masks, new)))
+        for m in METHODS:
+            dets, ids = per_method[m]
+            masks = {tid: (d.visible if m == "modal" else d.amodal) for d, tid in zip(dets, ids) if tid}
+            new = set(masks) - self.seen[m]
+            self.seen[m] |= set(masks)
+            outlines = tuple(sorted(masks.items())) if m == "amodal" else ()
+            row.append(IdTile(labels[m], () if first else _boxes(masks, new), outlines))
+        self.rows.append(row)
+        self.names.append(sample.frame)
 
 
 def track_samples(samples, *, options: TrackOptions = TrackOptions(), progress=None, pictures=None) -> dict:
     """Run both methods over ``samples`` (an iterable of forward Samples, e.g.
     :func:`asdflow_gt.dataset.iter_samples`, grouped by sequence and camera in frame order) and
     return the report dict (PQ, TQ, PAT in percent per method). ``pictures``: a directory for one
-    PNG per (sequence, camera), or None. ``progress(n_done)`` after each sample."""
+    PNG per (sequence, camera) (see :mod:`.pictures`), or None; on an error the pictures of this
+    run are removed again. ``progress(n_done)`` after each sample."""
     evals = {m: PanopticTrackingEval(min_pixels=options.min_pixels) for m in METHODS}
     trackers: dict = {}
     scenes: list[str] = []
     frames = 0
     current, last = None, None
-    picture_rows: list = []
+    rows: _PictureRows | None = None
+    written: list[Path] = []
 
     def flush():
-        if pictures is not None and current is not None and picture_rows:
-            names = (["rgb"] if len(picture_rows[0]) == 4 else []) + ["ground truth", *METHODS]
-            write_picture(picture_rows, Path(pictures) / f"{current.replace('/', '_')}.png", names)
-        picture_rows.clear()
-
-    for sample in samples:
-        if sample.direction != "forward":
-            raise InputError("tracking needs forward samples", sample.key)
-        scene = f"{sample.sequence}/{sample.camera}"
-        if scene != current:
-            if scene in trackers:
-                raise InputError(f"samples of {scene} are not contiguous (key order)", sample.key)
-            flush()
-            current, last = scene, None
-            scenes.append(scene)
-            trackers[scene] = {m: MaskPropTracker(m, min_iou=options.min_iou, max_age=options.max_age,
-                                                  close=options.close) for m in METHODS}
-        elif last is not None and last.meta.get("frame_target") != sample.frame:
-            raise InputError(f"sample follows frame {last.frame} whose target frame is "
-                             f"{last.meta.get('frame_target')!r}: the sequence has a gap", sample.key)
-        if last is not None and sample.shape != last.shape:
-            raise InputError(f"image size {sample.shape} differs from the previous frame's {last.shape}", sample.key)
-        dets = gt_detections(sample)
-        if options.degrade is not None:
-            dets = degrade(dets, sample.shape, key=sample.key, seed=options.seed, options=options.degrade)
-        gt = sample.channels["full.instance"]
-        gt_cls = object_classes(sample)
-        row = [sample.rgb] if sample.rgb is not None else []
-        row.append(gt)
+        if pictures is None or rows is None or not rows.rows:
+            return
+        names = (["rgb"] if rows.with_rgb else []) + ["ground truth"]
         for m in METHODS:
-            ids = trackers[scene][m].step(sample, dets)
-            pred, pred_cls = panoptic_image(dets, ids, sample.shape)
-            evals[m].add_frame(scene, gt, gt_cls, pred, pred_cls)
-            row.append(pred)
-        if pictures is not None:
-            picture_rows.append(row)
-        last = sample
-        frames += 1
-        if progress:
-            progress(frames)
-    flush()
-    if not frames:
-        raise InputError("no samples to track")
-    results = {m: evals[m].result() for m in METHODS}
-    if not results["modal"].tracks:
-        raise InputError("no ground-truth objects with at least min_pixels visible pixels in the data")
+            tq = [t.TQ for t in evals[m].result().tracks if t.scene == current]
+            names.append(f"{m}  TQ {100 * np.mean(tq):.1f}" if tq else m)
+        path = Path(pictures) / f"{current.replace('/', '_')}.png"
+        H, W = rows.rows[0][-1].labels.shape
+        band = row_band(rows.boxes, H)
+        scale = picture_scale(W)
+        names[0] += f"  (rows {band[0]}-{band[1] - 1}" + (f", x{scale})" if scale > 1 else ")")
+        written.append(write_picture(rows.rows, path, names, rows.names, band=band, scale=scale))
+
+    try:
+        for sample in samples:
+            if sample.direction != "forward":
+                raise InputError("tracking needs forward samples", sample.key)
+            scene = f"{sample.sequence}/{sample.camera}"
+            if scene != current:
+                if scene in trackers:
+                    raise InputError(f"samples of {scene} are not contiguous (key order)", sample.key)
+                flush()
+                current, last = scene, None
+                scenes.append(scene)
+                trackers[scene] = {m: MaskPropTracker(m, min_iou=options.min_iou, max_age=options.max_age,
+                                                      close=options.close) for m in METHODS}
+                rows = _PictureRows(sample.rgb is not None)
+            elif last is not None and last.meta.get("frame_target") != sample.frame:
+                raise InputError(f"sample follows frame {last.frame} whose target frame is "
+                                 f"{last.meta.get('frame_target')!r}: the sequence has a gap", sample.key)
+            if last is not None and sample.shape != last.shape:
+                raise InputError(f"image size {sample.shape} differs from the previous frame's {last.shape}", sample.key)
+            gt_dets = gt_detections(sample)
+            dets = gt_dets
+            if options.degrade is not None:
+                dets = degrade(dets, sample.shape, key=sample.key, seed=options.seed, options=options.degrade)
+            gt = sample.channels["full.instance"]
+            gt_cls = object_classes(sample)
+            labels, per_method = {"gt": gt}, {}
+            for m in METHODS:
+                ids = trackers[scene][m].step(sample, dets)
+                pred, pred_cls = panoptic_image(dets, ids, sample.shape)
+                evals[m].add_frame(scene, gt, gt_cls, pred, pred_cls)
+                labels[m], per_method[m] = pred, (dets, ids)
+            if pictures is not None:
+                rows.add(sample, gt_dets, labels, per_method)
+            last = sample
+            frames += 1
+            if progress:
+                progress(frames)
+        flush()
+        if not frames:
+            raise InputError("no samples to track")
+        results = {m: evals[m].result() for m in METHODS}
+        if not results["modal"].tracks:
+            raise InputError("no ground-truth objects with at least min_pixels visible pixels in the data")
+    except BaseException:
+        for p in written:        # no partial picture set left behind
+            p.unlink(missing_ok=True)
+        raise
     report = {"format": REPORT_FORMAT, "scenes": scenes, "frames": frames,
               "options": dataclasses.asdict(options)}
     for m in METHODS:
