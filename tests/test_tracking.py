@@ -350,3 +350,10 @@ def test_pictures_removed_on_error(tmp_path):
     with pytest.raises(InputError):
         track_samples(iter_samples(data), pictures=tmp_path / "pics")
     assert list((tmp_path / "pics").glob("*")) == []
+
+
+def test_degrade_options_need_degrade(occlusion_samples, tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["track", str(occlusion_samples / "mv0"), "--out", str(out), "--p-drop", "0.5"]) == 2
+    assert "--p-drop: only with --degrade" in capsys.readouterr().err and not out.exists()
+    assert main(["track", str(occlusion_samples / "mv0"), "--out", str(out), "--p-drop", "0.5", "--degrade"]) == 0

@@ -35,6 +35,11 @@ def track(data, out, degrade, seed, p_drop, spurious_rate, max_radius, min_iou, 
     """Track the objects of DATA (a sample directory, shard data set, split or one .tar) by mask
     propagation with the standard flow (modal) and with the amodal layers (amodal); write PQ, TQ
     and PAT (percent) to --out."""
+    ctx = click.get_current_context()
+    given = [f"--{n.replace('_', '-')}" for n in ("p_drop", "spurious_rate", "max_radius")
+             if ctx.get_parameter_source(n) is click.core.ParameterSource.COMMANDLINE]
+    if given and not degrade:
+        raise click.UsageError(f"{', '.join(given)}: only with --degrade")
     deg = DegradeOptions(p_drop=p_drop, spurious_rate=spurious_rate, max_radius=max_radius) if degrade else None
     opts = TrackOptions(min_iou=min_iou, max_age=max_age, min_pixels=min_pixels, degrade=deg, seed=seed)
     # the total from the manifest (shard data set) or the file names (sample directory); a lone
