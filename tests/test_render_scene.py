@@ -110,3 +110,45 @@ def test_textures_deterministic_and_tiling():
         assert np.array_equal(a, texture.__wrapped__(name, 3))
         assert a.std() > 1.0, name                       # carries detail
     assert not np.array_equal(texture("asphalt", 1), texture("asphalt", 2))
+
+
+@pytest.mark.parametrize("old, new, needle", [
+    ("n_frames: 3", "n_frames: ten", "n_frames: expected an integer, got 'ten'"),
+    ("width: 64", "width: abc", "rig.cameras[0].width: expected an integer"),
+    ("frame_rate_hz: 5.0", "frame_rate_hz: fast", "frame_rate_hz: expected a number, got 'fast'"),
+    ("frame_rate_hz: 5.0", "frame_rate_hz: true", "frame_rate_hz: expected a number, got True"),
+    ("seed: null", "seed: 1.5", "seed: expected an integer or null, got 1.5"),
+    ("hfov_deg: 80", "hfov_deg: [1]", "rig.cameras[0].hfov_deg: expected a number"),
+    ("name: by_hand", "name: 7", "name: expected a string, got 7"),
+    ("xyz: [30, 12, 0]", "xyz: '123'", "background[1]"),
+    ("- instance_id: 7\n  class_name: car\n", "- instance_id: 7\n", "objects[0]: missing key(s) class_name"),
+])
+def test_scene_file_errors_name_the_key(tmp_path, old, new, needle):
+    """A wrong type or a missing key is reported with its key path, not as a Python message."""
+    _copy_mesh(tmp_path)
+    assert old in HAND_WRITTEN
+    path = tmp_path / "bad.yaml"
+    path.write_text(HAND_WRITTEN.replace(old, new, 1))
+    with pytest.raises(InputError) as exc:
+        load_scene(path)
+    assert needle in str(exc.value) and "bad.yaml" in str(exc.value)
+
+
+def test_mesh_scene_is_the_same_wherever_it_lies(tmp_path):
+    """A scene file with a mesh gives the same scene hash (capture config_hash) in any folder, and
+    --save-scene writes the mesh path relative to the saved file (no absolute path of this machine)."""
+    hashes = []
+    for d in ("one", "two/deeper"):
+        (tmp_path / d).mkdir(parents=True)
+        shutil.copy(EXAMPLES / "box.obj", tmp_path / d / "box.obj")
+        (tmp_path / d / "s.yaml").write_text(HAND_WRITTEN)
+        hashes.append(scene_hash(load_scene(tmp_path / d / "s.yaml")))
+    assert hashes[0] == hashes[1]
+    scene = load_scene(tmp_path / "one" / "s.yaml")
+    saved = save_scene(scene, tmp_path / "two" / "saved.yaml")
+    text = saved.read_text()
+    assert "mesh: ../one/box.obj" in text and str(tmp_path) not in text
+    assert load_scene(saved) == scene
+    # the mesh's content is part of the hash: a changed mesh is a different scene
+    (tmp_path / "one" / "box.obj").write_text((EXAMPLES / "box.obj").read_text().replace("v 1 -1 -1", "v 1.5 -1 -1", 1))
+    assert scene_hash(load_scene(tmp_path / "one" / "s.yaml")) != hashes[0]

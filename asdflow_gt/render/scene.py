@@ -41,6 +41,8 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,6 +90,8 @@ MAX_INSTANCE_ID = 65535      # instance.png is uint16
 
 
 def _vec(x, n: int, name: str) -> tuple:
+    if isinstance(x, (str, bytes)):
+        raise ValueError(f"{name}: expected {n} numbers, got {x!r}")
     try:
         t = tuple(float(v) for v in x)
     except (TypeError, ValueError):
@@ -415,15 +419,21 @@ def _from_dict(cls, data: dict, where: str):
     if not isinstance(data, dict):
         raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
+    fields = dataclasses.fields(cls)
+    names = {f.name for f in fields}
+    unknown = sorted(set(data) - names, key=str)
     if unknown:
-        raise ValueError(f"{where}: unknown key(s) {', '.join(map(str, unknown))} "
+        raise ValueError(f"{where or 'scene'}: unknown key(s) {', '.join(map(str, unknown))} "
                          f"(known: {', '.join(sorted(names))})")
+    missing = [f.name for f in fields if f.name not in data and f.default is dataclasses.MISSING
+               and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise ValueError(f"{where or 'scene'}: missing key(s) {', '.join(missing)}")
     kwargs = {}
     for k, v in data.items():
         hint = hints[k]
         sub = f"{where}.{k}" if where else k
+        _check_scalar(hint, v, sub)
         if dataclasses.is_dataclass(hint):
             v = _from_dict(hint, v, sub)
         elif k in _LISTS:
@@ -437,6 +447,26 @@ def _from_dict(cls, data: dict, where: str):
         raise ValueError(f"{where or 'scene'}: {exc}") from None
     except ValueError as exc:
         raise ValueError(f"{where or 'scene'}: {exc}") from None
+
+
+def _check_scalar(hint, value, where: str) -> None:
+    """Raise ``ValueError`` naming ``where`` unless ``value`` suits a scalar type hint (str, int,
+    float, optionally None); other hints (records, lists, vectors) are checked by their records.
+    Booleans are no numbers here, and an integer must be integral (480.0 is accepted)."""
+    args = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
+    base = [a for a in args if a is not type(None)]
+    if len(base) != 1 or base[0] not in (str, int, float):
+        return
+    kind, nullable = base[0], type(None) in args
+    if value is None and nullable:
+        return
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    ok = {str: isinstance(value, str),
+          int: number and float(value).is_integer(),
+          float: number}[kind]
+    if not ok:
+        what = {str: "a string", int: "an integer", float: "a number"}[kind]
+        raise ValueError(f"{where}: expected {what}{' or null' if nullable else ''}, got {value!r}")
 
 
 #: list-valued keys and the record type of their items.
@@ -454,8 +484,25 @@ def scene_from_dict(data: dict, where: str = "") -> Scene:
 
 
 def scene_hash(scene: Scene) -> str:
-    """sha256 (first 16 hex digits) of the scene's canonical JSON."""
-    return hashlib.sha256(json.dumps(scene_to_dict(scene), sort_keys=True).encode()).hexdigest()[:16]
+    """sha256 (first 16 hex digits) of the scene's canonical JSON, each mesh file path replaced by
+    the sha256 of the file's bytes: the same scene gives the same hash wherever its files lie."""
+    data = _map_meshes(scene_to_dict(scene), _file_digest)
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _file_digest(path: str) -> str:
+    p = Path(path)
+    return "sha256:" + hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else path
+
+
+def _map_meshes(data: dict, fn) -> dict:
+    """``data`` (a scene dict) with ``fn(path)`` for the mesh of every item whose shape has one."""
+    def item(x):
+        if x["shape"].get("mesh") is None:
+            return x
+        return {**x, "shape": {**x["shape"], "mesh": fn(x["shape"]["mesh"])}}
+    return {**data, "background": [item(x) for x in data["background"]],
+            "objects": [item(x) for x in data["objects"]]}
 
 
 def load_scene(path) -> Scene:
@@ -494,9 +541,11 @@ def _resolve_meshes(scene: Scene, base: Path) -> Scene:
 
 
 def save_scene(scene: Scene, path) -> Path:
-    """Write a scene file (YAML unless the extension is ``.json``), atomically."""
+    """Write a scene file (YAML unless the extension is ``.json``), atomically. Mesh paths are
+    written relative to the file's folder, so the file and its meshes can move together."""
     path = Path(path)
-    body = scene_to_dict(scene)
+    base = path.parent.resolve()
+    body = _map_meshes(scene_to_dict(scene), lambda m: Path(os.path.relpath(Path(m).resolve(), base)).as_posix())
     data = {"format": body.pop("format"), **body}
     if path.suffix.lower() == ".json":
         text = json.dumps(data, indent=1, sort_keys=False) + "\n"
