@@ -150,3 +150,21 @@ def test_render_capture_crops_equal_full_frame_renders():
     assert 0.05 < r.stats["znear_m"]["min"] < 1.0        # object 3 is close: znear adapts below 1 m
     cf = r.capture.camera_frame("000000", "front")
     assert 3 in cf.objects and cf.objects[3].x0 == 0      # clipped at the near plane, reaches the left edge
+
+
+def test_frame_with_nothing_in_the_world_renders_as_sky():
+    """No background and the only object gone after its last waypoint: the last frame is all sky
+    (this once failed computing the near plane from no bounding boxes)."""
+    cam = CameraSpec("front", (0.0, 0.0, 1.5), 0.0, 0.0, 90.0, 32, 24)
+    car = SceneObject(1, "car", Shape("car", (4.5, 1.8, 1.5)),
+                      Trajectory((Waypoint(0.0, (8.0, 0.0, 0.0)), Waypoint(0.1, (9.0, 0.0, 0.0)))))
+    scene = Scene("empty", Rig(Trajectory((Waypoint(0.0, (0, 0, 0)), Waypoint(1.0, (0, 0, 0)))), (cam,)),
+                  objects=(car,), n_frames=3)
+    cap = render_capture(scene).capture
+    assert 1 in cap.camera_frame("000000", "front").objects
+    cf = cap.camera_frame("000002", "front")
+    assert not cf.objects and not cap.poses("000002").objects
+    assert not cf.depth.any() and not cf.instance.any() and not cf.background.any()
+    assert (cf.semantic == 23).all()
+    sky = np.round(np.asarray(scene.lighting.sky_color) * 255)
+    assert np.abs(cf.rgb.reshape(-1, 3) - sky).max() <= 1

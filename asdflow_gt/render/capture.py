@@ -86,7 +86,10 @@ def _corners(points: np.ndarray) -> np.ndarray:
 
 def near_far(boxes: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray, width: int, height: int,
              options: RenderOptions) -> tuple[float, float]:
-    """(znear, zfar) of one view from the world bounding boxes (N, 2, 3) of every item in it."""
+    """(znear, zfar) of one view from the world bounding boxes (N, 2, 3) of every item in it
+    (N = 0, an empty world: ``znear_max`` and twice that; nothing is drawn)."""
+    if len(boxes) == 0:
+        return options.znear_max, 2 * options.znear_max
     c = world_from_camera[:3, 3]
     gap = np.maximum(np.maximum(boxes[:, 0] - c, 0), c - boxes[:, 1])
     d_min = float(np.linalg.norm(gap, axis=1).min())
