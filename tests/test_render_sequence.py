@@ -126,3 +126,19 @@ def test_cli_bad_input_exits_2(tmp_path, capsys, args, needle):
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_backward_only_run_checks_its_backward_samples(tmp_path):
+    """--direction backward: levels, consistency figures and the flow picture come from the
+    backward samples (they were empty, and the check reported a failure, before)."""
+    assert main(["render-sequence", "--seed", "3", "--frames", "3", "--cameras", "front", "--resolution", "120x68",
+                 "--direction", "backward", "--out", str(tmp_path)]) == 0
+    rep = json.loads((tmp_path / "town_0003" / "report.json").read_text())
+    assert rep["consistency"]["direction"] == "backward"
+    assert [s["key"] for s in rep["consistency"]["samples"]] == ["town_0003/front/000001", "town_0003/front/000002"]
+    c = rep["consistency"]["sequence"]
+    assert c["compared_pixels"] > 0.6 * c["noc_pixels"] > 1000
+    assert c["fraction_within_1e-3"] >= MIN_FRACTION_WITHIN and c["depth_ok"] and c["photometric_ok"]
+    assert rep["levels"]["objects_per_level"]["M1"] > 0
+    assert sum(rep["levels"]["backward_samples_by_deepest_level"].values()) == 2
+    assert (tmp_path / "town_0003" / "pictures" / "front_000001_backward_flow.png").is_file()

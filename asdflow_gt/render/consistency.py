@@ -1,6 +1,6 @@
 """Proof that the flow matches the rendered frames, computed for every rendered sequence.
 
-Depth consistency (per forward sample t -> t+1): take the pixels p with ``full.noc = 1``, move
+Depth consistency (per forward sample t -> t+1; a backward sample t+1 -> t is checked the same way): take the pixels p with ``full.noc = 1``, move
 their 3-D point with its surface's rigid motion into camera t+1 (predicted depth z1) and land at
 q = p + flow. Where the four pixels around q at t+1 all show the same plane as p (the renderer's
 plane ids: one planar face group of one object or background item), the depth rendered at t+1 is
@@ -114,17 +114,18 @@ def _summary(rel: np.ndarray, noc: int, landed: int, agree: int, photo) -> dict:
     return out
 
 
-def sequence_consistency(rendered, samples) -> dict:
-    """Figures of every forward sample and of the whole sequence (pooled), with pass/fail flags.
+def sequence_consistency(rendered, samples, *, direction: str = "forward") -> dict:
+    """Figures of every sample of ``direction`` and of the whole sequence (pooled), with pass/fail
+    flags. The check is the same both ways: from the sample's ``frame`` to its ``frame_target``.
 
-    ``rendered``: a :class:`~asdflow_gt.render.capture.RenderedSequence`; ``samples``: forward
-    :class:`Sample` records of its capture."""
+    ``rendered``: a :class:`~asdflow_gt.render.capture.RenderedSequence`; ``samples``:
+    :class:`Sample` records of its capture (those of the other direction are skipped)."""
     cap = rendered.capture
     per, rels = [], []
     tot = {"noc": 0, "landed": 0, "agree": 0}
     photo_tot = [0.0, 0.0, 0]
     for s in samples:
-        if s.direction != "forward":
+        if s.direction != direction:
             continue
         f0, f1 = s.meta["frame"], s.meta["frame_target"]
         raw = sample_consistency(s, cap.camera_frame(f0, s.camera), cap.camera_frame(f1, s.camera),
@@ -146,4 +147,4 @@ def sequence_consistency(rendered, samples) -> dict:
                             "max_photometric_ratio": MAX_PHOTOMETRIC_RATIO}
     pooled["depth_ok"] = ok_depth
     pooled["photometric_ok"] = ratio is not None and ratio <= MAX_PHOTOMETRIC_RATIO
-    return {"sequence": pooled, "samples": per}
+    return {"direction": direction, "sequence": pooled, "samples": per}

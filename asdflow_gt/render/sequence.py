@@ -6,7 +6,11 @@ writes the capture (``asdflow-capture/1``), checks the flow against the renderin
 (:mod:`.consistency`) and writes, under ``{out}/{sequence}/``:
 
 * ``report.json``: seconds per stage, objects, levels, render statistics, consistency figures;
-* ``pictures/``: per camera one picture of the first frame's passes and one of its first sample.
+* ``pictures/``: per camera one picture of the first frame's passes and one of its first sample
+  (``{camera}_000000_flow.png``; ``{camera}_000001_backward_flow.png`` with ``direction='backward'``).
+
+Levels and consistency figures are those of the forward samples, or of the backward samples
+where only those are made.
 
 The samples themselves are under ``{out}/{sequence}/{camera}/`` (the sample format's layout).
 """
@@ -114,25 +118,31 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
     first = scene.frame_name(0)
     levels, deepest = Counter(), Counter()
     t_pictures = 0.0
+    checked = "backward" if direction == "backward" else "forward"
+    drawn = set()
 
-    def forward_samples():
-        """Read the forward samples back one at a time (a 1920x1080 sample holds ~0.5 GB)."""
+    def checked_samples():
+        """Read the samples of the checked direction (forward unless only backward ones were
+        made) back one at a time (a 1920x1080 sample holds ~0.5 GB)."""
         nonlocal t_pictures
         for p in summary.paths:
-            if p.name.endswith(".backward.flow.exr"):
+            if p.name.endswith(".backward.flow.exr") != (checked == "backward"):
                 continue
-            s = read_sample(p, "forward")
+            s = read_sample(p, checked)
             lv = [o["level"] for o in s.meta["objects"] if o["level"] is not None]
             levels.update(lv)
             deepest[max(lv, default=0)] += 1
-            if pictures and s.frame == first:
+            if pictures and s.camera not in drawn:
+                drawn.add(s.camera)
                 t0 = time.perf_counter()
-                write_picture(s, pic_dir / f"{s.camera}_{first}_flow.png")
+                name = f"{s.camera}_{s.frame}_flow.png" if checked == "forward" else \
+                    f"{s.camera}_{s.frame}_backward_flow.png"
+                write_picture(s, pic_dir / name)
                 t_pictures += time.perf_counter() - t0
             yield s
 
     t = time.perf_counter()
-    consistency = sequence_consistency(rendered, forward_samples())
+    consistency = sequence_consistency(rendered, checked_samples(), direction=checked)
     seconds["consistency"] = time.perf_counter() - t - t_pictures
     if pictures:
         t = time.perf_counter()
@@ -156,7 +166,7 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
                     "in_view_per_camera_frame_mean": float(np.mean(in_view)) if in_view else 0.0,
                     "in_view_per_camera_frame_max": int(max(in_view, default=0))},
         "levels": {"objects_per_level": {f"M{k}": v for k, v in sorted(levels.items())},
-                   "forward_samples_by_deepest_level": {f"M{k}": v for k, v in sorted(deepest.items())},
+                   f"{checked}_samples_by_deepest_level": {f"M{k}": v for k, v in sorted(deepest.items())},
                    "dropped_objects": summary.dropped, "broken_cycle_edges": summary.broken_edges},
         "consistency": consistency,
         "class_ids": {k: v for k, v in CLASS_IDS.items()},
