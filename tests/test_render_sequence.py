@@ -114,6 +114,8 @@ def test_hand_written_scene_renders(tmp_path):
     (["--seed", "1", "--scene", "BAD"], "not both"),
     (["--resolution", "640by480"], "WIDTHxHEIGHT"),
     (["--cameras", "front,roof", "--frames", "2"], "unknown camera 'roof'"),
+    (["--cameras", ",", "--frames", "2"], "--cameras needs comma-separated camera names"),
+    (["--seed", "-1", "--frames", "2"], "--seed"),
 ])
 def test_cli_bad_input_exits_2(tmp_path, capsys, args, needle):
     bad = tmp_path / "bad.yaml"

@@ -24,7 +24,7 @@ def _resolution(value: str | None):
 
 
 @click.command("render-sequence")
-@click.option("--seed", type=int, default=None, help="procedural town seed (default 0 unless --scene)")
+@click.option("--seed", type=click.IntRange(0), default=None, help="procedural town seed (default 0 unless --scene)")
 @click.option("--scene", "scene_file", type=click.Path(dir_okay=False), default=None,
               help="scene file (YAML or JSON, asdflow-scene/1) instead of a generated town")
 @click.option("--frames", type=click.IntRange(2), default=None, help="number of frames [default: 10, or the scene's]")
@@ -53,7 +53,11 @@ def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_
     if seed is not None and scene_file is not None:
         raise InputError("give --seed or --scene, not both")
     res = _resolution(resolution)
-    cams = [c for c in cameras.split(",") if c] if cameras else None
+    cams = None
+    if cameras is not None:
+        cams = [c.strip() for c in cameras.split(",") if c.strip()]
+        if not cams:
+            raise InputError(f"--cameras needs comma-separated camera names, got {cameras!r}")
     t = time.perf_counter()
     if scene_file is not None:
         scene = load_scene(scene_file)
