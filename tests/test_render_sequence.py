@@ -144,3 +144,25 @@ def test_backward_only_run_checks_its_backward_samples(tmp_path):
     assert rep["levels"]["objects_per_level"]["M1"] > 0
     assert sum(rep["levels"]["backward_samples_by_deepest_level"].values()) == 2
     assert (tmp_path / "town_0003" / "pictures" / "front_000001_backward_flow.png").is_file()
+
+
+def test_rerun_replaces_the_sequence_folder_and_a_failed_run_leaves_nothing(tmp_path, monkeypatch):
+    """A shorter re-run into the same --out leaves no sample of the longer run; a run that fails
+    half-way leaves no partial folder and the previous complete run untouched."""
+    from asdflow_gt.render import sequence
+    from asdflow_gt.render.scene import load_scene
+    args = ["render-sequence", "--scene", str(EXAMPLES / "by_hand.yaml"), "--out", str(tmp_path), "--no-pictures"]
+    assert main(args) == 0
+    assert (tmp_path / "by_hand" / "front" / "000001.flow.exr").is_file()
+    assert main([*args, "--frames", "2"]) == 0
+    files = sorted(p.name for p in (tmp_path / "by_hand" / "front").iterdir())
+    assert files == ["000000.flow.exr", "000000.meta.json", "000000.rgb.png", "000000.rgb1.png"]
+    before = _files(tmp_path)
+
+    def broken(*a, **k):
+        raise RuntimeError("disk on fire")
+    monkeypatch.setattr(sequence, "sequence_consistency", broken)
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        sequence.render_sequence(load_scene(EXAMPLES / "by_hand.yaml"), tmp_path, pictures=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["by_hand"]
+    assert _files(tmp_path) == before

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import time
 from collections import Counter
 from pathlib import Path
@@ -97,9 +98,41 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
                     flow_options: FlowOptions = FlowOptions(), render_options: RenderOptions = RenderOptions(),
                     pictures: bool = True, render_progress=None, sample_progress=None,
                     extra_seconds: dict | None = None) -> dict:
-    """Render ``scene``, write its samples under ``out`` and its report; returns the report dict."""
-    t_start = time.perf_counter()
+    """Render ``scene``, write its samples under ``out`` and its report; returns the report dict.
+
+    ``{out}/{sequence}`` is written in full to ``{out}/.{sequence}.partial`` first, then renamed,
+    replacing the folder of an earlier run as a whole: a failed run leaves nothing behind, and no
+    sample of an earlier, longer or other-camera run stays beside the new report."""
     out = Path(out)
+    final, stage = out / scene.name, out / f".{scene.name}.partial"
+    if stage.exists():
+        shutil.rmtree(stage)
+    try:
+        report = _render_sequence(scene, stage, capture_dir=capture_dir, direction=direction,
+                                  flow_options=flow_options, render_options=render_options,
+                                  pictures=pictures, render_progress=render_progress,
+                                  sample_progress=sample_progress, extra_seconds=extra_seconds)
+        if final.exists():
+            old = out / f".{scene.name}.old"
+            if old.exists():
+                shutil.rmtree(old)
+            final.rename(old)
+            (stage / scene.name).rename(final)
+            shutil.rmtree(old)
+        else:
+            (stage / scene.name).rename(final)
+        stage.rmdir()
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    return report
+
+
+def _render_sequence(scene: Scene, out: Path, *, capture_dir, direction: str, flow_options: FlowOptions,
+                     render_options: RenderOptions, pictures: bool, render_progress, sample_progress,
+                     extra_seconds: dict | None) -> dict:
+    """:func:`render_sequence` writing straight into ``{out}/{sequence}``."""
+    t_start = time.perf_counter()
     seconds = dict(extra_seconds or {})
     t = time.perf_counter()
     rendered = render_capture(scene, options=render_options, progress=render_progress)
