@@ -31,6 +31,15 @@ File layout (every key is listed; ``[]`` = list)::
               the file ``mesh`` (any format trimesh reads; relative to the scene file), in the object frame
     MATERIAL: {texture: paint, color: [r, g, b], seed: 3, uv_scale: [1.0, 1.0], uv_offset: [0.0, 0.0]}
 
+Required keys: ``name``, ``rig`` with ``trajectory`` and ``cameras``, each camera's ``name``, each
+waypoint's ``t`` and ``xyz``, each item's ``class_name`` and ``shape`` (with ``kind``), each object's
+``instance_id`` and ``trajectory``. Every other key may be left out and takes the default of its
+record below (``frame_rate_hz`` 10, ``n_frames`` 10, ``seed`` null, lighting as above, a plain grey
+material, ``xyz`` 0 and ``yaw_deg`` 0 for background items, cameras at (1.5, 0, 1.6) with 90 degrees
+and 480x270). Numbers must be numbers (an integer where one is expected), names strings; an error
+names the file and the key path (``rig.cameras[0].width: expected an integer, got 'abc'``).
+A saved scene writes mesh paths relative to the file.
+
 Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
 objects must be traffic participants, background items must not. An object exists from its first
 to its last waypoint time (inclusive); between waypoints position and yaw are interpolated
