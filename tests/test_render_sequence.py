@@ -114,6 +114,8 @@ def test_hand_written_scene_renders(tmp_path):
     (["--seed", "1", "--scene", "BAD"], "not both"),
     (["--resolution", "640by480"], "WIDTHxHEIGHT"),
     (["--cameras", "front,roof", "--frames", "2"], "unknown camera 'roof'"),
+    (["--cameras", ",", "--frames", "2"], "--cameras needs comma-separated camera names"),
+    (["--seed", "-1", "--frames", "2"], "--seed"),
 ])
 def test_cli_bad_input_exits_2(tmp_path, capsys, args, needle):
     bad = tmp_path / "bad.yaml"
@@ -126,3 +128,41 @@ def test_cli_bad_input_exits_2(tmp_path, capsys, args, needle):
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_backward_only_run_checks_its_backward_samples(tmp_path):
+    """--direction backward: levels, consistency figures and the flow picture come from the
+    backward samples (they were empty, and the check reported a failure, before)."""
+    assert main(["render-sequence", "--seed", "3", "--frames", "3", "--cameras", "front", "--resolution", "120x68",
+                 "--direction", "backward", "--out", str(tmp_path)]) == 0
+    rep = json.loads((tmp_path / "town_0003" / "report.json").read_text())
+    assert rep["consistency"]["direction"] == "backward"
+    assert [s["key"] for s in rep["consistency"]["samples"]] == ["town_0003/front/000001", "town_0003/front/000002"]
+    c = rep["consistency"]["sequence"]
+    assert c["compared_pixels"] > 0.6 * c["noc_pixels"] > 1000
+    assert c["fraction_within_1e-3"] >= MIN_FRACTION_WITHIN and c["depth_ok"] and c["photometric_ok"]
+    assert rep["levels"]["objects_per_level"]["M1"] > 0
+    assert sum(rep["levels"]["backward_samples_by_deepest_level"].values()) == 2
+    assert (tmp_path / "town_0003" / "pictures" / "front_000001_backward_flow.png").is_file()
+
+
+def test_rerun_replaces_the_sequence_folder_and_a_failed_run_leaves_nothing(tmp_path, monkeypatch):
+    """A shorter re-run into the same --out leaves no sample of the longer run; a run that fails
+    half-way leaves no partial folder and the previous complete run untouched."""
+    from asdflow_gt.render import sequence
+    from asdflow_gt.render.scene import load_scene
+    args = ["render-sequence", "--scene", str(EXAMPLES / "by_hand.yaml"), "--out", str(tmp_path), "--no-pictures"]
+    assert main(args) == 0
+    assert (tmp_path / "by_hand" / "front" / "000001.flow.exr").is_file()
+    assert main([*args, "--frames", "2"]) == 0
+    files = sorted(p.name for p in (tmp_path / "by_hand" / "front").iterdir())
+    assert files == ["000000.flow.exr", "000000.meta.json", "000000.rgb.png", "000000.rgb1.png"]
+    before = _files(tmp_path)
+
+    def broken(*a, **k):
+        raise RuntimeError("disk on fire")
+    monkeypatch.setattr(sequence, "sequence_consistency", broken)
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        sequence.render_sequence(load_scene(EXAMPLES / "by_hand.yaml"), tmp_path, pictures=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["by_hand"]
+    assert _files(tmp_path) == before
