@@ -221,8 +221,9 @@ def _object_flows(cf0: CameraFrame, poses0: FramePoses, poses1: FramePoses, worl
 def _background_layer(cf0: CameraFrame, poses0, world_from_cam1, K1):
     T = folded_transform(poses0.world_from_camera[cf0.camera], world_from_cam1)
     wf = window_flow(cf0.background, 0, 0, cf0.intrinsics.K, K1, T)
-    layer = {"M0.u": wf.du, "M0.v": wf.dv, "M0.mask": (cf0.background > 0).astype(np.uint32),
-             "M0.valid": wf.ok.astype(np.uint32)}
+    mask = np.empty(cf0.background.shape, np.uint32)
+    np.greater(cf0.background, 0, out=mask, casting="unsafe")
+    layer = {"M0.u": wf.du, "M0.v": wf.dv, "M0.mask": mask, "M0.valid": wf.ok.astype(np.uint32)}
     return layer, wf
 
 
@@ -270,7 +271,7 @@ def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0
         u[rows, cols], v[rows, cols], ok[rows, cols], z1[rows, cols] = du, dv, okk, np.where(okk, zz, 0)
     noc = noc_map(u, v, z1, ok, dmax1, opts.noc_rel_tol, opts.noc_abs_tol)
     return {"full.u": u, "full.v": v, "full.valid": ok.astype(np.uint32), "full.noc": noc.astype(np.uint32),
-            "full.instance": inst.astype(np.uint32)}
+            "full.instance": inst.astype(np.uint32, copy=False)}
 
 
 def _level_layer(objects: list, H: int, W: int) -> dict:
