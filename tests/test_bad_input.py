@@ -175,3 +175,19 @@ def test_frames_must_be_decimal_strings(tmp_path, cap, capsys):
     raw["frames"] = ["000000", "frame1", "000002"]
     p.write_text(json.dumps(raw))
     expect_error(capsys, run(cap, tmp_path / "out"), str(p), "key 'frames'", "frame1")
+
+
+@pytest.mark.parametrize("args", [["verify", "{x}"], ["stats", "{x}", "--out", "{o}"], ["show", "{x}", "--out", "{o}.png"],
+                                  ["evaluate", "--gt", "{x}", "--pred", "{t}"], ["track", "{x}", "--out", "{o}.json"],
+                                  ["baseline", "mean", "--data", "{x}", "--out", "{o}"], ["pack", "{x}", "--out", "{o}"],
+                                  ["export", "{x}", "--format", "kitti", "--out", "{o}"],
+                                  ["build-split", "{x}.yaml", "--out", "{o}"], ["render-sequence", "--scene", "{x}.yaml", "--out", "{o}"]])
+def test_every_command_reports_a_missing_input_in_one_line(tmp_path, args):
+    """Exit code 2, exactly one line on stderr naming the missing path, nothing written."""
+    x, o = tmp_path / "missing", tmp_path / "out"
+    argv = [a.format(x=x, o=o, t=tmp_path) for a in args]
+    r = subprocess.run([sys.executable, "-m", "asdflow_gt.cli", *argv], capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(x) in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert list(tmp_path.iterdir()) == []

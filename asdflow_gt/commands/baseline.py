@@ -1,14 +1,13 @@
 """``asdflow-gt baseline``: the paper's non-learned baselines, written as predictions."""
 from __future__ import annotations
 
-import sys
-
 import click
 
 from ..dataset import iter_samples
 from ..eval.baselines import METHODS, run_baseline
 from ..eval.predictions import DIRECTIONS
 from .evaluate import sample_count
+from .progress import progress_iter
 
 
 @click.command("baseline")
@@ -23,8 +22,7 @@ from .evaluate import sample_count
 def baseline(method, data, out, masks, direction):
     """Fill each object's occluded region from its visible standard flow (METHOD: mean | near-boundary)."""
     samples = iter_samples(data, direction)
-    with click.progressbar(samples, length=sample_count(data, direction), label=f"{direction} samples",
-                           file=sys.stderr) as bar:
-        summary = run_baseline(bar, out, method, masks_root=None if masks == "gt" else masks,
-                               direction=direction, data=data)
+    bar = progress_iter(samples, f"{direction} samples", sample_count(data, direction))
+    summary = run_baseline(bar, out, method, masks_root=None if masks == "gt" else masks,
+                           direction=direction, data=data)
     click.echo(f"{summary.line()} -> {out}")

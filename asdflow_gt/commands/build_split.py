@@ -6,7 +6,7 @@ import logging
 import click
 
 from ..splits import build_split as run_split, load_split
-from .from_capture import progress_bar
+from .progress import progress_bar
 
 
 @click.command("build-split")

@@ -1,7 +1,6 @@
 """``asdflow-gt evaluate``: AFQ of a prediction directory against a ground-truth data set."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
@@ -11,6 +10,7 @@ from ..dataset.reader import count_samples
 from ..eval.afq import PROTOCOLS
 from ..eval.predictions import DIRECTIONS
 from ..eval.report import evaluate_predictions, report_dict, report_table, write_report
+from .progress import progress_iter
 
 
 def sample_count(data, direction: str) -> int | None:
@@ -30,9 +30,8 @@ def sample_count(data, direction: str) -> int | None:
 def evaluate(gt, pred, protocol, direction, out):
     """AFQ, mWAUC, mIoU (percent) with per-level WAUC, IoU, EPE, 1/3/5 px, and the standard flow's figures."""
     samples = iter_samples(gt, direction)
-    with click.progressbar(samples, length=sample_count(gt, direction), label=f"{direction} samples",
-                           file=sys.stderr) as bar:
-        ev = evaluate_predictions(bar, pred, protocol=protocol, direction=direction, gt=gt)
+    bar = progress_iter(samples, f"{direction} samples", sample_count(gt, direction))
+    ev = evaluate_predictions(bar, pred, protocol=protocol, direction=direction, gt=gt)
     click.echo(report_table(ev))
     if out:
         click.echo(f"report -> {write_report(report_dict(ev), out)}")

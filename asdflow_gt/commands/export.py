@@ -6,7 +6,7 @@ import click
 from ..dataset.asd import SPLITS
 from ..dataset.export import FORMATS, export as export_data
 from ..dataset.reader import count_samples
-from .from_capture import progress_bar
+from .progress import progress_bar
 
 
 @click.command("export")

@@ -1,36 +1,13 @@
 """``asdflow-gt from-capture``: samples from a capture directory."""
 from __future__ import annotations
 
-import sys
-
 import click
 
 from ..capture import open_capture
 from ..exr import COMPRESSION
 from ..flow import FlowOptions
 from ..pipeline import run_capture
-
-
-def progress_bar(label: str):
-    """A click progress bar on stderr driven by ``(done, total)`` callbacks; returns (callback, close).
-
-    Drawn only when stderr is a terminal, so logs and error output stay clean.
-    """
-    state = {}
-
-    def update(done, total):
-        if not sys.stderr.isatty():
-            return
-        if "bar" not in state:
-            state["bar"] = click.progressbar(length=total, label=label, file=sys.stderr)
-            state["bar"].__enter__()
-        state["bar"].update(done - state.get("done", 0))
-        state["done"] = done
-
-    def close():
-        if "bar" in state:
-            state["bar"].__exit__(None, None, None)
-    return update, close
+from .progress import progress_bar
 
 
 @click.command("from-capture")

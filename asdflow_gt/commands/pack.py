@@ -4,7 +4,7 @@ from __future__ import annotations
 import click
 
 from ..dataset.shards import DEFAULT_SHARD_SIZE, pack as pack_data, parse_size
-from .from_capture import progress_bar
+from .progress import progress_bar
 
 
 @click.command("pack")

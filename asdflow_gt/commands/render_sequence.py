@@ -8,7 +8,7 @@ import click
 
 from ..errors import InputError
 from ..flow import FlowOptions
-from .from_capture import progress_bar
+from .progress import progress_bar
 
 
 def _resolution(value: str | None):

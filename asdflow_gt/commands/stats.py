@@ -1,21 +1,10 @@
 """``asdflow-gt stats``: KITTI-comparison statistics of a data set (logic in :mod:`asdflow_gt.stats`)."""
 from __future__ import annotations
 
-import sys
-
 import click
 
 from ..stats import run_stats
-
-
-def _bar(label, iterable):
-    """Wrap ``iterable`` in a click progress bar on stderr (length shown when known); drawn only when
-    stderr is a terminal, so logs and error output stay clean."""
-    if not sys.stderr.isatty():
-        yield from iterable
-        return
-    with click.progressbar(iterable, label=label, file=sys.stderr) as bar:
-        yield from bar
+from .progress import progress_iter
 
 
 @click.command("stats")
@@ -30,7 +19,8 @@ def _bar(label, iterable):
 def stats(data, kitti, out, direction, jobs):
     """Histograms of DATA's flow (direction, du/dx, du/dy, magnitude; standard and amodal layers),
     occlusion structure and distances to KITTI: writes OUT/stats.json and PNG plots."""
-    doc = run_stats(data, out, kitti=kitti, direction=direction, n_jobs=jobs, progress=_bar)
+    doc = run_stats(data, out, kitti=kitti, direction=direction, n_jobs=jobs,
+                    progress=lambda label, items: progress_iter(items, label))
     full = doc["sources"]["full"]
     line = f"{doc['occlusion']['samples']} samples, {full['pixels']} valid pixels"
     if doc["distances_to_kitti"]:

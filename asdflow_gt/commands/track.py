@@ -9,7 +9,7 @@ from ..dataset import iter_samples
 from ..dataset.reader import count_samples
 from ..tracking.degrade import DegradeOptions
 from ..tracking.run import TrackOptions, track_samples, write_report
-from .from_capture import progress_bar
+from .progress import progress_bar
 
 
 @click.command("track")

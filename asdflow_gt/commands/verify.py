@@ -6,7 +6,7 @@ import json
 import click
 
 from ..dataset.verify import report_dict, verify as verify_data
-from .from_capture import progress_bar
+from .progress import progress_bar
 
 
 @click.command("verify")
