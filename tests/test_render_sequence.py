@@ -166,3 +166,17 @@ def test_rerun_replaces_the_sequence_folder_and_a_failed_run_leaves_nothing(tmp_
         sequence.render_sequence(load_scene(EXAMPLES / "by_hand.yaml"), tmp_path, pictures=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["by_hand"]
     assert _files(tmp_path) == before
+
+
+def test_frame_picture_does_not_draw_on_the_capture():
+    import numpy as np
+    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.sequence import frame_picture
+    from asdflow_gt.render.town import town_scene
+    cap = render_capture(town_scene(1, n_frames=2, width=96, height=54).with_overrides(cameras=["front"])).capture
+    cf = cap.frames_by_camera[("000000", "front")]
+    before = cf.rgb.copy()
+    pic = frame_picture(cf)
+    assert pic.shape == (2 * 54, 3 * 96, 3)
+    assert np.array_equal(cf.rgb, before)
+    assert not np.array_equal(pic[:54, :96], before)      # the label is on the picture

@@ -82,8 +82,10 @@ def frame_picture(cf) -> np.ndarray:
     grid = np.zeros((2 * H, 3 * W, 3), np.uint8)
     for i, (name, img) in enumerate(panels):
         r, c = divmod(i, 3)
-        tile = np.ascontiguousarray(img)
-        cv2.putText(tile, name, (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+        tile = np.array(img, np.uint8, copy=True)          # never draw on the capture's own arrays
+        scale = max(0.4, H / 450)
+        cv2.putText(tile, name, (int(4 * scale), int(30 * scale)), cv2.FONT_HERSHEY_SIMPLEX, scale,
+                    (255, 255, 255), max(1, int(round(scale))), cv2.LINE_AA)
         grid[r * H:(r + 1) * H, c * W:(c + 1) * W] = tile
     return grid
 
