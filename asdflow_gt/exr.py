@@ -109,7 +109,3 @@ def read_channels(path, names=None, full_frame: bool = False, *, stream=None):
         return out, (0, 0), size
     return chans, (x0, y0), size
 
-
-def atomic_replace(tmp: Path, final: Path) -> None:
-    """Rename a finished temporary file onto its final name (same directory, atomic on POSIX)."""
-    os.replace(tmp, final)

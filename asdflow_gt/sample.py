@@ -14,7 +14,6 @@ half-written sample and an earlier sample is replaced whole or not at all.
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ import numpy as np
 
 from .errors import InputError
 from .exr import read_channels, write_channels
+from .jsonio import json_bytes, read_json
 
 SAMPLE_FORMAT = "asdflow-sample/1"
 NUM_LEVELS = 8
@@ -103,9 +103,8 @@ def sample_paths(root, sequence: str, camera: str, frame: str, direction: str = 
             "rgb": d / f"{frame}.rgb.png", "rgb1": d / f"{frame}.rgb1.png"}
 
 
-def meta_bytes(meta: dict) -> bytes:
-    """The canonical meta.json encoding (sorted keys, stable floats): byte-identical reruns."""
-    return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
+#: the canonical meta.json encoding (sorted keys, no NaN): byte-identical reruns
+meta_bytes = json_bytes
 
 
 def write_sample(sample: Sample, root, compression: str = "zip") -> dict:
@@ -151,12 +150,7 @@ def read_sample(path, direction: str | None = None) -> Sample:
     frame = name
     meta_path = d / f"{frame}{SUFFIX[direction]}.meta.json"
     flow_path = d / f"{frame}{SUFFIX[direction]}.flow.exr"
-    if not meta_path.is_file():
-        raise InputError("file is missing", meta_path)
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid JSON ({exc})", meta_path) from None
+    meta = read_json(meta_path)
     channels, _, _ = read_channels(flow_path, full_frame=True)
     rgb = rgb1 = None
     for nm in ("rgb", "rgb1"):

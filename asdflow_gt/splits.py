@@ -32,6 +32,7 @@ import yaml
 
 from .errors import InputError
 from .flow import FlowOptions
+from .jsonio import read_json, write_json
 from .pipeline import compute_samples, sample_pairs
 
 log = logging.getLogger(__name__)
@@ -178,7 +179,7 @@ def build_sequence(config: dict, index: int, out: str) -> dict:
     timings["encode"] += time.perf_counter() - t
     shutil.rmtree(final, ignore_errors=True)
     work.rename(final)
-    manifest = json.loads((final / "manifest.json").read_text())
+    manifest = read_json(final / "manifest.json")
     return {"sequence": name, "index": index, "samples": len(samples),
             "bytes": manifest["counts"]["bytes"], "seconds": {k: round(v, 3) for k, v in timings.items()},
             "seconds_total": round(time.perf_counter() - t0, 3),
@@ -219,7 +220,7 @@ def split_manifest(cfg: SplitConfig, out: Path) -> dict:
     shards, generators = [], {}
     for i in range(cfg.sequences):
         name = sequence_name(cfg, i)
-        m = json.loads((out / "sequences" / name / "manifest.json").read_text())
+        m = read_json(out / "sequences" / name / "manifest.json")
         for s in m["shards"]:
             shards.append(dict(s, name=f"sequences/{name}/{s['name']}"))
         for g in m.get("generators", []):
@@ -313,10 +314,7 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
                 os.environ.pop("ASDFLOW_EXR_THREADS", None)
     if only is None:
         manifest = split_manifest(cfg, out)
-        from .sample import meta_bytes
-        tmp = out / f".manifest.json.tmp{os.getpid()}"
-        tmp.write_bytes(meta_bytes(manifest))
-        os.replace(tmp, out / "manifest.json")
+        write_json(out / "manifest.json", manifest)
         summary.samples = manifest["counts"]["forward"] + manifest["counts"]["backward"]
         summary.bytes = manifest["counts"]["bytes"]
     else:

@@ -5,7 +5,6 @@ says what was wrong. Range depth is converted to z-depth and +inf to 0 here, onc
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
@@ -14,6 +13,7 @@ import numpy as np
 from ..errors import InputError
 from ..exr import read_channels
 from ..geometry import pixel_grid, range_to_z
+from ..jsonio import read_json
 from .records import (CAPTURE_FORMAT, CameraFrame, CaptureInfo, FramePoses, Intrinsics,
                       ObjectDepth, ObjectPose)
 
@@ -76,15 +76,6 @@ def check_camera_frame(cf: CameraFrame, poses: FramePoses, where) -> None:
                              f"disagrees with the full-scene depth (allowed {allowed})", where(oid))
 
 
-def _load_json(path: Path) -> dict:
-    if not path.is_file():
-        raise InputError("file is missing", path)
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid JSON ({exc})", path) from None
-
-
 def _read_png(path: Path, shape, kinds=("uint8", "uint16"), channels=None) -> np.ndarray:
     if not path.is_file():
         raise InputError("file is missing", path)
@@ -107,7 +98,7 @@ class DirectoryCapture:
         if not self.root.is_dir():
             raise InputError("capture directory is missing", self.root)
         path = self.root / "capture.json"
-        raw = _load_json(path)
+        raw = read_json(path)
         if raw.get("format") != CAPTURE_FORMAT:
             raise InputError(f"key 'format': expected {CAPTURE_FORMAT!r}, got {raw.get('format')!r}", path)
         for key in ("sequence", "cameras", "frames"):
@@ -134,7 +125,7 @@ class DirectoryCapture:
 
     def poses(self, frame: str) -> FramePoses:
         path = self.frame_dir(frame) / "poses.json"
-        raw = _load_json(path)
+        raw = read_json(path)
         if "world_from_camera" not in raw:
             raise InputError("key 'world_from_camera' is missing", path)
         try:

@@ -5,7 +5,6 @@ so an interrupted write leaves no half capture; an existing capture is replaced 
 """
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -13,12 +12,13 @@ import cv2
 import numpy as np
 
 from ..exr import write_channels
+from ..jsonio import json_bytes
 from ..geometry import pixel_grid, ray_directions
 from .records import CaptureSource
 
 
 def _json(path: Path, obj) -> None:
-    path.write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n")
+    path.write_bytes(json_bytes(obj))
 
 
 def _as_depth(z: np.ndarray, x0: int, y0: int, K: np.ndarray, depth: str) -> np.ndarray:

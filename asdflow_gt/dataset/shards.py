@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..exr import write_channels
+from ..jsonio import read_json, write_json
 from ..sample import SAMPLE_FORMAT, SUFFIX, Sample, meta_bytes
 
 log = logging.getLogger(__name__)
@@ -136,12 +137,7 @@ def is_dataset(path) -> bool:
 
 def read_manifest(data) -> dict:
     path = Path(data) / MANIFEST
-    if not path.is_file():
-        raise InputError("file is missing", path)
-    try:
-        m = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid JSON ({exc})", path) from None
+    m = read_json(path)
     if not isinstance(m, dict) or m.get("format") != FORMAT or not isinstance(m.get("shards"), list):
         raise InputError(f"not an {FORMAT} manifest (format {m.get('format') if isinstance(m, dict) else None!r})", path)
     for s in m["shards"]:
@@ -386,9 +382,7 @@ class ShardWriter:
                        "bytes": sum(s["bytes"] for s in shards)},
             "shards": shards,
         }
-        tmp = self.out / f".{MANIFEST}.tmp{os.getpid()}"
-        tmp.write_bytes(meta_bytes(self.manifest))
-        os.replace(tmp, self.out / MANIFEST)
+        write_json(self.out / MANIFEST, self.manifest)
         names = {s["name"] for s in shards}
         for p in self.out.iterdir():
             if SHARD_RE.match(p.name) and p.name not in names:

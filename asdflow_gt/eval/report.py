@@ -1,14 +1,13 @@
 """AFQ of a prediction directory against ground-truth samples: matching by key, report, table."""
 from __future__ import annotations
 
-import json
 import logging
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
 from ..errors import InputError
+from ..jsonio import write_json
 from ..sample import Sample
 from .afq import FULL, NOT_PENALISED, AFQResult, add_sums, check_protocol, frame_sums, summarise
 from .predictions import SUFFIXES, Prediction, find_predictions, read_prediction
@@ -109,15 +108,7 @@ def report_dict(ev: Evaluation) -> dict:
 
 def write_report(report: dict, path) -> Path:
     """Write the JSON report atomically (sorted keys: byte-identical for identical input)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    try:
-        tmp.write_text(json.dumps(report, indent=1, sort_keys=True, allow_nan=False) + "\n")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return write_json(path, report)
 
 
 def _f(x, fmt="6.2f"):

@@ -16,9 +16,7 @@ The samples themselves are under ``{out}/{sequence}/{camera}/`` (the sample form
 """
 from __future__ import annotations
 
-import json
 import logging
-import os
 import shutil
 import time
 from collections import Counter
@@ -28,6 +26,7 @@ import cv2
 import numpy as np
 
 from ..capture import write_capture
+from ..jsonio import write_json
 from ..flow import FlowOptions
 from ..pipeline import run_capture
 from ..sample import read_sample
@@ -88,12 +87,6 @@ def frame_picture(cf) -> np.ndarray:
                     (255, 255, 255), max(1, int(round(scale))), cv2.LINE_AA)
         grid[r * H:(r + 1) * H, c * W:(c + 1) * W] = tile
     return grid
-
-
-def _write_json(path: Path, obj) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n")
-    tmp.replace(path)
 
 
 def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "forward",
@@ -206,7 +199,7 @@ def _render_sequence(scene: Scene, out: Path, *, capture_dir, direction: str, fl
         "consistency": consistency,
         "class_ids": {k: v for k, v in CLASS_IDS.items()},
     }
-    _write_json(seq_dir / "report.json", report)
+    write_json(seq_dir / "report.json", report)
     c = consistency["sequence"]
     if not (c["depth_ok"] and c["photometric_ok"]):
         log.warning("%s: consistency below thresholds (depth_ok=%s, photometric_ok=%s)", scene.name,

@@ -24,14 +24,14 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
-from ..sample import Sample, meta_bytes
+from ..jsonio import write_json
+from ..sample import Sample
 from .degrade import DegradeOptions, Detection, degrade, gt_detections, object_classes
 from .matching import MIN_IOU, iou_matrix, match
 from .metrics import PanopticTrackingEval
@@ -305,9 +305,4 @@ def track_samples(samples, *, options: TrackOptions = TrackOptions(), progress=N
 
 def write_report(report: dict, path) -> Path:
     """Write the report as canonical JSON (sorted keys) via a temporary name."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_bytes(meta_bytes(report))
-    os.replace(tmp, path)
-    return path
+    return write_json(path, report)
