@@ -235,13 +235,27 @@ def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0
     pixel is recomputed from the full-scene depth, so ``full`` always follows the visible surface."""
     from .capture.reader import depth_agrees
     depth, inst = cf0.depth, cf0.instance
-    surface = depth > 0
-    bg = surface & (inst == 0)
-    u = np.where(bg, background.du, np.float32(0))
-    v = np.where(bg, background.dv, np.float32(0))
-    ok = bg & background.ok
-    z1 = np.where(bg, background.z1, np.float32(0))
-    redo = [(None, _where(bg & ~depth_agrees(depth, cf0.background)))]
+    H, W = depth.shape
+    u, v, z1 = (np.empty((H, W), np.float32) for _ in range(3))
+    ok, surface, bad = (np.empty((H, W), bool) for _ in range(3))
+    step = max(1, BLOCK_PIXELS // max(W, 1))
+    for r0 in range(0, H, step):                      # row blocks: every temporary stays in cache
+        rows = slice(r0, r0 + step)
+        d = depth[rows]
+        s = np.greater(d, 0, out=surface[rows])
+        bg = np.equal(inst[rows], 0)
+        bg &= s                                       # visible background
+        np.multiply(background.du[rows], bg, out=u[rows])
+        np.multiply(background.dv[rows], bg, out=v[rows])
+        np.multiply(background.z1[rows], bg, out=z1[rows])
+        np.logical_and(bg, background.ok[rows], out=ok[rows])
+        diff = np.subtract(d, cf0.background[rows])   # the capture rule |d - d_bg| <= 1e-4 d + 1e-4
+        np.abs(diff, out=diff)
+        tol = d * np.float32(1e-4)
+        tol += np.float32(1e-4)
+        np.greater(diff, tol, out=bad[rows])
+        bad[rows] &= bg
+    redo = [(None, _where(bad))]
     for o in objects:
         h, w = o.mask.shape
         win = (slice(o.y0, o.y0 + h), slice(o.x0, o.x0 + w))
