@@ -152,3 +152,13 @@ def test_mesh_scene_is_the_same_wherever_it_lies(tmp_path):
     # the mesh's content is part of the hash: a changed mesh is a different scene
     (tmp_path / "one" / "box.obj").write_text((EXAMPLES / "box.obj").read_text().replace("v 1 -1 -1", "v 1.5 -1 -1", 1))
     assert scene_hash(load_scene(tmp_path / "one" / "s.yaml")) != hashes[0]
+
+
+def test_yaw_turns_the_shorter_way_between_waypoints():
+    import numpy as np
+    from asdflow_gt.render.scene import Trajectory, Waypoint, placement
+    tr = Trajectory((Waypoint(0.0, (0, 0, 0), 170.0), Waypoint(1.0, (0, 0, 0), -170.0)))
+    np.testing.assert_allclose(tr.pose(0.5), placement((0, 0, 0), 180.0), atol=1e-12)
+    np.testing.assert_allclose(tr.pose(0.25), placement((0, 0, 0), 175.0), atol=1e-12)
+    straight = Trajectory((Waypoint(0.0, (0, 0, 0), 10.0), Waypoint(1.0, (0, 0, 0), 50.0)))
+    np.testing.assert_allclose(straight.pose(0.5), placement((0, 0, 0), 30.0), atol=1e-12)

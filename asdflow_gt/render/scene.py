@@ -43,7 +43,7 @@ A saved scene writes mesh paths relative to the file.
 Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
 objects must be traffic participants, background items must not. An object exists from its first
 to its last waypoint time (inclusive); between waypoints position and yaw are interpolated
-linearly. Camera yaw 0 looks forward, 90 left, 180 back, -90 right; pitch > 0 looks up.
+linearly, yaw the shorter way round (170 -> -170 degrees turns 20 degrees). Camera yaw 0 looks forward, 90 left, 180 back, -90 right; pitch > 0 looks up.
 """
 from __future__ import annotations
 
@@ -173,8 +173,9 @@ class Waypoint:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Piecewise-linear motion through ``waypoints`` (strictly increasing times). The item exists
-    from the first to the last waypoint time; a single waypoint = exists only at that time."""
+    """Piecewise-linear motion through ``waypoints`` (strictly increasing times); yaw turns the
+    shorter way between two waypoints (170 -> -170 deg is a 20 deg turn). The item exists from the
+    first to the last waypoint time; a single waypoint = exists only at that time."""
     waypoints: tuple
 
     def __post_init__(self):
@@ -210,7 +211,8 @@ class Trajectory:
             a, b = wps[k], wps[k + 1]
             f = (t - a.t) / (b.t - a.t)
             xyz = (1 - f) * np.asarray(a.xyz) + f * np.asarray(b.xyz)
-            yaw = (1 - f) * a.yaw_deg + f * b.yaw_deg
+            turn = (b.yaw_deg - a.yaw_deg + 180.0) % 360.0 - 180.0     # the shorter way round
+            yaw = a.yaw_deg + f * turn
         return placement(xyz, yaw)
 
 
