@@ -23,29 +23,22 @@ ROTATION_TOLERANCE = 1e-5
 GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
-def check_array(a, name: str, shape: tuple, dtype=None) -> np.ndarray:
-    """Raise ``ValueError`` unless ``a`` has ``shape`` (None = any size) and ``dtype``."""
-    a = np.asarray(a)
-    ok = a.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, a.shape))
-    if dtype is not None and a.dtype != np.dtype(dtype):
-        ok = False
-    if not ok:
-        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
-        kind = f" {np.dtype(dtype).name}" if dtype is not None else ""
-        raise ValueError(f"expected {name} of shape {want}{kind}, got {a.shape} {a.dtype}")
-    return a
+def _matrix(x, name: str, n: int) -> np.ndarray:
+    """``x`` as a finite (n, n) float64 matrix, or ValueError naming ``name``."""
+    try:
+        m = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: not a {n}x{n} matrix of numbers ({exc})") from None
+    if m.shape != (n, n):
+        raise ValueError(f"{name}: expected a {n}x{n} matrix, got shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise ValueError(f"{name}: matrix has NaN or infinite entries")
+    return m
 
 
 def check_pose(b_from_a, name: str = "pose") -> np.ndarray:
     """Validate a 4x4 rigid transform: finite, last row [0 0 0 1], orthonormal rotation with det +1."""
-    try:
-        m = np.asarray(b_from_a, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: not a 4x4 matrix of numbers ({exc})") from None
-    if m.shape != (4, 4):
-        raise ValueError(f"{name}: expected a 4x4 matrix, got shape {m.shape}")
-    if not np.all(np.isfinite(m)):
-        raise ValueError(f"{name}: matrix has NaN or infinite entries")
+    m = _matrix(b_from_a, name, 4)
     if np.max(np.abs(m[3] - [0, 0, 0, 1])) > ROTATION_TOLERANCE:
         raise ValueError(f"{name}: last row must be [0, 0, 0, 1], got {m[3].tolist()}")
     r = m[:3, :3]
@@ -60,12 +53,7 @@ def check_pose(b_from_a, name: str = "pose") -> np.ndarray:
 
 def check_intrinsics(K, name: str = "K") -> np.ndarray:
     """Validate a 3x3 pinhole matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0."""
-    try:
-        k = np.asarray(K, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: not a 3x3 matrix of numbers ({exc})") from None
-    if k.shape != (3, 3) or not np.all(np.isfinite(k)):
-        raise ValueError(f"{name}: expected a finite 3x3 matrix, got shape {k.shape}")
+    k = _matrix(K, name, 3)
     if k[0, 0] <= 0 or k[1, 1] <= 0 or np.any(k[2] != [0, 0, 1]) or k[1, 0] != 0:
         raise ValueError(f"{name}: expected [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")
     return k

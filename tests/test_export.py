@@ -239,3 +239,28 @@ def test_keys_that_flatten_to_one_file_name_are_refused(data, tmp_path):
         with pytest.raises(InputError, match="both become the file name 'a_b_c_000000'"):
             export(tmp_path / "samples", tmp_path / fmt, fmt)
         assert not (tmp_path / fmt).exists()
+
+
+def test_asd_flow_png_reader_round_trip(tmp_path):
+    """``asd.read_flow_png`` and ``asd.loader_valid`` read back what ``asd.encode`` writes."""
+    import cv2
+    from asdflow_gt.dataset import asd
+    flow = np.zeros((4, 5, 2), np.float32)
+    flow[..., 0] = np.linspace(-1600, 690, 20).reshape(4, 5)
+    flow[..., 1] = 3.25
+    valid = np.ones((4, 5), bool)
+    valid[0, 0] = False
+    rgb, counts = asd.encode(flow, valid)
+    p = tmp_path / "f.png"
+    cv2.imwrite(str(p), rgb[..., ::-1])
+    back, b = asd.read_flow_png(p)
+    step = (asd.MAX_FLOW - asd.MIN_FLOW) / 65535
+    assert np.abs(back[valid] - flow[valid]).max() <= step / 2 + 1e-3
+    assert (b == valid).all()
+    ok = asd.loader_valid(back)
+    assert not ok[0, 0] and ok[valid & (np.abs(flow[..., 0]) < 1000)].all()
+    assert counts["loader_invalid"] == int((valid & (np.abs(flow[..., 0]) >= 1000)).sum())
+    with pytest.raises(Exception, match="not a 16-bit flow PNG"):
+        bad = tmp_path / "b.png"
+        cv2.imwrite(str(bad), np.zeros((2, 2, 3), np.uint8))
+        asd.read_flow_png(bad)
