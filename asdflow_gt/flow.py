@@ -84,12 +84,52 @@ class WindowFlow:
 BLOCK_PIXELS = 1 << 15
 
 
-def window_flow(depth: np.ndarray, x0: int, y0: int, K0, K1, cam1_from_cam0) -> WindowFlow:
+class SampleBuffers:
+    """Full-frame output and scratch arrays of :func:`compute_sample`, kept from one sample to the
+    next so that a stream of samples needs no new memory.
+
+    Without buffers every sample's ~60 full-frame arrays are new memory, which the operating
+    system must supply and clear page by page (for a 1080p sample that costs more than the rest
+    of the stage). With buffers, arrays are reused per (name, shape, dtype), and a level array is
+    cleared only in the boxes the previous sample wrote. The arrays of a sample computed with
+    buffers are therefore valid only until the next :func:`compute_sample` call with the same
+    buffers: write or copy a sample before computing the next. The pipeline does exactly that.
+    """
+
+    def __init__(self):
+        self._arrays: dict = {}
+        self._dirty: dict = {}          # key -> boxes (y0, y1, x0, x1) written since last cleared
+
+    def empty(self, name: str, shape, dtype) -> np.ndarray:
+        """An array the caller overwrites whole (contents undefined)."""
+        key = (name, tuple(shape), np.dtype(dtype))
+        a = self._arrays.get(key)
+        if a is None:
+            a = self._arrays[key] = np.empty(shape, dtype)
+        return a
+
+    def zeros(self, name: str, shape, dtype) -> np.ndarray:
+        """An array of zeros; the caller reports the boxes it writes with :meth:`written`."""
+        key = (name, tuple(shape), np.dtype(dtype))
+        a = self._arrays.get(key)
+        if a is None:
+            a = self._arrays[key] = np.zeros(shape, dtype)
+        for y0, y1, x0, x1 in self._dirty.pop(key, ()):
+            a[y0:y1, x0:x1] = 0
+        return a
+
+    def written(self, a: np.ndarray, name: str, box) -> None:
+        """Record that box (y0, y1, x0, x1) of the :meth:`zeros` array ``a`` of ``name`` was written."""
+        self._dirty.setdefault((name, a.shape, a.dtype), []).append(box)
+
+
+def window_flow(depth: np.ndarray, x0: int, y0: int, K0, K1, cam1_from_cam0, out=None) -> WindowFlow:
     """:func:`rigid_flow` of every pixel of a depth window, folded into one 3x3 map per surface.
 
     With p = [u, v, 1], ``K1 (R d K0^-1 p + t) = d (A p) + b`` where ``A = K1 R K0^-1`` and
     ``b = K1 t`` are computed once; A p is affine in (u, v), so a pixel costs a few multiply-adds
-    (float64) and no gather or scatter. Pixels with depth 0 have ok = False.
+    (float64) and no gather or scatter. Pixels with depth 0 have ok = False. ``out``: optional
+    arrays (du, dv, ok, z1) of the window's shape to write into.
     """
     h, w = depth.shape
     R, t = cam1_from_cam0[:3, :3], cam1_from_cam0[:3, 3]
@@ -98,10 +138,10 @@ def window_flow(depth: np.ndarray, x0: int, y0: int, K0, K1, cam1_from_cam0) -> 
     us = np.arange(x0, x0 + w, dtype=np.float64)
     vs = np.arange(y0, y0 + h, dtype=np.float64)
     row = [A[i, 0] * us + A[i, 2] for i in range(3)]     # the u part of (A p)_i, per column
-    du = np.empty((h, w), np.float32)
-    dv = np.empty((h, w), np.float32)
-    z1 = np.empty((h, w), np.float32)
-    ok = np.empty((h, w), bool)
+    if out is None:
+        out = (np.empty((h, w), np.float32), np.empty((h, w), np.float32), np.empty((h, w), bool),
+               np.empty((h, w), np.float32))
+    du, dv, ok, z1 = out
     step = max(1, BLOCK_PIXELS // max(w, 1))            # row blocks whose scratch stays in cache
     q = np.empty((3, step, w))
     for r0 in range(0, h, step):
@@ -137,11 +177,14 @@ def _where(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.nonzero(mask)
 
 
-def max_depth_2x2(depth1: np.ndarray) -> np.ndarray:
+def max_depth_2x2(depth1: np.ndarray, buffers: SampleBuffers | None = None) -> np.ndarray:
     """D[y, x] = largest of the depths at (x, y), (x+1, y), (x, y+1), (x+1, y+1) (clamped at the
     border; no surface = +inf): the bound used by the occlusion test, computed once per frame."""
-    far = np.where(depth1 > 0, depth1, np.float32(np.inf)).astype(np.float32, copy=False)
-    out = np.empty_like(far)
+    buffers = buffers or SampleBuffers()
+    far = buffers.empty("_far", depth1.shape, np.float32)
+    np.copyto(far, depth1)
+    far[depth1 <= 0] = np.inf
+    out = buffers.empty("_dmax", depth1.shape, np.float32)
     np.maximum(far[:, :-1], far[:, 1:], out=out[:, :-1])      # horizontal pairs
     out[:, -1] = far[:, -1]
     np.maximum(out[:-1], out[1:], out=out[:-1])                # then vertical pairs (row r with r+1)
@@ -149,12 +192,12 @@ def max_depth_2x2(depth1: np.ndarray) -> np.ndarray:
 
 
 def noc_map(du: np.ndarray, dv: np.ndarray, z1: np.ndarray, ok: np.ndarray, dmax: np.ndarray,
-            rel_tol: float, abs_tol: float) -> np.ndarray:
+            rel_tol: float, abs_tol: float, out: np.ndarray | None = None) -> np.ndarray:
     """Inside the image at t+1 and not behind the surface rendered there (see module doc), for
     every pixel of a frame's flow (du, dv px, z1 metres, ok: (H, W)); ``dmax`` is
     :func:`max_depth_2x2` of the depth at t+1. Row blocks keep the scratch in cache."""
     h, w = du.shape
-    out = np.empty((h, w), bool)
+    out = np.empty((h, w), bool) if out is None else out
     flat = dmax.ravel()
     us = np.arange(w, dtype=np.float32)[None, :]
     step = max(1, BLOCK_PIXELS // max(w, 1))
@@ -218,17 +261,22 @@ def _object_flows(cf0: CameraFrame, poses0: FramePoses, poses1: FramePoses, worl
     return out
 
 
-def _background_layer(cf0: CameraFrame, poses0, world_from_cam1, K1):
+def _background_layer(cf0: CameraFrame, poses0, world_from_cam1, K1, buffers: SampleBuffers):
     T = folded_transform(poses0.world_from_camera[cf0.camera], world_from_cam1)
-    wf = window_flow(cf0.background, 0, 0, cf0.intrinsics.K, K1, T)
-    mask = np.empty(cf0.background.shape, np.uint32)
+    shape = cf0.background.shape
+    wf = window_flow(cf0.background, 0, 0, cf0.intrinsics.K, K1, T,
+                     out=(buffers.empty("M0.u", shape, np.float32), buffers.empty("M0.v", shape, np.float32),
+                          buffers.empty("_bg.ok", shape, bool), buffers.empty("_bg.z1", shape, np.float32)))
+    mask = buffers.empty("M0.mask", shape, np.uint32)
     np.greater(cf0.background, 0, out=mask, casting="unsafe")
-    layer = {"M0.u": wf.du, "M0.v": wf.dv, "M0.mask": mask, "M0.valid": wf.ok.astype(np.uint32)}
+    valid = buffers.empty("M0.valid", shape, np.uint32)
+    np.copyto(valid, wf.ok)
+    layer = {"M0.u": wf.du, "M0.v": wf.dv, "M0.mask": mask, "M0.valid": valid}
     return layer, wf
 
 
 def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0, poses1,
-                world_from_cam1, K1, opts: FlowOptions):
+                world_from_cam1, K1, opts: FlowOptions, buffers: SampleBuffers):
     """Standard flow of the visible surface, composed from the surfaces' flows: a visible
     background pixel takes the background flow, a visible object pixel its object's flow. Where
     the full-scene depth disagrees with that surface's depth (beyond the capture tolerance), the
@@ -236,8 +284,8 @@ def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0
     from .capture.reader import depth_agrees
     depth, inst = cf0.depth, cf0.instance
     H, W = depth.shape
-    u, v, z1 = (np.empty((H, W), np.float32) for _ in range(3))
-    ok, surface, bad = (np.empty((H, W), bool) for _ in range(3))
+    u, v, z1 = (buffers.empty(n, (H, W), np.float32) for n in ("full.u", "full.v", "_full.z1"))
+    ok, surface, bad = (buffers.empty(n, (H, W), bool) for n in ("_full.ok", "_surface", "_bad"))
     step = max(1, BLOCK_PIXELS // max(W, 1))
     for r0 in range(0, H, step):                      # row blocks: every temporary stays in cache
         rows = slice(r0, r0 + step)
@@ -283,20 +331,32 @@ def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0
         du, dv, okk, _, _, zz = rigid_flow(cols.astype(np.float64), rows.astype(np.float64),
                                            depth[rows, cols], cf0.intrinsics.K, K1, T)
         u[rows, cols], v[rows, cols], ok[rows, cols], z1[rows, cols] = du, dv, okk, np.where(okk, zz, 0)
-    noc = noc_map(u, v, z1, ok, dmax1, opts.noc_rel_tol, opts.noc_abs_tol)
-    return {"full.u": u, "full.v": v, "full.valid": ok.astype(np.uint32), "full.noc": noc.astype(np.uint32),
-            "full.instance": inst.astype(np.uint32, copy=False)}
+    noc = noc_map(u, v, z1, ok, dmax1, opts.noc_rel_tol, opts.noc_abs_tol,
+                  out=buffers.empty("_noc", (H, W), bool))
+    valid, noc32 = buffers.empty("full.valid", (H, W), np.uint32), buffers.empty("full.noc", (H, W), np.uint32)
+    np.copyto(valid, ok)
+    np.copyto(noc32, noc)
+    if inst.dtype != np.uint32:
+        inst32 = buffers.empty("full.instance", (H, W), np.uint32)
+        np.copyto(inst32, inst, casting="unsafe")
+        inst = inst32
+    return {"full.u": u, "full.v": v, "full.valid": valid, "full.noc": noc32, "full.instance": inst}
 
 
-def _level_layer(objects: list, H: int, W: int) -> dict:
+LEVEL_FIELDS = ("u", "v", "mask", "valid", "visible", "instance", "class")
+
+
+def _level_layer(objects: list, H: int, W: int, level: int, buffers: SampleBuffers) -> dict:
     """The seven (H, W) channels of one occlusion level from its objects' crops. Objects of a level
     never overlap, so a crop whose box meets no other box of the level is copied as a block (its
     arrays are 0 outside the mask); otherwise only its mask pixels are copied."""
-    layer = {f: np.zeros((H, W), np.float32 if f in ("u", "v") else np.uint32)
-             for f in ("u", "v", "mask", "valid", "visible", "instance", "class")}
+    names = {f: f"M{level}.{f}" for f in LEVEL_FIELDS}
+    layer = {f: buffers.zeros(names[f], (H, W), np.float32 if f in ("u", "v") else np.uint32) for f in LEVEL_FIELDS}
     boxes = [(o.x0, o.y0, o.x0 + o.mask.shape[1], o.y0 + o.mask.shape[0]) for o in objects]
     for i, o in enumerate(objects):
         x0, y0, x1, y1 = boxes[i]
+        for f, a in layer.items():
+            buffers.written(a, names[f], (y0, y1, x0, x1))
         win = (slice(y0, y1), slice(x0, x1))
         m = o.mask
         alone = not any(j != i and x0 < b[2] and b[0] < x1 and y0 < b[3] and b[1] < y1 for j, b in enumerate(boxes))
@@ -322,9 +382,13 @@ def config_hash(config: dict) -> str:
 
 def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str, *,
                    options: FlowOptions = FlowOptions(), direction: str = "forward",
-                   cf0: CameraFrame | None = None, cf1: CameraFrame | None = None) -> Sample:
+                   cf0: CameraFrame | None = None, cf1: CameraFrame | None = None,
+                   buffers: SampleBuffers | None = None) -> Sample:
     """The ground-truth sample of ``camera`` for the pair frame0 -> frame1 (backward: pass the later
-    frame as frame0 and ``direction='backward'``). ``cf0``/``cf1`` may be passed when already read."""
+    frame as frame0 and ``direction='backward'``). ``cf0``/``cf1`` may be passed when already read.
+    ``buffers``: reuse the arrays of the previous sample computed with them (see
+    :class:`SampleBuffers`: that sample's arrays are overwritten); by default all are new."""
+    buffers = buffers or SampleBuffers()
     cf0 = cf0 or source.camera_frame(frame0, camera)
     cf1 = cf1 or source.camera_frame(frame1, camera)
     poses0, poses1 = source.poses(frame0), source.poses(frame1)
@@ -333,10 +397,10 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
         raise InputError(f"no world_from_camera for camera {camera!r} at frame {frame1}")
     wc1 = poses1.world_from_camera[camera]
     K1 = cf1.intrinsics.K
-    channels, background = _background_layer(cf0, poses0, wc1, K1)
+    channels, background = _background_layer(cf0, poses0, wc1, K1, buffers)
     objects = _object_flows(cf0, poses0, poses1, wc1, K1)
-    channels.update(_full_layer(cf0, background, objects, max_depth_2x2(cf1.depth), poses0, poses1,
-                                wc1, K1, options))
+    channels.update(_full_layer(cf0, background, objects, max_depth_2x2(cf1.depth, buffers), poses0, poses1,
+                                wc1, K1, options, buffers))
     take = [o for o in objects if int(o.visible.sum()) >= max(options.min_visible_pixels, 0)]
     strat = stratify([Footprint(o.instance_id, o.x0, o.y0, o.depth) for o in take],
                      max_level=options.levels - 1, overflow=options.overflow)
@@ -344,7 +408,8 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
     present = sorted(set(strat.levels.values()))
     for n in present:
         channels.update({f"M{n}.{f}": a for f, a in
-                         _level_layer([o for o in take if strat.levels.get(o.instance_id) == n], H, W).items()})
+                         _level_layer([o for o in take if strat.levels.get(o.instance_id) == n], H, W, n,
+                                      buffers).items()})
 
     meta = _meta(source, cf0, cf1, frame0, frame1, camera, poses0, poses1, objects, take, strat,
                  present, options, direction)

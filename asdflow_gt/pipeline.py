@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 from .capture.records import CaptureSource
 from .errors import InputError
-from .flow import FlowOptions, compute_sample
+from .flow import FlowOptions, SampleBuffers, compute_sample
 from .sample import write_sample
 
 
@@ -64,13 +64,17 @@ def compute_samples(source: CaptureSource, jobs, *, options: FlowOptions = FlowO
     :func:`sample_pairs`) in order. Camera frames are read once each (a small cache covers
     consecutive pairs); the last forward pair of each camera carries frame t+1's RGB (``rgb1``).
     ``timings``, when given, accumulates seconds under 'render' (reading or rendering camera
-    frames) and 'flow' (computing samples)."""
+    frames) and 'flow' (computing samples).
+
+    The samples share one :class:`~asdflow_gt.flow.SampleBuffers`: a sample's arrays are valid
+    until the next sample is requested, so write (or copy) each one before asking for the next."""
     last = {}
     for f0, f1, cam, d in jobs:
         if d == "forward":
             last[cam] = max(last.get(cam, f1), f1, key=source.info.frames.index)
     cache: dict = {}
     timings = {} if timings is None else timings
+    buffers = SampleBuffers()
 
     def camera_frame(frame, cam):
         key = (frame, cam)
@@ -84,7 +88,8 @@ def compute_samples(source: CaptureSource, jobs, *, options: FlowOptions = FlowO
         t = time.perf_counter()
         cf0, cf1 = camera_frame(f0, cam), camera_frame(f1, cam)
         t1 = time.perf_counter()
-        sample = compute_sample(source, f0, f1, cam, options=options, direction=d, cf0=cf0, cf1=cf1)
+        sample = compute_sample(source, f0, f1, cam, options=options, direction=d, cf0=cf0, cf1=cf1,
+                                buffers=buffers)
         if d == "forward" and f1 == last.get(cam) and cf1.rgb is not None:
             sample = dataclasses.replace(sample, rgb1=cf1.rgb)
         timings["render"] = timings.get("render", 0.0) + t1 - t

@@ -167,20 +167,26 @@ def build_sequence(config: dict, index: int, out: str) -> dict:
     t0 = time.perf_counter()
     source, render_seconds = sequence_capture(cfg, index)
     options = FlowOptions(**cfg.flow)
-    jobs = sample_pairs(source, cfg.cameras, None, cfg.direction)
+    # in shard key order, so that each sample is encoded as soon as it is computed (one sample's
+    # arrays in memory at a time, reused from one to the next)
+    jobs = sorted(sample_pairs(source, cfg.cameras, None, cfg.direction),
+                  key=lambda j: (f"{name}/{j[2]}/{j[0]}", j[3] != "forward"))
     timings = {"render": time.perf_counter() - t0, "flow": 0.0, "encode": 0.0}
-    samples = list(compute_samples(source, jobs, options=options, timings=timings))
-    samples.sort(key=lambda s: (s.key, s.direction != "forward"))
-    t = time.perf_counter()
+    n_samples = 0
     with ShardWriter(work, shard_size=cfg.shard_size, config=cfg.to_dict(), seed=sequence_seed(cfg.seed, index),
                      compression=cfg.compression) as w:
-        for s in samples:
+        for s in compute_samples(source, jobs, options=options, timings=timings):
+            t = time.perf_counter()
             w.add_sample(s)
-    timings["encode"] += time.perf_counter() - t
+            timings["encode"] += time.perf_counter() - t
+            n_samples += 1
+        t = time.perf_counter()
+        w.close()
+        timings["encode"] += time.perf_counter() - t
     shutil.rmtree(final, ignore_errors=True)
     work.rename(final)
     manifest = read_json(final / "manifest.json")
-    return {"sequence": name, "index": index, "samples": len(samples),
+    return {"sequence": name, "index": index, "samples": n_samples,
             "bytes": manifest["counts"]["bytes"], "seconds": {k: round(v, 3) for k, v in timings.items()},
             "seconds_total": round(time.perf_counter() - t0, 3),
             "render_passes": {k: round(v, 3) for k, v in render_seconds.items()},

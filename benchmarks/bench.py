@@ -80,12 +80,16 @@ def fresh_copy_seconds(nbytes: int, repeat=3) -> float:
 
 
 def bench_flow(quick: bool) -> dict:
-    from asdflow_gt.flow import compute_sample
+    from asdflow_gt.flow import SampleBuffers, compute_sample
     from asdflow_gt.reference import dense_layers
     cap = AnalyticCapture(street_1080p())
     cf0, cf1 = cap.camera_frame("000000", "front"), cap.camera_frame("000001", "front")
-    run = lambda: compute_sample(cap, "000000", "000001", "front", cf0=cf0, cf1=cf1)
+    buffers = SampleBuffers()               # as the pipeline runs: one sample's arrays reused by the next
+    run = lambda: compute_sample(cap, "000000", "000001", "front", cf0=cf0, cf1=cf1, buffers=buffers)
+    run()
     med, best, sample = timed(run, 3 if quick else 7)
+    new_med, _, _ = timed(lambda: compute_sample(cap, "000000", "000001", "front", cf0=cf0, cf1=cf1),
+                          3 if quick else 7)
     amodal = int(sum(o.mask.sum() for o in cf0.objects.values()))
     read = cf0.depth.nbytes + cf0.instance.nbytes + cf0.background.nbytes + cf1.depth.nbytes + \
         sum(o.depth.nbytes for o in cf0.objects.values())
@@ -97,6 +101,7 @@ def bench_flow(quick: bool) -> dict:
             "resolution": [1920, 1080], "objects": len(cf0.objects), "levels": sample.levels,
             "amodal_pixels": amodal, "bytes_read": read, "bytes_written": written,
             "floor_ms": round(floor * 1e3, 1), "ratio_to_floor": round(med / floor, 2),
+            "new_arrays_ms": round(new_med * 1e3, 1), "new_arrays_ratio_to_floor": round(new_med / floor, 2),
             "fresh_copy_ms": round(fresh * 1e3, 1), "ratio_to_fresh_copy": round(med / fresh, 2),
             "dense_ms": round(dense_t * 1e3, 1), "speedup_vs_dense": round(dense_t / med, 1)}
 
@@ -205,7 +210,8 @@ def table(r: dict) -> str:
     rows = ["| stage | measured | compared with (same run) | goal | status |", "|---|---|---|---|---|"]
     if f:
         rows.append(f"| flow (unproject -> stratify), 1920x1080, {f['objects']} objects, {f['amodal_pixels']:,} amodal px, "
-                    f"levels {f['levels'][-1]} | {f['ms_per_sample']} ms/sample (best {f['ms_best']}) | memory floor "
+                    f"levels {f['levels'][-1]} | {f['ms_per_sample']} ms/sample (best {f['ms_best']}), arrays reused as in "
+                    f"the pipeline; {f['new_arrays_ms']} ms into new arrays ({f['new_arrays_ratio_to_floor']}x) | memory floor "
                     f"{f['floor_ms']} ms ({(f['bytes_read'] + f['bytes_written']) / 1e6:.0f} MB read+written, hot memory): "
                     f"**{f['ratio_to_floor']}x** (copy into new memory {f['fresh_copy_ms']} ms: "
                     f"{f['ratio_to_fresh_copy']}x); dense version {f['dense_ms']:.0f} ms: **{f['speedup_vs_dense']}x faster** "
