@@ -2,7 +2,8 @@
 
 Commands are listed in ``COMMANDS`` (name -> "module:function") and imported only when used.
 Errors a user can fix (:class:`asdflow_gt.errors.InputError`, a missing file, bad options) print
-one line on stderr and exit with code 2, without a traceback.
+one line on stderr and exit with code 2, without a traceback; a worker process that dies
+(:class:`asdflow_gt.errors.WorkerError`) prints one line and exits with code 1.
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import sys
 
 import click
 
-from .errors import InputError
+from .errors import InputError, WorkerError
 
 COMMANDS = {
     "from-capture": "asdflow_gt.commands.from_capture:from_capture",
@@ -59,6 +60,9 @@ def main(argv=None) -> int:
     except (InputError, FileNotFoundError, ValueError) as exc:
         click.echo(f"asdflow-gt: error: {exc}", err=True)
         return 2
+    except WorkerError as exc:
+        click.echo(f"asdflow-gt: error: {exc}", err=True)
+        return 1
     except click.exceptions.Exit as exc:
         return exc.exit_code
     return 0

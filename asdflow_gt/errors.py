@@ -12,3 +12,8 @@ class InputError(ValueError):
 
 class LevelOverflowError(InputError):
     """More occlusion levels than the sample format holds, with ``--overflow error``."""
+
+
+class WorkerError(RuntimeError):
+    """A worker process died (killed, out of memory, a crash in native code): the run stops, and a
+    rerun resumes it. The CLI prints the message and exits with code 1."""

@@ -18,7 +18,6 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from .errors import InputError
@@ -113,6 +112,7 @@ def write_sample(sample: Sample, root, compression: str = "zip") -> dict:
     paths["flow"].parent.mkdir(parents=True, exist_ok=True)
     tag = f".tmp{os.getpid()}"
     todo = []
+    import cv2        # here, not at import: a process that forks workers must not start OpenCV's threads
     try:
         tmp = paths["flow"].with_name(paths["flow"].name + tag + ".exr")
         todo.append(("flow", tmp))
@@ -156,6 +156,7 @@ def read_sample(path, direction: str | None = None) -> Sample:
     for nm in ("rgb", "rgb1"):
         p = d / f"{frame}.{nm}.png"
         if direction == "forward" and p.is_file():
+            import cv2
             img = cv2.imread(str(p), cv2.IMREAD_COLOR)
             if img is None:
                 raise InputError("cannot decode PNG", p)

@@ -1,5 +1,5 @@
-"""Split regeneration: a split file -> independent sequence tasks (joblib; dask.distributed on a
-cluster) -> one shard data set, resumable and byte-identical however it is run.
+"""Split regeneration: a split file -> independent sequence tasks (local processes; dask.distributed
+through joblib on a cluster) -> one shard data set, resumable and byte-identical however it is run.
 
 Layout of ``DATA`` (a data set that every reading command accepts)::
 
@@ -39,6 +39,9 @@ log = logging.getLogger(__name__)
 
 SPLIT_FORMAT = "asdflow-split/1"
 SOURCES = ("town", "analytic")
+#: environment of parallel workers (one core each): EXR compression on one thread, and Mesa's
+#: llvmpipe rasterising in the calling thread (LP_NUM_THREADS=0) instead of a thread per core
+WORKER_THREAD_ENV = {"ASDFLOW_EXR_THREADS": "1", "LP_NUM_THREADS": "0"}
 
 
 @dataclass(frozen=True)
@@ -264,15 +267,72 @@ class SplitSummary:
                 f"[{st or 'nothing to do'}], peak memory per worker {mem:.0f} MB")
 
 
+def worker_start_method(requested: str | None = None) -> str:
+    """How local workers start: ``fork`` where it is safe, else ``forkserver`` (``spawn`` where
+    neither exists). A forked worker starts at once with this process's modules already imported;
+    the others start a new interpreter. Fork is safe when this process runs one Python thread and
+    has started none of the native thread pools or GL state a child would inherit broken: no
+    OpenGL stack, no OpenCV, OpenEXR's thread pool off (the CLI's parent process, which imports
+    only what it schedules with, qualifies)."""
+    import multiprocessing
+    import sys
+    import threading
+    if requested is not None:
+        return requested
+    methods = multiprocessing.get_all_start_methods()
+    exr = sys.modules.get("OpenEXR")
+    safe = (threading.active_count() == 1 and not any(m in sys.modules for m in ("OpenGL", "pyrender", "cv2"))
+            and (exr is None or exr.global_thread_count() == 0))
+    if "fork" in methods and safe:
+        return "fork"
+    return "forkserver" if "forkserver" in methods else "spawn"
+
+
+def _local_pool(config: dict, todo: list, out: str, jobs: int, method: str | None):
+    """Run the sequence tasks on ``jobs`` local processes (the standard library's process pool),
+    yielding each task's facts as it finishes. A worker that dies (killed, out of memory, a crash
+    in the GL driver) stops the run with :class:`~asdflow_gt.errors.WorkerError`."""
+    import concurrent.futures as cf
+    import multiprocessing
+    from .errors import WorkerError
+    method = worker_start_method(method)
+    ctx = multiprocessing.get_context(method)
+    if method == "forkserver":
+        ctx.set_forkserver_preload([__name__])
+    pool = cf.ProcessPoolExecutor(jobs, mp_context=ctx)
+    try:
+        futures = {pool.submit(build_sequence, config, i, out): i for i in todo}
+        for f in cf.as_completed(futures):
+            try:
+                fact = f.result()
+            except cf.process.BrokenProcessPool:
+                raise WorkerError(f"a worker process died while building sequence {futures[f]} (killed, out of "
+                                  f"memory, or a crash in the OpenGL driver); rerun to resume") from None
+            yield dict(fact, start_method=method)
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _dask_tasks(config: dict, todo: list, out: str, jobs: int):
+    """Run the sequence tasks on the dask.distributed client in use, through joblib's dask backend."""
+    import joblib
+    with joblib.parallel_config(backend="dask"):
+        tasks = (joblib.delayed(build_sequence)(config, i, out) for i in todo)
+        yield from joblib.Parallel(return_as="generator_unordered", n_jobs=jobs)(tasks)
+
+
 def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None = None,
-                cluster: str | None = None, progress=None, only: list[int] | None = None) -> SplitSummary:
+                cluster: str | None = None, progress=None, only: list[int] | None = None,
+                start_method: str | None = None) -> SplitSummary:
     """Build (or finish) the data set of a split under ``out``; see the module doc.
 
-    ``jobs``: worker processes (joblib's loky backend); ``scheduler``: address of a running
-    dask.distributed scheduler; ``cluster='local'``: start a dask LocalCluster with ``jobs``
-    workers. ``progress(done, total)`` is called as sequences finish.
+    ``jobs``: local worker processes (see :func:`worker_start_method`; ``start_method`` forces ``fork``,
+    ``spawn`` or ``forkserver``); ``scheduler``: address of a running dask.distributed scheduler,
+    used through joblib's dask backend; ``cluster='local'``: start a dask LocalCluster with
+    ``jobs`` workers. ``progress(done, total)`` is called as sequences finish.
     """
-    import joblib
     out = Path(out)
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
@@ -285,10 +345,12 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
     facts = []
     if todo:
         client = local = None
-        saved_env = os.environ.get("ASDFLOW_EXR_THREADS")
+        saved_env = {k: os.environ.get(k) for k in WORKER_THREAD_ENV}
         if jobs > 1 or scheduler or cluster:
-            # each worker compresses with one thread; set before the workers start (they inherit it)
-            os.environ["ASDFLOW_EXR_THREADS"] = saved_env or "1"
+            # one thread per worker for EXR compression and llvmpipe rasterising: set before the
+            # workers start (they inherit it), unless the user chose
+            for k, v in WORKER_THREAD_ENV.items():
+                os.environ[k] = saved_env[k] or v
         if scheduler or cluster:
             from dask.distributed import Client, LocalCluster
             if cluster == "local":
@@ -297,27 +359,30 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
                 client = Client(local)
             else:
                 client = Client(scheduler)
-            backend = joblib.parallel_config(backend="dask")
+            results = _dask_tasks(config, todo, str(out), jobs)
+        elif jobs > 1:
+            results = _local_pool(config, todo, str(out), jobs, start_method)
         else:
-            backend = joblib.parallel_config(backend="loky" if jobs > 1 else "sequential", n_jobs=jobs)
+            results = (build_sequence(config, i, str(out)) for i in todo)
         try:
-            with backend:
-                tasks = (joblib.delayed(build_sequence)(config, i, str(out)) for i in todo)
-                for k, fact in enumerate(joblib.Parallel(return_as="generator_unordered", n_jobs=jobs)(tasks)):
-                    facts.append(fact)
-                    log.info("[%d/%d] sequence %s: %d samples, %.1f s (render %.1f, flow %.1f, encode %.1f), "
-                             "peak %.0f MB", k + 1, len(todo), fact["sequence"], fact["samples"],
-                             fact["seconds_total"], fact["seconds"]["render"], fact["seconds"]["flow"],
-                             fact["seconds"]["encode"], fact["peak_rss_mb"])
-                    if progress:
-                        progress(k + 1, len(todo))
+            for k, fact in enumerate(results):
+                facts.append(fact)
+                log.info("[%d/%d] sequence %s: %d samples, %.1f s (render %.1f, flow %.1f, encode %.1f), "
+                         "peak %.0f MB", k + 1, len(todo), fact["sequence"], fact["samples"],
+                         fact["seconds_total"], fact["seconds"]["render"], fact["seconds"]["flow"],
+                         fact["seconds"]["encode"], fact["peak_rss_mb"])
+                if progress:
+                    progress(k + 1, len(todo))
         finally:
             if client is not None:
                 client.close()
             if local is not None:
                 local.close()
-            if saved_env is None:
-                os.environ.pop("ASDFLOW_EXR_THREADS", None)
+            for k, v in saved_env.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
     if only is None:
         manifest = split_manifest(cfg, out)
         write_json(out / "manifest.json", manifest)
@@ -334,8 +399,10 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
     summary.seconds = time.perf_counter() - t0
     run = out / "run"
     run.mkdir(exist_ok=True)
+    methods = sorted({f["start_method"] for f in facts if "start_method" in f})
     report = {"summary": asdict(summary), "sequences": sorted(facts, key=lambda f: f["index"]),
-              "jobs": jobs, "scheduler": scheduler, "cluster": cluster, "host": os.uname().nodename,
+              "jobs": jobs, "scheduler": scheduler, "cluster": cluster,
+              "start_method": methods[0] if len(methods) == 1 else None, "host": os.uname().nodename,
               "finished_unix": time.time()}
     (run / f"report-{int(time.time())}-{os.getpid()}.json").write_text(json.dumps(report, indent=1) + "\n")
     return summary

@@ -36,6 +36,11 @@ def data_digest(root: Path) -> dict:
             for p in sorted(root.rglob("*")) if p.is_file() and p.relative_to(root).parts[0] != "run"}
 
 
+def _die(config, index, out):
+    """A sequence task whose worker process dies at once (as when killed or out of memory)."""
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
 def test_seeds_depend_only_on_split_seed_and_index():
     assert sequence_seed(7, 3) == sequence_seed(7, 3)
     assert len({sequence_seed(7, i) for i in range(50)}) == 50
@@ -176,3 +181,44 @@ def test_split_sequences_end_with_frame_t1_rgb(tmp_path):
     samples = list(iter_samples(tmp_path / "d"))
     assert [s.frame for s in samples] == ["000000", "000001"]
     assert samples[0].rgb1 is None and samples[1].rgb1 is not None and samples[1].rgb is not None
+
+
+def test_cli_forks_its_workers_and_every_start_method_gives_identical_bytes(tmp_path):
+    """The CLI's parent process qualifies for fork (the fast start); fork, forkserver and spawn
+    workers, and --jobs 1, write the same bytes."""
+    split = write_split(tmp_path / "s.yaml", sequences=3)
+    cfg = load_split(split)
+    r = subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "build-split", str(split), "--out",
+                        str(tmp_path / "cli"), "--jobs", "2", "-q"], capture_output=True, text=True, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+    report = json.loads(next((tmp_path / "cli" / "run").glob("report-*.json")).read_text())
+    assert report["start_method"] == "fork" and {f["start_method"] for f in report["sequences"]} == {"fork"}
+    build_split(cfg, tmp_path / "j1", jobs=1)
+    for method in ("forkserver", "spawn"):
+        build_split(cfg, tmp_path / method, jobs=2, start_method=method)
+    ref = data_digest(tmp_path / "j1")
+    assert len(ref) > 6
+    for name in ("cli", "forkserver", "spawn"):
+        assert data_digest(tmp_path / name) == ref, name
+
+
+def test_fork_is_refused_where_a_child_would_inherit_broken_state():
+    import cv2  # noqa: F401  (OpenCV's threads)
+    from asdflow_gt.splits import worker_start_method
+    assert worker_start_method() != "fork"
+    assert worker_start_method("spawn") == "spawn"
+
+
+def test_a_worker_that_dies_stops_the_run_with_a_clear_error(tmp_path, monkeypatch, capsys):
+    from asdflow_gt import splits
+    from asdflow_gt.errors import WorkerError
+    split = write_split(tmp_path / "s.yaml", sequences=2)
+    monkeypatch.setattr(splits, "build_sequence", _die)        # forked workers inherit the patch
+    with pytest.raises(WorkerError, match="worker process died while building sequence"):
+        build_split(load_split(split), tmp_path / "lib", jobs=2, start_method="fork")
+    assert not (tmp_path / "lib" / "manifest.json").exists()
+    monkeypatch.setattr(splits, "worker_start_method", lambda requested=None: "fork")
+    capsys.readouterr()
+    assert main(["build-split", str(split), "--out", str(tmp_path / "cli"), "--jobs", "2", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert "worker process died" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..errors import InputError
@@ -79,6 +78,7 @@ def check_camera_frame(cf: CameraFrame, poses: FramePoses, where) -> None:
 def _read_png(path: Path, shape, kinds=("uint8", "uint16"), channels=None) -> np.ndarray:
     if not path.is_file():
         raise InputError("file is missing", path)
+    import cv2        # here, not at import: a process that forks workers must not start OpenCV's threads
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InputError("cannot decode PNG (truncated or not a PNG?)", path)

@@ -8,7 +8,6 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..exr import write_channels
@@ -54,6 +53,7 @@ def write_capture(source: CaptureSource, root, compression: str = "zip", depth: 
             "objects": {str(k): {"world_from_object": o.world_from_object.tolist(), "class_id": o.class_id}
                         for k, o in poses.objects.items()},
         })
+        import cv2    # here, not at import: a process that forks workers must not start OpenCV's threads
         for cam_name, cam in info.cameras.items():
             cf = source.camera_frame(frame, cam_name)
             cdir = fdir / cam_name
