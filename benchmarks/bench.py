@@ -165,25 +165,35 @@ def bench_render(quick: bool) -> dict:
 
 def bench_end_to_end(quick: bool) -> dict:
     """The mini split built from scratch by the CLI (a fresh process each, as a user runs it) with
-    --jobs 1 and --jobs 2, on the same machine in the same run; the run report gives the stages."""
+    --jobs 1 and --jobs 2, alternating, 5 times each (1 with --quick) on the same machine in the same
+    run; the medians are compared, and the run report of the median run gives the stages."""
     import subprocess
     split = ROOT / "pipelines" / "splits" / "mini.yaml"
-    out = {}
+    runs = {1: [], 2: []}
     tmp = Path(tempfile.mkdtemp())
     try:
-        for jobs in (1, 2):
-            data = tmp / f"j{jobs}"
-            t = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "build-split", str(split), "--out", str(data),
-                            "--jobs", str(jobs)], check=True, capture_output=True, cwd=ROOT)
-            dt = time.perf_counter() - t
-            report = json.loads(next((data / "run").glob("report-*.json")).read_text())["summary"]
-            out[f"jobs_{jobs}"] = {"seconds": round(dt, 2), "samples": report["samples"],
-                                   "samples_per_second": round(report["samples"] / dt, 2),
-                                   "stage_seconds": {k: round(v, 2) for k, v in report["stages"].items()},
-                                   "peak_rss_mb_per_worker": report["peak_rss_mb"]}
+        for rep in range(1 if quick else 5):
+            for jobs in (1, 2):
+                data = tmp / f"j{jobs}-{rep}"
+                t = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "build-split", str(split), "--out", str(data),
+                                "--jobs", str(jobs)], check=True, capture_output=True, cwd=ROOT)
+                dt = time.perf_counter() - t
+                report = json.loads(next((data / "run").glob("report-*.json")).read_text())
+                runs[jobs].append((dt, report))
+                shutil.rmtree(data)
     finally:
         shutil.rmtree(tmp)
+    out = {}
+    for jobs, rs in runs.items():
+        dt, report = sorted(rs, key=lambda r: r[0])[len(rs) // 2]
+        summary = report["summary"]
+        out[f"jobs_{jobs}"] = {"seconds": round(dt, 2), "runs_seconds": [round(r[0], 2) for r in rs],
+                               "samples": summary["samples"],
+                               "samples_per_second": round(summary["samples"] / dt, 2),
+                               "stage_seconds": {k: round(v, 2) for k, v in summary["stages"].items()},
+                               "peak_rss_mb_per_worker": summary["peak_rss_mb"],
+                               "start_method": report.get("start_method")}
     out["scaling_2_jobs"] = round(out["jobs_2"]["samples_per_second"] / out["jobs_1"]["samples_per_second"], 2)
     out["split"] = "mini"
     return out
@@ -233,9 +243,12 @@ def table(r: dict) -> str:
     if ee:
         j1, j2 = ee["jobs_1"], ee["jobs_2"]
         mem = max(j2["peak_rss_mb_per_worker"].values())
-        rows.append(f"| end to end, mini split ({j1['samples']} samples) | --jobs 2: {j2['samples_per_second']} samples/s "
-                    f"({j2['seconds']} s), peak {mem:.0f} MB per worker | --jobs 1: {j1['samples_per_second']} samples/s "
-                    f"({j1['seconds']} s): **{ee['scaling_2_jobs']}x** | >= 1.7x | {ok(ee['scaling_2_jobs'] >= 1.7)} |")
+        rows.append(f"| end to end, mini split ({j1['samples']} samples), median of {len(j1['runs_seconds'])} runs | "
+                    f"--jobs 2: {j2['samples_per_second']} samples/s ({j2['seconds']} s; runs "
+                    f"{', '.join(map(str, j2['runs_seconds']))}), workers started by {j2['start_method']}, "
+                    f"peak {mem:.0f} MB per worker | --jobs 1: {j1['samples_per_second']} samples/s ({j1['seconds']} s; runs "
+                    f"{', '.join(map(str, j1['runs_seconds']))}): **{ee['scaling_2_jobs']}x** | >= 1.7x | "
+                    f"{ok(ee['scaling_2_jobs'] >= 1.7)} |")
     return "\n".join(rows)
 
 
