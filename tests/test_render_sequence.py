@@ -100,6 +100,7 @@ def test_hand_written_scene_renders(tmp_path):
                  "--no-pictures"]) == 0
     rep = json.loads((tmp_path / "o" / "by_hand" / "report.json").read_text())
     assert rep["samples"] == 2 and rep["resolution"] == [64, 48]
+    assert rep["resolution_per_camera"] == {c: [64, 48] for c in rep["cameras"]}
     meta = json.loads((tmp_path / "o" / "by_hand" / "front" / "000000.meta.json").read_text())
     ids = {o["instance_id"]: o for o in meta["objects"]}
     assert ids[7]["class_id"] == 26 and ids[7]["class_name"] == "car"

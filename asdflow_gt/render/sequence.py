@@ -183,7 +183,8 @@ def _render_sequence(scene: Scene, out: Path, *, capture_dir, direction: str, fl
     report = {
         "sequence": scene.name, "seed": scene.seed, "scene_hash": scene_hash(scene),
         "frames": scene.n_frames, "cameras": [c.name for c in scene.rig.cameras],
-        "resolution": [scene.rig.cameras[0].width, scene.rig.cameras[0].height],
+        "resolution": [scene.rig.cameras[0].width, scene.rig.cameras[0].height],    # the first camera's
+        "resolution_per_camera": {c.name: [c.width, c.height] for c in scene.rig.cameras},
         "direction": direction, "samples": summary.samples,
         "backend": gl_info(),
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
