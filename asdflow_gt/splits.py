@@ -310,9 +310,25 @@ def _local_pool(config: dict, todo: list, out: str, jobs: int, method: str | Non
                                   f"memory, or a crash in the OpenGL driver); rerun to resume") from None
             yield dict(fact, start_method=method)
     except BaseException:
+        # an error, Ctrl-C or a dead worker: stop the other workers now rather than after their
+        # current sequence (which, at 1080p, can take minutes); a rerun redoes what they had
+        _terminate_workers(pool)
         pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
+
+
+def _terminate_workers(pool) -> None:
+    """End a process pool's workers at once (Python 3.14 has ``terminate_workers``; before, the
+    pool's processes are only reachable through its ``_processes`` table)."""
+    if hasattr(pool, "terminate_workers"):
+        pool.terminate_workers()
+        return
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        if proc.is_alive():
+            proc.terminate()
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.join(timeout=10)
 
 
 def _dask_tasks(config: dict, todo: list, out: str, jobs: int):
@@ -373,6 +389,10 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
                          fact["seconds"]["encode"], fact["peak_rss_mb"])
                 if progress:
                     progress(k + 1, len(todo))
+        except BaseException:
+            if not (scheduler or cluster):      # local workers are gone: remove what they left
+                _clean_leftovers(out, cfg)
+            raise
         finally:
             if client is not None:
                 client.close()

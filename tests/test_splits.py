@@ -41,6 +41,15 @@ def _die(config, index, out):
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+def _fail_or_hang(config, index, out):
+    """Sequence 0 is bad input; the others start writing and would run for a minute."""
+    if index == 0:
+        time.sleep(0.5)
+        raise InputError("sequence 0: bad input")
+    (Path(out) / "sequences" / f".tiny_{index:04d}.partial{os.getpid()}").mkdir(parents=True)
+    time.sleep(60)
+
+
 def test_seeds_depend_only_on_split_seed_and_index():
     assert sequence_seed(7, 3) == sequence_seed(7, 3)
     assert len({sequence_seed(7, i) for i in range(50)}) == 50
@@ -222,3 +231,15 @@ def test_a_worker_that_dies_stops_the_run_with_a_clear_error(tmp_path, monkeypat
     assert main(["build-split", str(split), "--out", str(tmp_path / "cli"), "--jobs", "2", "-q"]) == 1
     err = capsys.readouterr().err
     assert "worker process died" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_error_in_one_worker_stops_the_others_and_leaves_no_partial_output(tmp_path, monkeypatch):
+    from asdflow_gt import splits
+    split = write_split(tmp_path / "s.yaml", sequences=3)
+    monkeypatch.setattr(splits, "build_sequence", _fail_or_hang)
+    out = tmp_path / "data"
+    t = time.time()
+    with pytest.raises(InputError, match="sequence 0: bad input"):
+        build_split(load_split(split), out, jobs=2, start_method="fork")
+    assert time.time() - t < 30, "the other worker was waited for, not stopped"
+    assert not list((out / "sequences").iterdir()) and not (out / "manifest.json").exists()
