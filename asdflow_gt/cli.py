@@ -68,5 +68,13 @@ def main(argv=None) -> int:
     return 0
 
 
+def entry() -> int:
+    """The ``asdflow-gt`` executable: :func:`main` in a process that runs only our code, so
+    trimesh's package import is deferred (see :mod:`asdflow_gt.render._deferred`)."""
+    from .render._deferred import defer_trimesh_init
+    defer_trimesh_init()
+    return main()
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(entry())

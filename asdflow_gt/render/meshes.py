@@ -10,9 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
-import trimesh
+
+import trimesh.transformations as tf
 
 from ..errors import InputError
 from .scene import Material, Shape
@@ -39,23 +42,81 @@ class MeshPart:
     faces: np.ndarray
 
 
+class Tris(NamedTuple):
+    """Indexed triangles: vertices (N, 3) float64 metres, faces (M, 3) int (a trimesh mesh has
+    the same two attributes, so loaded meshes pass for one)."""
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+#: trimesh.creation.box's unit cube (vertices minus 0.5) and faces, in its order
+_BOX_VERTICES = np.array([[-0.5, -0.5, -0.5], [-0.5, -0.5, 0.5], [-0.5, 0.5, -0.5], [-0.5, 0.5, 0.5],
+                          [0.5, -0.5, -0.5], [0.5, -0.5, 0.5], [0.5, 0.5, -0.5], [0.5, 0.5, 0.5]])
+_BOX_FACES = np.array([[1, 3, 0], [4, 1, 0], [0, 3, 2], [2, 4, 0], [1, 7, 3], [5, 1, 4], [5, 7, 1], [3, 7, 2],
+                       [6, 4, 2], [2, 7, 6], [6, 5, 4], [7, 5, 6]])
+_TEMPLATES = Path(__file__).with_name("mesh_templates.npz")
+
+
+@lru_cache(maxsize=None)
+def _template(kind: str, n: int) -> Tris:
+    """trimesh's unit cylinder (``sections=n``), from ``mesh_templates.npz`` (written by
+    tools/make_mesh_templates.py; made by trimesh on the spot for a size the file lacks)."""
+    with np.load(_TEMPLATES) as z:
+        if f"{kind}_{n}_vertices" in z:
+            return Tris(z[f"{kind}_{n}_vertices"], z[f"{kind}_{n}_faces"].astype(np.int64))
+    import trimesh
+    m = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=n)
+    return Tris(np.asarray(m.vertices), np.asarray(m.faces, np.int64))
+
+
+@lru_cache(maxsize=None)
+def _icosphere_steps(subdivisions: int):
+    """The icosahedron, the edges whose midpoints each subdivision adds, and the final faces."""
+    with np.load(_TEMPLATES) as z:
+        if f"icosphere_{subdivisions}_faces" in z:
+            return (z["icosahedron_vertices"], [z[f"icosphere_{subdivisions}_mid_edges_{k}"]
+                                                for k in range(1, subdivisions + 1)],
+                    z[f"icosphere_{subdivisions}_faces"].astype(np.int64))
+    return None
+
+
 def _box(extent, centre):
-    return trimesh.creation.box(extents=extent, transform=trimesh.transformations.translation_matrix(centre))
+    """= ``trimesh.creation.box(extents=extent, transform=translation(centre))``, bit for bit."""
+    v = _BOX_VERTICES * np.asarray(extent, np.float64)
+    return Tris(tf.transform_points(v, tf.translation_matrix(centre)), _BOX_FACES)
 
 
 def _cyl(radius, height, centre, axis="z", sections=16):
-    T = trimesh.transformations.translation_matrix(centre)
+    """= ``trimesh.creation.cylinder(radius, height, sections, transform)``, bit for bit: the unit
+    cylinder scaled by (r, r, h) is exactly what trimesh computes."""
+    T = tf.translation_matrix(centre)
     if axis == "y":
-        T = T @ trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0])
+        T = T @ tf.rotation_matrix(np.pi / 2, [1, 0, 0])
     elif axis == "x":
-        T = T @ trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0])
-    return trimesh.creation.cylinder(radius=radius, height=height, sections=sections, transform=T)
+        T = T @ tf.rotation_matrix(np.pi / 2, [0, 1, 0])
+    unit = _template("cylinder", sections)
+    v = unit.vertices * np.array([radius, radius, height], np.float64)
+    return Tris(tf.transform_points(v, T), unit.faces)
 
 
 def _sphere(radius, centre, subdivisions=2):
-    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
-    m.apply_translation(centre)
-    return m
+    """= ``trimesh.creation.icosphere(subdivisions, radius)`` moved to ``centre``, bit for bit:
+    trimesh's steps (midpoints, then each vertex pushed out to the radius) replayed on the stored
+    edges."""
+    steps = _icosphere_steps(subdivisions)
+    if steps is None:
+        import trimesh
+        m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+        v, faces = np.asarray(m.vertices), np.asarray(m.faces, np.int64)
+    else:
+        v, mid_edges, faces = steps
+        radius = float(radius)
+        for edges in mid_edges:
+            v = np.vstack((v, v[edges].mean(axis=1)))
+            scalar = np.sqrt(np.dot(v ** 2, [1, 1, 1]))
+            unit = v / scalar.reshape((-1, 1))
+            v = v + unit * (radius - scalar).reshape((-1, 1))
+    return Tris(tf.transform_points(v, tf.translation_matrix(centre)), faces)
 
 
 def _wheels(length, width, r, x_front, x_back, thickness=0.22):
@@ -150,12 +211,13 @@ def _parts(shape: Shape) -> dict:
     if k == "plane":
         lx, wy = s[0] / 2, s[1] / 2
         v = np.array([[-lx, -wy, 0], [lx, -wy, 0], [lx, wy, 0], [-lx, wy, 0]], float)
-        return {"body": [trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]], process=False)]}
+        return {"body": [Tris(v, np.array([[0, 1, 2], [0, 2, 3]]))]}
     if k == "building":
         return {"body": [_box(s, (0, 0, s[2] / 2))]}
     if k == "pole":
         return {"body": [_cyl(0.07, s[0], (0, 0, s[0] / 2), sections=10)]}
     if k == "mesh":
+        import trimesh
         try:
             m = trimesh.load(shape.mesh, force="mesh", process=False)
         except Exception as exc:      # trimesh raises many kinds for unreadable files
@@ -168,8 +230,7 @@ def _parts(shape: Shape) -> dict:
 
 
 def _finish(role: str, meshes: list, material: Material) -> MeshPart:
-    m = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
-    tri = np.asarray(m.vertices, np.float64)[np.asarray(m.faces)]           # (M, 3, 3)
+    tri = np.concatenate([np.asarray(m.vertices, np.float64)[np.asarray(m.faces)] for m in meshes])  # (M, 3, 3)
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     axis = np.argmax(np.abs(n), axis=1)
