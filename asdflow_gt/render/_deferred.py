@@ -7,11 +7,12 @@ scipy.spatial, scipy.sparse and more: about 0.35 s at the start of every renderi
 of a split worker's start-up, for code we never call.
 
 :func:`defer_trimesh_init` registers ``trimesh`` as a :class:`DeferredPackage`: the real package
-(its ``__path__``, ``__spec__``, ``__file__``) with ``trimesh.transformations`` (and the three
-small modules it needs) imported and the package ``__init__`` not yet run. The first access to any
-other name (``trimesh.Trimesh``, ``trimesh.load``, ``trimesh.bounds``, ``trimesh.__version__``)
-runs the real ``__init__`` in the same module object, so from then on the package is exactly the
-one ``import trimesh`` would have given. This is :class:`importlib.util.LazyLoader`'s mechanism (a
+(its ``__path__``, ``__spec__``, ``__file__``) with its ``__init__`` not yet run: a submodule
+import such as ``import trimesh.transformations`` loads that module (and the three small modules
+it needs) alone. The first access to a name of the package (``trimesh.Trimesh``,
+``trimesh.load``, ``trimesh.bounds``, ``trimesh.__version__``) runs the real ``__init__`` in the
+same module object, so from then on the package is exactly the one ``import trimesh`` would have
+given. This is :class:`importlib.util.LazyLoader`'s mechanism (a
 module subclass set as ``__class__``) made to work for a package: LazyLoader runs the module on
 *any* attribute access, and importing a submodule reads the package's ``__path__``.
 
@@ -58,8 +59,8 @@ def run_deferred_init(module: DeferredPackage) -> None:
 
 
 def defer_trimesh_init() -> None:
-    """Register ``trimesh`` with its ``__init__`` deferred and ``trimesh.transformations``
-    imported (see the module doc), unless trimesh is already imported or not installed."""
+    """Register ``trimesh`` with its ``__init__`` deferred (see the module doc), unless trimesh is
+    already imported or not installed. Imports nothing itself."""
     if "trimesh" in sys.modules:
         return
     spec = importlib.util.find_spec("trimesh")
@@ -68,9 +69,3 @@ def defer_trimesh_init() -> None:
     module = importlib.util.module_from_spec(spec)
     module.__class__ = DeferredPackage
     sys.modules["trimesh"] = module
-    try:
-        importlib.import_module("trimesh.transformations")
-    except BaseException:
-        for name in [m for m in sys.modules if m == "trimesh" or m.startswith("trimesh.")]:
-            del sys.modules[name]
-        raise
