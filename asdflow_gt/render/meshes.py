@@ -58,14 +58,14 @@ _TEMPLATES = Path(__file__).with_name("mesh_templates.npz")
 
 
 @lru_cache(maxsize=None)
-def _template(kind: str, n: int) -> Tris:
-    """trimesh's unit cylinder (``sections=n``), from ``mesh_templates.npz`` (written by
-    tools/make_mesh_templates.py; made by trimesh on the spot for a size the file lacks)."""
+def _unit_cylinder(sections: int) -> Tris:
+    """trimesh's cylinder of radius 1 and height 1, from ``mesh_templates.npz`` (written by
+    tools/make_mesh_templates.py; made by trimesh on the spot for a count the file lacks)."""
     with np.load(_TEMPLATES) as z:
-        if f"{kind}_{n}_vertices" in z:
-            return Tris(z[f"{kind}_{n}_vertices"], z[f"{kind}_{n}_faces"].astype(np.int64))
+        if f"cylinder_{sections}_vertices" in z:
+            return Tris(z[f"cylinder_{sections}_vertices"], z[f"cylinder_{sections}_faces"].astype(np.int64))
     import trimesh
-    m = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=n)
+    m = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=sections)
     return Tris(np.asarray(m.vertices), np.asarray(m.faces, np.int64))
 
 
@@ -94,7 +94,7 @@ def _cyl(radius, height, centre, axis="z", sections=16):
         T = T @ tf.rotation_matrix(np.pi / 2, [1, 0, 0])
     elif axis == "x":
         T = T @ tf.rotation_matrix(np.pi / 2, [0, 1, 0])
-    unit = _template("cylinder", sections)
+    unit = _unit_cylinder(sections)
     v = unit.vertices * np.array([radius, radius, height], np.float64)
     return Tris(tf.transform_points(v, T), unit.faces)
 
