@@ -97,8 +97,8 @@ class SampleBuffers:
     """
 
     def __init__(self):
-        self._arrays: dict = {}
-        self._dirty: dict = {}          # key -> boxes (y0, y1, x0, x1) written since last cleared
+        self._arrays: dict = {}         # (name, shape, dtype) -> array
+        self._dirty: dict = {}          # id of a zeros() array -> boxes (y0, y1, x0, x1) to clear
 
     def empty(self, name: str, shape, dtype) -> np.ndarray:
         """An array the caller overwrites whole (contents undefined)."""
@@ -114,13 +114,14 @@ class SampleBuffers:
         a = self._arrays.get(key)
         if a is None:
             a = self._arrays[key] = np.zeros(shape, dtype)
-        for y0, y1, x0, x1 in self._dirty.pop(key, ()):
+        for y0, y1, x0, x1 in self._dirty.pop(id(a), ()):
             a[y0:y1, x0:x1] = 0
         return a
 
-    def written(self, a: np.ndarray, name: str, box) -> None:
-        """Record that box (y0, y1, x0, x1) of the :meth:`zeros` array ``a`` of ``name`` was written."""
-        self._dirty.setdefault((name, a.shape, a.dtype), []).append(box)
+    def written(self, a: np.ndarray, box) -> None:
+        """Record that box (y0, y1, x0, x1) of the :meth:`zeros` array ``a`` was written (the
+        buffers keep ``a``, so its id stays its own)."""
+        self._dirty.setdefault(id(a), []).append(box)
 
 
 def window_flow(depth: np.ndarray, x0: int, y0: int, K0, K1, cam1_from_cam0, out=None) -> WindowFlow:
@@ -350,13 +351,13 @@ def _level_layer(objects: list, H: int, W: int, level: int, buffers: SampleBuffe
     """The seven (H, W) channels of one occlusion level from its objects' crops. Objects of a level
     never overlap, so a crop whose box meets no other box of the level is copied as a block (its
     arrays are 0 outside the mask); otherwise only its mask pixels are copied."""
-    names = {f: f"M{level}.{f}" for f in LEVEL_FIELDS}
-    layer = {f: buffers.zeros(names[f], (H, W), np.float32 if f in ("u", "v") else np.uint32) for f in LEVEL_FIELDS}
+    layer = {f: buffers.zeros(f"M{level}.{f}", (H, W), np.float32 if f in ("u", "v") else np.uint32)
+             for f in LEVEL_FIELDS}
     boxes = [(o.x0, o.y0, o.x0 + o.mask.shape[1], o.y0 + o.mask.shape[0]) for o in objects]
     for i, o in enumerate(objects):
         x0, y0, x1, y1 = boxes[i]
-        for f, a in layer.items():
-            buffers.written(a, names[f], (y0, y1, x0, x1))
+        for a in layer.values():
+            buffers.written(a, (y0, y1, x0, x1))
         win = (slice(y0, y1), slice(x0, x1))
         m = o.mask
         alone = not any(j != i and x0 < b[2] and b[0] < x1 and y0 < b[3] and b[1] < y1 for j, b in enumerate(boxes))

@@ -17,6 +17,7 @@ and a dask cluster give identical bytes.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -267,6 +268,23 @@ class SplitSummary:
                 f"[{st or 'nothing to do'}], peak memory per worker {mem:.0f} MB")
 
 
+@contextlib.contextmanager
+def worker_environment():
+    """:data:`WORKER_THREAD_ENV` in ``os.environ`` while workers start (they inherit it), each
+    variable unless the user has set it; the environment is restored on leaving."""
+    saved = {k: os.environ.get(k) for k in WORKER_THREAD_ENV}
+    for k, v in WORKER_THREAD_ENV.items():
+        os.environ[k] = saved[k] or v
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def worker_start_method(requested: str | None = None) -> str:
     """How local workers start: ``fork`` where it is safe, else ``forkserver`` (``spawn`` where
     neither exists). A forked worker starts at once with this process's modules already imported;
@@ -361,49 +379,35 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
     config = cfg.to_dict()
     facts = []
     if todo:
-        client = local = None
-        saved_env = {k: os.environ.get(k) for k in WORKER_THREAD_ENV}
-        if jobs > 1 or scheduler or cluster:
-            # one thread per worker for EXR compression and llvmpipe rasterising: set before the
-            # workers start (they inherit it), unless the user chose
-            for k, v in WORKER_THREAD_ENV.items():
-                os.environ[k] = saved_env[k] or v
-        if scheduler or cluster:
-            from dask.distributed import Client, LocalCluster
-            if cluster == "local":
-                local = LocalCluster(n_workers=max(jobs, 1), threads_per_worker=1, processes=True,
-                                     dashboard_address=None)
-                client = Client(local)
-            else:
-                client = Client(scheduler)
-            results = _dask_tasks(config, todo, str(out), jobs)
-        elif jobs > 1:
-            results = _local_pool(config, todo, str(out), jobs, start_method)
-        else:
-            results = (build_sequence(config, i, str(out)) for i in todo)
-        try:
-            for k, fact in enumerate(results):
-                facts.append(fact)
-                log.info("[%d/%d] sequence %s: %d samples, %.1f s (render %.1f, flow %.1f, encode %.1f), "
-                         "peak %.0f MB", k + 1, len(todo), fact["sequence"], fact["samples"],
-                         fact["seconds_total"], fact["seconds"]["render"], fact["seconds"]["flow"],
-                         fact["seconds"]["encode"], fact["peak_rss_mb"])
-                if progress:
-                    progress(k + 1, len(todo))
-        except BaseException:
-            if not (scheduler or cluster):      # local workers are gone: remove what they left
-                _clean_leftovers(out, cfg)
-            raise
-        finally:
-            if client is not None:
-                client.close()
-            if local is not None:
-                local.close()
-            for k, v in saved_env.items():
-                if v is None:
-                    os.environ.pop(k, None)
+        with contextlib.ExitStack() as stack:
+            if jobs > 1 or scheduler or cluster:
+                stack.enter_context(worker_environment())       # before any worker starts
+            if scheduler or cluster:
+                from dask.distributed import Client, LocalCluster
+                if cluster == "local":
+                    local = stack.enter_context(LocalCluster(n_workers=max(jobs, 1), threads_per_worker=1,
+                                                             processes=True, dashboard_address=None))
+                    stack.enter_context(Client(local))
                 else:
-                    os.environ[k] = v
+                    stack.enter_context(Client(scheduler))
+                results = _dask_tasks(config, todo, str(out), jobs)
+            elif jobs > 1:
+                results = _local_pool(config, todo, str(out), jobs, start_method)
+            else:
+                results = (build_sequence(config, i, str(out)) for i in todo)
+            try:
+                for k, fact in enumerate(results):
+                    facts.append(fact)
+                    log.info("[%d/%d] sequence %s: %d samples, %.1f s (render %.1f, flow %.1f, encode %.1f), "
+                             "peak %.0f MB", k + 1, len(todo), fact["sequence"], fact["samples"],
+                             fact["seconds_total"], fact["seconds"]["render"], fact["seconds"]["flow"],
+                             fact["seconds"]["encode"], fact["peak_rss_mb"])
+                    if progress:
+                        progress(k + 1, len(todo))
+            except BaseException:
+                if not (scheduler or cluster):      # local workers are gone: remove what they left
+                    _clean_leftovers(out, cfg)
+                raise
     if only is None:
         manifest = split_manifest(cfg, out)
         write_json(out / "manifest.json", manifest)

@@ -243,3 +243,15 @@ def test_an_error_in_one_worker_stops_the_others_and_leaves_no_partial_output(tm
         build_split(load_split(split), out, jobs=2, start_method="fork")
     assert time.time() - t < 30, "the other worker was waited for, not stopped"
     assert not list((out / "sequences").iterdir()) and not (out / "manifest.json").exists()
+
+
+def test_workers_get_one_thread_each_unless_the_user_chose(monkeypatch):
+    from asdflow_gt.splits import worker_environment
+    monkeypatch.delenv("ASDFLOW_EXR_THREADS", raising=False)
+    monkeypatch.setenv("LP_NUM_THREADS", "3")
+    with worker_environment():
+        assert os.environ["ASDFLOW_EXR_THREADS"] == "1" and os.environ["LP_NUM_THREADS"] == "3"
+    assert "ASDFLOW_EXR_THREADS" not in os.environ and os.environ["LP_NUM_THREADS"] == "3"
+    with pytest.raises(RuntimeError), worker_environment():
+        raise RuntimeError("a failing run restores the environment too")
+    assert "ASDFLOW_EXR_THREADS" not in os.environ

@@ -49,10 +49,17 @@ def _u8(img: np.ndarray) -> np.ndarray:
     return np.clip(np.round(img), 0, 255).astype(np.uint8)
 
 
+def _two_scale(name: str, seed: int, betas, weights, base: float, gain: float, color,
+               h: int = 128, w: int = 128) -> np.ndarray:
+    """``base + gain * n`` tinted by ``color``, n = the ``weights`` mix of coarse and fine periodic
+    noise (1/f^beta, ``betas`` = (coarse, fine)): the look of asphalt, concrete, grass, foliage."""
+    rng = _rng(name, seed)
+    n = weights[0] * fractal_noise(rng, h, w, betas[0]) + weights[1] * fractal_noise(rng, h, w, betas[1])
+    return _rgb(base + gain * n, color)
+
+
 def asphalt(seed: int, h: int = 128, w: int = 128) -> np.ndarray:
-    rng = _rng("asphalt", seed)
-    n = 0.55 * fractal_noise(rng, h, w, 1.2) + 0.45 * fractal_noise(rng, h, w, 2.4)
-    return _rgb(70 + 60 * n, (1.0, 1.0, 1.02))
+    return _two_scale("asphalt", seed, (1.2, 2.4), (0.55, 0.45), 70, 60, (1.0, 1.0, 1.02), h, w)
 
 
 def road(seed: int) -> np.ndarray:
@@ -137,21 +144,15 @@ def brick(seed: int) -> np.ndarray:
 
 
 def concrete(seed: int) -> np.ndarray:
-    rng = _rng("concrete", seed)
-    n = 0.6 * fractal_noise(rng, 128, 128, 1.4) + 0.4 * fractal_noise(rng, 128, 128, 2.6)
-    return _rgb(130 + 70 * n, (1.0, 1.0, 0.97))
+    return _two_scale("concrete", seed, (1.4, 2.6), (0.6, 0.4), 130, 70, (1.0, 1.0, 0.97))
 
 
 def grass(seed: int) -> np.ndarray:
-    rng = _rng("grass", seed)
-    n = 0.5 * fractal_noise(rng, 128, 128, 0.8) + 0.5 * fractal_noise(rng, 128, 128, 2.2)
-    return _rgb(60 + 110 * n, (0.55, 0.85, 0.35))
+    return _two_scale("grass", seed, (0.8, 2.2), (0.5, 0.5), 60, 110, (0.55, 0.85, 0.35))
 
 
 def foliage(seed: int) -> np.ndarray:
-    rng = _rng("foliage", seed)
-    n = 0.5 * fractal_noise(rng, 128, 128, 0.6) + 0.5 * fractal_noise(rng, 128, 128, 2.0)
-    return _rgb(40 + 150 * n, (0.35, 0.75, 0.25))
+    return _two_scale("foliage", seed, (0.6, 2.0), (0.5, 0.5), 40, 150, (0.35, 0.75, 0.25))
 
 
 def bark(seed: int) -> np.ndarray:

@@ -74,6 +74,11 @@ class ClassScore:
         return self.SQ * self.RQ
 
 
+def _mean(items, attr: str) -> float:
+    """Mean of one score over classes or tracks (0 when there are none)."""
+    return float(np.mean([getattr(x, attr) for x in items])) if items else 0.0
+
+
 @dataclass(frozen=True)
 class TrackingResult:
     """PQ, TQ, PAT (fractions) with their parts."""
@@ -82,27 +87,27 @@ class TrackingResult:
 
     @property
     def PQ(self) -> float:
-        return float(np.mean([c.PQ for c in self.classes])) if self.classes else 0.0
+        return _mean(self.classes, "PQ")
 
     @property
     def SQ(self) -> float:
-        return float(np.mean([c.SQ for c in self.classes])) if self.classes else 0.0
+        return _mean(self.classes, "SQ")
 
     @property
     def RQ(self) -> float:
-        return float(np.mean([c.RQ for c in self.classes])) if self.classes else 0.0
+        return _mean(self.classes, "RQ")
 
     @property
     def TQ(self) -> float:
-        return float(np.mean([t.TQ for t in self.tracks])) if self.tracks else 0.0
+        return _mean(self.tracks, "TQ")
 
     @property
     def AQ(self) -> float:
-        return float(np.mean([t.AQ for t in self.tracks])) if self.tracks else 0.0
+        return _mean(self.tracks, "AQ")
 
     @property
     def IS(self) -> float:
-        return float(np.mean([t.IS for t in self.tracks])) if self.tracks else 0.0
+        return _mean(self.tracks, "IS")
 
     @property
     def PAT(self) -> float:
