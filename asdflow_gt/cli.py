@@ -1,9 +1,10 @@
 """The ``asdflow-gt`` command line: parsing only; every command calls library functions.
 
 Commands are listed in ``COMMANDS`` (name -> "module:function") and imported only when used.
-Errors a user can fix (:class:`asdflow_gt.errors.InputError`, a missing file, bad options) print
-one line on stderr and exit with code 2, without a traceback; a worker process that dies
-(:class:`asdflow_gt.errors.WorkerError`) prints one line and exits with code 1.
+Errors a user can fix (:class:`asdflow_gt.errors.InputError`, bad options) print one line on
+stderr and exit with code 2, without a traceback; a worker process that dies
+(:class:`asdflow_gt.errors.WorkerError`) prints one line and exits with code 1. Anything else is a
+bug of ours, not bad input: it keeps its traceback and exits with code 1.
 """
 from __future__ import annotations
 
@@ -54,10 +55,14 @@ def main(argv=None) -> int:
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return 130
-    except click.ClickException as exc:
-        exc.show()
+    except click.UsageError as exc:            # a bad option or argument: one line, like any input error
+        where = exc.ctx.command_path if exc.ctx is not None else "asdflow-gt"
+        click.echo(f"{where}: error: {exc.format_message()} (see {where} --help)", err=True)
         return 2
-    except (InputError, FileNotFoundError, ValueError) as exc:
+    except click.ClickException as exc:
+        click.echo(f"asdflow-gt: error: {exc.format_message()}", err=True)
+        return 2
+    except InputError as exc:                  # bad input only: a bug of ours keeps its traceback
         click.echo(f"asdflow-gt: error: {exc}", err=True)
         return 2
     except WorkerError as exc:

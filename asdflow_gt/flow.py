@@ -24,6 +24,7 @@ from . import GENERATOR, __version__
 from .capture.records import CameraFrame, CaptureSource, FramePoses, to_dict
 from .geometry import invert_pose, project, transform_points, unproject
 from .sample import NUM_LEVELS, SAMPLE_FORMAT, Sample
+from .errors import LevelOverflowError
 from .stratify import Footprint, stratify
 
 
@@ -305,17 +306,30 @@ def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0
         np.greater(diff, tol, out=bad[rows])
         bad[rows] &= bg
     redo = [(None, _where(bad))]
+    covered = buffers.zeros("_covered", (H, W), bool)
     for o in objects:
         h, w = o.mask.shape
         win = (slice(o.y0, o.y0 + h), slice(o.x0, o.x0 + w))
         m = o.visible & surface[win]
         for dst, src in ((u, o.flow.du), (v, o.flow.dv), (ok, o.flow.ok), (z1, o.flow.z1)):
             np.copyto(dst[win], src, where=m)
-        # recompute from the full-scene depth: visible pixels whose depth disagrees with the
-        # object's, and visible pixels of this id outside its amodal mask (tolerated by the check)
-        bad = (m & ~depth_agrees(depth[win], o.depth)) | ((inst[win] == o.instance_id) & ~o.mask & surface[win])
-        rows, cols = _where(bad)
+        covered[win] |= m
+        buffers.written(covered, (o.y0, o.y0 + h, o.x0, o.x0 + w))
+        # recompute from the full-scene depth: visible pixels whose depth disagrees with the object's
+        rows, cols = _where(m & ~depth_agrees(depth[win], o.depth))
         redo.append((o, (rows + o.y0, cols + o.x0)))
+    # visible pixels of an object outside its amodal mask (the capture check tolerates a few, in
+    # or out of the object's crop): the object's motion applied to the full-scene depth there
+    stray = np.not_equal(inst, 0, out=buffers.empty("_stray", (H, W), bool))
+    stray &= surface
+    np.greater(stray, covered, out=stray)
+    if stray.any():
+        rows, cols = _where(stray)
+        ids = inst[rows, cols]
+        for o in objects:
+            pick = ids == o.instance_id
+            if pick.any():
+                redo.append((o, (rows[pick], cols[pick])))
     wc0 = poses0.world_from_camera[cf0.camera]
     for o, (rows, cols) in redo:
         if rows.size == 0:
@@ -403,8 +417,12 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
     channels.update(_full_layer(cf0, background, objects, max_depth_2x2(cf1.depth, buffers), poses0, poses1,
                                 wc1, K1, options, buffers))
     take = [o for o in objects if int(o.visible.sum()) >= max(options.min_visible_pixels, 0)]
-    strat = stratify([Footprint(o.instance_id, o.x0, o.y0, o.depth) for o in take],
-                     max_level=options.levels - 1, overflow=options.overflow)
+    try:
+        strat = stratify([Footprint(o.instance_id, o.x0, o.y0, o.depth) for o in take],
+                         max_level=options.levels - 1, overflow=options.overflow)
+    except LevelOverflowError as exc:
+        raise LevelOverflowError(f"sequence {source.info.sequence}, camera {camera}, frame {frame0} -> "
+                                 f"{frame1} ({direction}): {exc}") from None
     H, W = cf0.intrinsics.shape
     present = sorted(set(strat.levels.values()))
     for n in present:
@@ -457,7 +475,6 @@ def _meta(source, cf0, cf1, frame0, frame1, camera, poses0, poses1, objects, tak
         "objects": obj_meta,
         "occlusion_edges": [to_dict(e) for e in strat.edges],
         "broken_cycle_edges": [to_dict(e) for e in strat.broken],
-        "implied_edges": [to_dict(e) for e in strat.implied],
         "dropped_objects": [{"instance_id": i, "level": lv} for i, lv in strat.dropped],
         "noc_tolerance": {"relative": options.noc_rel_tol, "absolute_m": options.noc_abs_tol},
         "generator": {"name": GENERATOR, "version": __version__, "seed": info.extra.get("seed"),

@@ -5,10 +5,12 @@ import dataclasses
 import time
 from collections import Counter
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from .capture.records import CaptureSource
 from .errors import InputError
 from .flow import FlowOptions, SampleBuffers, compute_sample
+from .io import staged_output
 from .sample import write_sample
 
 
@@ -100,19 +102,31 @@ def compute_samples(source: CaptureSource, jobs, *, options: FlowOptions = FlowO
 def run_capture(source: CaptureSource, out, *, cameras=None, frames: str | None = None,
                 options: FlowOptions = FlowOptions(), direction: str = "forward",
                 progress=None, compression: str = "zip") -> Summary:
-    """Compute and write every sample of ``source``; ``progress(n_done, n_total)`` after each."""
+    """Compute and write every sample of ``source`` under ``out``; ``progress(n_done, n_total)``
+    after each.
+
+    The samples are staged (:func:`asdflow_gt.io.staged_output`) and moved into ``out`` only when
+    every one succeeded: a capture that fails at its last frame leaves ``out`` as it was. Samples
+    already in ``out`` (other captures', or an earlier run's) stay, except those this run replaces."""
     t_start = time.perf_counter()
     jobs = sample_pairs(source, cameras, frames, direction)
     summary = Summary()
-    for k, sample in enumerate(compute_samples(source, jobs, options=options)):
-        summary.paths.append(write_sample(sample, out, compression)["flow"])
-        summary.samples += 1
-        for o in sample.meta["objects"]:
-            if o["level"] is not None:
-                summary.objects_per_level[o["level"]] += 1
-        summary.dropped += len(sample.meta["dropped_objects"])
-        summary.broken_edges += len(sample.meta["broken_cycle_edges"])
-        if progress:
-            progress(k + 1, len(jobs))
+    out = Path(out)
+    with staged_output(out, "sample folder") as stage:
+        for k, sample in enumerate(compute_samples(source, jobs, options=options)):
+            flow_path = write_sample(sample, stage, compression)["flow"]
+            summary.paths.append(out / flow_path.relative_to(stage))
+            _count(summary, sample)
+            if progress:
+                progress(k + 1, len(jobs))
     summary.seconds = time.perf_counter() - t_start
     return summary
+
+
+def _count(summary: Summary, sample) -> None:
+    summary.samples += 1
+    for o in sample.meta["objects"]:
+        if o["level"] is not None:
+            summary.objects_per_level[o["level"]] += 1
+    summary.dropped += len(sample.meta["dropped_objects"])
+    summary.broken_edges += len(sample.meta["broken_cycle_edges"])

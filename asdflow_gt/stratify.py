@@ -1,15 +1,16 @@
 """Occlusion-order stratification: which occlusion level each traffic participant belongs to.
 
 Rules (``sample-format.md``): object a occludes b where their amodal masks overlap and a is in
-front (d_a < d_b; ties count for the smaller instance id), weighted by pixel count. Cycles are
-broken by dropping, in each cycle found, the edge with the fewest pixels (ties: the edge whose
-occluder has the larger id is dropped, so the smaller id wins). Level 1 = no occluder; a level is
-1 + the highest level of the object's occluders (longest path). Levels beyond the format's last
-are dropped (recorded) or raise, per policy.
+front (d_a < d_b; ties count for the smaller instance id), weighted by pixel count.
 
-After cycle breaking, two overlapping objects may have lost their only edge; to keep the
-guarantee that objects of one level never overlap, such a pair gets an edge in the direction of
-the (deterministic) topological order, recorded as ``implied`` (it never creates a cycle).
+Cycles are broken by the greedy rule: edges are taken heaviest first (ties: occluder id, then
+occluded id, ascending) and each is kept unless it closes a cycle with the edges kept so far; the
+left-out edges are the broken ones. The rule keeps the strongest evidence, does not depend on
+how objects are numbered (except for exact ties of pixel counts), and needs no added edges: a
+left-out edge a -> b means b already reaches a, so overlapping objects never share a level.
+
+Level 1 = no occluder; a level is 1 + the highest level of the object's occluders (longest path
+over the kept edges). Levels beyond the format's last are dropped (recorded) or raise, per policy.
 """
 from __future__ import annotations
 
@@ -41,7 +42,6 @@ class Stratification:
     levels: dict = field(default_factory=dict)       # id -> level (1 .. max_level)
     edges: list = field(default_factory=list)        # every occlusion edge found (Edge)
     broken: list = field(default_factory=list)       # edges dropped to break cycles
-    implied: list = field(default_factory=list)      # edges added after cycle breaking (see module doc)
     dropped: list = field(default_factory=list)      # (id, level it would have had)
 
 
@@ -73,30 +73,36 @@ def occlusion_edges(footprints: list[Footprint]) -> list[Edge]:
     return sorted(edges, key=lambda e: (e.occluder, e.occluded))
 
 
-def _find_cycle(nodes: list[int], succ: dict) -> list[tuple[int, int]] | None:
-    """The first cycle met by a DFS in id order, as a list of (from, to) edges; None if acyclic."""
-    state = {n: 0 for n in nodes}   # 0 new, 1 on stack, 2 done
-    for root in nodes:
-        if state[root]:
-            continue
-        stack = [(root, iter(sorted(succ[root])))]
-        path = [root]
-        state[root] = 1
-        while stack:
-            node, it = stack[-1]
-            nxt = next(it, None)
-            if nxt is None:
-                state[node] = 2
-                stack.pop()
-                path.pop()
-            elif state[nxt] == 1:
-                cyc = path[path.index(nxt):] + [nxt]
-                return list(zip(cyc[:-1], cyc[1:]))
-            elif state[nxt] == 0:
-                state[nxt] = 1
-                path.append(nxt)
-                stack.append((nxt, iter(sorted(succ[nxt]))))
-    return None
+def _reaches(succ: dict, src: int, dst: int) -> bool:
+    """Whether ``dst`` is reachable from ``src`` along the edges of ``succ`` (iterative DFS)."""
+    seen, todo = {src}, [src]
+    while todo:
+        n = todo.pop()
+        if n == dst:
+            return True
+        for m in succ[n]:
+            if m not in seen:
+                seen.add(m)
+                todo.append(m)
+    return False
+
+
+def greedy_acyclic(nodes: list[int], edges: list[Edge]) -> tuple[dict, list[Edge]]:
+    """The spec's cycle rule: keep edges heaviest first (ties: occluder id, then occluded id,
+    ascending), each unless it closes a cycle with those kept so far.
+
+    Returns ``(succ, broken)``: the kept graph as ``{id: set of occluded ids}`` and the left-out
+    edges sorted by (occluder, occluded). A left-out edge a -> b closes a cycle, so the kept graph
+    has a path b -> a: the two objects still end up on different levels.
+    """
+    succ = {n: set() for n in nodes}
+    broken = []
+    for e in sorted(edges, key=lambda e: (-e.pixels, e.occluder, e.occluded)):
+        if _reaches(succ, e.occluded, e.occluder):
+            broken.append(e)
+        else:
+            succ[e.occluder].add(e.occluded)
+    return succ, sorted(broken, key=lambda e: (e.occluder, e.occluded))
 
 
 def _topological(nodes: list[int], succ: dict) -> list[int]:
@@ -125,36 +131,19 @@ def stratify(footprints: list[Footprint], max_level: int = 7, overflow: str = "d
         raise ValueError(f"overflow policy must be 'drop' or 'error', got {overflow!r}")
     nodes = sorted(f.instance_id for f in footprints)
     edges = occlusion_edges(footprints)
-    weight = {(e.occluder, e.occluded): e.pixels for e in edges}
-    succ = {n: set() for n in nodes}
-    for a, b in weight:
-        succ[a].add(b)
-    broken = []
-    while (cycle := _find_cycle(nodes, succ)) is not None:
-        # fewest pixels first; on a tie drop the edge whose occluder has the larger id
-        a, b = min(cycle, key=lambda e: (weight[e], -e[0], -e[1]))
-        succ[a].discard(b)
-        broken.append(Edge(a, b, weight[(a, b)]))
+    succ, broken = greedy_acyclic(nodes, edges)
     order = _topological(nodes, succ)
-    rank = {n: i for i, n in enumerate(order)}
-    implied = []
-    for e in broken:
-        a, b = e.occluder, e.occluded
-        if b not in succ[a] and a not in succ[b]:
-            first, second = (a, b) if rank[a] < rank[b] else (b, a)
-            succ[first].add(second)
-            implied.append(Edge(first, second, 0))
     level = {}
     for n in order:
         level.setdefault(n, 1)
         for m in succ[n]:
             level[m] = max(level.get(m, 1), level[n] + 1)
-    result = Stratification(edges=edges, broken=broken, implied=implied)
+    result = Stratification(edges=edges, broken=broken)
     for n in nodes:
         if level[n] > max_level:
             if overflow == "error":
                 raise LevelOverflowError(f"object {n} lands at occlusion level {level[n]}, beyond the "
-                                         f"last level {max_level} (use --overflow drop to drop it)")
+                                         f"last level {max_level} (overflow policy 'error'; 'drop' drops and records it)")
             result.dropped.append((n, level[n]))
         else:
             result.levels[n] = level[n]

@@ -65,8 +65,9 @@ def test_negative_object_depth(tmp_path, cap, capsys):
     edit_depth(p, lambda z: np.where(z > 0, -z, z).astype(np.float32))
     rc = run(cap, tmp_path / "out")
     expect_error(capsys, rc, str(p), "negative")
-    # the sample 0 -> 1 was complete before the bad frame was reached; 1 -> 2 is not written
-    assert files(tmp_path / "out") == ["analytic_0000/front/000000.flow.exr", "analytic_0000/front/000000.meta.json"]
+    # the sample 0 -> 1 was complete before the bad frame was reached, but a failed run writes nothing
+    assert files(tmp_path / "out") == []
+    assert not (tmp_path / "out").exists()
 
 
 def test_non_orthonormal_rotation(tmp_path, cap, capsys):
@@ -147,7 +148,9 @@ def test_overflow_policy_from_the_cli(tmp_path, cap, capsys):
     assert sorted(d["instance_id"] for d in meta["dropped_objects"]) == [12, 13]
     assert "2 dropped" in capsys.readouterr().out
     rc = run(cap, tmp_path / "err", "--levels", "3", "--overflow", "error")
-    expect_error(capsys, rc, "object 12 lands at occlusion level 3")
+    err = expect_error(capsys, rc, "object 12 lands at occlusion level 3",
+                       "sequence analytic_0000, camera front, frame 000000 -> 000001 (forward)")
+    assert len(err.strip().splitlines()) == 1 and "--overflow" not in err.replace("'error'", "")
     assert files(tmp_path / "err") == []
 
 

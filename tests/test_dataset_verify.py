@@ -10,7 +10,8 @@ import pytest
 
 from asdflow_gt.cli import main
 from asdflow_gt.dataset import iter_samples, pack
-from asdflow_gt.dataset.shards import MANIFEST
+from asdflow_gt.dataset.shards import MANIFEST, ShardWriter, directory_entry, directory_keys
+from asdflow_gt.errors import InputError
 from asdflow_gt.dataset.verify import check_sample, verify
 from asdflow_gt.sample import read_sample, sample_paths, write_sample
 
@@ -190,7 +191,12 @@ def test_meta_levels_not_matching_channels(base, tmp_path):
     meta = json.loads(meta_path.read_text())
     meta["levels"] = [0, 1, 2, 3]
     meta_path.write_text(json.dumps(meta))
-    pack(samples, tmp_path / "data")
+    with pytest.raises(InputError, match="not part of the levels listed"):
+        pack(samples, tmp_path / "data")          # pack checks every sample
+    assert not (tmp_path / "data").exists()
+    with ShardWriter(tmp_path / "data") as w:     # a data set written without that check
+        for key in directory_keys(samples):
+            w.add(key, directory_entry(samples, key))
     for data in (samples, tmp_path / "data"):
         r = verify(data)
         assert [p.where.rsplit(":", 1)[-1] for p in r.problems] == [KEY]

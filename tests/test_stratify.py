@@ -66,7 +66,6 @@ def test_three_cycle_drops_its_weakest_edge():
     assert {(e.occluder, e.occluded): e.pixels for e in r.edges} == {(1, 2): 4, (2, 3): 4, (3, 1): 2}
     assert [(e.occluder, e.occluded, e.pixels) for e in r.broken] == [(3, 1, 2)]
     assert r.levels == {1: 1, 2: 2, 3: 3}
-    assert [(e.occluder, e.occluded) for e in r.implied] == [(1, 3)]
 
 
 def test_nine_levels_overflow_drop_records_and_error_raises():
@@ -120,9 +119,8 @@ def test_objects_of_one_level_never_overlap(fps):
         region = c[f.y0:f.y0 + m.shape[0], f.x0:f.x0 + m.shape[1]]
         assert not (region[m] > 0).any(), f"level {lv} overlap"
         region[m] = f.instance_id
-    # every object at level n >= 2 is occluded by (or implied behind) one of level n - 1
+    # every object at level n >= 2 is occluded (kept edge) by one of level n - 1
     edges = {(e.occluder, e.occluded) for e in r.edges} - {(e.occluder, e.occluded) for e in r.broken}
-    edges |= {(e.occluder, e.occluded) for e in r.implied}
     for i, lv in r.levels.items():
         if lv >= 2:
             assert any(r.levels.get(a) == lv - 1 for a, b in edges if b == i)

@@ -90,6 +90,19 @@ def _read_png(path: Path, shape, kinds=("uint8", "uint16"), channels=None) -> np
     return img
 
 
+def _reason(exc: Exception) -> str:
+    """A record's complaint as a sentence: a KeyError names the missing key."""
+    if isinstance(exc, KeyError):
+        return f"key {exc.args[0]!r} is missing"
+    return str(exc)
+
+
+def _mapping(value, where: str) -> dict:
+    if not isinstance(value, dict):
+        raise ValueError(f"{where}: expected a mapping, got {type(value).__name__}")
+    return value
+
+
 class DirectoryCapture:
     """A capture on disk, read lazily frame by frame (``CaptureSource``)."""
 
@@ -99,6 +112,8 @@ class DirectoryCapture:
             raise InputError("capture directory is missing", self.root)
         path = self.root / "capture.json"
         raw = read_json(path)
+        if not isinstance(raw, dict):
+            raise InputError(f"expected a JSON object, got {type(raw).__name__}", path)
         if raw.get("format") != CAPTURE_FORMAT:
             raise InputError(f"key 'format': expected {CAPTURE_FORMAT!r}, got {raw.get('format')!r}", path)
         for key in ("sequence", "cameras", "frames"):
@@ -107,11 +122,11 @@ class DirectoryCapture:
         known = {"format", "sequence", "depth", "units", "frame_rate_hz", "cameras", "classes", "frames"}
         try:
             cams = {}
-            for name, c in raw["cameras"].items():
+            for name, c in _mapping(raw["cameras"], "key 'cameras'").items():
                 try:
                     cams[name] = Intrinsics(c["width"], c["height"], c["K"])
                 except (KeyError, TypeError, ValueError) as exc:
-                    raise ValueError(f"cameras.{name}: {exc}") from None
+                    raise ValueError(f"cameras.{name}: {_reason(exc)}") from None
             self.info = CaptureInfo(sequence=str(raw["sequence"]), cameras=cams, frames=raw["frames"],
                                     classes=raw.get("classes", {}), depth=raw.get("depth", "z"),
                                     units=raw.get("units", "m"),
@@ -126,22 +141,24 @@ class DirectoryCapture:
     def poses(self, frame: str) -> FramePoses:
         path = self.frame_dir(frame) / "poses.json"
         raw = read_json(path)
+        if not isinstance(raw, dict):
+            raise InputError(f"expected a JSON object, got {type(raw).__name__}", path)
         if "world_from_camera" not in raw:
             raise InputError("key 'world_from_camera' is missing", path)
         try:
             cams = {}
-            for name, m in raw["world_from_camera"].items():
+            for name, m in _mapping(raw["world_from_camera"], "key 'world_from_camera'").items():
                 try:
                     cams[name] = np.asarray(m, dtype=np.float64)
                     FramePoses({name: cams[name]}, {})
                 except (TypeError, ValueError) as exc:
                     raise ValueError(f"key world_from_camera.{name}: {exc}") from None
             objs = {}
-            for oid, o in raw.get("objects", {}).items():
+            for oid, o in _mapping(raw.get("objects", {}), "key 'objects'").items():
                 try:
                     objs[int(oid)] = ObjectPose(o["world_from_object"], o["class_id"])
                 except (KeyError, TypeError, ValueError) as exc:
-                    raise ValueError(f"key objects.{oid}: {exc}") from None
+                    raise ValueError(f"objects.{oid}: {_reason(exc)}") from None
             return FramePoses(cams, objs)
         except ValueError as exc:
             raise InputError(str(exc), path) from None

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from collections.abc import Mapping
 from typing import Protocol
 
 import numpy as np
@@ -191,6 +192,8 @@ class CaptureInfo:
         if bad:
             raise ValueError(f"key 'frames': frames are zero-padded decimal strings, got {bad[:3]}")
         object.__setattr__(self, "frames", frames)
+        if not isinstance(self.classes, Mapping):
+            raise ValueError(f"key 'classes': expected a mapping of class id to name, got {type(self.classes).__name__}")
         object.__setattr__(self, "classes", {int(k): str(v) for k, v in self.classes.items()})
 
     def to_json(self) -> dict:

@@ -12,7 +12,7 @@ from .progress import progress_bar
 
 @click.command("from-capture")
 @click.argument("capture", type=click.Path(file_okay=False))
-@click.option("--out", required=True, type=click.Path(file_okay=False), help="sample directory to write")
+@click.option("--out", required=True, type=click.Path(), help="sample directory to write")
 @click.option("--cameras", default=None, help="comma-separated camera names (default: all)")
 @click.option("--frames", default=None, help="A:B, a python slice over frame indices (default: all)")
 @click.option("--levels", default=8, show_default=True, type=click.IntRange(2, 8), help="levels M0..M{levels-1}")

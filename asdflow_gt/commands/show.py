@@ -16,7 +16,7 @@ from ..viz import write_picture
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write")
 @click.option("--direction", default="forward", show_default=True, type=click.Choice(["forward", "backward"]),
               help="with DATA KEY: which sample of the key")
-@click.option("--max-flow", type=float, default=None,
+@click.option("--max-flow", type=click.FloatRange(min=0, min_open=True), default=None,
               help="colour-wheel radius in px shared by every flow panel (default: the sample's largest valid |flow|)")
 def show(target, out, direction, max_flow):
     """Draw SAMPLE (a .flow.exr / .meta.json path) or DATA KEY (data set or sample directory and

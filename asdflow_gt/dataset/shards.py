@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..exr import write_channels
+from ..io import staged_replacement
 from ..jsonio import read_json, write_json
 from ..sample import SAMPLE_FORMAT, SUFFIX, Sample, meta_bytes
 
@@ -64,10 +65,10 @@ def parse_size(text) -> int:
     else:
         m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([a-zA-Z]*)\s*", str(text))
         if not m or m.group(2).lower() not in _UNITS:
-            raise ValueError(f"shard size must look like 1GB, 500MB, 64KiB or a number of bytes, got {text!r}")
+            raise InputError(f"shard size must look like 1GB, 500MB, 64KiB or a number of bytes, got {text!r}")
         size = int(float(m.group(1)) * _UNITS[m.group(2).lower()])
     if size < 1:
-        raise ValueError(f"shard size must be positive, got {text!r}")
+        raise InputError(f"shard size must be positive, got {text!r}")
     return size
 
 
@@ -203,6 +204,18 @@ def iter_entries(data) -> Iterator[tuple[str, str, dict[str, bytes]]]:
 
 
 # ----------------------------------------------------------------------------- writing
+def check_dataset_out(out) -> Path:
+    """``out`` as a Path, if it may receive a data set: new, empty, or a data set (replaced)."""
+    out = Path(out)
+    if out.exists():
+        if not out.is_dir():
+            raise InputError("output exists and is not a directory", out)
+        other = [p.name for p in out.iterdir() if p.name != MANIFEST and not SHARD_RE.match(p.name)]
+        if other:
+            raise InputError(f"output directory is not empty and not a data set (holds {sorted(other)[:3]})", out)
+    return out
+
+
 class _HashingFile:
     """A write-only file wrapper that hashes and counts what goes through it."""
 
@@ -266,16 +279,9 @@ class ShardWriter:
 
     def __init__(self, out, *, shard_size=DEFAULT_SHARD_SIZE, config: dict | None = None,
                  seed: int | None = None, compression: str = "zip"):
-        self.out = Path(out)
+        self.out = check_dataset_out(out)
         self.shard_size = parse_size(shard_size)
         self.config, self.seed, self.compression = config, seed, compression
-        if self.out.exists():
-            if not self.out.is_dir():
-                raise InputError("output exists and is not a directory", self.out)
-            other = [p.name for p in self.out.iterdir() if p.name != MANIFEST and not SHARD_RE.match(p.name)]
-            if other:
-                raise InputError(f"output directory is not empty and not a data set (holds {sorted(other)[:3]})",
-                                 self.out)
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / MANIFEST).unlink(missing_ok=True)   # the data set is incomplete until close()
         self.shards: list[ShardInfo] = []
@@ -437,16 +443,26 @@ def pack(data, out, *, shard_size=DEFAULT_SHARD_SIZE, progress=None) -> dict:
     else:
         keys = None
         source = "shards"
-    w = ShardWriter(out, shard_size=shard_size, config={"command": "pack", "source": source})
+    check_dataset_out(out)
+    with staged_replacement(out, "data set folder") as stage:
+        return _pack(data, keys, ShardWriter(stage, shard_size=shard_size, config={"command": "pack", "source": source}),
+                     progress)
+
+
+def _pack(data: Path, keys, w: "ShardWriter", progress) -> dict:
     try:
+        from .reader import decode_entry        # (reader imports this module)
         if keys is not None:
             for i, key in enumerate(keys):
-                w.add(key, directory_entry(data, key))
+                members = directory_entry(data, key)
+                decode_entry(key, members, where=str(data))     # every sample is checked as packed
+                w.add(key, members)
                 if progress:
                     progress(i + 1, len(keys))
         else:
             total = read_manifest(data)["counts"]["keys"] if data.is_dir() else 0
-            for i, (_, key, members) in enumerate(iter_entries(data)):
+            for i, (where, key, members) in enumerate(iter_entries(data)):
+                decode_entry(key, members, where=str(where))
                 w.add(key, members)
                 if progress:
                     progress(i + 1, max(total, i + 1))

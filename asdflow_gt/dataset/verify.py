@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..sample import NUM_LEVELS, SAMPLE_FORMAT, Sample
+from ..stratify import Edge, greedy_acyclic
 from .reader import decode_entry
 from .shards import (EXTENSIONS, MANIFEST, SHARD_RE, check_key, directory_entry, directory_keys, is_dataset,
                      iter_tar_entries, read_manifest)
@@ -216,7 +217,8 @@ def _check_objects(ch: dict, layer: str, objects: list) -> list[str]:
 
 def _check_levels(meta: dict) -> list[str]:
     """The stratification rule of the spec from meta's graph: with the edges ``occlusion_edges``
-    minus ``broken_cycle_edges`` plus ``implied_edges``, an object's level is 1 without occluders,
+    minus ``broken_cycle_edges`` (plus ``implied_edges``, in samples written before the greedy
+    cycle rule; without that key the broken edges must be the greedy rule's), an object's level is 1 without occluders,
     else 1 + the highest level of its occluders; objects beyond the last level are listed in
     ``dropped_objects`` (with that level) and have no level; broken edges are edges found."""
     out = []
@@ -228,6 +230,14 @@ def _check_levels(meta: dict) -> list[str]:
     found, broken, implied = pairs("occlusion_edges"), pairs("broken_cycle_edges"), pairs("implied_edges")
     if broken - found:
         out.append(f"broken_cycle_edges {sorted(broken - found)[:5]} are not among occlusion_edges")
+    elif "implied_edges" not in meta:
+        # samples since the greedy cycle rule: the broken edges are exactly the rule's
+        edges = [Edge(int(e["occluder"]), int(e["occluded"]), int(e["pixels"])) for e in meta["occlusion_edges"]]
+        nodes = sorted({n for e in edges for n in (e.occluder, e.occluded)})
+        want = {(e.occluder, e.occluded) for e in greedy_acyclic(nodes, edges)[1]}
+        if want != broken:
+            out.append(f"broken_cycle_edges {sorted(broken)[:5]} differ from the greedy cycle rule's "
+                       f"{sorted(want)[:5]}")
     dropped = {int(d["instance_id"]): int(d["level"]) for d in meta.get("dropped_objects", [])}
     level = {}
     for o in objects:

@@ -28,6 +28,7 @@ import numpy as np
 from ..capture import write_capture
 from ..jsonio import write_json
 from ..flow import FlowOptions
+from ..io import check_output_dir, first_missing
 from ..pipeline import run_capture
 from ..sample import read_sample
 from ..viz import write_picture
@@ -97,8 +98,10 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
 
     ``{out}/{sequence}`` is written in full to ``{out}/.{sequence}.partial`` first, then renamed,
     replacing the folder of an earlier run as a whole: a failed run leaves nothing behind, and no
-    sample of an earlier, longer or other-camera run stays beside the new report."""
-    out = Path(out)
+    sample of an earlier, longer or other-camera run stays beside the new report. Folders the run
+    had to create for ``out`` are removed again when it fails."""
+    out = check_output_dir(out, "sample folder")
+    created = first_missing(out)             # removed again if the run fails
     final, stage = out / scene.name, out / f".{scene.name}.partial"
     if stage.exists():
         shutil.rmtree(stage)
@@ -119,6 +122,8 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
         stage.rmdir()
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
+        if created is not None:
+            shutil.rmtree(created, ignore_errors=True)
         raise
     return report
 

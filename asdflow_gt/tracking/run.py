@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io import staged_output
 from ..jsonio import write_json
 from ..sample import Sample
 from .degrade import DegradeOptions, Detection, degrade, gt_detections, object_classes
@@ -222,15 +223,21 @@ def track_samples(samples, *, options: TrackOptions = TrackOptions(), progress=N
     """Run both methods over ``samples`` (an iterable of forward Samples, e.g.
     :func:`asdflow_gt.dataset.iter_samples`, grouped by sequence and camera in frame order) and
     return the report dict (PQ, TQ, PAT in percent per method). ``pictures``: a directory for one
-    PNG per (sequence, camera) (see :mod:`.pictures`), or None; on an error the pictures of this
-    run are removed again. ``progress(n_done)`` after each sample."""
+    PNG per (sequence, camera) (see :mod:`.pictures`), or None; the pictures are staged and moved
+    there only when the whole run succeeded. ``progress(n_done)`` after each sample."""
+    if pictures is None:
+        return _track_samples(samples, options=options, progress=progress, pictures=None)
+    with staged_output(pictures, "picture folder") as stage:
+        return _track_samples(samples, options=options, progress=progress, pictures=stage)
+
+
+def _track_samples(samples, *, options: TrackOptions, progress, pictures) -> dict:
     evals = {m: PanopticTrackingEval(min_pixels=options.min_pixels) for m in METHODS}
     trackers: dict = {}
     scenes: list[str] = []
     frames = 0
     current, last = None, None
     rows: _PictureRows | None = None
-    written: list[Path] = []
 
     def flush():
         if pictures is None or rows is None or not rows.rows:
@@ -244,55 +251,50 @@ def track_samples(samples, *, options: TrackOptions = TrackOptions(), progress=N
         band = row_band(rows.boxes, H)
         scale = picture_scale(W)
         names[0] += f"  (rows {band[0]}-{band[1] - 1}" + (f", x{scale})" if scale > 1 else ")")
-        written.append(write_picture(rows.rows, path, names, rows.names, band=band, scale=scale))
+        write_picture(rows.rows, path, names, rows.names, band=band, scale=scale)
 
-    try:
-        for sample in samples:
-            if sample.direction != "forward":
-                raise InputError("tracking needs forward samples", sample.key)
-            scene = f"{sample.sequence}/{sample.camera}"
-            if scene != current:
-                if scene in trackers:
-                    raise InputError(f"samples of {scene} are not contiguous (key order)", sample.key)
-                flush()
-                current, last = scene, None
-                scenes.append(scene)
-                trackers[scene] = {m: MaskPropTracker(m, min_iou=options.min_iou, max_age=options.max_age,
-                                                      close=options.close) for m in METHODS}
-                rows = _PictureRows(sample.rgb is not None)
-            elif last is not None and last.meta.get("frame_target") != sample.frame:
-                raise InputError(f"sample follows frame {last.frame} whose target frame is "
-                                 f"{last.meta.get('frame_target')!r}: the sequence has a gap", sample.key)
-            if last is not None and sample.shape != last.shape:
-                raise InputError(f"image size {sample.shape} differs from the previous frame's {last.shape}", sample.key)
-            gt_dets = gt_detections(sample)
-            dets = gt_dets
-            if options.degrade is not None:
-                dets = degrade(dets, sample.shape, key=sample.key, seed=options.seed, options=options.degrade)
-            gt = sample.channels["full.instance"]
-            gt_cls = object_classes(sample)
-            labels, per_method = {"gt": gt}, {}
-            for m in METHODS:
-                ids = trackers[scene][m].step(sample, dets)
-                pred, pred_cls = panoptic_image(dets, ids, sample.shape)
-                evals[m].add_frame(scene, gt, gt_cls, pred, pred_cls)
-                labels[m], per_method[m] = pred, (dets, ids)
-            if pictures is not None:
-                rows.add(sample, gt_dets, labels, per_method)
-            last = sample
-            frames += 1
-            if progress:
-                progress(frames)
-        flush()
-        if not frames:
-            raise InputError("no samples to track")
-        results = {m: evals[m].result() for m in METHODS}
-        if not results["modal"].tracks:
-            raise InputError("no ground-truth objects with at least min_pixels visible pixels in the data")
-    except BaseException:
-        for p in written:        # no partial picture set left behind
-            p.unlink(missing_ok=True)
-        raise
+    for sample in samples:
+        if sample.direction != "forward":
+            raise InputError("tracking needs forward samples", sample.key)
+        scene = f"{sample.sequence}/{sample.camera}"
+        if scene != current:
+            if scene in trackers:
+                raise InputError(f"samples of {scene} are not contiguous (key order)", sample.key)
+            flush()
+            current, last = scene, None
+            scenes.append(scene)
+            trackers[scene] = {m: MaskPropTracker(m, min_iou=options.min_iou, max_age=options.max_age,
+                                                  close=options.close) for m in METHODS}
+            rows = _PictureRows(sample.rgb is not None)
+        elif last is not None and last.meta.get("frame_target") != sample.frame:
+            raise InputError(f"sample follows frame {last.frame} whose target frame is "
+                             f"{last.meta.get('frame_target')!r}: the sequence has a gap", sample.key)
+        if last is not None and sample.shape != last.shape:
+            raise InputError(f"image size {sample.shape} differs from the previous frame's {last.shape}", sample.key)
+        gt_dets = gt_detections(sample)
+        dets = gt_dets
+        if options.degrade is not None:
+            dets = degrade(dets, sample.shape, key=sample.key, seed=options.seed, options=options.degrade)
+        gt = sample.channels["full.instance"]
+        gt_cls = object_classes(sample)
+        labels, per_method = {"gt": gt}, {}
+        for m in METHODS:
+            ids = trackers[scene][m].step(sample, dets)
+            pred, pred_cls = panoptic_image(dets, ids, sample.shape)
+            evals[m].add_frame(scene, gt, gt_cls, pred, pred_cls)
+            labels[m], per_method[m] = pred, (dets, ids)
+        if pictures is not None:
+            rows.add(sample, gt_dets, labels, per_method)
+        last = sample
+        frames += 1
+        if progress:
+            progress(frames)
+    flush()
+    if not frames:
+        raise InputError("no samples to track")
+    results = {m: evals[m].result() for m in METHODS}
+    if not results["modal"].tracks:
+        raise InputError("no ground-truth objects with at least min_pixels visible pixels in the data")
     report = {"format": REPORT_FORMAT, "scenes": scenes, "frames": frames,
               "options": dataclasses.asdict(options)}
     for m in METHODS:

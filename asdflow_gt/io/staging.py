@@ -1,0 +1,99 @@
+"""Staged output: a command writes everything into a private folder beside its target and the
+files are moved into place only when the whole run succeeded.
+
+The rule for every command that writes (sample-format docs, README "Errors"): bad input gives one
+clear error and leaves nothing behind, and nothing that was written before is lost. A run writes
+into ``.{name}.staging-{pid}`` next to the target; on success each staged file is renamed onto
+its place in the target (created if needed; files of the same name are replaced, other files the
+target already held are kept); on any exception, Ctrl-C included, the staging folder and any
+parent folders it had to create are removed, and the target is as it was.
+
+:func:`staged_replacement` is the same for outputs that are replaced whole (a data set, whose
+manifest must list every shard): on success the staging folder takes the target's place.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+from ..errors import InputError
+
+
+def check_output_dir(out, what: str = "output folder") -> Path:
+    """``out`` as a Path; an existing non-directory (a file, /dev/null) is bad input."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{what} exists and is not a folder", out)
+    return out
+
+
+def first_missing(path: Path) -> Path | None:
+    """The outermost ancestor of ``path`` (or ``path`` itself) that does not exist yet."""
+    missing = None
+    for p in (path, *path.parents):
+        if p.exists():
+            break
+        missing = p
+    return missing
+
+
+def _merge(stage: Path, out: Path) -> None:
+    """Rename every file under ``stage`` to the same place under ``out``; ``.meta.json`` files
+    last, so a sample becomes visible only once its other files are in place."""
+    files = sorted((p for p in stage.rglob("*") if p.is_file() or p.is_symlink()),
+                   key=lambda p: (p.name.endswith(".meta.json"), p.as_posix()))
+    out.mkdir(parents=True, exist_ok=True)
+    for src in files:
+        dst = out / src.relative_to(stage)
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if dst.is_dir() and not dst.is_symlink():
+            raise InputError("a file of this run would replace a folder", dst)
+        os.replace(src, dst)
+
+
+@contextmanager
+def staged_output(out, what: str = "output folder") -> Iterator[Path]:
+    """Yield a fresh staging folder for a run whose results belong under ``out`` (see module doc)."""
+    out = check_output_dir(out, what).absolute()
+    created = first_missing(out.parent)
+    stage = out.parent / f".{out.name}.staging-{os.getpid()}"
+    shutil.rmtree(stage, ignore_errors=True)
+    stage.mkdir(parents=True)
+    try:
+        yield stage
+        _merge(stage, out)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        if created is not None:
+            shutil.rmtree(created, ignore_errors=True)
+        raise
+    shutil.rmtree(stage, ignore_errors=True)
+
+
+@contextmanager
+def staged_replacement(out, what: str = "output folder") -> Iterator[Path]:
+    """Like :func:`staged_output`, but on success the staged folder replaces ``out`` as a whole
+    (``out`` is renamed aside, the stage renamed into place, then the old folder removed)."""
+    out = check_output_dir(out, what).absolute()
+    created = first_missing(out.parent)
+    stage = out.parent / f".{out.name}.staging-{os.getpid()}"
+    shutil.rmtree(stage, ignore_errors=True)
+    stage.mkdir(parents=True)
+    try:
+        yield stage
+        if out.exists():
+            old = out.parent / f".{out.name}.old-{os.getpid()}"
+            shutil.rmtree(old, ignore_errors=True)
+            out.rename(old)
+            stage.rename(out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            stage.rename(out)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        if created is not None:
+            shutil.rmtree(created, ignore_errors=True)
+        raise
