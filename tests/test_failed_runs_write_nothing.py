@@ -129,3 +129,14 @@ def test_failed_commands_keep_what_was_in_out(tmp_path, samples):
     for args in (["stats", bad, "--out", out], ["baseline", "mean", "--data", bad, "--out", out]):
         one_line_error(cli(*args))
         assert files(out) == {"mine.txt": b"written before"}
+
+
+def test_render_sequence_with_a_broken_mesh_writes_nothing(tmp_path):
+    scenes = Path(__file__).resolve().parents[1] / "examples" / "scenes"
+    shutil.copy(scenes / "by_hand.yaml", tmp_path / "by_hand.yaml")
+    (tmp_path / "box.obj").write_bytes(b"garbage\x00\x01")
+    out = tmp_path / "new" / "out"
+    r = cli("render-sequence", "--scene", tmp_path / "by_hand.yaml", "--out", out, "--frames", "2",
+            "--resolution", "64x48")
+    one_line_error(r, "box.obj")
+    assert not (tmp_path / "new").exists()
