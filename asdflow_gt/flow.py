@@ -14,8 +14,6 @@ from above, so visible points are never marked occluded by interpolation.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -26,6 +24,7 @@ from .geometry import invert_pose, project, transform_points, unproject
 from .sample import NUM_LEVELS, SAMPLE_FORMAT, Sample
 from .errors import LevelOverflowError
 from .stratify import Footprint, stratify
+from .io import short_hash
 
 
 @dataclass(frozen=True)
@@ -392,7 +391,7 @@ def _level_layer(objects: list, H: int, W: int, level: int, buffers: SampleBuffe
 
 def config_hash(config: dict) -> str:
     """sha256 (first 16 hex digits) of a config's canonical JSON."""
-    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
+    return short_hash(config)
 
 
 def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str, *,

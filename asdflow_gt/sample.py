@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .exr import read_channels, write_channels
-from .jsonio import json_bytes, read_json
+from .io.exr import read_channels, write_channels
+from .io.jsonio import json_bytes, read_json
 
 SAMPLE_FORMAT = "asdflow-sample/1"
 NUM_LEVELS = 8

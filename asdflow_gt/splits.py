@@ -33,8 +33,9 @@ import yaml
 
 from .errors import InputError
 from .flow import FlowOptions
-from .jsonio import read_json, write_json
+from .io.jsonio import read_json, write_json
 from .pipeline import compute_samples, sample_pairs
+from .io import short_hash, swap_folder
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +120,7 @@ def sequence_name(cfg: SplitConfig, index: int) -> str:
 
 
 def config_digest(cfg: SplitConfig) -> str:
-    return hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+    return short_hash(cfg.to_dict())
 
 
 def sequence_capture(cfg: SplitConfig, index: int):
@@ -187,8 +188,7 @@ def build_sequence(config: dict, index: int, out: str) -> dict:
         t = time.perf_counter()
         w.close()
         timings["encode"] += time.perf_counter() - t
-    shutil.rmtree(final, ignore_errors=True)
-    work.rename(final)
+    swap_folder(work, final)
     manifest = read_json(final / "manifest.json")
     return {"sequence": name, "index": index, "samples": n_samples,
             "bytes": manifest["counts"]["bytes"], "seconds": {k: round(v, 3) for k, v in timings.items()},

@@ -35,11 +35,8 @@ i.e. the values are clipped to the range):
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
-import os
-import re
 from dataclasses import dataclass
 from itertools import islice
 from pathlib import Path
@@ -49,6 +46,7 @@ import numpy as np
 
 from .errors import InputError
 from .sample import NUM_LEVELS, Sample
+from .io import write_bytes, write_json
 
 log = logging.getLogger(__name__)
 
@@ -438,21 +436,6 @@ def report(acc: StatsAccumulator, *, data: str, kitti: str | None, kitti_files: 
     return doc
 
 
-def json_bytes(doc: dict) -> bytes:
-    """Canonical encoding: sorted keys, one line per key, number lists on one line (byte-stable)."""
-    text = json.dumps(doc, indent=1, sort_keys=True, allow_nan=False)
-    text = re.sub(r"\[\s*((?:-?[0-9.eE+-]+,\s*)*-?[0-9.eE+-]+)\s*\]",
-                  lambda m: "[" + re.sub(r",\s+", ", ", m.group(1)) + "]", text)
-    return (text + "\n").encode()
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 PLOT_SOURCES = (("full", "ours: standard flow", "C0", "-"), ("M0", "ours: M0 background", "C2", "-"),
@@ -496,7 +479,7 @@ def _save(fig, path: Path) -> None:
     import io
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
-    _atomic_write(path, buf.getvalue())
+    write_bytes(path, buf.getvalue())
 
 
 def plot_report(acc: StatsAccumulator, out) -> list[Path]:
@@ -574,6 +557,6 @@ def run_stats(data, out, *, kitti=None, direction: str = "forward", n_jobs: int 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     plot_report(acc, out)
-    _atomic_write(out / "stats.json", json_bytes(doc))
+    write_json(out / "stats.json", doc, inline_number_lists=True)
     log.info("stats of %d samples and %d KITTI files -> %s", acc.occlusion.samples, len(kitti_files), out)
     return doc

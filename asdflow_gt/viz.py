@@ -5,13 +5,13 @@ drawn as a colour-wheel legend. Invalid pixels are black.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from .sample import Sample
+from .io import write_png
 
 
 def _colour_wheel() -> np.ndarray:
@@ -194,10 +194,4 @@ def sample_picture(sample: Sample, columns: int = 4, *, max_panel_width: int = 6
 
 def write_picture(sample: Sample, path, *, max_flow: float | None = None) -> Path:
     """Write :func:`sample_picture` as a PNG (atomically); returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-    if not cv2.imwrite(str(tmp), np.ascontiguousarray(sample_picture(sample, max_flow=max_flow)[..., ::-1])):
-        raise OSError(f"cannot write {path}")
-    os.replace(tmp, path)
-    return path
+    return write_png(path, sample_picture(sample, max_flow=max_flow))

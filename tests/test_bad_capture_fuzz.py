@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from asdflow_gt.cli import main
-from asdflow_gt.exr import read_channels, write_channels
+from asdflow_gt.io.exr import read_channels, write_channels
 
 
 def edit_json(rel, fn):

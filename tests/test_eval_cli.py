@@ -13,7 +13,7 @@ from asdflow_gt.dataset import iter_samples
 from asdflow_gt.errors import InputError
 from asdflow_gt.eval.afq import level_weights
 from asdflow_gt.eval.predictions import find_predictions, read_prediction, write_prediction
-from asdflow_gt.exr import write_channels
+from asdflow_gt.io.exr import write_channels
 from asdflow_gt.pipeline import run_capture
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asdflow_gt.exr import read_channels, write_channels
+from asdflow_gt.io.exr import read_channels, write_channels
 
 CLI = [sys.executable, "-m", "asdflow_gt.cli"]
 

@@ -128,7 +128,7 @@ def test_rgb_is_written_and_last_pair_gets_rgb1(tmp_path, small_capture):
 
 def test_exr_bytes_do_not_depend_on_threads_and_zstd_is_lossless(tmp_path, small_capture):
     import OpenEXR
-    import asdflow_gt.exr as exr
+    import asdflow_gt.io.exr as exr
     s = compute_sample(small_capture, "000000", "000001", "front")
     blobs = []
     for n in (1, 2):

@@ -14,6 +14,7 @@ import scipy.stats
 from asdflow_gt import stats
 from asdflow_gt.analytic import default_capture
 from asdflow_gt.cli import main
+from asdflow_gt.io import json_bytes
 from asdflow_gt.dataset import iter_samples
 from asdflow_gt.pipeline import run_capture
 
@@ -184,7 +185,8 @@ def test_merge_of_split_partials_equals_a_single_pass(samples):
     c = stats.accumulate_samples(samples[3:])
     for merged in (a.merge(b).merge(c), c.merge(a.merge(b)), b.merge(c).merge(a)):
         assert merged.to_dict() == single.to_dict()
-    assert stats.json_bytes(a.merge(b).merge(c).to_dict()) == stats.json_bytes(single.to_dict())
+    assert json_bytes(a.merge(b).merge(c).to_dict(), inline_number_lists=True) == \
+        json_bytes(single.to_dict(), inline_number_lists=True)
 
 
 def test_parallel_accumulation_equals_a_single_pass(samples):

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..exr import read_channels
+from ..io.exr import read_channels
 from ..geometry import pixel_grid, range_to_z
-from ..jsonio import read_json
+from ..io.jsonio import read_json
 from .records import (CAPTURE_FORMAT, CameraFrame, CaptureInfo, FramePoses, Intrinsics,
                       ObjectDepth, ObjectPose)
 

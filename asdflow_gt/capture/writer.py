@@ -5,19 +5,14 @@ so an interrupted write leaves no half capture; an existing capture is replaced 
 """
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
 
-from ..exr import write_channels
-from ..jsonio import json_bytes
+from ..io.exr import write_channels
+from ..io import staged_replacement, write_json, write_png
 from ..geometry import pixel_grid, ray_directions
 from .records import CaptureSource
-
-
-def _json(path: Path, obj) -> None:
-    path.write_bytes(json_bytes(obj))
 
 
 def _as_depth(z: np.ndarray, x0: int, y0: int, K: np.ndarray, depth: str) -> np.ndarray:
@@ -36,24 +31,25 @@ def write_capture(source: CaptureSource, root, compression: str = "zip", depth: 
     if depth not in ("z", "range"):
         raise ValueError(f"depth must be 'z' or 'range', got {depth!r}")
     root = Path(root)
-    tmp = root.with_name(root.name + ".partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
+    with staged_replacement(root, "capture folder") as tmp:
+        _write_frames(source, tmp, compression, depth)
+    return root
+
+
+def _write_frames(source: CaptureSource, tmp: Path, compression: str, depth: str) -> None:
     info = source.info
-    tmp.mkdir(parents=True)
     meta = info.to_json()
     meta["depth"] = depth
-    _json(tmp / "capture.json", meta)
+    write_json(tmp / "capture.json", meta)
     for frame in info.frames:
         fdir = tmp / "frames" / frame
         fdir.mkdir(parents=True)
         poses = source.poses(frame)
-        _json(fdir / "poses.json", {
+        write_json(fdir / "poses.json", {
             "world_from_camera": {k: v.tolist() for k, v in poses.world_from_camera.items()},
             "objects": {str(k): {"world_from_object": o.world_from_object.tolist(), "class_id": o.class_id}
                         for k, o in poses.objects.items()},
         })
-        import cv2    # here, not at import: a process that forks workers must not start OpenCV's threads
         for cam_name, cam in info.cameras.items():
             cf = source.camera_frame(frame, cam_name)
             cdir = fdir / cam_name
@@ -61,20 +57,12 @@ def write_capture(source: CaptureSource, root, compression: str = "zip", depth: 
             K = cam.K
             write_channels(cdir / "depth.exr", {"Z": _as_depth(cf.depth, 0, 0, K, depth)}, compression)
             write_channels(cdir / "background.exr", {"Z": _as_depth(cf.background, 0, 0, K, depth)}, compression)
-            cv2.imwrite(str(cdir / "instance.png"), cf.instance.astype(np.uint16))
+            write_png(cdir / "instance.png", cf.instance.astype(np.uint16))
             for oid, od in cf.objects.items():
                 x0, y0, x1, y1 = od.window
                 write_channels(cdir / "objects" / f"{oid}.exr", {"Z": _as_depth(od.depth, x0, y0, K, depth)}, compression,
                                data_window=(x0, y0, x1 - 1, y1 - 1), display_size=(cam.width, cam.height))
             if cf.semantic is not None:
-                cv2.imwrite(str(cdir / "semantic.png"), cf.semantic.astype(np.uint16))
+                write_png(cdir / "semantic.png", cf.semantic.astype(np.uint16))
             if cf.rgb is not None:
-                cv2.imwrite(str(cdir / "rgb.png"), np.ascontiguousarray(cf.rgb[..., ::-1]))
-    if root.exists():
-        old = root.with_name(root.name + ".old")
-        root.rename(old)
-        tmp.rename(root)
-        shutil.rmtree(old)
-    else:
-        tmp.rename(root)
-    return root
+                write_png(cdir / "rgb.png", cf.rgb)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import click
 
 from ..capture import open_capture
-from ..exr import COMPRESSION
+from ..io.exr import COMPRESSION
 from ..flow import FlowOptions
 from ..pipeline import run_capture
 from .progress import progress_bar

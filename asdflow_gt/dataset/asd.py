@@ -27,8 +27,6 @@ names become 0 and are counted.
 """
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 import cv2
@@ -36,6 +34,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..sample import Sample
+from ..io import atomic_path, write_json
 
 MIN_FLOW = -1687.0
 MAX_FLOW = 695.0
@@ -95,22 +94,10 @@ def read_flow_png(path) -> tuple[np.ndarray, np.ndarray]:
     return decode(img[..., ::-1])
 
 
-def _write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    write(tmp)
-    os.replace(tmp, path)
-
-
 def _imwrite(path: Path, img: np.ndarray, params=()) -> None:
-    def w(tmp):
+    with atomic_path(path) as tmp:
         if not cv2.imwrite(str(tmp), img, list(params)):
             raise OSError(f"cannot write {path}")
-    _write(path, w)
-
-
-def _json(path: Path, obj) -> None:
-    _write(path, lambda tmp: tmp.write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n"))
 
 
 def asd_frame(sample: Sample) -> str:
@@ -220,8 +207,8 @@ class AsdExporter:
                      self._semantic(lay["instance"], ids, np.zeros(lay["mask"].shape, np.uint8)))
             amseg[str(n)] = {"file_name": sname, "level": n}
             self.counts["layers"] += 1
-        _json(am_json, {"flow": amflow, "key": sample.key})
-        _json(seg_json, {"seg": amseg, "key": sample.key})
+        write_json(am_json, {"flow": amflow, "key": sample.key})
+        write_json(seg_json, {"seg": amseg, "key": sample.key})
         self.counts["samples"] += 1
 
     def close(self) -> dict:
@@ -231,7 +218,7 @@ class AsdExporter:
                 self._image(path, None, shape, f"{key} (frame t+1)")
         self.needed_images.clear()
         split = {s: (sorted(self.sequences) if s == self.split else []) for s in SPLITS}
-        _json(self.out / SPLIT_FILE, split)
+        write_json(self.out / SPLIT_FILE, split)
         counts = dict(self.counts)
         counts["unmapped_classes"] = sorted(self.unmapped)
         return counts

@@ -13,9 +13,6 @@ values per layer); the same summary is returned and printed by the command.
 """
 from __future__ import annotations
 
-import json
-import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,6 +21,7 @@ from .asd import AsdExporter
 from .flo import write_flo
 from .kitti import MAX_FLOW, MIN_FLOW, write_kitti_flow
 from .reader import iter_samples
+from ..io import staged_replacement, write_json
 
 FORMATS = ("kitti", "flo", "asd")
 REPORT = "export_report.json"
@@ -87,7 +85,7 @@ def _kitti(samples, out: Path, progress) -> dict:
 
 def _flo(samples, out: Path, progress) -> dict:
     counts = {"samples": 0, "valid_pixels": 0, "invalid_pixels": 0, "clamped": 0}
-    out.mkdir(parents=True)
+    out.mkdir(parents=True, exist_ok=True)
     for s in samples:
         valid = s.channels["full.valid"] > 0
         write_flo(out / f"{_key_name(s)}.flo", s.flow("full"), valid)
@@ -101,7 +99,7 @@ def _flo(samples, out: Path, progress) -> dict:
 
 def _asd(samples, out: Path, progress, split: str, missing_rgb: str) -> dict:
     ex = AsdExporter(out, split=split, missing_rgb=missing_rgb)
-    out.mkdir(parents=True)
+    out.mkdir(parents=True, exist_ok=True)
     for s in samples:
         ex.add(s)
         if progress:
@@ -118,11 +116,8 @@ def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "err
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise InputError("export directory exists and is not empty; remove it or choose another --out", out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
     samples = iter_samples(data, "forward")
-    try:
+    with staged_replacement(out, "export folder") as tmp:
         if fmt == "kitti":
             counts = _kitti(_unique_names(samples), tmp, progress)
         elif fmt == "flo":
@@ -132,13 +127,7 @@ def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "err
         if counts["samples"] == 0:
             raise InputError("no forward samples to export", data)
         report = ExportReport(fmt, str(out), counts)
-        (tmp / REPORT).write_text(json.dumps({"format": fmt, "counts": counts}, indent=1, sort_keys=True) + "\n")
-        if out.exists():
-            out.rmdir()
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        write_json(tmp / REPORT, {"format": fmt, "counts": counts})
     return report
 
 

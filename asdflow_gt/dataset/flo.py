@@ -3,12 +3,12 @@ then u, v interleaved row by row, float32. Unknown flow is written as 1e10; read
 |x| > 1e9 as unknown (the Middlebury file stores 1.6666668e9)."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..io import write_bytes
 
 MAGIC = np.float32(202021.25)
 UNKNOWN = np.float32(1e10)
@@ -40,6 +40,4 @@ def write_flo(path, flow: np.ndarray, valid: np.ndarray | None = None) -> None:
     if valid is not None:
         f[~np.asarray(valid).astype(bool)] = UNKNOWN
     h, w = f.shape[:2]
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_bytes(MAGIC.astype("<f4").tobytes() + np.array([w, h], "<i4").tobytes() + f.astype("<f4").tobytes())
-    os.replace(tmp, path)
+    write_bytes(path, MAGIC.astype("<f4").tobytes() + np.array([w, h], "<i4").tobytes() + f.astype("<f4").tobytes())

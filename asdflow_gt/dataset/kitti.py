@@ -6,13 +6,13 @@ encodable range (about +-512 px) are clamped by :func:`encode` and counted, neve
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from ..errors import InputError
+from ..io import write_png
 
 SCALE = 64.0
 OFFSET = 2 ** 15
@@ -58,8 +58,5 @@ def write_kitti_flow(path, flow: np.ndarray, valid: np.ndarray) -> int:
     """Write a KITTI flow PNG atomically; returns the number of clamped valid pixels."""
     path = Path(path)
     rgb, clamped = encode(flow, valid)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}.png")
-    if not cv2.imwrite(str(tmp), np.ascontiguousarray(rgb[..., ::-1])):
-        raise OSError(f"cannot write {path}")
-    os.replace(tmp, path)
+    write_png(path, rgb)
     return clamped

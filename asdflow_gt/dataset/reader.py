@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..exr import read_channels
+from ..io.exr import read_channels
 from ..sample import SAMPLE_FORMAT, Sample, find_samples, read_sample
 from .shards import (EXTENSIONS, MANIFEST, directory_entry, directory_keys, is_dataset, iter_entries,
                      read_manifest, split_member)

@@ -37,9 +37,9 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..exr import write_channels
+from ..io.exr import write_channels
 from ..io import staged_replacement
-from ..jsonio import read_json, write_json
+from ..io.jsonio import read_json, write_json
 from ..sample import SAMPLE_FORMAT, SUFFIX, Sample, meta_bytes
 
 log = logging.getLogger(__name__)

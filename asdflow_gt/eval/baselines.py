@@ -21,8 +21,6 @@ mask minus the masks of levels 1..n-1 (lower levels lie in front), and objects a
 from __future__ import annotations
 
 import logging
-import os
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -34,6 +32,7 @@ from ..errors import InputError
 from ..sample import Sample
 from .report import write_report
 from .predictions import Prediction, prediction_path, read_prediction, write_prediction
+from ..io import staged_replacement
 
 log = logging.getLogger(__name__)
 METHODS = ("mean", "near-boundary")
@@ -182,18 +181,8 @@ def run_baseline(samples: Iterable[Sample], out, method: str, *, masks_root=None
         raise InputError("mask directory is missing", masks_root)
     out = Path(out)
     _check_out(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
-        summary = _write_baseline(samples, tmp, method, masks_root=masks_root, direction=direction, data=data)
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return summary
+    with staged_replacement(out, "prediction folder") as tmp:
+        return _write_baseline(samples, tmp, method, masks_root=masks_root, direction=direction, data=data)
 
 
 def _write_baseline(samples, out: Path, method: str, *, masks_root, direction: str, data) -> BaselineSummary:

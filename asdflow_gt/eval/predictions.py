@@ -17,7 +17,6 @@ meta.json); every problem is an :class:`InputError` naming the file.
 """
 from __future__ import annotations
 
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..exr import read_channels, write_channels
+from ..io.exr import read_channels, write_channels
 from .afq import NUM_LEVELS
+from ..io import atomic_path
 
 SUFFIX = ".flow.exr"
 SUFFIXES = {"forward": SUFFIX, "backward": ".backward" + SUFFIX}
@@ -147,11 +147,6 @@ def write_prediction(root, key: str, *, full: np.ndarray, flows: dict, masks: di
                 raise ValueError(f"level {n} has a flow but no mask")
             chans[f"M{n}.mask"] = masks[n]
     path = prediction_path(root, key, direction)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}.exr")
-    try:
+    with atomic_path(path) as tmp:
         write_channels(tmp, chans, compression)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path

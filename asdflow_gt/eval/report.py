@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Iterable
 
 from ..errors import InputError
-from ..jsonio import write_json
+from ..io.jsonio import write_json
 from ..sample import Sample
 from .afq import FULL, NOT_PENALISED, AFQResult, add_sums, check_protocol, frame_sums, summarise
 from .predictions import SUFFIXES, Prediction, find_predictions, read_prediction

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Iterator
 
 from ..errors import InputError
+from .files import swap_folder
 
 
 def check_output_dir(out, what: str = "output folder") -> Path:
@@ -55,8 +56,7 @@ def _merge(stage: Path, out: Path) -> None:
 
 
 @contextmanager
-def staged_output(out, what: str = "output folder") -> Iterator[Path]:
-    """Yield a fresh staging folder for a run whose results belong under ``out`` (see module doc)."""
+def _staged(out, what: str, finish) -> Iterator[Path]:
     out = check_output_dir(out, what).absolute()
     created = first_missing(out.parent)
     stage = out.parent / f".{out.name}.staging-{os.getpid()}"
@@ -64,7 +64,7 @@ def staged_output(out, what: str = "output folder") -> Iterator[Path]:
     stage.mkdir(parents=True)
     try:
         yield stage
-        _merge(stage, out)
+        finish(stage, out)
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         if created is not None:
@@ -73,27 +73,12 @@ def staged_output(out, what: str = "output folder") -> Iterator[Path]:
     shutil.rmtree(stage, ignore_errors=True)
 
 
-@contextmanager
-def staged_replacement(out, what: str = "output folder") -> Iterator[Path]:
-    """Like :func:`staged_output`, but on success the staged folder replaces ``out`` as a whole
-    (``out`` is renamed aside, the stage renamed into place, then the old folder removed)."""
-    out = check_output_dir(out, what).absolute()
-    created = first_missing(out.parent)
-    stage = out.parent / f".{out.name}.staging-{os.getpid()}"
-    shutil.rmtree(stage, ignore_errors=True)
-    stage.mkdir(parents=True)
-    try:
-        yield stage
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{os.getpid()}"
-            shutil.rmtree(old, ignore_errors=True)
-            out.rename(old)
-            stage.rename(out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            stage.rename(out)
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        if created is not None:
-            shutil.rmtree(created, ignore_errors=True)
-        raise
+def staged_output(out, what: str = "output folder"):
+    """A context manager yielding a fresh staging folder for a run whose results belong under
+    ``out``; merged into ``out`` on success (see module doc)."""
+    return _staged(out, what, _merge)
+
+
+def staged_replacement(out, what: str = "output folder"):
+    """Like :func:`staged_output`, but on success the staged folder replaces ``out`` as a whole."""
+    return _staged(out, what, swap_folder)

@@ -62,6 +62,7 @@ import yaml
 from ..analytic import CAMERA_AXES_FORWARD, rot_z
 from ..capture.records import Intrinsics, to_dict
 from ..errors import InputError
+from ..io import short_hash
 
 SCENE_FORMAT = "asdflow-scene/1"
 
@@ -497,8 +498,7 @@ def scene_from_dict(data: dict, where: str = "") -> Scene:
 def scene_hash(scene: Scene) -> str:
     """sha256 (first 16 hex digits) of the scene's canonical JSON, each mesh file path replaced by
     the sha256 of the file's bytes: the same scene gives the same hash wherever its files lie."""
-    data = _map_meshes(scene_to_dict(scene), _file_digest)
-    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+    return short_hash(_map_meshes(scene_to_dict(scene), _file_digest))
 
 
 def _file_digest(path: str) -> str:

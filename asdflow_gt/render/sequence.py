@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from ..capture import write_capture
-from ..jsonio import write_json
+from ..io.jsonio import write_json
 from ..flow import FlowOptions
 from ..io import check_output_dir, first_missing
 from ..pipeline import run_capture
@@ -36,6 +36,7 @@ from .capture import RenderOptions, render_capture
 from .backend import gl_info
 from .consistency import sequence_consistency
 from .scene import CLASS_IDS, Scene, scene_hash
+from ..io import swap_folder
 
 log = logging.getLogger(__name__)
 
@@ -110,15 +111,7 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
                                   flow_options=flow_options, render_options=render_options,
                                   pictures=pictures, render_progress=render_progress,
                                   sample_progress=sample_progress, extra_seconds=extra_seconds)
-        if final.exists():
-            old = out / f".{scene.name}.old"
-            if old.exists():
-                shutil.rmtree(old)
-            final.rename(old)
-            (stage / scene.name).rename(final)
-            shutil.rmtree(old)
-        else:
-            (stage / scene.name).rename(final)
+        swap_folder(stage / scene.name, final)
         stage.rmdir()
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)

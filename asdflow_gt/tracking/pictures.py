@@ -14,7 +14,6 @@ images are enlarged to about 640 px wide).
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +22,7 @@ import numpy as np
 from scipy import ndimage
 
 from .propagate import SQUARE, BoxMask
+from ..io import write_png
 
 GAP = 2
 HEADER = 18
@@ -129,8 +129,4 @@ def write_picture(rows: list[list], path, names=None, row_names=None, *, band=No
             cv2.putText(head, name, (k * w + 3, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
         tiles.insert(0, head)
     img = np.vstack(tiles[:-1])
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}.png")
-    if not cv2.imwrite(str(tmp), np.ascontiguousarray(img[..., ::-1])):
-        raise OSError(f"cannot write {tmp}")
-    os.replace(tmp, path)
-    return path
+    return write_png(path, img)

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import staged_output
-from ..jsonio import write_json
+from ..io.jsonio import write_json
 from ..sample import Sample
 from .degrade import DegradeOptions, Detection, degrade, gt_detections, object_classes
 from .matching import MIN_IOU, iou_matrix, match

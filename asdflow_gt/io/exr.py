@@ -6,16 +6,13 @@ ZIP compression by default and write scanline images whose header holds no time 
 from __future__ import annotations
 
 import os
-import sys
-import tempfile
-import threading
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import OpenEXR
 
-from .errors import InputError
+from ..errors import InputError
+from .native import native_output_captured
 
 COMPRESSION = {
     "zip": OpenEXR.ZIP_COMPRESSION,
@@ -36,55 +33,6 @@ def _use_threads() -> None:
         n = int(os.environ.get("ASDFLOW_EXR_THREADS") or min(os.cpu_count() or 1, 8))
         OpenEXR.set_global_thread_count(max(n, 0))
         _threads_set = True
-
-
-_native_lock = threading.Lock()
-_native_users = 0
-_native_saved: dict = {}
-_native_sink = None
-
-
-@contextmanager
-def _native_output_captured():
-    """Send what native code writes to file descriptors 1 and 2 (OpenEXR's C library prints a
-    line of its own for a corrupt chunk, its Python binding a warning on stdout) to a private file
-    for the duration; yields a callable that returns what was written since entry. Nested and
-    concurrent users share one redirection (counted)."""
-    global _native_users, _native_sink
-    with _native_lock:
-        if _native_users == 0:
-            for stream in (sys.stdout, sys.stderr):
-                try:
-                    stream.flush()
-                except (AttributeError, ValueError, OSError):
-                    pass
-            if _native_sink is None:
-                _native_sink = tempfile.TemporaryFile()
-            _native_sink.seek(0)
-            _native_sink.truncate()
-            for fd in (1, 2):
-                try:
-                    _native_saved[fd] = os.dup(fd)
-                except OSError:          # a closed descriptor: nothing to hide
-                    continue
-                os.dup2(_native_sink.fileno(), fd)
-        _native_users += 1
-        start = os.lseek(_native_sink.fileno(), 0, os.SEEK_END)
-
-    def text() -> str:
-        with _native_lock:
-            end = os.lseek(_native_sink.fileno(), 0, os.SEEK_END)
-            return os.pread(_native_sink.fileno(), max(end - start, 0), start).decode("utf-8", "replace")
-    try:
-        yield text
-    finally:
-        with _native_lock:
-            _native_users -= 1
-            if _native_users == 0:
-                for fd, saved in _native_saved.items():
-                    os.dup2(saved, fd)
-                    os.close(saved)
-                _native_saved.clear()
 
 
 def _first_line(text: str, path) -> str:
@@ -141,7 +89,7 @@ def read_channels(path, names=None, full_frame: bool = False, *, stream=None):
     path = Path(path)
     if stream is None and not path.is_file():
         raise InputError("file is missing", path)
-    with _native_output_captured() as native:
+    with native_output_captured() as native:
         try:
             f = OpenEXR.File(str(path) if stream is None else stream, separate_channels=True)
             header = f.header()

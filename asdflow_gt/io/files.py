@@ -1,0 +1,86 @@
+"""Atomic file writes and folder swaps: a reader never sees a half-written file.
+
+Every writer of the project goes through these: :func:`atomic_path` for writers that need a
+path (OpenEXR, OpenCV), :func:`write_bytes` for bytes, :func:`write_png` for images,
+:func:`swap_folder` to replace a folder as a whole. Temporary names sit beside the target (same
+file system, so the final rename is atomic) and keep its extension (OpenCV picks the format by
+it); they are removed when the write fails.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from ..errors import InputError
+from .native import native_output_captured
+
+
+@contextmanager
+def atomic_path(path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; renamed onto ``path`` when the block succeeds,
+    removed when it raises. Parent folders are created."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def write_png(path, image: np.ndarray) -> Path:
+    """Write an (H, W, 3) uint8 RGB image, or an (H, W) uint8/uint16 one, as PNG, atomically."""
+    import cv2        # here, not at import: a process that forks workers must not start OpenCV's threads
+    a = np.ascontiguousarray(image[..., ::-1] if image.ndim == 3 else image)
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), a):
+            raise OSError(f"cannot write {path}")
+    return Path(path)
+
+
+def read_png(source, where=None, *, flags: str = "color") -> np.ndarray:
+    """Decode a PNG from a path or bytes: ``flags='color'`` gives (H, W, 3) uint8 RGB,
+    ``'unchanged'`` the stored array. :class:`InputError` naming ``where`` (or the path) when it
+    is missing or does not decode."""
+    import cv2
+    mode = cv2.IMREAD_COLOR if flags == "color" else cv2.IMREAD_UNCHANGED
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        data, name = bytes(source), where
+    else:
+        name = where or source
+        if not Path(source).is_file():
+            raise InputError("file is missing", name)
+        data = Path(source).read_bytes()
+    with native_output_captured():          # libpng's own complaint about a corrupt file
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), mode) if data else None
+    if img is None:
+        raise InputError("cannot decode PNG", name)
+    if flags == "color":
+        return img[..., ::-1].copy()
+    return img
+
+
+def swap_folder(stage: Path, final: Path) -> None:
+    """Put the complete folder ``stage`` in the place of ``final`` (replaced as a whole, if it
+    exists): ``final`` is renamed aside, ``stage`` renamed into place, the old folder removed."""
+    if final.exists():
+        old = final.with_name(f".{final.name}.old{os.getpid()}")
+        shutil.rmtree(old, ignore_errors=True)
+        final.rename(old)
+        stage.rename(final)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        stage.rename(final)

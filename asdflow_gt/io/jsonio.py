@@ -1,0 +1,43 @@
+"""JSON files of the project: one canonical encoding (sorted keys, no NaN) written atomically, a
+reader whose errors name the file, and the short content hash of a config."""
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from pathlib import Path
+
+from ..errors import InputError
+from .files import write_bytes
+
+_NUMBER_LIST = re.compile(r"\[\s*((?:-?[0-9.eE+-]+,\s*)*-?[0-9.eE+-]+)\s*\]")
+
+
+def json_bytes(obj, *, inline_number_lists: bool = False) -> bytes:
+    """The canonical encoding: sorted keys, one-space indent, no NaN; byte-identical reruns.
+    ``inline_number_lists`` puts each list of numbers on one line (long histograms stay legible)."""
+    text = json.dumps(obj, indent=1, sort_keys=True, allow_nan=False)
+    if inline_number_lists:
+        text = _NUMBER_LIST.sub(lambda m: "[" + re.sub(r",\s+", ", ", m.group(1)) + "]", text)
+    return (text + "\n").encode()
+
+
+def write_json(path, obj, *, inline_number_lists: bool = False) -> Path:
+    """Write ``obj`` canonically to ``path`` through a temporary name (never half written)."""
+    return write_bytes(path, json_bytes(obj, inline_number_lists=inline_number_lists))
+
+
+def read_json(path):
+    """The JSON value in ``path``; :class:`InputError` naming the file if it is missing or invalid."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("file is missing", path)
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"not valid JSON ({exc})", path) from None
+
+
+def short_hash(obj) -> str:
+    """The first 16 hex digits of the sha256 of ``obj``'s compact sorted-key JSON (config hashes)."""
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
