@@ -21,7 +21,8 @@ import numpy as np
 from . import GENERATOR, __version__
 from .capture.records import CameraFrame, CaptureSource, FramePoses, to_dict
 from .geometry import invert_pose, project, transform_points, unproject
-from .sample import NUM_LEVELS, SAMPLE_FORMAT, Sample
+from .sample import Sample
+from .schema import LEVEL_FIELDS, NUM_LEVELS, SAMPLE_FORMAT, check_overflow
 from .errors import LevelOverflowError
 from .stratify import Footprint, stratify
 from .io import short_hash
@@ -39,8 +40,7 @@ class FlowOptions:
     def __post_init__(self):
         if not 2 <= self.levels <= NUM_LEVELS:
             raise ValueError(f"levels must be 2..{NUM_LEVELS}, got {self.levels}")
-        if self.overflow not in ("drop", "error"):
-            raise ValueError(f"overflow must be 'drop' or 'error', got {self.overflow!r}")
+        check_overflow(self.overflow)
         if self.min_visible_pixels < 0:
             raise ValueError("min_visible_pixels must be >= 0")
 
@@ -355,9 +355,6 @@ def _full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0
         np.copyto(inst32, inst, casting="unsafe")
         inst = inst32
     return {"full.u": u, "full.v": v, "full.valid": valid, "full.noc": noc32, "full.instance": inst}
-
-
-LEVEL_FIELDS = ("u", "v", "mask", "valid", "visible", "instance", "class")
 
 
 def _level_layer(objects: list, H: int, W: int, level: int, buffers: SampleBuffers) -> dict:

@@ -11,6 +11,7 @@ from .capture.records import CaptureSource
 from .errors import InputError
 from .flow import FlowOptions, SampleBuffers, compute_sample
 from .io import staged_output
+from .schema import directions_of
 from .sample import write_sample
 
 
@@ -48,9 +49,7 @@ def sample_pairs(source: CaptureSource, cameras=None, frames: str | None = None,
         if c not in info.cameras:
             raise InputError(f"unknown camera {c!r}; the capture has {', '.join(info.cameras)}")
     idx = list(parse_frames(frames, len(info.frames)))
-    dirs = ["forward", "backward"] if direction == "both" else [direction]
-    if any(d not in ("forward", "backward") for d in dirs):
-        raise InputError(f"direction must be forward, backward or both, got {direction!r}")
+    dirs = directions_of(direction)
     jobs = []
     for cam in cams:
         for i, j in zip(idx[:-1], idx[1:]):

@@ -23,21 +23,9 @@ import numpy as np
 from .errors import InputError
 from .io.exr import read_channels, write_channels
 from .io.jsonio import json_bytes, read_json
+from .schema import (DIRECTION_INFIX, FULL_CHANNELS, SAMPLE_FORMAT, channel_dtype, check_direction,
+                     level_channels)
 
-SAMPLE_FORMAT = "asdflow-sample/1"
-NUM_LEVELS = 8
-FULL_CHANNELS = ("full.u", "full.v", "full.valid", "full.noc", "full.instance")
-M0_CHANNELS = ("M0.u", "M0.v", "M0.mask", "M0.valid")
-LEVEL_FIELDS = ("u", "v", "mask", "valid", "visible", "instance", "class")
-SUFFIX = {"forward": "", "backward": ".backward"}
-
-
-def level_channels(n: int) -> tuple[str, ...]:
-    return M0_CHANNELS if n == 0 else tuple(f"M{n}.{f}" for f in LEVEL_FIELDS)
-
-
-def channel_dtype(name: str) -> np.dtype:
-    return np.dtype(np.float32) if name.endswith((".u", ".v")) else np.dtype(np.uint32)
 
 
 @dataclass(frozen=True)
@@ -55,8 +43,7 @@ class Sample:
     rgb1: np.ndarray | None = None
 
     def __post_init__(self):
-        if self.direction not in SUFFIX:
-            raise ValueError(f"direction must be one of {sorted(SUFFIX)}, got {self.direction!r}")
+        check_direction(self.direction)
         shape = None
         for name, a in self.channels.items():
             if a.dtype != channel_dtype(name) or a.ndim != 2:
@@ -97,7 +84,7 @@ class Sample:
 
 def sample_paths(root, sequence: str, camera: str, frame: str, direction: str = "forward") -> dict:
     d = Path(root) / sequence / camera
-    s = SUFFIX[direction]
+    s = DIRECTION_INFIX[direction]
     return {"flow": d / f"{frame}{s}.flow.exr", "meta": d / f"{frame}{s}.meta.json",
             "rgb": d / f"{frame}.rgb.png", "rgb1": d / f"{frame}.rgb1.png"}
 
@@ -148,8 +135,8 @@ def read_sample(path, direction: str | None = None) -> Sample:
     direction = direction or "forward"
     d = path.parent
     frame = name
-    meta_path = d / f"{frame}{SUFFIX[direction]}.meta.json"
-    flow_path = d / f"{frame}{SUFFIX[direction]}.flow.exr"
+    meta_path = d / f"{frame}{DIRECTION_INFIX[direction]}.meta.json"
+    flow_path = d / f"{frame}{DIRECTION_INFIX[direction]}.flow.exr"
     meta = read_json(meta_path)
     channels, _, _ = read_channels(flow_path, full_frame=True)
     rgb = rgb1 = None

@@ -36,6 +36,7 @@ from .flow import FlowOptions
 from .io.jsonio import read_json, write_json
 from .pipeline import compute_samples, sample_pairs
 from .io import short_hash, swap_folder
+from .schema import check_direction
 
 log = logging.getLogger(__name__)
 
@@ -69,8 +70,7 @@ class SplitConfig:
             raise ValueError("sequences must be >= 1 and frames >= 2")
         if self.source not in SOURCES:
             raise ValueError(f"source must be one of {SOURCES}, got {self.source!r}")
-        if self.direction not in ("forward", "backward", "both"):
-            raise ValueError(f"direction must be forward, backward or both, got {self.direction!r}")
+        check_direction(self.direction, both=True)
         object.__setattr__(self, "cameras", tuple(self.cameras))
         object.__setattr__(self, "resolution", tuple(int(x) for x in self.resolution))
         FlowOptions(**self.flow)
@@ -226,7 +226,7 @@ def _clean_leftovers(out: Path, cfg: SplitConfig) -> None:
 def split_manifest(cfg: SplitConfig, out: Path) -> dict:
     """The data set manifest: every sequence's shards, in sequence order, paths relative to DATA."""
     from .dataset.shards import FORMAT, parse_size
-    from .sample import SAMPLE_FORMAT
+    from .schema import SAMPLE_FORMAT
     shards, generators = [], {}
     for i in range(cfg.sequences):
         name = sequence_name(cfg, i)

@@ -45,7 +45,8 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from .errors import InputError
-from .sample import NUM_LEVELS, Sample
+from .sample import Sample
+from .schema import NUM_LEVELS, directions_of
 from .io import write_bytes, write_json
 
 log = logging.getLogger(__name__)
@@ -543,7 +544,7 @@ def run_stats(data, out, *, kitti=None, direction: str = "forward", n_jobs: int 
     """
     from .dataset import iter_samples
     wrap = progress or (lambda label, it: it)
-    dirs = ["forward", "backward"] if direction == "both" else [direction]
+    dirs = directions_of(direction)
     kitti_files = kitti_flow_files(kitti) if kitti is not None else []
     acc = StatsAccumulator()
     for d in dirs:

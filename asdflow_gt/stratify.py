@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import LevelOverflowError
+from .schema import check_overflow
 
 
 @dataclass(frozen=True)
@@ -127,8 +128,7 @@ def _topological(nodes: list[int], succ: dict) -> list[int]:
 
 def stratify(footprints: list[Footprint], max_level: int = 7, overflow: str = "drop") -> Stratification:
     """Assign occlusion levels 1..max_level to the objects of ``footprints`` (see module doc)."""
-    if overflow not in ("drop", "error"):
-        raise ValueError(f"overflow policy must be 'drop' or 'error', got {overflow!r}")
+    check_overflow(overflow)
     nodes = sorted(f.instance_id for f in footprints)
     edges = occlusion_edges(footprints)
     succ, broken = greedy_acyclic(nodes, edges)

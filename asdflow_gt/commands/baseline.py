@@ -5,7 +5,7 @@ import click
 
 from ..dataset import iter_samples
 from ..eval.baselines import METHODS, run_baseline
-from ..eval.predictions import DIRECTIONS
+from ..schema import DIRECTIONS
 from .evaluate import sample_count
 from .progress import progress_iter
 

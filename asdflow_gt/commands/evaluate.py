@@ -8,7 +8,7 @@ import click
 from ..dataset import iter_samples
 from ..dataset.reader import count_samples
 from ..eval.afq import PROTOCOLS
-from ..eval.predictions import DIRECTIONS
+from ..schema import DIRECTIONS
 from ..eval.report import evaluate_predictions, report_dict, report_table, write_report
 from .progress import progress_iter
 

@@ -9,6 +9,7 @@ import click
 from ..errors import InputError
 from ..flow import FlowOptions
 from .progress import progress_bar
+from ..schema import DIRECTION_CHOICES
 
 
 def _resolution(value: str | None):
@@ -36,7 +37,7 @@ def _resolution(value: str | None):
               help="also write the capture (asdflow-capture/1) here")
 @click.option("--save-scene", default=None, type=click.Path(dir_okay=False),
               help="write the scene that is rendered to this YAML/JSON file")
-@click.option("--direction", default="forward", show_default=True, type=click.Choice(["forward", "backward", "both"]))
+@click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTION_CHOICES))
 @click.option("--levels", default=8, show_default=True, type=click.IntRange(2, 8))
 @click.option("--compare-full-frame", is_flag=True,
               help="also render every object of frame 0 at full frame and report the comparison with its crop")

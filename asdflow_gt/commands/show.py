@@ -9,12 +9,13 @@ from ..dataset.reader import DataSet
 from ..errors import InputError
 from ..sample import read_sample
 from ..viz import write_picture
+from ..schema import DIRECTIONS
 
 
 @click.command("show")
 @click.argument("target", nargs=-1, required=True)
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write")
-@click.option("--direction", default="forward", show_default=True, type=click.Choice(["forward", "backward"]),
+@click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTIONS),
               help="with DATA KEY: which sample of the key")
 @click.option("--max-flow", type=click.FloatRange(min=0, min_open=True), default=None,
               help="colour-wheel radius in px shared by every flow panel (default: the sample's largest valid |flow|)")

@@ -5,6 +5,7 @@ import click
 
 from ..stats import run_stats
 from .progress import progress_iter
+from ..schema import DIRECTION_CHOICES
 
 
 @click.command("stats")
@@ -13,7 +14,7 @@ from .progress import progress_iter
               help="KITTI flow ground truth: a folder of flow PNGs or one holding flow_occ/")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="report folder to write")
 @click.option("--direction", default="forward", show_default=True,
-              type=click.Choice(["forward", "backward", "both"]), help="which samples of DATA to count")
+              type=click.Choice(DIRECTION_CHOICES), help="which samples of DATA to count")
 @click.option("--jobs", default=1, show_default=True, type=click.IntRange(1),
               help="parallel workers (joblib); partial histograms are merged exactly")
 def stats(data, kitti, out, direction, jobs):

@@ -23,12 +23,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.exr import read_channels
-from ..sample import SAMPLE_FORMAT, Sample, find_samples, read_sample
+from ..sample import Sample, find_samples, read_sample
+from ..schema import DIRECTIONS, SAMPLE_FORMAT, directions_of
 from .shards import (EXTENSIONS, MANIFEST, directory_entry, directory_keys, is_dataset, iter_entries,
                      read_manifest, split_member)
-
-DIRECTIONS = ("forward", "backward")
-
 
 def _png(raw: bytes, where: str) -> np.ndarray:
     img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
@@ -73,11 +71,7 @@ def decode_entry(key: str, members: dict, *, where: str = "", directions=DIRECTI
 
 
 def _directions(direction: str) -> tuple:
-    if direction == "both":
-        return DIRECTIONS
-    if direction not in DIRECTIONS:
-        raise ValueError(f"direction must be forward, backward or both, got {direction!r}")
-    return (direction,)
+    return directions_of(direction)
 
 
 def iter_samples(data, direction: str = "forward") -> Iterator[Sample]:

@@ -40,7 +40,8 @@ from ..errors import InputError
 from ..io.exr import write_channels
 from ..io import staged_replacement
 from ..io.jsonio import read_json, write_json
-from ..sample import SAMPLE_FORMAT, SUFFIX, Sample, meta_bytes
+from ..sample import Sample, meta_bytes
+from ..schema import DIRECTION_INFIX, SAMPLE_FORMAT
 
 log = logging.getLogger(__name__)
 
@@ -91,7 +92,7 @@ def split_member(name: str) -> tuple[str, str]:
 # ----------------------------------------------------------------------------- entries
 def sample_members(sample: Sample, compression: str = "zip") -> dict[str, bytes]:
     """The members ``{extension: bytes}`` of one in-memory sample (what ``write_sample`` would write)."""
-    s = SUFFIX[sample.direction].lstrip(".")
+    s = DIRECTION_INFIX[sample.direction].lstrip(".")
     pre = s + "." if s else ""
     buf = io.BytesIO()
     write_channels(buf, sample.channels, compression)

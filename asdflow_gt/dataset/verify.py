@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..sample import NUM_LEVELS, SAMPLE_FORMAT, Sample
+from ..sample import Sample
+from ..schema import NUM_LEVELS, SAMPLE_FORMAT
 from ..stratify import Edge, greedy_acyclic
 from .reader import decode_entry
 from .shards import (EXTENSIONS, MANIFEST, SHARD_RE, check_key, directory_entry, directory_keys, is_dataset,

@@ -35,9 +35,9 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+from ..schema import NUM_LEVELS
 
 PROTOCOLS = ("reference", "paper")
-NUM_LEVELS = 8
 THRESHOLDS = np.arange(1, 101, dtype=np.float64) / 20.0   # delta_i = i / 20 px, i = 1..100
 PX_LIMITS = (1.0, 3.0, 5.0)
 FULL = "full"

@@ -25,12 +25,12 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.exr import read_channels, write_channels
-from .afq import NUM_LEVELS
 from ..io import atomic_path
+from ..schema import DIRECTION_INFIX, DIRECTIONS, NUM_LEVELS, check_direction
 
-SUFFIX = ".flow.exr"
-SUFFIXES = {"forward": SUFFIX, "backward": ".backward" + SUFFIX}
-DIRECTIONS = tuple(SUFFIXES)
+#: a prediction file's name ends in this, after the key's frame and direction infix
+FILE_END = ".flow.exr"
+FILE_ENDS = {d: DIRECTION_INFIX[d] + FILE_END for d in DIRECTIONS}
 _LEVEL_CHANNEL = re.compile(r"^M(\d+)\.(u|v|mask)$")
 
 
@@ -47,9 +47,7 @@ class Prediction:
 
 
 def _suffix(direction: str) -> str:
-    if direction not in SUFFIXES:
-        raise ValueError(f"direction must be one of {list(DIRECTIONS)}, got {direction!r}")
-    return SUFFIXES[direction]
+    return FILE_ENDS[check_direction(direction)]
 
 
 def prediction_path(root, key: str, direction: str = "forward") -> Path:
@@ -66,7 +64,7 @@ def find_predictions(root, direction: str = "forward") -> dict:
         raise InputError("prediction directory is missing", root)
     found = {}
     for p in root.rglob(f"*{suffix}"):
-        backward = p.name.endswith(SUFFIXES["backward"])
+        backward = p.name.endswith(FILE_ENDS["backward"])
         if backward != (direction == "backward") or not p.is_file():
             continue
         rel = p.relative_to(root).as_posix()
@@ -124,7 +122,7 @@ def read_prediction(path, key: str | None = None, *, masks_only: bool = False) -
         raise InputError(f"no M{{n}}.mask channel (n = 1..{NUM_LEVELS - 1}); has {sorted(chans)}", path)
     if key is None:
         name = path.name
-        key = name[: -len(SUFFIXES["backward"])] if name.endswith(SUFFIXES["backward"]) else name[: -len(SUFFIX)]
+        key = name[: -len(FILE_ENDS["backward"])] if name.endswith(FILE_ENDS["backward"]) else name[: -len(FILE_END)]
     return Prediction(key=key, path=str(path), shape=tuple(shape),
                       full=full, flows=dict(sorted(flows.items())), masks=masks)
 

@@ -10,7 +10,7 @@ from ..errors import InputError
 from ..io.jsonio import write_json
 from ..sample import Sample
 from .afq import FULL, NOT_PENALISED, AFQResult, add_sums, check_protocol, frame_sums, summarise
-from .predictions import SUFFIXES, Prediction, find_predictions, read_prediction
+from .predictions import FILE_ENDS, Prediction, find_predictions, read_prediction
 
 log = logging.getLogger(__name__)
 
@@ -72,7 +72,7 @@ def evaluate_predictions(samples: Iterable[Sample], pred_root, *, protocol: str 
         if n_other:
             hint = f"; it holds {n_other} {other} prediction(s): evaluate them with --direction {other}"
         raise InputError(f"no {direction} prediction matches any of the {n_gt} ground-truth samples "
-                         f"(expected e.g. {missing[0]}{SUFFIXES[direction]}){hint}", pred_root)
+                         f"(expected e.g. {missing[0]}{FILE_ENDS[direction]}){hint}", pred_root)
     for what, keys in (("missing", missing), ("extra", extra)):
         if keys:
             log.warning("%d %s prediction(s), e.g. %s", len(keys), what, keys[0])
