@@ -1,19 +1,28 @@
-"""The ground-truth sample (``asdflow-sample/1``): record, EXR + meta.json writer and reader.
+"""The ground-truth sample (``asdflow-sample/1``): the record, its one codec (Sample <-> bytes)
+and the sample-directory files.
 
-Files of a sample, under ``{root}/{sequence}/{camera}/``:
+A sample is stored as *members* ``{extension: bytes}`` of its key ``{sequence}/{camera}/{frame}``;
+a sample directory holds each member as the file ``{root}/{key}.{extension}``, a shard as the tar
+member of that name (WebDataset convention). :func:`encode_sample` and :func:`decode_entry`
+are the only places that turn a sample into bytes and back; every reader and writer of the
+project (sample directories, shards, splits, exports, verify) goes through them.
 
-* ``{frame}.flow.exr``  every layer as named channels (flow float32 pixels, masks and ids uint32,
-  ZIP lossless by default); ``{frame}.meta.json``; ``{frame}.rgb.png`` (frame t, 8-bit RGB) and, at a
-  sequence end, ``{frame}.rgb1.png`` (frame t+1).
-* Backward samples (t+1 -> t, pixels of frame t+1) are stored under frame t+1 with the suffixes
-  ``.backward.flow.exr`` / ``.backward.meta.json``; the WebDataset key stays ``{sequence}/{camera}/{frame}``.
+Extensions (:data:`EXTENSIONS`, in this order):
 
-All files of a sample are written to temporary names in the target directory and renamed into
+* ``flow.exr``  every layer as named channels (flow float32 pixels, masks and ids uint32, ZIP
+  lossless by default); ``meta.json`` (canonical JSON); ``rgb.png`` (frame t, 8-bit RGB) and, at
+  a sequence end, ``rgb1.png`` (frame t+1).
+* Backward samples (t+1 -> t, pixels of frame t+1) are stored under the key of frame t+1 as
+  ``backward.flow.exr`` / ``backward.meta.json``.
+
+A sample directory's files are written to temporary names beside their targets and renamed into
 place only when every one of them is complete (meta.json last), so an interrupted run leaves no
 half-written sample and an earlier sample is replaced whole or not at all.
 """
 from __future__ import annotations
 
+import io
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,10 +31,13 @@ import numpy as np
 
 from .errors import InputError
 from .io.exr import read_channels, write_channels
-from .io.jsonio import json_bytes, read_json
-from .schema import (DIRECTION_INFIX, FULL_CHANNELS, SAMPLE_FORMAT, channel_dtype, check_direction,
-                     level_channels)
+from .io.files import read_png
+from .io.jsonio import json_bytes
+from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, SAMPLE_FORMAT, channel_dtype,
+                     check_direction, level_channels)
 
+#: member extensions of a key, in the order they are written
+EXTENSIONS = ("flow.exr", "meta.json", "rgb.png", "rgb1.png", "backward.flow.exr", "backward.meta.json")
 
 
 @dataclass(frozen=True)
@@ -59,6 +71,12 @@ class Sample:
         if extra:
             raise ValueError(f"channels {extra} are not part of the levels listed in meta {self.levels}")
 
+    def __repr__(self) -> str:
+        h, w = self.shape
+        return (f"Sample(key={self.key!r}, direction={self.direction!r}, size={w}x{h}, levels={self.levels}, "
+                f"objects={len(self.meta.get('objects', []))}, rgb={self.rgb is not None}, "
+                f"rgb1={self.rgb1 is not None})")
+
     @property
     def key(self) -> str:
         return f"{self.sequence}/{self.camera}/{self.frame}"
@@ -74,6 +92,9 @@ class Sample:
 
     def flow(self, layer: str) -> np.ndarray:
         """(H, W, 2) float32 flow of ``layer`` ('full', 'M0', 'M1', ...)."""
+        if f"{layer}.u" not in self.channels:
+            raise KeyError(f"{self.key} ({self.direction}) has no layer {layer!r}; its layers are "
+                           f"full, {', '.join(f'M{n}' for n in self.levels)}")
         return np.dstack([self.channels[f"{layer}.u"], self.channels[f"{layer}.v"]])
 
     def layer(self, layer: str) -> dict:
@@ -82,45 +103,108 @@ class Sample:
         return {k[len(p):]: v for k, v in self.channels.items() if k.startswith(p)}
 
 
+def member_extensions(direction: str) -> tuple[str, str]:
+    """The (flow, meta) member extensions of a sample of ``direction``."""
+    pre = DIRECTION_INFIX[check_direction(direction)].lstrip(".")
+    pre = pre + "." if pre else ""
+    return f"{pre}flow.exr", f"{pre}meta.json"
+
+
+# ----------------------------------------------------------------------------- the codec
+def encode_sample(sample: Sample, compression: str = "zip") -> dict[str, bytes]:
+    """The members ``{extension: bytes}`` of one sample: its flow EXR and meta.json, and its RGB
+    frames as PNG (forward samples only have them)."""
+    import cv2        # here, not at import: a process that forks workers must not start OpenCV's threads
+    flow_ext, meta_ext = member_extensions(sample.direction)
+    buf = io.BytesIO()
+    write_channels(buf, sample.channels, compression)
+    out = {flow_ext: buf.getvalue(), meta_ext: json_bytes(sample.meta)}
+    for name in ("rgb", "rgb1"):
+        img = getattr(sample, name)
+        if img is not None:
+            ok, png = cv2.imencode(".png", np.ascontiguousarray(img[..., ::-1]))
+            if not ok:
+                raise ValueError(f"{sample.key}: cannot encode {name} as PNG")
+            out[f"{name}.png"] = png.tobytes()
+    return out
+
+
+def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str = "",
+                   name_of=None) -> list[Sample]:
+    """The samples (in ``directions`` order) held by one key's members ``{extension: bytes}``.
+
+    ``name_of(extension)`` names a member in error messages (a sample directory passes the file's
+    path); by default ``{where}:{key}.{extension}``. Raises :class:`InputError` for a missing,
+    undecodable or inconsistent member."""
+    if name_of is None:
+        def name_of(ext):
+            return f"{where}:{key}.{ext}" if where else f"{key}.{ext}"
+    out = []
+    for direction in directions:
+        flow_ext, meta_ext = member_extensions(direction)
+        if flow_ext not in members and meta_ext not in members:
+            continue
+        for ext in (flow_ext, meta_ext):
+            if ext not in members:
+                raise InputError("member is missing", name_of(ext))
+        try:
+            meta = json.loads(members[meta_ext])
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise InputError(f"not valid JSON ({exc})", name_of(meta_ext)) from None
+        if not isinstance(meta, dict):
+            raise InputError(f"expected a JSON object, got {type(meta).__name__}", name_of(meta_ext))
+        channels, _, _ = read_channels(name_of(flow_ext), full_frame=True, stream=io.BytesIO(members[flow_ext]))
+        rgb = rgb1 = None
+        if direction == "forward":
+            if "rgb.png" in members:
+                rgb = read_png(members["rgb.png"], name_of("rgb.png"))
+            if "rgb1.png" in members:
+                rgb1 = read_png(members["rgb1.png"], name_of("rgb1.png"))
+        try:
+            s = Sample(sequence=meta["sequence"], camera=meta["camera"], frame=meta["frame"],
+                       channels=channels, meta=meta, direction=direction, rgb=rgb, rgb1=rgb1)
+        except KeyError as exc:
+            raise InputError(f"not a valid {SAMPLE_FORMAT} {direction} sample (key {exc.args[0]!r} is "
+                             f"missing)", name_of(meta_ext)) from None
+        except (ValueError, TypeError) as exc:
+            raise InputError(f"not a valid {SAMPLE_FORMAT} {direction} sample ({exc})", name_of(flow_ext)) from None
+        out.append(s)
+    return out
+
+
+# ----------------------------------------------------------------------------- sample directories
 def sample_paths(root, sequence: str, camera: str, frame: str, direction: str = "forward") -> dict:
+    """The files ``{flow, meta, rgb, rgb1}`` of one sample in a sample directory."""
     d = Path(root) / sequence / camera
-    s = DIRECTION_INFIX[direction]
+    s = DIRECTION_INFIX[check_direction(direction)]
     return {"flow": d / f"{frame}{s}.flow.exr", "meta": d / f"{frame}{s}.meta.json",
             "rgb": d / f"{frame}.rgb.png", "rgb1": d / f"{frame}.rgb1.png"}
 
 
-#: the canonical meta.json encoding (sorted keys, no NaN): byte-identical reruns
-meta_bytes = json_bytes
+def member_path(root, key: str, extension: str) -> Path:
+    """The file of member ``extension`` of ``key`` in a sample directory."""
+    return Path(root) / f"{key}.{extension}"
 
 
 def write_sample(sample: Sample, root, compression: str = "zip") -> dict:
-    """Write a sample under ``root``; returns the final paths written."""
-    paths = sample_paths(root, sample.sequence, sample.camera, sample.frame, sample.direction)
-    paths["flow"].parent.mkdir(parents=True, exist_ok=True)
-    tag = f".tmp{os.getpid()}"
-    todo = []
-    import cv2        # here, not at import: a process that forks workers must not start OpenCV's threads
+    """Write a sample under ``root`` (its members as files, meta.json renamed into place last);
+    returns ``{flow, meta, rgb, rgb1}`` -> the final paths written."""
+    members = encode_sample(sample, compression)
+    names = dict(zip(member_extensions(sample.direction), ("flow", "meta")), **{"rgb.png": "rgb", "rgb1.png": "rgb1"})
+    order = sorted(members, key=lambda ext: ext.endswith("meta.json"))
+    final = {ext: member_path(root, sample.key, ext) for ext in order}
+    final[order[0]].parent.mkdir(parents=True, exist_ok=True)
+    tmp = {ext: p.with_name(f".{p.name}.tmp{os.getpid()}") for ext, p in final.items()}
     try:
-        tmp = paths["flow"].with_name(paths["flow"].name + tag + ".exr")
-        todo.append(("flow", tmp))
-        write_channels(tmp, sample.channels, compression)
-        for name in ("rgb", "rgb1"):
-            img = getattr(sample, name)
-            if img is not None:
-                tmp = paths[name].with_name(paths[name].name + tag + ".png")
-                todo.append((name, tmp))
-                if not cv2.imwrite(str(tmp), np.ascontiguousarray(img[..., ::-1])):
-                    raise OSError(f"cannot write {tmp}")
-        tmp = paths["meta"].with_name(paths["meta"].name + tag)
-        todo.append(("meta", tmp))
-        tmp.write_bytes(meta_bytes(sample.meta))
+        for ext in order:
+            tmp[ext].write_bytes(members[ext])
     except BaseException:
-        for _, t in todo:
+        for t in tmp.values():
             t.unlink(missing_ok=True)
         raise
-    for name, t in todo:
-        os.replace(t, paths[name])
-    return {name: paths[name] for name, _ in todo}
+    for ext in order:
+        os.replace(tmp[ext], final[ext])
+    return {names[ext]: final[ext] for ext in order}
 
 
 def read_sample(path, direction: str | None = None) -> Sample:
@@ -133,29 +217,18 @@ def read_sample(path, direction: str | None = None) -> Sample:
             direction = direction or ("backward" if suffix.startswith(".backward") else "forward")
             break
     direction = direction or "forward"
-    d = path.parent
-    frame = name
-    meta_path = d / f"{frame}{DIRECTION_INFIX[direction]}.meta.json"
-    flow_path = d / f"{frame}{DIRECTION_INFIX[direction]}.flow.exr"
-    meta = read_json(meta_path)
-    channels, _, _ = read_channels(flow_path, full_frame=True)
-    rgb = rgb1 = None
-    for nm in ("rgb", "rgb1"):
-        p = d / f"{frame}.{nm}.png"
-        if direction == "forward" and p.is_file():
-            import cv2
-            img = cv2.imread(str(p), cv2.IMREAD_COLOR)
-            if img is None:
-                raise InputError("cannot decode PNG", p)
-            if nm == "rgb":
-                rgb = img[..., ::-1].copy()
-            else:
-                rgb1 = img[..., ::-1].copy()
-    try:
-        return Sample(sequence=meta["sequence"], camera=meta["camera"], frame=meta["frame"],
-                      channels=channels, meta=meta, direction=direction, rgb=rgb, rgb1=rgb1)
-    except (KeyError, ValueError) as exc:
-        raise InputError(f"not a valid {SAMPLE_FORMAT} sample ({exc})", flow_path) from None
+    root = path.parent
+    flow_ext, meta_ext = member_extensions(direction)
+    wanted = (flow_ext, meta_ext) + (("rgb.png", "rgb1.png") if direction == "forward" else ())
+    members = {}
+    for ext in wanted:
+        p = member_path(root, name, ext)
+        if p.is_file():
+            members[ext] = p.read_bytes()
+        elif ext in (flow_ext, meta_ext):
+            raise InputError("file is missing", p)
+    return decode_entry(name, members, directions=(direction,),
+                          name_of=lambda ext: str(member_path(root, name, ext)))[0]
 
 
 def find_samples(root, direction: str = "forward") -> list[Path]:
@@ -166,3 +239,7 @@ def find_samples(root, direction: str = "forward") -> list[Path]:
     else:
         found = list(root.rglob("*.backward.flow.exr"))
     return sorted(found)
+
+
+__all__ = ["EXTENSIONS", "Sample", "decode_entry", "encode_sample", "find_samples", "member_extensions",
+           "member_path", "read_sample", "sample_paths", "write_sample"]

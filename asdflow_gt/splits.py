@@ -225,7 +225,8 @@ def _clean_leftovers(out: Path, cfg: SplitConfig) -> None:
 
 def split_manifest(cfg: SplitConfig, out: Path) -> dict:
     """The data set manifest: every sequence's shards, in sequence order, paths relative to DATA."""
-    from .dataset.shards import FORMAT, parse_size
+    from .dataset.manifest import FORMAT
+    from .dataset.shards import parse_size
     from .schema import SAMPLE_FORMAT
     shards, generators = [], {}
     for i in range(cfg.sequences):

@@ -10,7 +10,9 @@ import pytest
 
 from asdflow_gt.cli import main
 from asdflow_gt.dataset import DataSet, ShardWriter, iter_records, iter_samples, pack, write_shards
-from asdflow_gt.dataset.shards import EXTENSIONS, MANIFEST, parse_size, split_member
+from asdflow_gt.dataset.manifest import MANIFEST
+from asdflow_gt.dataset.shards import parse_size, split_member
+from asdflow_gt.sample import EXTENSIONS
 from asdflow_gt.dataset.verify import verify
 from asdflow_gt.errors import InputError
 

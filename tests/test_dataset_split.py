@@ -13,7 +13,7 @@ from asdflow_gt.cli import main
 from asdflow_gt.dataset import DataSet, iter_samples
 from asdflow_gt.dataset.export import export
 from asdflow_gt.dataset.reader import count_samples
-from asdflow_gt.dataset.shards import MANIFEST
+from asdflow_gt.dataset.manifest import MANIFEST
 from asdflow_gt.dataset.verify import verify
 from asdflow_gt.errors import InputError
 from asdflow_gt.splits import SplitConfig, build_split

@@ -10,7 +10,9 @@ import pytest
 
 from asdflow_gt.cli import main
 from asdflow_gt.dataset import iter_samples, pack
-from asdflow_gt.dataset.shards import MANIFEST, ShardWriter, directory_entry, directory_keys
+from asdflow_gt.dataset.layout import directory_entry, directory_keys
+from asdflow_gt.dataset.manifest import MANIFEST
+from asdflow_gt.dataset.shards import ShardWriter
 from asdflow_gt.errors import InputError
 from asdflow_gt.dataset.verify import check_sample, verify
 from asdflow_gt.sample import read_sample, sample_paths, write_sample

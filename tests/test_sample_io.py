@@ -61,11 +61,14 @@ def test_backward_flow_inverts_forward_on_noc_pixels(small_capture):
 
 def test_failed_write_leaves_nothing(tmp_path, small_capture, monkeypatch):
     s = compute_sample(small_capture, "000000", "000001", "front")
-    import asdflow_gt.sample as sample_mod
+    from pathlib import Path
+    real = Path.write_bytes
 
-    def boom(*a, **k):
-        raise OSError("disk full")
-    monkeypatch.setattr(sample_mod, "meta_bytes", boom)
+    def write_bytes(self, data):          # the disk fills up at meta.json, the last file written
+        if "meta.json" in self.name:
+            raise OSError("disk full")
+        return real(self, data)
+    monkeypatch.setattr(Path, "write_bytes", write_bytes)
     with pytest.raises(OSError):
         write_sample(s, tmp_path)
     assert [p for p in tmp_path.rglob("*") if p.is_file()] == []

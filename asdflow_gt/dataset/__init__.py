@@ -1,12 +1,18 @@
 """Data sets: sample directories and WebDataset tar shards with a manifest; verify; exports.
 
-* :mod:`.shards`  ``ShardWriter`` / ``write_shards`` / ``pack``: shards + manifest.json
-* :mod:`.reader`  ``iter_samples``, ``iter_records``, ``DataSet``, ``decode_entry``: read either layout
-* :mod:`.verify`  ``verify``: sha256, decoding, sample-spec invariants
-* :mod:`.export`  KITTI PNG / .flo / AmodalSynthDrive (:mod:`.asd`) exports; :mod:`.kitti`, :mod:`.flo`
+* :mod:`.layout`    which layout a path holds (sample directory, shard data set or split, one tar)
+  and its entries: the one dispatcher every reader, writer and check uses
+* :mod:`.manifest`  the manifest, assembled, read and hashed in one place
+* :mod:`.shards`    ``ShardWriter`` / ``write_shards`` / ``pack``: shards + manifest.json
+* :mod:`.reader`    ``iter_samples``, ``iter_records``, ``DataSet``, ``decode_entry``: read any layout
+* :mod:`.verify`    ``verify``: sha256, decoding, sample-spec invariants
+* :mod:`.export`    KITTI PNG / .flo / AmodalSynthDrive (:mod:`.asd`) exports; :mod:`.kitti`, :mod:`.flo`
+
+Samples become bytes and back only in :mod:`asdflow_gt.sample` (``encode_sample``, ``decode_entry``).
 """
-from .reader import DataSet, decode_entry, iter_records, iter_samples, to_record
+from .layout import Layout, layout_of
+from .reader import DataSet, count_samples, decode_entry, iter_records, iter_samples, to_record
 from .shards import ShardWriter, pack, write_shards
 
-__all__ = ["iter_samples", "iter_records", "to_record", "decode_entry", "DataSet", "ShardWriter", "pack",
-           "write_shards"]
+__all__ = ["DataSet", "Layout", "ShardWriter", "count_samples", "decode_entry", "iter_records", "iter_samples",
+           "layout_of", "pack", "to_record", "write_shards"]

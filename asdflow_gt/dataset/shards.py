@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import json
 import logging
 import os
 import re
@@ -33,30 +32,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
 
-import cv2
-import numpy as np
-
 from ..errors import InputError
-from ..io.exr import write_channels
 from ..io import staged_replacement
-from ..io.jsonio import read_json, write_json
-from ..sample import Sample, meta_bytes
-from ..schema import DIRECTION_INFIX, SAMPLE_FORMAT
+from ..io.jsonio import write_json
+from ..sample import EXTENSIONS, Sample, encode_sample
+from .layout import layout_of
+from .manifest import MANIFEST, SHARD_NAME, SHARD_RE, Generators, build_manifest
 
 log = logging.getLogger(__name__)
 
-FORMAT = "asdflow-shards/1"
-MANIFEST = "manifest.json"
-SHARD_NAME = "shard-{:06d}.tar"
-SHARD_RE = re.compile(r"^shard-\d{6}\.tar$")
-#: a shard's name in a manifest: ``shard-NNNNNN.tar``, optionally in sub-folders of the data set
-#: (split data sets keep each sequence's shards in ``sequences/{name}/``)
-SHARD_PATH_RE = re.compile(r"^(?:[A-Za-z0-9_][A-Za-z0-9_.-]*/)*shard-\d{6}\.tar$")
-EXTENSIONS = ("flow.exr", "meta.json", "rgb.png", "rgb1.png", "backward.flow.exr", "backward.meta.json")
 DEFAULT_SHARD_SIZE = 10 ** 9
 _UNITS = {"": 1, "b": 1, "kb": 10 ** 3, "mb": 10 ** 6, "gb": 10 ** 9, "tb": 10 ** 12,
           "kib": 2 ** 10, "mib": 2 ** 20, "gib": 2 ** 30, "tib": 2 ** 40}
 _MEMBER_RE = re.compile(r"^((?:.*/|)[^./]+)\.([^/]+)$")   # webdataset's key / extension split
+#: a pax extended header (name longer than ustar's 99 characters) costs three more 512-byte blocks
+_PAX_HEADER_BYTES = 3 * tarfile.BLOCKSIZE
 
 
 def parse_size(text) -> int:
@@ -89,65 +79,7 @@ def split_member(name: str) -> tuple[str, str]:
     return m.group(1), m.group(2)
 
 
-# ----------------------------------------------------------------------------- entries
-def sample_members(sample: Sample, compression: str = "zip") -> dict[str, bytes]:
-    """The members ``{extension: bytes}`` of one in-memory sample (what ``write_sample`` would write)."""
-    s = DIRECTION_INFIX[sample.direction].lstrip(".")
-    pre = s + "." if s else ""
-    buf = io.BytesIO()
-    write_channels(buf, sample.channels, compression)
-    out = {pre + "flow.exr": buf.getvalue(), pre + "meta.json": meta_bytes(sample.meta)}
-    for name in ("rgb", "rgb1"):
-        img = getattr(sample, name)
-        if img is not None:
-            ok, png = cv2.imencode(".png", np.ascontiguousarray(img[..., ::-1]))
-            if not ok:
-                raise ValueError(f"{sample.key}: cannot encode {name} as PNG")
-            out[f"{name}.png"] = png.tobytes()
-    return out
-
-
-def directory_keys(root) -> list[str]:
-    """Sorted keys of every sample (forward or backward) in a sample directory."""
-    root = Path(root)
-    keys = set()
-    for pattern in ("*.flow.exr", "*.meta.json"):
-        for p in root.rglob(pattern):
-            rel = p.parent.relative_to(root).as_posix()
-            keys.add(f"{rel}/{p.name.split('.', 1)[0]}")
-    bad = [k for k in keys if len(k.split("/")) != 3]
-    if bad:
-        raise InputError(f"sample files must lie at {{sequence}}/{{camera}}/{{frame}}.*; found {sorted(bad)[:3]}", root)
-    return sorted(keys)
-
-
-def directory_entry(root, key: str) -> dict[str, bytes]:
-    """Raw file bytes ``{extension: bytes}`` of one key of a sample directory."""
-    base = Path(root) / key
-    out = {}
-    for ext in EXTENSIONS:
-        p = base.with_name(f"{base.name}.{ext}")
-        if p.is_file():
-            out[ext] = p.read_bytes()
-    return out
-
-
-def is_dataset(path) -> bool:
-    """Whether ``path`` is a shard data set (a directory with ``manifest.json``)."""
-    return (Path(path) / MANIFEST).is_file()
-
-
-def read_manifest(data) -> dict:
-    path = Path(data) / MANIFEST
-    m = read_json(path)
-    if not isinstance(m, dict) or m.get("format") != FORMAT or not isinstance(m.get("shards"), list):
-        raise InputError(f"not an {FORMAT} manifest (format {m.get('format') if isinstance(m, dict) else None!r})", path)
-    for s in m["shards"]:
-        if not isinstance(s, dict) or not SHARD_PATH_RE.match(str(s.get("name", ""))):
-            raise InputError(f"bad shard entry {s!r}", path)
-    return m
-
-
+# ----------------------------------------------------------------------------- reading
 def iter_tar_entries(path, fileobj=None) -> Iterator[tuple[str, dict[str, bytes]]]:
     """``(key, {extension: bytes})`` of a shard in file order; members of a key must be adjacent."""
     path = Path(path)
@@ -178,30 +110,18 @@ def iter_tar_entries(path, fileobj=None) -> Iterator[tuple[str, dict[str, bytes]
         yield key, members
 
 
-def iter_entries(data) -> Iterator[tuple[str, str, dict[str, bytes]]]:
-    """``(where, key, {extension: bytes})`` of every key of a data set, a single shard or a sample dir.
-
-    ``where`` names the file the entry came from (shard path, or the sample directory)."""
-    data = Path(data)
-    if not data.exists():
-        raise InputError("data set is missing", data)
-    if data.is_file():
-        for key, members in iter_tar_entries(data):
-            yield str(data), key, members
-    elif is_dataset(data):
-        seen: dict[str, Path] = {}
-        for s in read_manifest(data)["shards"]:
-            p = data / s["name"]
-            if not p.is_file():
-                raise InputError("shard listed in manifest.json is missing", p)
-            for key, members in iter_tar_entries(p):
-                if key in seen:
-                    raise InputError(f"key {key!r} is stored in {seen[key]} too; run asdflow-gt verify", p)
-                seen[key] = p
-                yield str(p), key, members
-    else:
-        for key in directory_keys(data):
-            yield str(data), key, directory_entry(data, key)
+def iter_tar_names(path) -> Iterator[tuple[str, str]]:
+    """``(key, extension)`` of every member of a shard, from the tar headers alone."""
+    path = Path(path)
+    try:
+        with tarfile.open(path, "r:") as tf:
+            for info in tf:
+                try:
+                    yield split_member(info.name)
+                except ValueError as exc:
+                    raise InputError(str(exc), path) from None
+    except (tarfile.TarError, EOFError, OSError) as exc:
+        raise InputError(f"cannot read tar ({exc.__class__.__name__}: {exc})", path) from None
 
 
 # ----------------------------------------------------------------------------- writing
@@ -286,17 +206,18 @@ class ShardWriter:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / MANIFEST).unlink(missing_ok=True)   # the data set is incomplete until close()
         self.shards: list[ShardInfo] = []
-        self.generators: dict[str, dict] = {}
+        #: the distinct generators of the meta.json members added so far
+        self.generators = Generators()
         self.manifest: dict | None = None
-        self._key, self._members, self._last = None, {}, None
+        self._key, self._members = None, {}
         self._tar = self._raw = self._hash = self._tmp = None
         self._keys: list = []
-        self._fb = [0, 0]
+        self._forward = self._backward = 0
 
     # --- adding
     def add_sample(self, sample: Sample) -> None:
         """Add one in-memory sample (forward or backward)."""
-        self.add(sample.key, sample_members(sample, self.compression))
+        self.add(sample.key, encode_sample(sample, self.compression))
 
     def add(self, key: str, members: dict[str, bytes]) -> None:
         """Add raw members ``{extension: bytes}`` (extensions of ``EXTENSIONS``) of ``key``."""
@@ -307,36 +228,24 @@ class ShardWriter:
         if key != self._key:
             if self._key is not None and key < self._key:
                 raise ValueError(f"keys must be added in increasing order: {key!r} after {self._key!r}")
-            self._flush()
+            self._write_key()
             self._key, self._members = key, {}
         dup = sorted(set(members) & set(self._members))
         if dup:
             raise ValueError(f"{key}: member(s) {dup} added twice")
+        for ext in ("meta.json", "backward.meta.json"):
+            if ext in members:
+                self.generators.add_meta(members[ext])
         self._members.update(members)
 
-    def add_directory(self, root, progress=None) -> None:
-        """Add every key of a sample directory (raw file bytes, not re-encoded), in key order."""
-        keys = directory_keys(root)
-        for i, key in enumerate(keys):
-            self.add(key, directory_entry(root, key))
-            if progress:
-                progress(i + 1, len(keys))
-
     # --- shards
-    def _flush(self) -> None:
+    def _write_key(self) -> None:
+        """Write the members of the current key to the shard (a new shard first if they do not fit)."""
         if self._key is None or not self._members:
             return
         key, members = self._key, self._members
-        for ext in ("meta.json", "backward.meta.json"):
-            if ext in members:
-                try:
-                    gen = json.loads(members[ext]).get("generator")
-                except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
-                    gen = None
-                if isinstance(gen, dict):
-                    self.generators.setdefault(json.dumps(gen, sort_keys=True), gen)
-        need = sum(512 + -(-len(b) // 512) * 512 + (1536 if len(key) + len(e) >= 99 else 0)
-                   for e, b in members.items())
+        need = sum(tarfile.BLOCKSIZE + -(-len(b) // tarfile.BLOCKSIZE) * tarfile.BLOCKSIZE +
+                   (_PAX_HEADER_BYTES if len(key) + len(e) >= 99 else 0) for e, b in members.items())
         if self._tar is not None and self._keys and _tar_size(self._tar.offset + need) > self.shard_size:
             self._close_shard()
         if self._tar is None:
@@ -346,8 +255,8 @@ class ShardWriter:
                 data = members[ext]
                 self._tar.addfile(_tarinfo(f"{key}.{ext}", len(data)), io.BytesIO(data))
         self._keys.append(key)
-        self._fb[0] += "flow.exr" in members or "meta.json" in members
-        self._fb[1] += "backward.flow.exr" in members or "backward.meta.json" in members
+        self._forward += "flow.exr" in members or "meta.json" in members
+        self._backward += "backward.flow.exr" in members or "backward.meta.json" in members
         self._key, self._members = key, {}
 
     def _open_shard(self) -> None:
@@ -356,7 +265,7 @@ class ShardWriter:
         self._raw = open(self._tmp, "wb")
         self._hash = _HashingFile(self._raw)
         self._tar = tarfile.open(fileobj=self._hash, mode="w", format=tarfile.PAX_FORMAT)
-        self._keys, self._fb = [], [0, 0]
+        self._keys, self._forward, self._backward = [], 0, 0
 
     def _close_shard(self) -> None:
         self._tar.close()
@@ -364,31 +273,20 @@ class ShardWriter:
         name = SHARD_NAME.format(len(self.shards))
         os.replace(self._tmp, self.out / name)
         self.shards.append(ShardInfo(name, self._hash.sha.hexdigest(), self._hash.n, tuple(self._keys),
-                                     self._fb[0], self._fb[1]))
-        log.info("wrote %s: %d keys, %d bytes", name, len(self._keys), self._hash.n)
+                                     self._forward, self._backward))
+        log.info("wrote %s/%s: %d keys, %d bytes", self.out.name, name, len(self._keys), self._hash.n)
         self._tar = self._raw = self._hash = self._tmp = None
 
     def close(self) -> dict:
         """Finish the last shard, write manifest.json, remove stale shards; returns the manifest."""
         if self.manifest is not None:
             return self.manifest
-        self._flush()
+        self._write_key()
         if self._tar is not None:
             self._close_shard()
         shards = [s.to_dict() for s in self.shards]
-        self.manifest = {
-            "format": FORMAT,
-            "sample_format": SAMPLE_FORMAT,
-            "shard_size": self.shard_size,
-            "config": self.config,
-            "seed": self.seed,
-            "generators": [self.generators[k] for k in sorted(self.generators)],
-            "counts": {"shards": len(shards), "keys": sum(s["count"] for s in shards),
-                       "forward": sum(s["forward"] for s in shards),
-                       "backward": sum(s["backward"] for s in shards),
-                       "bytes": sum(s["bytes"] for s in shards)},
-            "shards": shards,
-        }
+        self.manifest = build_manifest(shards, shard_size=self.shard_size, config=self.config, seed=self.seed,
+                                       generators=self.generators.sorted())
         write_json(self.out / MANIFEST, self.manifest)
         names = {s["name"] for s in shards}
         for p in self.out.iterdir():
@@ -429,48 +327,29 @@ def write_shards(samples: Iterable[Sample], out, *, shard_size=DEFAULT_SHARD_SIZ
 def pack(data, out, *, shard_size=DEFAULT_SHARD_SIZE, progress=None) -> dict:
     """Shards + manifest from a sample directory or another data set (raw bytes, re-sharded).
 
+    Every sample is decoded as it is packed, so a broken one stops the run (nothing is written).
     The manifest's ``config`` records the pack options; ``seed`` is the generators' seed when all
     samples share one (else null); ``generators`` lists every distinct ``meta.json`` generator."""
-    data, out = Path(data), Path(out)
-    if not data.exists():
-        raise InputError("data set is missing", data)
-    if out.resolve() == data.resolve():
-        raise InputError("--out must differ from the input", out)
-    if data.is_dir() and not is_dataset(data):
-        keys = directory_keys(data)
-        source = "sample directory"
-        if not keys:
-            raise InputError("no samples ({sequence}/{camera}/{frame}.flow.exr) to pack", data)
-    else:
-        keys = None
-        source = "shards"
+    layout = layout_of(data)
+    out = Path(out)
+    if out.resolve() == layout.path.resolve():
+        raise InputError("the output must differ from the input", out)
+    if layout.kind == "samples" and not layout.keys():
+        raise InputError("no samples ({sequence}/{camera}/{frame}.flow.exr) to pack", layout.path)
+    source = "sample directory" if layout.kind == "samples" else "shards"
+    total = len(layout.keys()) if layout.kind != "tar" else 0
     check_dataset_out(out)
     with staged_replacement(out, "data set folder") as stage:
-        return _pack(data, keys, ShardWriter(stage, shard_size=shard_size, config={"command": "pack", "source": source}),
-                     progress)
-
-
-def _pack(data: Path, keys, w: "ShardWriter", progress) -> dict:
-    try:
-        from .reader import decode_entry        # (reader imports this module)
-        if keys is not None:
-            for i, key in enumerate(keys):
-                members = directory_entry(data, key)
-                decode_entry(key, members, where=str(data))     # every sample is checked as packed
-                w.add(key, members)
-                if progress:
-                    progress(i + 1, len(keys))
-        else:
-            total = read_manifest(data)["counts"]["keys"] if data.is_dir() else 0
-            for i, (where, key, members) in enumerate(iter_entries(data)):
-                decode_entry(key, members, where=str(where))
+        with ShardWriter(stage, shard_size=shard_size, config={"command": "pack", "source": source}) as w:
+            for i, (where, key, members) in enumerate(layout.entries()):
+                layout.decode(where, key, members)        # every sample is checked as packed
                 w.add(key, members)
                 if progress:
                     progress(i + 1, max(total, i + 1))
-        w._flush()
-        seeds = {g.get("seed") for g in w.generators.values()}
-        w.seed = seeds.pop() if len(seeds) == 1 else None
-        return w.close()
-    except BaseException:
-        w.abort()
-        raise
+            seeds = {g.get("seed") for g in w.generators.sorted()}
+            w.seed = seeds.pop() if len(seeds) == 1 else None
+        return w.manifest
+
+
+__all__ = ["DEFAULT_SHARD_SIZE", "ShardInfo", "ShardWriter", "check_key", "iter_tar_entries", "iter_tar_names",
+           "pack", "parse_size", "split_member", "write_shards"]

@@ -9,7 +9,6 @@ and key; the checks go on after a problem so that one run lists all of them.
 """
 from __future__ import annotations
 
-import hashlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,9 +19,10 @@ from ..errors import InputError
 from ..sample import Sample
 from ..schema import NUM_LEVELS, SAMPLE_FORMAT
 from ..stratify import Edge, greedy_acyclic
-from .reader import decode_entry
-from .shards import (EXTENSIONS, MANIFEST, SHARD_RE, check_key, directory_entry, directory_keys, is_dataset,
-                     iter_tar_entries, read_manifest)
+from ..sample import EXTENSIONS
+from .layout import Layout, layout_of
+from .manifest import MANIFEST, SHARD_RE, file_sha256, read_manifest
+from .shards import check_key, iter_tar_entries
 
 BINARY_FIELDS = ("valid", "noc", "mask", "visible")
 
@@ -270,16 +270,7 @@ def _check_levels(meta: dict) -> list[str]:
     return out
 
 
-def _sha256(path: Path) -> tuple[str, int]:
-    h, n = hashlib.sha256(), 0
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-            n += len(block)
-    return h.hexdigest(), n
-
-
-def _check_entry(report: VerifyReport, where: str, key: str, members: dict) -> None:
+def _check_entry(report: VerifyReport, layout: Layout, where: str, key: str, members: dict) -> None:
     label = f"{where}:{key}"
     try:
         check_key(key)
@@ -289,7 +280,7 @@ def _check_entry(report: VerifyReport, where: str, key: str, members: dict) -> N
     if unknown:
         report.problems.append(Problem(label, f"unknown member extension(s) {unknown}"))
     try:
-        samples = decode_entry(key, {k: v for k, v in members.items() if k in EXTENSIONS}, where=where)
+        samples = layout.decode(where, key, {k: v for k, v in members.items() if k in EXTENSIONS})
     except InputError as exc:
         report.problems.append(Problem(label, f"cannot decode: {exc}"))
         return
@@ -304,15 +295,14 @@ def _check_entry(report: VerifyReport, where: str, key: str, members: dict) -> N
 def verify(data, *, progress=None) -> VerifyReport:
     """Check a shard data set or a sample directory; ``progress(done, total)`` after each key."""
     t0 = time.perf_counter()
-    data = Path(data)
-    if not data.exists():
-        raise InputError("data set is missing", data)
-    if data.is_dir() and not is_dataset(data):
+    layout = layout_of(data)
+    data = layout.path
+    if layout.kind == "samples":
         report = VerifyReport(str(data), "samples")
-        keys = directory_keys(data)
-        for i, key in enumerate(keys):
+        keys = layout.keys()
+        for i, (where, key, members) in enumerate(layout.entries()):
             report.keys += 1
-            _check_entry(report, str(data), key, directory_entry(data, key))
+            _check_entry(report, layout, where, key, members)
             if progress:
                 progress(i + 1, len(keys))
         if not keys:
@@ -321,7 +311,7 @@ def verify(data, *, progress=None) -> VerifyReport:
         return report
 
     report = VerifyReport(str(data), "shards")
-    if data.is_file():
+    if layout.kind == "tar":
         root, manifest = data.parent, None
         shards = [_enclosing_entry(data) or {"name": data.name}]
     else:
@@ -338,28 +328,28 @@ def verify(data, *, progress=None) -> VerifyReport:
     done = 0
     first_shard: dict[str, Path] = {}
     for s in shards:
-        path = data if data.is_file() else root / s["name"]
+        path = data if layout.kind == "tar" else root / s["name"]
         report.shards += 1
         if not path.is_file():
             report.problems.append(Problem(str(path), "shard is missing"))
             continue
         if "sha256" in s:
-            sha, size = _sha256(path)
+            sha, size = file_sha256(path)
             if size != s.get("bytes"):
                 report.problems.append(Problem(str(path), f"size {size} bytes, manifest says {s.get('bytes')}"))
             if sha != s.get("sha256"):
                 report.problems.append(Problem(str(path), f"sha256 {sha} differs from the manifest's {s.get('sha256')}"))
-        keys, fb = [], [0, 0]
+        keys, n_forward, n_backward = [], 0, 0
         try:
             for key, members in iter_tar_entries(path):
                 keys.append(key)
-                fb[0] += "flow.exr" in members or "meta.json" in members
-                fb[1] += "backward.flow.exr" in members or "backward.meta.json" in members
+                n_forward += "flow.exr" in members or "meta.json" in members
+                n_backward += "backward.flow.exr" in members or "backward.meta.json" in members
                 if key in first_shard:
                     report.problems.append(Problem(f"{path}:{key}", f"key also stored in {first_shard[key]}"))
                 first_shard.setdefault(key, path)
                 report.keys += 1
-                _check_entry(report, str(path), key, members)
+                _check_entry(report, layout, str(path), key, members)
                 done += 1
                 if progress:
                     progress(done, max(total, done))
@@ -373,7 +363,7 @@ def verify(data, *, progress=None) -> VerifyReport:
             extra = sorted(set(keys) - set(s.get("keys", [])))
             report.problems.append(Problem(str(path), f"keys differ from the manifest (missing {missing[:5]}, "
                                                       f"unlisted {extra[:5]}, or out of order)"))
-        have = {"count": len(keys), "forward": fb[0], "backward": fb[1]}
+        have = {"count": len(keys), "forward": n_forward, "backward": n_backward}
         wrong = {k: (s.get(k), v) for k, v in have.items() if s.get(k) != v}
         if wrong:
             detail = ", ".join(f"{k} {m!r} (holds {v})" for k, (m, v) in wrong.items())

@@ -1,0 +1,150 @@
+"""What a data path holds, decided in one place, and its entries in key order.
+
+Three layouts hold samples, and every reader, writer and check of the project (``iter_samples``,
+``DataSet``, ``pack``, ``verify``, exports, statistics, evaluation, tracking) takes any of them:
+
+* ``samples``: a sample directory, each member a file ``{root}/{sequence}/{camera}/{frame}.{extension}``
+  (as ``from-capture`` and ``render-sequence`` write it);
+* ``shards``: a folder whose ``manifest.json`` lists tar shards (a split data set is one: its
+  shards lie in ``sequences/{name}/``);
+* ``tar``: a single shard file.
+
+An *entry* is ``(where, key, {extension: bytes})``: the shard or sample directory it came from,
+the key ``{sequence}/{camera}/{frame}`` and its members (:mod:`asdflow_gt.sample` decodes them).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+from ..errors import InputError
+from ..sample import EXTENSIONS, Sample, decode_entry, member_extensions, member_path
+from ..schema import DIRECTIONS
+from .manifest import is_dataset, read_manifest
+
+KINDS = ("samples", "shards", "tar")
+
+
+def directory_keys(root) -> list[str]:
+    """Sorted keys of every sample (forward or backward) in a sample directory."""
+    root = Path(root)
+    keys = set()
+    for pattern in ("*.flow.exr", "*.meta.json"):
+        for p in root.rglob(pattern):
+            rel = p.parent.relative_to(root).as_posix()
+            keys.add(f"{rel}/{p.name.split('.', 1)[0]}")
+    bad = [k for k in keys if len(k.split("/")) != 3]
+    if bad:
+        raise InputError(f"sample files must lie at {{sequence}}/{{camera}}/{{frame}}.*; found {sorted(bad)[:3]}", root)
+    return sorted(keys)
+
+
+def directory_entry(root, key: str, extensions=EXTENSIONS) -> dict[str, bytes]:
+    """Raw file bytes ``{extension: bytes}`` of one key of a sample directory (the members
+    among ``extensions`` that exist)."""
+    out = {}
+    for ext in extensions:
+        p = member_path(root, key, ext)
+        if p.is_file():
+            out[ext] = p.read_bytes()
+    return out
+
+
+def wanted_extensions(directions) -> tuple[str, ...]:
+    """The members needed to decode the samples of ``directions`` (RGB goes with forward)."""
+    want = set()
+    for d in directions:
+        want.update(member_extensions(d))
+        if d == "forward":
+            want.update(("rgb.png", "rgb1.png"))
+    return tuple(e for e in EXTENSIONS if e in want)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A data path and its kind (one of :data:`KINDS`); see the module doc."""
+    path: Path
+    kind: str
+
+    # --- what is there
+    def manifest(self) -> dict:
+        """The manifest of a ``shards`` data set."""
+        if self.kind != "shards":
+            raise ValueError(f"a {self.kind} layout has no manifest")
+        return read_manifest(self.path)
+
+    def shard_paths(self) -> list[Path]:
+        """The shard files, in manifest order (``tar``: the file itself); none for ``samples``."""
+        if self.kind == "tar":
+            return [self.path]
+        if self.kind == "samples":
+            return []
+        return [self.path / s["name"] for s in self.manifest()["shards"]]
+
+    def keys(self) -> list[str]:
+        """Every key, sorted (``tar`` and ``shards`` read the manifest or the tar headers)."""
+        if self.kind == "samples":
+            return directory_keys(self.path)
+        if self.kind == "shards":
+            return sorted(k for s in self.manifest()["shards"] for k in s.get("keys", []))
+        from .shards import iter_tar_names
+        return sorted({key for key, _ in iter_tar_names(self.path)})
+
+    def count(self, directions=DIRECTIONS) -> int:
+        """Number of samples of ``directions`` (from the manifest or the file names where possible)."""
+        if self.kind == "shards":
+            c = self.manifest()["counts"]
+            return sum(int(c.get(d, 0)) for d in directions)
+        if self.kind == "samples":
+            from ..sample import find_samples
+            return sum(len(find_samples(self.path, d)) for d in directions)
+        from .shards import iter_tar_names
+        have: dict[str, set] = {}
+        for key, ext in iter_tar_names(self.path):
+            have.setdefault(key, set()).add(ext)
+        return sum(any(e in exts for e in member_extensions(d)) for exts in have.values() for d in directions)
+
+    # --- reading
+    def entries(self, extensions=EXTENSIONS) -> Iterator[tuple[str, str, dict[str, bytes]]]:
+        """``(where, key, members)`` of every key in key order. A sample directory reads only the
+        member files among ``extensions``; a shard yields every member."""
+        from .shards import iter_tar_entries
+        if self.kind == "samples":
+            for key in directory_keys(self.path):
+                yield str(self.path), key, directory_entry(self.path, key, extensions)
+            return
+        seen: dict[str, Path] = {}
+        for p in self.shard_paths():
+            if not p.is_file():
+                raise InputError("shard listed in manifest.json is missing", p)
+            for key, members in iter_tar_entries(p):
+                if key in seen:
+                    raise InputError(f"key {key!r} is stored in {seen[key]} too; run asdflow-gt verify", p)
+                seen[key] = p
+                yield str(p), key, members
+
+    def decode(self, where: str, key: str, members: dict, directions=DIRECTIONS) -> list[Sample]:
+        """The samples of one entry; errors name the member's file (``samples``) or ``shard:key.ext``."""
+        if self.kind == "samples":
+            return decode_entry(key, members, directions=directions,
+                                name_of=lambda ext: str(member_path(where, key, ext)))
+        return decode_entry(key, members, directions=directions, where=where)
+
+    def samples(self, directions=DIRECTIONS) -> Iterator[Sample]:
+        """Every sample of ``directions``, in key order (per key in ``directions`` order)."""
+        for where, key, members in self.entries(wanted_extensions(directions)):
+            yield from self.decode(where, key, members, directions)
+
+
+def layout_of(data) -> Layout:
+    """The :class:`Layout` of ``data``; :class:`InputError` when it is missing."""
+    data = Path(data)
+    if not data.exists():
+        raise InputError("data set is missing", data)
+    if data.is_file():
+        return Layout(data, "tar")
+    return Layout(data, "shards" if is_dataset(data) else "samples")
+
+
+__all__ = ["KINDS", "Layout", "directory_entry", "directory_keys", "layout_of", "wanted_extensions"]

@@ -1,0 +1,103 @@
+"""The manifest of a shard data set (``asdflow-shards/1``): assembled, read and checked here only.
+
+``manifest.json`` lists every shard (``name`` relative to the data set, ``sha256``, ``bytes``,
+``keys`` in order, ``count``, ``forward``, ``backward``) with the totals in ``counts``, the
+options that made the data set (``config``, ``seed``, ``shard_size``) and every distinct
+``meta.json`` generator. A split data set also lists its ``sequences`` (and counts them).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from pathlib import Path
+from typing import Iterable
+
+from ..errors import InputError
+from ..io.jsonio import read_json
+from ..schema import SAMPLE_FORMAT
+
+FORMAT = "asdflow-shards/1"
+MANIFEST = "manifest.json"
+SHARD_NAME = "shard-{:06d}.tar"
+SHARD_RE = re.compile(r"^shard-\d{6}\.tar$")
+#: a shard's name in a manifest: ``shard-NNNNNN.tar``, optionally in sub-folders of the data set
+#: (split data sets keep each sequence's shards in ``sequences/{name}/``)
+SHARD_PATH_RE = re.compile(r"^(?:[A-Za-z0-9_][A-Za-z0-9_.-]*/)*shard-\d{6}\.tar$")
+
+
+class Generators:
+    """The distinct ``generator`` records of ``meta.json`` files, in a canonical order."""
+
+    def __init__(self):
+        self._by_json: dict[str, dict] = {}
+
+    def add(self, generator) -> None:
+        if isinstance(generator, dict):
+            self._by_json.setdefault(json.dumps(generator, sort_keys=True), generator)
+
+    def add_meta(self, meta_bytes: bytes) -> None:
+        """Add the generator of one raw meta.json (ignored when it does not parse)."""
+        try:
+            self.add(json.loads(meta_bytes).get("generator"))
+        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+            pass
+
+    def sorted(self) -> list[dict]:
+        return [self._by_json[k] for k in sorted(self._by_json)]
+
+
+def build_manifest(shards: list[dict], *, shard_size: int, config, seed, generators: Iterable[dict],
+                   sequences: list[dict] | None = None) -> dict:
+    """The manifest of a data set made of ``shards`` (shard entries, in order)."""
+    gens = Generators()
+    for g in generators:
+        gens.add(g)
+    counts = {"shards": len(shards), "keys": sum(s["count"] for s in shards),
+              "forward": sum(s["forward"] for s in shards), "backward": sum(s["backward"] for s in shards),
+              "bytes": sum(s["bytes"] for s in shards)}
+    manifest = {"format": FORMAT, "sample_format": SAMPLE_FORMAT, "shard_size": shard_size,
+                "config": config, "seed": seed, "generators": gens.sorted(), "counts": counts,
+                "shards": shards}
+    if sequences is not None:
+        manifest["sequences"] = sequences
+        counts["sequences"] = len(sequences)
+    return manifest
+
+
+def is_dataset(path) -> bool:
+    """Whether ``path`` is a shard data set (a directory with ``manifest.json``)."""
+    return (Path(path) / MANIFEST).is_file()
+
+
+def read_manifest(data) -> dict:
+    """The manifest of the data set ``data``; :class:`InputError` naming it when it is not one."""
+    path = Path(data) / MANIFEST
+    m = read_json(path)
+    if not isinstance(m, dict) or m.get("format") != FORMAT or not isinstance(m.get("shards"), list):
+        raise InputError(f"not an {FORMAT} manifest (format {m.get('format') if isinstance(m, dict) else None!r})", path)
+    for s in m["shards"]:
+        if not isinstance(s, dict) or not SHARD_PATH_RE.match(str(s.get("name", ""))):
+            raise InputError(f"bad shard entry {s!r}", path)
+    return m
+
+
+def file_sha256(path) -> tuple[str, int]:
+    """(sha256 hex, size in bytes) of a file, read in 1 MiB blocks."""
+    h, n = hashlib.sha256(), 0
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+            n += len(block)
+    return h.hexdigest(), n
+
+
+def shard_matches(path: Path, entry: dict) -> bool:
+    """Whether the shard file ``path`` has the size and sha256 its manifest ``entry`` records."""
+    if not path.is_file() or path.stat().st_size != entry.get("bytes"):
+        return False
+    return file_sha256(path)[0] == entry.get("sha256")
+
+
+__all__ = ["FORMAT", "MANIFEST", "SHARD_NAME", "SHARD_PATH_RE", "SHARD_RE", "Generators", "build_manifest",
+           "file_sha256", "is_dataset", "read_manifest", "shard_matches"]
