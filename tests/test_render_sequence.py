@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asdflow_gt.capture import open_capture
+from asdflow_gt.capture import DirectoryCapture
 from asdflow_gt.cli import main
 from asdflow_gt.pipeline import run_capture
 from asdflow_gt.render.consistency import DEPTH_REL_TOL, MAX_PHOTOMETRIC_RATIO, MIN_FRACTION_WITHIN
@@ -50,7 +50,7 @@ def test_saved_scene_re_renders_byte_identically(runs):
 def test_written_capture_gives_the_same_samples(runs, tmp_path):
     """The capture on disk (asdflow-capture/1) read back by the capture reader yields the same
     samples, byte for byte, as the in-process run."""
-    run_capture(open_capture(runs / "cap_a"), tmp_path / "s")
+    run_capture(DirectoryCapture(runs / "cap_a"), tmp_path / "s")
     mine = {k: v for k, v in _files(tmp_path / "s").items()}
     theirs = {k: v for k, v in _files(runs / "a").items() if "/pictures/" not in k}
     assert mine == theirs

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asdflow_gt.capture import open_capture, write_capture
+from asdflow_gt.capture import DirectoryCapture, write_capture
 from asdflow_gt.flow import compute_sample
 from asdflow_gt.pipeline import run_capture
 from asdflow_gt.sample import find_samples, read_sample, write_sample
@@ -83,7 +83,7 @@ def test_same_input_gives_byte_identical_samples(tmp_path, small_capture):
 
 def test_capture_round_trip_gives_identical_samples(tmp_path, small_capture, capture_dir):
     run_capture(small_capture, tmp_path / "mem")
-    run_capture(open_capture(capture_dir), tmp_path / "disk")
+    run_capture(DirectoryCapture(capture_dir), tmp_path / "disk")
     assert digest_tree(tmp_path / "mem") == digest_tree(tmp_path / "disk")
 
 
@@ -92,14 +92,14 @@ def test_object_depth_is_stored_as_a_crop(capture_dir):
     f = OpenEXR.File(str(capture_dir / "frames/000000/front/objects/10.exr"))
     (x0, y0), (x1, y1) = f.header()["dataWindow"]
     assert (x1 - x0 + 1) < 96 and (y1 - y0 + 1) < 72
-    cf = open_capture(capture_dir).camera_frame("000000", "front")
+    cf = DirectoryCapture(capture_dir).camera_frame("000000", "front")
     od = cf.objects[10]
     assert (od.x0, od.y0) == (x0, y0)
 
 
 def test_range_depth_gives_the_same_flow_as_z(tmp_path, small_capture):
     write_capture(small_capture, tmp_path / "range", depth="range")
-    cap = open_capture(tmp_path / "range")
+    cap = DirectoryCapture(tmp_path / "range")
     assert cap.info.depth == "range"
     sz = compute_sample(small_capture, "000000", "000001", "front")
     sr = compute_sample(cap, "000000", "000001", "front")

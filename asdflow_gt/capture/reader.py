@@ -1,7 +1,9 @@
-"""Reader of ``asdflow-capture/1`` directories, and the checks every capture source must pass.
+"""Reader of ``asdflow-capture/1`` directories (:class:`DirectoryCapture`, the pair of
+:func:`asdflow_gt.capture.write_capture`).
 
-Every rule of ``capture-format.md`` is checked here; each error names the file (and key) and
-says what was wrong. Range depth is converted to z-depth and +inf to 0 here, once.
+Every rule of the capture format is checked (the cross-file rules in :mod:`.rules`); each error
+names the file (and key) and says what was wrong. Range depth is converted to z-depth and +inf
+to 0 here, once.
 """
 from __future__ import annotations
 
@@ -13,75 +15,12 @@ from ..errors import InputError
 from ..io.exr import read_channels
 from ..geometry import pixel_grid, range_to_z
 from ..io.jsonio import read_json
-from .records import (CAPTURE_FORMAT, CameraFrame, CaptureInfo, FramePoses, Intrinsics,
-                      ObjectDepth, ObjectPose)
-
-#: visible pixels of an object whose amodal depth disagrees (or is missing) beyond this many
-#: (max of an absolute count and a fraction of the visible pixels) make the capture invalid.
-MISMATCH_ABS = 3
-MISMATCH_FRAC = 0.002
-
-
-def depth_agrees(d_full: np.ndarray, d_obj: np.ndarray) -> np.ndarray:
-    """The spec's agreement test |d_full - d_obj| <= 1e-4 * d + 1e-4 (elementwise)."""
-    return np.abs(d_full - d_obj) <= 1e-4 * d_full + 1e-4
-
-
-def check_depth(depth: np.ndarray, path) -> np.ndarray:
-    """Reject NaN, negative and -inf depth (with pixel counts); map +inf to 0. Returns float32."""
-    d = np.asarray(depth)
-    if d.dtype != np.float32:
-        raise InputError(f"depth channel Z must be float32, got {d.dtype}", path)
-    nan = int(np.count_nonzero(np.isnan(d)))
-    neg = int(np.count_nonzero(d < 0))
-    if nan or neg:
-        parts = [f"{nan} NaN pixel(s)" if nan else "", f"{neg} negative or -inf pixel(s)" if neg else ""]
-        raise InputError("invalid depth: " + ", ".join(p for p in parts if p), path)
-    return np.where(np.isinf(d), np.float32(0), d).astype(np.float32, copy=False)
-
-
-def check_camera_frame(cf: CameraFrame, poses: FramePoses, where) -> None:
-    """Cross-file rules of one camera frame. ``where(part)`` names the file of part
-    ('instance', 'poses', or an object id) for the message."""
-    if cf.camera not in poses.world_from_camera:
-        raise InputError(f"no world_from_camera for camera {cf.camera!r}", where("poses"))
-    for oid in cf.objects:
-        if oid not in poses.objects:
-            raise InputError(f"object {oid} has a depth file but is not listed in poses.json", where(oid))
-    ids, counts = np.unique(cf.instance, return_counts=True)
-    for oid, count in zip(ids.tolist(), counts.tolist()):
-        if oid == 0:
-            continue
-        if oid not in poses.objects:
-            raise InputError(f"instance id {oid} is visible ({count} px) but not listed in poses.json",
-                             where("instance"))
-        od = cf.objects.get(oid)
-        if od is None:
-            raise InputError(f"instance id {oid} is visible ({count} px) but has no objects/{oid}.exr",
-                             where("instance"))
-        x0, y0, x1, y1 = od.window
-        vis_full = cf.instance == oid
-        inside = vis_full[y0:y1, x0:x1]
-        outside = count - int(np.count_nonzero(inside))
-        vis = inside & od.mask
-        missing = int(np.count_nonzero(inside & ~od.mask)) + outside
-        disagree = int(np.count_nonzero(~depth_agrees(cf.depth[y0:y1, x0:x1][vis], od.depth[vis])))
-        allowed = max(MISMATCH_ABS, int(MISMATCH_FRAC * count))
-        if missing > allowed:
-            raise InputError(f"object {oid}: {missing} of its {count} visible pixels lie outside its amodal "
-                             f"mask (allowed {allowed})", where(oid))
-        if disagree > allowed:
-            raise InputError(f"object {oid}: {disagree} of its {count} visible pixels have a depth that "
-                             f"disagrees with the full-scene depth (allowed {allowed})", where(oid))
-
+from ..io.files import read_png
+from .records import CAPTURE_FORMAT, CameraFrame, CaptureInfo, FramePoses, Intrinsics, ObjectDepth, ObjectPose
+from .rules import check_camera_frame, check_depth
 
 def _read_png(path: Path, shape, kinds=("uint8", "uint16"), channels=None) -> np.ndarray:
-    if not path.is_file():
-        raise InputError("file is missing", path)
-    import cv2        # here, not at import: a process that forks workers must not start OpenCV's threads
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputError("cannot decode PNG (truncated or not a PNG?)", path)
+    img = read_png(path, flags="unchanged")
     if img.dtype.name not in kinds:
         raise InputError(f"expected {' or '.join(kinds)} pixels, got {img.dtype}", path)
     want = shape if channels is None else shape + (channels,)
@@ -215,8 +154,3 @@ class DirectoryCapture:
             return odir / f"{part}.exr"
         check_camera_frame(cf, poses, where)
         return cf
-
-
-def open_capture(root) -> DirectoryCapture:
-    """Open a capture directory (validates ``capture.json`` now, each frame when it is read)."""
-    return DirectoryCapture(root)

@@ -5,7 +5,6 @@ converted at the reader boundary). Every record validates itself in ``__post_ini
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from collections.abc import Mapping
 from typing import Protocol
@@ -13,25 +12,9 @@ from typing import Protocol
 import numpy as np
 
 from ..geometry import check_intrinsics, check_pose
+from .rules import check_camera_frame
 
 CAPTURE_FORMAT = "asdflow-capture/1"
-
-
-def to_dict(record) -> dict:
-    """Plain-JSON dict of a record (numpy arrays become nested lists, int keys become strings)."""
-    def conv(x):
-        if dataclasses.is_dataclass(x):
-            return {f.name: conv(getattr(x, f.name)) for f in dataclasses.fields(x) if f.repr}
-        if isinstance(x, np.ndarray):
-            return x.tolist()
-        if isinstance(x, dict):
-            return {str(k): conv(v) for k, v in x.items()}
-        if isinstance(x, (list, tuple)):
-            return [conv(v) for v in x]
-        if isinstance(x, np.generic):
-            return x.item()
-        return x
-    return conv(record)
 
 
 @dataclass(frozen=True)
@@ -227,7 +210,6 @@ class InMemoryCapture:
         return self.frame_poses[frame]
 
     def camera_frame(self, frame: str, camera: str) -> CameraFrame:
-        from .reader import check_camera_frame
         cf = self.frames_by_camera[(frame, camera)]
         check_camera_frame(cf, self.frame_poses[frame],
                            lambda part: f"<{self.info.sequence}>/frames/{frame}/{camera}/{part}")

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import click
 
-from ..capture import open_capture
+from ..capture import DirectoryCapture
 from ..io.exr import COMPRESSION
 from ..flow import FlowOptions
 from ..pipeline import run_capture
@@ -25,7 +25,7 @@ from ..schema import DIRECTION_CHOICES, OVERFLOW_POLICIES
               help="lossless EXR compression (zstd: about 5x smaller and 3x faster to write than zip)")
 def from_capture(capture, out, cameras, frames, levels, overflow, min_visible_pixels, direction, compression):
     """Turn CAPTURE (asdflow-capture/1) into ground-truth samples under --out."""
-    source = open_capture(capture)
+    source = DirectoryCapture(capture)
     opts = FlowOptions(levels=levels, overflow=overflow, min_visible_pixels=min_visible_pixels)
     update, close = progress_bar("samples")
     try:

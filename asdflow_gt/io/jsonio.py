@@ -1,11 +1,15 @@
 """JSON files of the project: one canonical encoding (sorted keys, no NaN) written atomically, a
-reader whose errors name the file, and the short content hash of a config."""
+reader whose errors name the file, the plain-JSON form of a record, and the short content hash of
+a config."""
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import re
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import InputError
 from .files import write_bytes
@@ -36,6 +40,23 @@ def read_json(path):
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"not valid JSON ({exc})", path) from None
+
+
+def to_dict(record) -> dict:
+    """Plain-JSON dict of a record (numpy arrays become nested lists, int keys become strings)."""
+    def conv(x):
+        if dataclasses.is_dataclass(x):
+            return {f.name: conv(getattr(x, f.name)) for f in dataclasses.fields(x) if f.repr}
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        if isinstance(x, dict):
+            return {str(k): conv(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [conv(v) for v in x]
+        if isinstance(x, np.generic):
+            return x.item()
+        return x
+    return conv(record)
 
 
 def short_hash(obj) -> str:

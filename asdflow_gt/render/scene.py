@@ -60,7 +60,8 @@ import numpy as np
 import yaml
 
 from ..analytic import CAMERA_AXES_FORWARD, rot_z
-from ..capture.records import Intrinsics, to_dict
+from ..capture.records import Intrinsics
+from ..io import to_dict
 from ..errors import InputError
 from ..io import short_hash
 
