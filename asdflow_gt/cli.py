@@ -47,6 +47,17 @@ def cli():
     """Ground truth for amodal optical flow (layered, occlusion-ordered flow M0..M7)."""
 
 
+def _flag_namer(argv):
+    """``param -> '--option'`` for the options of the command that ran (for suggestions)."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    name = next((a for a in args if not a.startswith("-")), None)
+    if name not in COMMANDS:
+        return None
+    command = cli.get_command(None, name)
+    flags = {p.name: p.opts[0] for p in command.params if isinstance(p, click.Option)}
+    return flags.get
+
+
 def main(argv=None) -> int:
     try:
         rv = cli.main(args=argv, prog_name="asdflow-gt", standalone_mode=False)
@@ -63,7 +74,7 @@ def main(argv=None) -> int:
         click.echo(f"asdflow-gt: error: {exc.format_message()}", err=True)
         return 2
     except InputError as exc:                  # bad input only: a bug of ours keeps its traceback
-        click.echo(f"asdflow-gt: error: {exc}", err=True)
+        click.echo(f"asdflow-gt: error: {exc.line(_flag_namer(argv))}", err=True)
         return 2
     except WorkerError as exc:
         click.echo(f"asdflow-gt: error: {exc}", err=True)

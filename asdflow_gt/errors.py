@@ -1,17 +1,52 @@
-"""Errors a user can act on. The CLI turns each into one line on stderr and exit code 2."""
+"""Errors a user can act on. The CLI turns each into one line on stderr and exit code 2.
+
+The library speaks of its own parameters. Where a message suggests another value for one
+(``missing_rgb='grey'``), it says so through :class:`Suggestion`, and the command line shows
+the option of the same name instead (``--missing-rgb grey``).
+"""
 from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Suggestion:
+    """Another value for a parameter that would get past the error: ``param`` (a library keyword,
+    also the name of the command-line option that sets it), ``value``, and what it does."""
+    param: str
+    value: object
+    effect: str = ""
+
+    def text(self, flag_of=None) -> str:
+        flag = flag_of(self.param) if flag_of else None
+        setting = f"{flag} {self.value}" if flag else f"{self.param}={self.value!r}"
+        return f"{setting} {self.effect}".strip()
 
 
 class InputError(ValueError):
     """Bad input (a capture, a sample, a prediction, a config): the message names the file and the problem."""
 
-    def __init__(self, message: str, path=None):
+    def __init__(self, message: str, path=None, *, param: str | None = None,
+                 suggestion: Suggestion | None = None):
         self.path = None if path is None else str(path)
-        super().__init__(f"{self.path}: {message}" if self.path else message)
+        self.message = message
+        self.param = param
+        self.suggestion = suggestion
+        super().__init__(self.line())
+
+    def line(self, flag_of=None) -> str:
+        """The one-line message. ``param`` (the parameter whose value is wrong) opens it, and
+        ``flag_of(param)`` gives a parameter's command-line option to name instead."""
+        text = self.message
+        if self.param:
+            text = f"{(flag_of(self.param) if flag_of else None) or self.param} {text}"
+        if self.suggestion is not None:
+            text = f"{text} ({self.suggestion.text(flag_of)})"
+        return f"{self.path}: {text}" if self.path else text
 
 
 class LevelOverflowError(InputError):
-    """More occlusion levels than the sample format holds, with ``--overflow error``."""
+    """More occlusion levels than the sample format holds, with the overflow policy 'error'."""
 
 
 class WorkerError(RuntimeError):

@@ -23,7 +23,7 @@ def parse_frames(spec: str | None, n_frames: int) -> range:
         a, b = spec.split(":")
         return range(*slice(int(a) if a else None, int(b) if b else None).indices(n_frames))
     except ValueError:
-        raise InputError(f"--frames must look like A:B (frame indices), got {spec!r}") from None
+        raise InputError(f"must look like A:B (a slice of frame indices), got {spec!r}", param="frames") from None
 
 
 @dataclass
@@ -49,6 +49,9 @@ def sample_pairs(source: CaptureSource, cameras=None, frames: str | None = None,
         if c not in info.cameras:
             raise InputError(f"unknown camera {c!r}; the capture has {', '.join(info.cameras)}")
     idx = list(parse_frames(frames, len(info.frames)))
+    if len(idx) < 2:
+        raise InputError(f"{frames!r} selects {len(idx)} of the capture's {len(info.frames)} frames; a sample "
+                         f"needs a pair", param="frames")
     dirs = directions_of(direction)
     jobs = []
     for cam in cams:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import LevelOverflowError
+from .errors import LevelOverflowError, Suggestion
 from .schema import check_overflow
 
 
@@ -143,7 +143,8 @@ def stratify(footprints: list[Footprint], max_level: int = 7, overflow: str = "d
         if level[n] > max_level:
             if overflow == "error":
                 raise LevelOverflowError(f"object {n} lands at occlusion level {level[n]}, beyond the "
-                                         f"last level {max_level} (overflow policy 'error'; 'drop' drops and records it)")
+                                         f"last level {max_level}",
+                                         suggestion=Suggestion("overflow", "drop", "drops and records such objects"))
             result.dropped.append((n, level[n]))
         else:
             result.levels[n] = level[n]

@@ -150,7 +150,7 @@ def test_overflow_policy_from_the_cli(tmp_path, cap, capsys):
     rc = run(cap, tmp_path / "err", "--levels", "3", "--overflow", "error")
     err = expect_error(capsys, rc, "object 12 lands at occlusion level 3",
                        "sequence analytic_0000, camera front, frame 000000 -> 000001 (forward)")
-    assert len(err.strip().splitlines()) == 1 and "--overflow" not in err.replace("'error'", "")
+    assert len(err.strip().splitlines()) == 1 and "(--overflow drop drops and records such objects)" in err
     assert files(tmp_path / "err") == []
 
 
@@ -194,3 +194,15 @@ def test_every_command_reports_a_missing_input_in_one_line(tmp_path, args):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and str(x) in lines[0] and "Traceback" not in r.stderr, r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_library_errors_speak_of_parameters_and_the_cli_of_options(tmp_path, cap, capsys):
+    from asdflow_gt.capture import DirectoryCapture
+    from asdflow_gt.errors import InputError
+    from asdflow_gt.pipeline import run_capture
+    with pytest.raises(InputError) as exc:
+        run_capture(DirectoryCapture(cap), tmp_path / "lib", frames="5:9")
+    assert str(exc.value).startswith("frames '5:9' selects 0 of the capture's 3 frames") and "--" not in str(exc.value)
+    err = expect_error(capsys, run(cap, tmp_path / "cli", "--frames", "5:9"), "--frames '5:9' selects 0")
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "cli").exists() and not (tmp_path / "lib").exists()

@@ -181,3 +181,15 @@ def test_frame_picture_does_not_draw_on_the_capture():
     assert pic.shape == (2 * 54, 3 * 96, 3)
     assert np.array_equal(cf.rgb, before)
     assert not np.array_equal(pic[:54, :96], before)      # the label is on the picture
+
+
+def test_render_sequence_help_states_the_town_defaults():
+    """The defaults live in town_scene's signature; the option help that repeats them must agree."""
+    import inspect
+
+    from asdflow_gt.commands.render_sequence import render_sequence
+    from asdflow_gt.render.town import town_scene
+    sig = inspect.signature(town_scene).parameters
+    helps = {p.name: p.help for p in render_sequence.params}
+    assert f"[default: {sig['n_frames'].default}," in helps["frames"]
+    assert f"[default: {sig['width'].default}x{sig['height'].default}," in helps["resolution"]

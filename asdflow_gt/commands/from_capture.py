@@ -8,7 +8,7 @@ from ..io.exr import COMPRESSION
 from ..flow import FlowOptions
 from ..pipeline import run_capture
 from .progress import progress_bar
-from ..schema import DIRECTION_CHOICES, OVERFLOW_POLICIES
+from ..schema import DIRECTION_CHOICES, NUM_LEVELS, OVERFLOW_POLICIES
 
 
 @click.command("from-capture")
@@ -16,9 +16,10 @@ from ..schema import DIRECTION_CHOICES, OVERFLOW_POLICIES
 @click.option("--out", required=True, type=click.Path(), help="sample directory to write")
 @click.option("--cameras", default=None, help="comma-separated camera names (default: all)")
 @click.option("--frames", default=None, help="A:B, a python slice over frame indices (default: all)")
-@click.option("--levels", default=8, show_default=True, type=click.IntRange(2, 8), help="levels M0..M{levels-1}")
-@click.option("--overflow", default="drop", show_default=True, type=click.Choice(OVERFLOW_POLICIES))
-@click.option("--min-visible-pixels", default=1, show_default=True, type=click.IntRange(0))
+@click.option("--levels", default=FlowOptions.levels, show_default=True, type=click.IntRange(2, NUM_LEVELS),
+              help="levels M0..M{levels-1}")
+@click.option("--overflow", default=FlowOptions.overflow, show_default=True, type=click.Choice(OVERFLOW_POLICIES))
+@click.option("--min-visible-pixels", default=FlowOptions.min_visible_pixels, show_default=True, type=click.IntRange(0))
 @click.option("--direction", default="forward", show_default=True,
               type=click.Choice(DIRECTION_CHOICES))
 @click.option("--compression", default="zip", show_default=True, type=click.Choice(sorted(COMPRESSION)),

@@ -9,7 +9,7 @@ import click
 from ..errors import InputError
 from ..flow import FlowOptions
 from .progress import progress_bar
-from ..schema import DIRECTION_CHOICES
+from ..schema import DIRECTION_CHOICES, NUM_LEVELS
 
 
 def _resolution(value: str | None):
@@ -38,7 +38,7 @@ def _resolution(value: str | None):
 @click.option("--save-scene", default=None, type=click.Path(dir_okay=False),
               help="write the scene that is rendered to this YAML/JSON file")
 @click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTION_CHOICES))
-@click.option("--levels", default=8, show_default=True, type=click.IntRange(2, 8))
+@click.option("--levels", default=FlowOptions.levels, show_default=True, type=click.IntRange(2, NUM_LEVELS))
 @click.option("--compare-full-frame", is_flag=True,
               help="also render every object of frame 0 at full frame and report the comparison with its crop")
 @click.option("--no-pictures", is_flag=True, help="skip the PNG pictures")
@@ -63,8 +63,8 @@ def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_
     if scene_file is not None:
         scene = load_scene(scene_file)
     else:
-        w, h = res or (480, 270)
-        scene = town_scene(seed or 0, n_frames=frames or 10, width=w, height=h)
+        size = {"width": res[0], "height": res[1]} if res else {}
+        scene = town_scene(seed or 0, **({"n_frames": frames} if frames else {}), **size)
     try:
         scene = scene.with_overrides(n_frames=frames, cameras=cams, resolution=res)
     except ValueError as exc:

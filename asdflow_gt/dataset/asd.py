@@ -32,7 +32,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, Suggestion
 from ..sample import Sample
 from ..io import atomic_path, write_json
 
@@ -161,8 +161,8 @@ class AsdExporter:
     def _image(self, path: Path, rgb: np.ndarray | None, shape, key: str) -> None:
         if rgb is None:
             if self.missing_rgb == "error":
-                raise InputError(f"{key}: no RGB frame; the AmodalSynthDrive layout needs both frames as JPEG "
-                                 f"(use --missing-rgb grey for placeholders)")
+                raise InputError(f"{key}: no RGB frame; the AmodalSynthDrive layout needs both frames as JPEG",
+                                 suggestion=Suggestion("missing_rgb", "grey", "writes mid-grey placeholders"))
             rgb = np.full(shape + (3,), 128, np.uint8)
             self.counts["placeholder_images"] += 1
         else:

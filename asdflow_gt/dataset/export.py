@@ -112,10 +112,10 @@ def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "err
 
     ``progress(n_done)`` after each sample. ``split`` / ``missing_rgb``: asd only (see :mod:`.asd`)."""
     if fmt not in FORMATS:
-        raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+        raise ValueError(f"fmt must be one of {', '.join(FORMATS)}, got {fmt!r}")
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise InputError("export directory exists and is not empty; remove it or choose another --out", out)
+        raise InputError("export directory exists and is not empty; remove it or export to another folder", out)
     samples = iter_samples(data, "forward")
     with staged_replacement(out, "export folder") as tmp:
         if fmt == "kitti":

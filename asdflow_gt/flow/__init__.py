@@ -94,7 +94,7 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
                                   max_level=options.levels - 1, overflow=options.overflow)
     except LevelOverflowError as exc:
         raise LevelOverflowError(f"sequence {source.info.sequence}, camera {camera}, frame {frame0} -> "
-                                 f"{frame1} ({direction}): {exc}") from None
+                                 f"{frame1} ({direction}): {exc.message}", suggestion=exc.suggestion) from None
     H, W = cf0.intrinsics.shape
     levels_present = sorted(set(stratification.levels.values()))
     for n in levels_present:
