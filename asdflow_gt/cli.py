@@ -92,5 +92,9 @@ def entry() -> int:
     return main()
 
 
+__all__ = ["COMMANDS", "LazyGroup", "cli", "entry", "main"]
+
+
 if __name__ == "__main__":
     sys.exit(entry())
+

@@ -52,3 +52,6 @@ class LevelOverflowError(InputError):
 class WorkerError(RuntimeError):
     """A worker process died (killed, out of memory, a crash in native code): the run stops, and a
     rerun resumes it. The CLI prints the message and exits with code 1."""
+
+
+__all__ = ["InputError", "LevelOverflowError", "Suggestion", "WorkerError"]

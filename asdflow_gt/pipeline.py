@@ -132,3 +132,6 @@ def _count(summary: Summary, sample) -> None:
             summary.objects_per_level[o["level"]] += 1
     summary.dropped += len(sample.meta["dropped_objects"])
     summary.broken_edges += len(sample.meta["broken_cycle_edges"])
+
+
+__all__ = ["Summary", "compute_samples", "parse_frames", "run_capture", "sample_pairs"]

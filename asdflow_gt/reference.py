@@ -86,3 +86,6 @@ def dense_layers(source: CaptureSource, frame0: str, frame1: str, camera: str, *
             layer["class"][m] = p0.objects[oid].class_id
         out.update({f"M{n}.{f}": a for f, a in layer.items()})
     return out
+
+
+__all__ = ["dense_layers"]

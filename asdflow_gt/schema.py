@@ -55,3 +55,8 @@ def check_overflow(policy: str) -> str:
     if policy not in OVERFLOW_POLICIES:
         raise ValueError(f"overflow policy must be one of {', '.join(OVERFLOW_POLICIES)}, got {policy!r}")
     return policy
+
+
+__all__ = ["DIRECTIONS", "DIRECTION_CHOICES", "DIRECTION_INFIX", "FULL_CHANNELS", "LEVEL_FIELDS",
+           "M0_CHANNELS", "NUM_LEVELS", "OVERFLOW_POLICIES", "SAMPLE_FORMAT", "channel_dtype",
+           "check_direction", "check_overflow", "directions_of", "level_channels"]

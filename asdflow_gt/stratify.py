@@ -149,3 +149,6 @@ def stratify(footprints: list[Footprint], max_level: int = 7, overflow: str = "d
         else:
             result.levels[n] = level[n]
     return result
+
+
+__all__ = ["Edge", "Footprint", "Stratification", "greedy_acyclic", "occlusion_edges", "stratify"]

@@ -154,3 +154,6 @@ class DirectoryCapture:
             return odir / f"{part}.exr"
         check_camera_frame(cf, poses, where)
         return cf
+
+
+__all__ = ["DirectoryCapture"]

@@ -214,3 +214,7 @@ class InMemoryCapture:
         check_camera_frame(cf, self.frame_poses[frame],
                            lambda part: f"<{self.info.sequence}>/frames/{frame}/{camera}/{part}")
         return cf
+
+
+__all__ = ["CAPTURE_FORMAT", "CameraFrame", "CaptureInfo", "CaptureSource", "FramePoses", "InMemoryCapture",
+           "Intrinsics", "ObjectDepth", "ObjectPose"]

@@ -66,3 +66,6 @@ def _write_frames(source: CaptureSource, tmp: Path, compression: str, depth: str
                 write_png(cdir / "semantic.png", cf.semantic.astype(np.uint16))
             if cf.rgb is not None:
                 write_png(cdir / "rgb.png", cf.rgb)
+
+
+__all__ = ["write_capture"]

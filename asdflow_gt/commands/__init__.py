@@ -1,1 +1,4 @@
 """One module per CLI command (argument parsing only)."""
+
+
+__all__ = []

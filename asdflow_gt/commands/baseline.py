@@ -26,3 +26,6 @@ def baseline(method, data, out, masks, direction):
     summary = run_baseline(bar, out, method, masks_root=None if masks == "gt" else masks,
                            direction=direction, data=data)
     click.echo(f"{summary.line()} -> {out}")
+
+
+__all__ = ["baseline"]

@@ -42,3 +42,6 @@ def build_split(split, out, jobs, scheduler, cluster, only, quiet, verbose):
     finally:
         close()
     click.echo(f"{cfg.name}: {summary.line()} -> {out}")
+
+
+__all__ = ["build_split"]

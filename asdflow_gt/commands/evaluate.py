@@ -35,3 +35,6 @@ def evaluate(gt, pred, protocol, direction, out):
     click.echo(report_table(ev))
     if out:
         click.echo(f"report -> {write_report(report_dict(ev), out)}")
+
+
+__all__ = ["evaluate", "sample_count"]

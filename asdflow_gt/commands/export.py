@@ -27,3 +27,6 @@ def export(data, fmt, out, split, missing_rgb):
     finally:
         close()
     click.echo(report.line())
+
+
+__all__ = ["export"]

@@ -36,3 +36,6 @@ def from_capture(capture, out, cameras, frames, levels, overflow, min_visible_pi
     finally:
         close()
     click.echo(f"{source.info.sequence}: {summary.line()} -> {out}")
+
+
+__all__ = ["from_capture"]

@@ -23,3 +23,6 @@ def pack(data, out, shard_size):
     c = m["counts"]
     click.echo(f"pack: {c['keys']} keys ({c['forward']} forward, {c['backward']} backward samples) in "
                f"{c['shards']} shards, {c['bytes']} bytes -> {out}")
+
+
+__all__ = ["pack"]

@@ -33,3 +33,6 @@ def progress_iter(iterable, label: str, length: int | None = None):
         return
     with click.progressbar(iterable, length=length, label=label, file=sys.stderr) as bar:
         yield from bar
+
+
+__all__ = ["progress_bar", "progress_iter"]

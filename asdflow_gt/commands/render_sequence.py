@@ -100,3 +100,6 @@ def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_
                f"objects per level {lv}; depth within 1e-3: {c.get('fraction_within_1e-3', 0):.4f}, "
                f"photometric warped/unwarped {photo.get('warped_mae', 0):.2f}/{photo.get('unwarped_mae', 0):.2f}; "
                f"{report['seconds']['total']:.1f} s -> {out}/{scene.name}/report.json")
+
+
+__all__ = ["render_sequence"]

@@ -37,3 +37,6 @@ def show(target, out, direction, max_flow):
         raise click.UsageError("give SAMPLE_FILE or DATA KEY")
     path = write_picture(sample, Path(out), max_flow=max_flow)
     click.echo(f"show {sample.key} ({sample.direction}, levels {sample.levels}) -> {path}")
+
+
+__all__ = ["show"]

@@ -31,3 +31,6 @@ def stats(data, kitti, out, direction, jobs):
                  + ", ".join(f"{h} JS {v['js']:.3f} nats W1 {v['wasserstein']:.3g}"
                              for h, v in d.items() if v))
     click.echo(f"{line} -> {out}")
+
+
+__all__ = ["stats"]

@@ -55,3 +55,6 @@ def track(data, out, degrade, seed, p_drop, spurious_rate, max_radius, min_iou, 
     line = " | ".join(f"{m}: PQ {report[m]['PQ']:.2f} TQ {report[m]['TQ']:.2f} PAT {report[m]['PAT']:.2f}"
                       for m in ("modal", "amodal"))
     click.echo(f"{report['frames']} frames, {len(report['scenes'])} sequence/cameras; {line} -> {out}")
+
+
+__all__ = ["track"]

@@ -27,3 +27,6 @@ def verify(data, as_json):
         click.echo(report.summary())
     if not report.ok:
         click.get_current_context().exit(1)
+
+
+__all__ = ["verify"]

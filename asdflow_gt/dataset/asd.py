@@ -222,3 +222,7 @@ class AsdExporter:
         counts = dict(self.counts)
         counts["unmapped_classes"] = sorted(self.unmapped)
         return counts
+
+
+__all__ = ["CLASS_IDS", "LOADER_LIMIT", "MAX_FLOW", "MIN_FLOW", "PATHS", "SPLITS", "SPLIT_FILE",
+           "AsdExporter", "asd_frame", "decode", "encode", "loader_valid", "read_flow_png"]

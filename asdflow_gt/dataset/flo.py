@@ -41,3 +41,6 @@ def write_flo(path, flow: np.ndarray, valid: np.ndarray | None = None) -> None:
         f[~np.asarray(valid).astype(bool)] = UNKNOWN
     h, w = f.shape[:2]
     write_bytes(path, MAGIC.astype("<f4").tobytes() + np.array([w, h], "<i4").tobytes() + f.astype("<f4").tobytes())
+
+
+__all__ = ["MAGIC", "UNKNOWN", "read_flo", "write_flo"]

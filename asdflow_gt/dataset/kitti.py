@@ -60,3 +60,7 @@ def write_kitti_flow(path, flow: np.ndarray, valid: np.ndarray) -> int:
     rgb, clamped = encode(flow, valid)
     write_png(path, rgb)
     return clamped
+
+
+__all__ = ["MAX_FLOW", "MIN_FLOW", "OFFSET", "SCALE", "decode", "encode", "read_kitti_flow",
+           "write_kitti_flow"]

@@ -22,7 +22,7 @@ from ..sample import Sample
 from ..schema import NUM_LEVELS, check_overflow
 from ..stratify import Footprint, stratify
 from .buffers import SampleBuffers
-from .kernels import folded_transform, max_depth_2x2, rigid_flow, window_flow
+from .kernels import folded_transform, max_depth_2x2, rigid_flow
 from .layers import background_layer, full_layer, level_layer, object_flows
 from .meta import SampleParts, config_hash, sample_meta
 
@@ -108,5 +108,4 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
                   meta=meta, direction=direction, rgb=cf0.rgb if direction == "forward" else None)
 
 
-__all__ = ["FlowOptions", "SampleBuffers", "compute_sample", "config_hash", "folded_transform", "rigid_flow",
-           "window_flow"]
+__all__ = ["FlowOptions", "SampleBuffers", "compute_sample", "config_hash", "folded_transform", "rigid_flow"]

@@ -123,3 +123,5 @@ def read_channels(path, names=None, full_frame: bool = False, *, stream=None):
         return out, (0, 0), size
     return chans, (x0, y0), size
 
+
+__all__ = ["COMPRESSION", "read_channels", "write_channels"]

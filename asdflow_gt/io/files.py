@@ -84,3 +84,6 @@ def swap_folder(stage: Path, final: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
     else:
         stage.rename(final)
+
+
+__all__ = ["atomic_path", "read_png", "swap_folder", "write_bytes", "write_png"]

@@ -62,3 +62,6 @@ def to_dict(record) -> dict:
 def short_hash(obj) -> str:
     """The first 16 hex digits of the sha256 of ``obj``'s compact sorted-key JSON (config hashes)."""
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
+
+
+__all__ = ["json_bytes", "read_json", "short_hash", "to_dict", "write_json"]

@@ -57,3 +57,6 @@ def native_output_captured():
                     os.dup2(saved, fd)
                     os.close(saved)
                 _native_saved.clear()
+
+
+__all__ = ["native_output_captured"]

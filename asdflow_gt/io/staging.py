@@ -82,3 +82,6 @@ def staged_output(out, what: str = "output folder"):
 def staged_replacement(out, what: str = "output folder"):
     """Like :func:`staged_output`, but on success the staged folder replaces ``out`` as a whole."""
     return _staged(out, what, swap_folder)
+
+
+__all__ = ["check_output_dir", "first_missing", "staged_output", "staged_replacement"]
