@@ -73,8 +73,28 @@ def check_sample(sample: Sample, key: str | None = None) -> list[str]:
     meta counts, bounding box and class match the channels, its visible part is where
     ``full.instance`` shows it; ``full.instance`` names only objects of meta; and the levels follow
     the stratification rule from meta's edges (:func:`_check_levels`)."""
-    out = []
     ch, meta = sample.channels, sample.meta
+    out = _check_identity(sample, key)
+    problems, by_level = _check_level_list(sample)
+    out.extend(problems)
+    if by_level is None:
+        return out
+    out.extend(_check_values(ch))
+    out.extend(_check_standard_layer(ch))
+    for n in meta["levels"]:
+        out.extend(_check_level_layer(ch, n, by_level.get(n, [])))
+    known = {int(o["instance_id"]) for o in meta.get("objects", []) if "instance_id" in o}
+    unknown = sorted(set(np.unique(ch["full.instance"]).tolist()) - known - {0})
+    if unknown:
+        out.append(f"full.instance holds instance(s) {unknown[:10]} that meta does not list")
+    out.extend(_check_levels(meta))
+    return out
+
+
+def _check_identity(sample: Sample, key: str | None) -> list[str]:
+    """Meta format, key, direction and image size agree with the sample and its RGB frames."""
+    out = []
+    meta = sample.meta
     if meta.get("format", SAMPLE_FORMAT) != SAMPLE_FORMAT:
         out.append(f"meta format {meta.get('format')!r}, expected {SAMPLE_FORMAT!r}")
     meta_key = f"{meta.get('sequence')}/{meta.get('camera')}/{meta.get('frame')}"
@@ -89,74 +109,89 @@ def check_sample(sample: Sample, key: str | None = None) -> list[str]:
         img = getattr(sample, name)
         if img is not None and img.shape != (H, W, 3):
             out.append(f"{name}.png is {img.shape[1]}x{img.shape[0]}, the flow {W}x{H}")
+    return out
+
+
+def _check_level_list(sample: Sample) -> tuple[list[str], dict | None]:
+    """Meta ``levels`` is well formed and equals the channels' and the stratified objects' levels.
+    Returns the problems and the objects by level (None when the levels cannot be trusted)."""
+    ch, meta = sample.channels, sample.meta
     levels = meta.get("levels")
     if not (isinstance(levels, list) and levels and levels[0] == 0 and all(isinstance(n, int) for n in levels)
             and levels == sorted(set(levels)) and levels[-1] < NUM_LEVELS):
-        out.append(f"meta levels {levels!r} must be increasing integers 0..{NUM_LEVELS - 1} starting at 0")
-        return out
+        return [f"meta levels {levels!r} must be increasing integers 0..{NUM_LEVELS - 1} starting at 0"], None
     chan_levels = sorted({int(c.split(".")[0][1:]) for c in ch if c.startswith("M")})
     if chan_levels != levels:
-        out.append(f"meta levels {levels} but the EXR has channels of levels {chan_levels}")
-        return out
-    objects = meta.get("objects", [])
+        return [f"meta levels {levels} but the EXR has channels of levels {chan_levels}"], None
     by_level: dict[int, list] = {}
-    for o in objects:
+    for o in meta.get("objects", []):
         if o.get("level") is not None and "dropped_level" not in o:
             by_level.setdefault(int(o["level"]), []).append(o)
     obj_levels = [0] + sorted(by_level)
     if obj_levels != levels:
-        out.append(f"meta levels {levels} but its objects are at levels {obj_levels}")
+        return [f"meta levels {levels} but its objects are at levels {obj_levels}"], by_level
+    return [], by_level
+
+
+def _check_values(ch: dict) -> list[str]:
+    """Masks are 0/1 and flow is finite, in every channel."""
+    out = []
     for name, a in ch.items():
         if name.split(".")[1] in BINARY_FIELDS and a.size and a.max() > 1:
             out.append(f"{name} must be 0/1, has values up to {int(a.max())}")
         if name.endswith((".u", ".v")) and not np.isfinite(a).all():
             out.append(f"{name} has {_count(~np.isfinite(a))} non-finite values")
-    for layer in ["full"] + [f"M{n}" for n in levels]:
-        valid = ch[f"{layer}.valid"] > 0
-        moving = ((ch[f"{layer}.u"] != 0) | (ch[f"{layer}.v"] != 0)) & ~valid
-        if moving.any():
-            out.append(f"{layer}: u, v nonzero at {_count(moving)} pixels outside valid")
-        if layer == "full":
-            n = _count((ch["full.noc"] > 0) & ~valid)
-            if n:
-                out.append(f"full.noc set at {n} pixels outside full.valid")
-            continue
-        mask = ch[f"{layer}.mask"] > 0
-        n = _count(valid & ~mask)
-        if n:
-            out.append(f"{layer}.valid set at {n} pixels outside {layer}.mask")
-        if layer == "M0":
-            continue
-        n = _count((ch[f"{layer}.visible"] > 0) & ~mask)
-        if n:
-            out.append(f"{layer}.visible set at {n} pixels outside {layer}.mask")
-        inst = ch[f"{layer}.instance"]
-        n = _count((inst > 0) != mask)
-        if n:
-            out.append(f"{layer}.instance is nonzero off the mask (or zero on it) at {n} pixels")
-        n = _count((ch[f"{layer}.class"] > 0) & ~mask)
-        if n:
-            out.append(f"{layer}.class set at {n} pixels outside {layer}.mask")
-        lvl = int(layer[1:])
-        ids, counts = np.unique(inst[mask], return_counts=True)
-        have = dict(zip(ids.tolist(), counts.tolist()))
-        expected = {int(o["instance_id"]): int(o["amodal_pixels"]) for o in by_level.get(lvl, [])}
-        stray = sorted(set(have) - set(expected))
-        if stray:
-            out.append(f"{layer} holds instance(s) {stray} that meta does not place at level {lvl}")
-        short = {i: (have.get(i, 0), px) for i, px in expected.items() if have.get(i, 0) != px}
-        if short:
-            detail = ", ".join(f"{i}: {h} of {px}" for i, (h, px) in sorted(short.items()))
-            out.append(f"objects of level {lvl} overlap or lost pixels (pixels in {layer} vs meta amodal_pixels: {detail})")
-        total = sum(expected.values())
-        if total != _count(mask) and not short:
-            out.append(f"{layer}.mask has {_count(mask)} pixels, its objects {total}: objects overlap")
-        out.extend(_check_objects(ch, layer, by_level.get(lvl, [])))
-    known = {int(o["instance_id"]) for o in objects if "instance_id" in o}
-    unknown = sorted(set(np.unique(ch["full.instance"]).tolist()) - known - {0})
-    if unknown:
-        out.append(f"full.instance holds instance(s) {unknown[:10]} that meta does not list")
-    out.extend(_check_levels(meta))
+    return out
+
+
+def _zero_flow_outside_valid(ch: dict, layer: str) -> list[str]:
+    moving = ((ch[f"{layer}.u"] != 0) | (ch[f"{layer}.v"] != 0)) & ~(ch[f"{layer}.valid"] > 0)
+    return [f"{layer}: u, v nonzero at {_count(moving)} pixels outside valid"] if moving.any() else []
+
+
+def _check_standard_layer(ch: dict) -> list[str]:
+    out = _zero_flow_outside_valid(ch, "full")
+    n = _count((ch["full.noc"] > 0) & ~(ch["full.valid"] > 0))
+    if n:
+        out.append(f"full.noc set at {n} pixels outside full.valid")
+    return out
+
+
+def _check_level_layer(ch: dict, level: int, objects: list) -> list[str]:
+    """One level's channels: flow 0 outside valid, valid (and visible) within the mask, ids
+    exactly on the mask; for n >= 1 its objects (meta) tile the mask without overlap."""
+    layer = f"M{level}"
+    out = _zero_flow_outside_valid(ch, layer)
+    mask = ch[f"{layer}.mask"] > 0
+    n = _count((ch[f"{layer}.valid"] > 0) & ~mask)
+    if n:
+        out.append(f"{layer}.valid set at {n} pixels outside {layer}.mask")
+    if level == 0:
+        return out
+    n = _count((ch[f"{layer}.visible"] > 0) & ~mask)
+    if n:
+        out.append(f"{layer}.visible set at {n} pixels outside {layer}.mask")
+    inst = ch[f"{layer}.instance"]
+    n = _count((inst > 0) != mask)
+    if n:
+        out.append(f"{layer}.instance is nonzero off the mask (or zero on it) at {n} pixels")
+    n = _count((ch[f"{layer}.class"] > 0) & ~mask)
+    if n:
+        out.append(f"{layer}.class set at {n} pixels outside {layer}.mask")
+    ids, counts = np.unique(inst[mask], return_counts=True)
+    have = dict(zip(ids.tolist(), counts.tolist()))
+    expected = {int(o["instance_id"]): int(o["amodal_pixels"]) for o in objects}
+    stray = sorted(set(have) - set(expected))
+    if stray:
+        out.append(f"{layer} holds instance(s) {stray} that meta does not place at level {level}")
+    short = {i: (have.get(i, 0), px) for i, px in expected.items() if have.get(i, 0) != px}
+    if short:
+        detail = ", ".join(f"{i}: {h} of {px}" for i, (h, px) in sorted(short.items()))
+        out.append(f"objects of level {level} overlap or lost pixels (pixels in {layer} vs meta amodal_pixels: {detail})")
+    total = sum(expected.values())
+    if total != _count(mask) and not short:
+        out.append(f"{layer}.mask has {_count(mask)} pixels, its objects {total}: objects overlap")
+    out.extend(_check_objects(ch, layer, objects))
     return out
 
 
