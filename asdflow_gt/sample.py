@@ -187,8 +187,21 @@ def member_path(root, key: str, extension: str) -> Path:
 
 
 def write_sample(sample: Sample, root, compression: str = "zip") -> dict:
-    """Write a sample under ``root`` (its members as files, meta.json renamed into place last);
-    returns ``{flow, meta, rgb, rgb1}`` -> the final paths written."""
+    """Write a sample under ``root`` as ``{root}/{sequence}/{camera}/{frame}[.backward].*`` files.
+
+    Parameters
+    ----------
+    sample : Sample
+    root : path
+        The sample directory (created if needed).
+    compression : str
+        The EXR's lossless compression ('zip', the default, or 'zstd', ...).
+
+    Returns
+    -------
+    dict
+        ``{'flow', 'meta', 'rgb', 'rgb1'}`` -> the paths written (the RGB ones where the sample has them).
+    """
     members = encode_sample(sample, compression)
     names = dict(zip(member_extensions(sample.direction), ("flow", "meta")), **{"rgb.png": "rgb", "rgb1.png": "rgb1"})
     order = sorted(members, key=lambda ext: ext.endswith("meta.json"))
@@ -208,7 +221,20 @@ def write_sample(sample: Sample, root, compression: str = "zip") -> dict:
 
 
 def read_sample(path, direction: str | None = None) -> Sample:
-    """Read a sample from its ``.flow.exr`` or ``.meta.json`` path (or the path without suffix)."""
+    """Read one sample of a sample directory.
+
+    Parameters
+    ----------
+    path : path
+        Its ``.flow.exr`` or ``.meta.json`` file (or the path without those suffixes).
+    direction : str, optional
+        Taken from the file name by default (``.backward.`` = backward).
+
+    Returns
+    -------
+    Sample
+        :class:`~asdflow_gt.errors.InputError` naming the file when one is missing or broken.
+    """
     path = Path(path)
     name = path.name
     for suffix in (".backward.flow.exr", ".backward.meta.json", ".flow.exr", ".meta.json"):

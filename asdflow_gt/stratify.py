@@ -127,7 +127,36 @@ def _topological(nodes: list[int], succ: dict) -> list[int]:
 
 
 def stratify(footprints: list[Footprint], max_level: int = 7, overflow: str = "drop") -> Stratification:
-    """Assign occlusion levels 1..max_level to the objects of ``footprints`` (see module doc)."""
+    """Assign occlusion levels 1..max_level to the objects of ``footprints`` (see module doc).
+
+    Parameters
+    ----------
+    footprints : list of Footprint
+        Each object's amodal depth crop: ``depth`` (h, w) float32 metres at (x0, y0), 0 outside
+        the amodal mask.
+    max_level : int
+        The last level the format holds (7 for M1..M7).
+    overflow : str
+        'drop' (objects beyond ``max_level`` are recorded in ``dropped``) or 'error'
+        (:class:`~asdflow_gt.errors.LevelOverflowError`).
+
+    Returns
+    -------
+    Stratification
+        ``levels`` {id: level}, ``edges`` (every occlusion found, pixel-weighted), ``broken``
+        (left out by the greedy cycle rule), ``dropped`` [(id, level it would have had)].
+
+    Examples
+    --------
+    Two overlapping objects, the nearer one (id 2) in front, and a third far away:
+
+    >>> import numpy as np
+    >>> near = Footprint(2, 0, 0, np.full((2, 4), 5.0, np.float32))
+    >>> far = Footprint(1, 2, 0, np.full((2, 4), 9.0, np.float32))
+    >>> alone = Footprint(3, 20, 0, np.ones((2, 2), np.float32))
+    >>> stratify([near, far, alone]).levels
+    {1: 2, 2: 1, 3: 1}
+    """
     check_overflow(overflow)
     nodes = sorted(f.instance_id for f in footprints)
     edges = occlusion_edges(footprints)

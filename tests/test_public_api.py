@@ -35,3 +35,11 @@ def test_every_module_declares_its_public_names():
         for name in mod.__all__:
             assert hasattr(mod, name), f"{m.name}.__all__ lists {name}, which it lacks"
     assert missing == [], f"modules without __all__: {missing}"
+
+
+def test_doctests_of_the_core():
+    import doctest
+
+    import asdflow_gt.stratify
+    result = doctest.testmod(asdflow_gt.stratify)
+    assert result.attempted > 0 and result.failed == 0

@@ -24,9 +24,21 @@ from .shards import split_member
 
 
 def iter_samples(data, direction: str = "forward") -> Iterator[Sample]:
-    """Samples of ``data`` (sample directory, shard data set or one ``.tar``) in key order.
+    """Samples of ``data`` in key order.
 
-    ``direction``: 'forward' (default), 'backward' or 'both' (forward then backward per key)."""
+    Parameters
+    ----------
+    data : path
+        A sample directory, a shard data set or split (a folder with ``manifest.json``) or one
+        shard ``.tar`` (see :mod:`asdflow_gt.dataset.layout`).
+    direction : str
+        'forward' (default), 'backward' or 'both' (forward then backward per key).
+
+    Yields
+    ------
+    Sample
+        Channels (H, W): flow float32 pixels, masks and ids uint32; ``rgb`` (H, W, 3) uint8 or None.
+    """
     dirs = directions_of(direction)
     yield from layout_of(data).samples(dirs)
 
