@@ -1,11 +1,13 @@
 """OpenEXR read/write of named 2-D channels (float32, uint32; float16 refused for flow).
 
-Readers place a data window (a crop of the display window) at its offset; writers use lossless
-ZIP compression by default and write scanline images whose header holds no time or host.
+Readers place a data window (a crop of the display window) at its offset; a multi-part file's
+parts each at theirs. Writers use lossless compression (ZIP by default) and write scanline
+images whose headers hold no time or host.
 """
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -54,16 +56,7 @@ def write_channels(path, channels: dict, compression: str = "zip",
     """
     if compression not in COMPRESSION:
         raise ValueError(f"unknown EXR compression {compression!r}; one of {sorted(COMPRESSION)}")
-    arrays = {}
-    shape = None
-    for name in sorted(channels):
-        a = np.asarray(channels[name])
-        if a.dtype not in _ALLOWED or a.ndim != 2:
-            raise ValueError(f"EXR channel {name!r}: expected 2-D float32 or uint32, got {a.shape} {a.dtype}")
-        if shape is not None and a.shape != shape:
-            raise ValueError(f"EXR channel {name!r}: shape {a.shape} differs from {shape}")
-        shape = a.shape
-        arrays[name] = np.ascontiguousarray(a)     # OpenEXR replaces the dict values, not the data
+    arrays, shape = _checked(channels)
     _use_threads()
     header = {"compression": COMPRESSION[compression], "type": OpenEXR.scanlineimage}
     if data_window is not None:
@@ -76,52 +69,141 @@ def write_channels(path, channels: dict, compression: str = "zip",
     OpenEXR.File(header, arrays).write(path if hasattr(path, "write") else str(path))
 
 
-def read_channels(path, names=None, full_frame: bool = False, *, stream=None):
-    """Read an EXR; returns ``(channels, (x0, y0), (width, height))``.
+@dataclass(frozen=True)
+class PartInfo:
+    """One part of an EXR file: its name (None in a single-part file), data window (x0, y0, x1, y1)
+    with inclusive ends, channel names and compression (a key of :data:`COMPRESSION`)."""
+    name: str | None
+    window: tuple
+    channels: tuple
+    compression: str
 
-    With ``stream`` (a binary file object, e.g. a tar member) the image is read from it and
-    ``path`` only names it in error messages.
 
-    ``channels`` holds the data window only, unless ``full_frame`` is true, in which case each
-    channel is placed into a zero-filled display-window array and the offset is (0, 0).
-    Raises :class:`InputError` naming the file for a missing, truncated or unreadable file.
-    """
-    path = Path(path)
-    if stream is None and not path.is_file():
-        raise InputError("file is missing", path)
+def write_parts(path, parts: list, compression: str = "zip", display_size: tuple[int, int] | None = None) -> None:
+    """Write a multi-part EXR: ``parts`` is a list of ``(name, {channel: (h, w) array}, data_window)``
+    with ``data_window`` = (x0, y0, x1, y1) inclusive, or None for the whole display window
+    ``display_size`` = (width, height). ``path`` may be a binary stream."""
+    if compression not in COMPRESSION:
+        raise ValueError(f"unknown EXR compression {compression!r}; one of {sorted(COMPRESSION)}")
+    w, h = display_size
+    display = (np.array([0, 0], np.int32), np.array([w - 1, h - 1], np.int32))
+    out = []
+    for name, channels, window in parts:
+        arrays, shape = _checked(channels)
+        x0, y0, x1, y1 = window if window is not None else (0, 0, w - 1, h - 1)
+        if (y1 - y0 + 1, x1 - x0 + 1) != shape:
+            raise ValueError(f"part {name}: data window {window} does not match channel shape {shape}")
+        header = {"compression": COMPRESSION[compression], "type": OpenEXR.scanlineimage,
+                  "dataWindow": (np.array([x0, y0], np.int32), np.array([x1, y1], np.int32)),
+                  "displayWindow": display}
+        out.append(OpenEXR.Part(header, arrays, name=name))
+    _use_threads()
+    OpenEXR.File(out).write(path if hasattr(path, "write") else str(path))
+
+
+def _checked(channels: dict) -> tuple[dict, tuple]:
+    arrays, shape = {}, None
+    for name in sorted(channels):
+        a = np.asarray(channels[name])
+        if a.dtype not in _ALLOWED or a.ndim != 2:
+            raise ValueError(f"EXR channel {name!r}: expected 2-D float32 or uint32, got {a.shape} {a.dtype}")
+        if shape is not None and a.shape != shape:
+            raise ValueError(f"EXR channel {name!r}: shape {a.shape} differs from {shape}")
+        shape = a.shape
+        arrays[name] = np.ascontiguousarray(a)     # OpenEXR replaces the dict values, not the data
+    return arrays, shape
+
+
+_COMPRESSION_NAME = {v: k for k, v in COMPRESSION.items()}
+
+
+def _open(path: Path, stream):
     with native_output_captured() as native:
         try:
             f = OpenEXR.File(str(path) if stream is None else stream, separate_channels=True)
-            header = f.header()
-            chans = {n: np.asarray(c.pixels) for n, c in f.channels().items()}
-            error = None
+            parts = [(p.name() if len(f.parts) > 1 else None, p.header,
+                      {n: np.asarray(c.pixels) for n, c in p.channels.items()}) for p in f.parts]
+            return parts
         except Exception as exc:  # OpenEXR raises plain Exceptions for truncated/corrupt files
             error = exc
             library = _first_line(native(), path)
-    if error is not None:
-        detail = library or f"{error.__class__.__name__}: {error}"
-        raise InputError(f"cannot read EXR ({detail}); truncated or not an EXR?", path) from None
+    detail = library or f"{error.__class__.__name__}: {error}"
+    raise InputError(f"cannot read EXR ({detail}); truncated or not an EXR?", path) from None
+
+
+def _window(header, path) -> tuple[tuple, tuple]:
+    """((x0, y0, x1, y1) inclusive data window, (width, height) display size), checked."""
     (dx0, dy0), (dx1, dy1) = (np.asarray(v) for v in header["dataWindow"])
     (wx0, wy0), (wx1, wy1) = (np.asarray(v) for v in header["displayWindow"])
     if (wx0, wy0) != (0, 0):
         raise InputError(f"display window must start at (0, 0), got ({wx0}, {wy0})", path)
     size = (int(wx1) + 1, int(wy1) + 1)
+    if dx0 < 0 or dy0 < 0 or dx1 >= size[0] or dy1 >= size[1]:
+        raise InputError(f"data window ({dx0}, {dy0})..({dx1}, {dy1}) leaves the display window {size}", path)
+    return (int(dx0), int(dy0), int(dx1), int(dy1)), size
+
+
+def read_parts(path, *, stream=None) -> tuple[dict, tuple[int, int], list[PartInfo]]:
+    """Read every part of an EXR (single- or multi-part) into full-frame arrays.
+
+    Returns ``(channels, (width, height), parts)``: each channel placed at its part's data window
+    in a zero-filled display-window array (no copy where the window is the whole image), and what
+    each part held. :class:`InputError` naming the file for a missing, truncated or unreadable
+    file, parts of different display windows, or a channel stored twice."""
+    path = Path(path)
+    if stream is None and not path.is_file():
+        raise InputError("file is missing", path)
+    out, size, infos = {}, None, []
+    for name, header, chans in _open(path, stream):
+        window, part_size = _window(header, path)
+        if size is not None and part_size != size:
+            raise InputError(f"part {name}: display window {part_size} differs from {size}", path)
+        size = part_size
+        x0, y0, x1, y1 = window
+        whole = (x0, y0, x1, y1) == (0, 0, size[0] - 1, size[1] - 1)
+        for n, a in chans.items():
+            if n in out:
+                raise InputError(f"channel {n!r} is stored in two parts", path)
+            if whole:
+                out[n] = a
+            else:
+                full = np.zeros((size[1], size[0]), a.dtype)
+                full[y0:y1 + 1, x0:x1 + 1] = a
+                out[n] = full
+        infos.append(PartInfo(name, window, tuple(sorted(chans)),
+                              _COMPRESSION_NAME.get(header.get("compression"), str(header.get("compression")))))
+    return out, size, infos
+
+
+def read_channels(path, names=None, full_frame: bool = False, *, stream=None):
+    """Read a single-part EXR; returns ``(channels, (x0, y0), (width, height))``.
+
+    With ``stream`` (a binary file object, e.g. a tar member) the image is read from it and
+    ``path`` only names it in error messages.
+
+    ``channels`` holds the data window only, unless ``full_frame`` is true, in which case each
+    channel is placed into a zero-filled display-window array and the offset is (0, 0) (a
+    multi-part file is read that way too, see :func:`read_parts`).
+    Raises :class:`InputError` naming the file for a missing, truncated or unreadable file.
+    """
+    path = Path(path)
+    if full_frame:
+        chans, size, _ = read_parts(path, stream=stream)
+        x0 = y0 = 0
+    else:
+        if stream is None and not path.is_file():
+            raise InputError("file is missing", path)
+        parts = _open(path, stream)
+        if len(parts) != 1:
+            raise InputError(f"expected a single-part EXR, got {len(parts)} parts", path)
+        _, header, chans = parts[0]
+        (x0, y0, _, _), size = _window(header, path)
     if names is not None:
         missing = [n for n in names if n not in chans]
         if missing:
             raise InputError(f"missing channel(s) {missing}; has {sorted(chans)}", path)
         chans = {n: chans[n] for n in names}
-    x0, y0 = int(dx0), int(dy0)
-    if x0 < 0 or y0 < 0 or dx1 >= size[0] or dy1 >= size[1]:
-        raise InputError(f"data window ({dx0}, {dy0})..({dx1}, {dy1}) leaves the display window {size}", path)
-    if full_frame:
-        out = {}
-        for n, a in chans.items():
-            full = np.zeros((size[1], size[0]), a.dtype)
-            full[y0:y0 + a.shape[0], x0:x0 + a.shape[1]] = a
-            out[n] = full
-        return out, (0, 0), size
     return chans, (x0, y0), size
 
 
-__all__ = ["COMPRESSION", "read_channels", "write_channels"]
+__all__ = ["COMPRESSION", "PartInfo", "read_channels", "read_parts", "write_channels", "write_parts"]
