@@ -2,6 +2,7 @@
 merge = single pass, distances on hand-computed cases, CLI errors."""
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -65,6 +66,36 @@ def test_bins_are_centred_where_the_docstring_says():
     assert x.edges[0] == -256.5 / 64 and x.edges[-1] == 256.5 / 64
     m = stats.MAGNITUDE_BINS
     assert m.edges[0] == 0.0 and m.edges[-1] == 512.0 and m.n == 1024
+
+
+
+def test_bins_count_values_per_cell():
+    x = stats.DUDX_BINS
+    c = x.count([-5.0, 0.0, 0.0, 19 / 64, 5.0, 5.0])
+    assert c.shape == (x.n + 2,) and c.dtype == np.int64
+    assert (c[0], c[1 + 256], c[1 + 256 + 19], c[-1], c.sum()) == (1, 2, 1, 2, 6)
+    d = stats.DIRECTION_BINS                       # circular: wrapped, never below or above
+    c = d.count([math.pi, -math.pi, 3 * math.pi])
+    assert c[0] == c[-1] == 0 and c[1] == 3
+
+
+def test_stats_json_bytes_are_pinned():
+    """The stats.json document of a hand-built accumulator, byte for byte (distances rounded: they
+    go through np.log, whose last bit may differ between CPUs). A change here changes every
+    stats.json ever written: update the digest only for a deliberate format change."""
+    i, j = np.mgrid[0:12, 0:16]
+    acc = stats.StatsAccumulator()
+    for k in range(2):
+        u = (((i * 7 + j * 3 + k) % 23) - 11) / 8.0
+        v = (((i * 5 + j * 11 + 3 * k) % 19) - 6) / 16.0
+        acc.flow["full"].add(u, v, (i + j + k) % 5 != 0)
+        acc.add_kitti(np.dstack([v * 40, u]), (i * j + k) % 3 != 0)
+    doc = stats.report(acc, data="d", kitti="k", kitti_files=["a.png"], direction="forward")
+    assert doc["distances_to_kitti"]["full"]["dudx"]["js"] == pytest.approx(math.log(2))
+    doc["distances_to_kitti"] = {s: {h: d and {k: round(x, 9) for k, x in d.items()} for h, d in hs.items()}
+                                 for s, hs in doc["distances_to_kitti"].items()}
+    digest = hashlib.sha256(json_bytes(doc, inline_number_lists=True)).hexdigest()
+    assert digest == "28f3fd75a3a1afb9773b40135846b5873e7647c6c3812cc166f2da9f3ac99850"
 
 
 # ------------------------------------------------------------------------------------ hand-built flows

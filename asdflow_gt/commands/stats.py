@@ -1,11 +1,17 @@
 """``asdflow-gt stats``: KITTI-comparison statistics of a data set (logic in :mod:`asdflow_gt.stats`)."""
 from __future__ import annotations
 
+import inspect
+
 import click
 
 from ..stats import run_stats
 from .progress import progress_iter
 from ..schema import DIRECTION_CHOICES
+
+__all__ = ["stats"]
+
+_DEFAULTS = inspect.signature(run_stats).parameters
 
 
 @click.command("stats")
@@ -13,9 +19,9 @@ from ..schema import DIRECTION_CHOICES
 @click.option("--kitti", "kitti", default=None, type=click.Path(),
               help="KITTI flow ground truth: a folder of flow PNGs or one holding flow_occ/")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="report folder to write")
-@click.option("--direction", default="forward", show_default=True,
+@click.option("--direction", default=_DEFAULTS["direction"].default, show_default=True,
               type=click.Choice(DIRECTION_CHOICES), help="which samples of DATA to count")
-@click.option("--jobs", default=1, show_default=True, type=click.IntRange(1),
+@click.option("--jobs", default=_DEFAULTS["n_jobs"].default, show_default=True, type=click.IntRange(1),
               help="parallel workers (joblib); partial histograms are merged exactly")
 def stats(data, kitti, out, direction, jobs):
     """Histograms of DATA's flow (direction, du/dx, du/dy, magnitude; standard and amodal layers),

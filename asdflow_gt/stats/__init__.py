@@ -1,0 +1,28 @@
+"""KITTI-comparison statistics: streaming histograms of flow, occlusion structure, distances, plots.
+
+The paper (its Fig. 4) argues that its data is realistic by comparing log histograms of the flow
+direction and of the horizontal derivative du/dx with KITTI 2015. This package computes those and a
+few more, for our samples and for KITTI ground truth, on fixed bins shared by every source:
+
+``histograms``  bins, histograms and accumulators (what is counted, and how partials merge)
+``samples``     counting our samples (streaming; joblib workers)
+``kitti``       finding and counting KITTI flow PNGs
+``compare``     distances between histograms (Jensen-Shannon, Wasserstein)
+``plots``       the PNG plots
+``run``         :func:`run_stats` (``asdflow-gt stats``) and the stats.json document
+
+Every public name of these modules is importable from here (``from asdflow_gt.stats import X``).
+"""
+from .compare import distances, js_divergence, kitti_distances, wasserstein
+from .histograms import (DIRECTION_BINS, DUDX_BINS, DUDY_BINS, FLOW_BINS, MAGNITUDE_BINS, OCCLUDED_FRACTION_BINS,
+                         OURS, SOURCES, Bins, FlowStats, Histogram, OcclusionStats, StatsAccumulator)
+from .kitti import accumulate_kitti, kitti_flow_files
+from .plots import plot_report
+from .run import STATS_FORMAT, report, run_stats
+from .samples import accumulate_samples, sample_stats
+
+__all__ = ["Bins", "DIRECTION_BINS", "DUDX_BINS", "DUDY_BINS", "FLOW_BINS", "FlowStats", "Histogram",
+           "MAGNITUDE_BINS", "OCCLUDED_FRACTION_BINS", "OURS", "OcclusionStats", "SOURCES", "STATS_FORMAT",
+           "StatsAccumulator", "accumulate_kitti", "accumulate_samples", "distances", "js_divergence",
+           "kitti_distances", "kitti_flow_files", "plot_report", "report", "run_stats", "sample_stats",
+           "wasserstein"]
