@@ -219,14 +219,14 @@ def test_fork_is_refused_where_a_child_would_inherit_broken_state():
 
 
 def test_a_worker_that_dies_stops_the_run_with_a_clear_error(tmp_path, monkeypatch, capsys):
-    from asdflow_gt import splits
     from asdflow_gt.errors import WorkerError
+    from asdflow_gt.splits import schedule                     # where the scheduler looks the task up
     split = write_split(tmp_path / "s.yaml", sequences=2)
-    monkeypatch.setattr(splits, "build_sequence", _die)        # forked workers inherit the patch
+    monkeypatch.setattr(schedule, "build_sequence", _die)      # forked workers inherit the patch
     with pytest.raises(WorkerError, match="worker process died while building sequence"):
         build_split(load_split(split), tmp_path / "lib", jobs=2, start_method="fork")
     assert not (tmp_path / "lib" / "manifest.json").exists()
-    monkeypatch.setattr(splits, "worker_start_method", lambda requested=None: "fork")
+    monkeypatch.setattr(schedule, "worker_start_method", lambda requested=None: "fork")
     capsys.readouterr()
     assert main(["build-split", str(split), "--out", str(tmp_path / "cli"), "--jobs", "2", "-q"]) == 1
     err = capsys.readouterr().err
@@ -234,9 +234,9 @@ def test_a_worker_that_dies_stops_the_run_with_a_clear_error(tmp_path, monkeypat
 
 
 def test_an_error_in_one_worker_stops_the_others_and_leaves_no_partial_output(tmp_path, monkeypatch):
-    from asdflow_gt import splits
+    from asdflow_gt.splits import schedule
     split = write_split(tmp_path / "s.yaml", sequences=3)
-    monkeypatch.setattr(splits, "build_sequence", _fail_or_hang)
+    monkeypatch.setattr(schedule, "build_sequence", _fail_or_hang)
     out = tmp_path / "data"
     t = time.time()
     with pytest.raises(InputError, match="sequence 0: bad input"):

@@ -1,6 +1,7 @@
 """``asdflow-gt build-split``: regenerate a split's data set (resumable, parallel, distributed)."""
 from __future__ import annotations
 
+import inspect
 import logging
 
 import click
@@ -8,11 +9,16 @@ import click
 from ..splits import build_split as run_split, load_split
 from .progress import progress_bar
 
+__all__ = ["build_split"]
+
+_DEFAULTS = inspect.signature(run_split).parameters
+
 
 @click.command("build-split")
 @click.argument("split", type=click.Path(dir_okay=False))
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="data set directory")
-@click.option("--jobs", default=1, show_default=True, type=click.IntRange(1), help="parallel sequences")
+@click.option("--jobs", default=_DEFAULTS["jobs"].default, show_default=True, type=click.IntRange(1),
+              help="parallel sequences")
 @click.option("--scheduler", default=None, help="address of a running dask.distributed scheduler")
 @click.option("--cluster", default=None, type=click.Choice(["local"]),
               help="start a dask LocalCluster with --jobs workers")

@@ -1,0 +1,44 @@
+"""Resuming a split: which sequences are done, and what a killed run left behind.
+
+A sequence is done when its own manifest exists (written last, atomically, by the shard writer) and
+every shard it lists still matches its size and sha256; anything else under ``sequences/`` that a
+run of this split could have left (a hidden partial folder, a sequence folder without manifest) is
+removed before the run and after a failed one.
+"""
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+from ..io import read_json
+from .config import SplitConfig
+from .seeding import sequence_name
+
+__all__ = ["clean_leftovers", "sequence_done"]
+
+
+def sequence_done(out: Path, name: str) -> bool:
+    """Whether sequence ``name`` under ``out/sequences/`` is complete: its manifest exists and every
+    shard it lists matches its byte count and sha256."""
+    d = out / "sequences" / name
+    try:
+        manifest = read_json(d / "manifest.json")
+        for s in manifest["shards"]:
+            p = d / s["name"]
+            if p.stat().st_size != s["bytes"] or hashlib.sha256(p.read_bytes()).hexdigest() != s["sha256"]:
+                return False
+        return True
+    except (OSError, KeyError, TypeError, ValueError):
+        return False
+
+
+def clean_leftovers(out: Path, cfg: SplitConfig) -> None:
+    """Remove what a killed run left: partial sequence folders and half-done sequences."""
+    seq_dir = out / "sequences"
+    if not seq_dir.is_dir():
+        return
+    names = {sequence_name(cfg, i) for i in range(cfg.sequences)}
+    for p in seq_dir.iterdir():
+        if p.name.startswith(".") or (p.name in names and not (p / "manifest.json").exists()):
+            shutil.rmtree(p, ignore_errors=True)
