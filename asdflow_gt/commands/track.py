@@ -11,12 +11,14 @@ from ..tracking.degrade import DegradeOptions
 from ..tracking.run import TrackOptions, track_samples, write_report
 from .progress import progress_bar
 
+__all__ = ["track"]
+
 
 @click.command("track")
 @click.argument("data", type=click.Path())
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="report JSON to write")
 @click.option("--degrade", is_flag=True, help="degrade the ground-truth masks (erosion/dilation, drops, spurious)")
-@click.option("--seed", default=0, show_default=True, type=int, help="seed of the degradation")
+@click.option("--seed", default=TrackOptions.seed, show_default=True, type=int, help="seed of the degradation")
 @click.option("--p-drop", default=DegradeOptions.p_drop, show_default=True, type=click.FloatRange(0, 1),
               help="with --degrade: probability a detection is dropped")
 @click.option("--spurious-rate", default=DegradeOptions.spurious_rate, show_default=True,

@@ -7,7 +7,7 @@ A :class:`Detection` is one object of one frame with its visible (modal) mask an
 * amodal mask: ``M{n}.mask & (M{n}.instance == id)`` in the object's level n (from meta.json);
   an object visible but without a level (excluded or dropped by the stratification) gets its
   visible mask as amodal mask. Objects with a level but no visible pixel (samples made with
-  ``--min-visible-pixels 0``) have an empty visible mask.
+  ``FlowOptions(min_visible_pixels=0)``) have an empty visible mask.
 
 :func:`degrade` is seeded per frame: the generator is ``default_rng([seed, crc32(sample key)])``,
 so a frame's degradation does not depend on which other frames are processed. Per detection, in
@@ -30,6 +30,8 @@ from scipy import ndimage
 from ..errors import InputError
 from ..sample import Sample
 from .propagate import SQUARE, BoxMask, box_mask
+
+__all__ = ["DegradeOptions", "Detection", "degrade", "gt_detections", "morph", "object_classes"]
 
 
 @dataclass(frozen=True)
@@ -129,7 +131,7 @@ def morph(mask: BoxMask, radius: int) -> BoxMask:
     return BoxMask.from_pixels(r[keep], c[keep], mask.shape)
 
 
-def ellipse(cy: float, cx: float, ay: float, ax: float, shape) -> BoxMask:
+def _ellipse(cy: float, cx: float, ay: float, ax: float, shape) -> BoxMask:
     """Filled axis-aligned ellipse (pixel centres with ((v-cy)/ay)^2 + ((u-cx)/ax)^2 <= 1), clipped."""
     H, W = shape
     y0, y1 = max(int(np.floor(cy - ay)), 0), min(int(np.ceil(cy + ay)) + 1, H)
@@ -142,7 +144,7 @@ def ellipse(cy: float, cx: float, ay: float, ax: float, shape) -> BoxMask:
     return BoxMask.from_pixels(r + y0, c + x0, shape)
 
 
-def frame_rng(seed: int, key: str) -> np.random.Generator:
+def _frame_rng(seed: int, key: str) -> np.random.Generator:
     """The generator of one frame: independent of the order frames are processed in."""
     return np.random.default_rng([int(seed), zlib.crc32(key.encode())])
 
@@ -151,7 +153,7 @@ def degrade(detections: list[Detection], shape, *, key: str, seed: int,
             options: DegradeOptions = DegradeOptions()) -> list[Detection]:
     """Degraded copy of one frame's detections (see the module docstring); ``key`` names the frame
     (a sample key), ``shape`` is its (H, W)."""
-    rng = frame_rng(seed, key)
+    rng = _frame_rng(seed, key)
     out = []
     R = options.max_radius
     for d in detections:
@@ -171,7 +173,7 @@ def degrade(detections: list[Detection], shape, *, key: str, seed: int,
         cls = classes[int(rng.integers(len(classes)))] if classes else 0
         cy, cx = rng.uniform(0, H - 1), rng.uniform(0, W - 1)
         ay, ax = (max(1.0, s * min(H, W)) for s in rng.uniform(lo, hi, size=2))
-        blob = ellipse(cy, cx, ay, ax, shape)
+        blob = _ellipse(cy, cx, ay, ax, shape)
         if classes and not blob.is_empty:
             out.append(Detection(0, cls, blob, blob))
     return out

@@ -13,11 +13,13 @@ from scipy.optimize import linear_sum_assignment
 
 from .propagate import BoxMask
 
+__all__ = ["MIN_IOU", "iou_matrix", "match"]
+
 #: Default IoU threshold of the tracker (strictly greater, as in the nuScenes devkit's TP test).
 MIN_IOU = 0.5
 
 
-def intersection(a: BoxMask, b: BoxMask) -> int:
+def _intersection(a: BoxMask, b: BoxMask) -> int:
     """Pixels in both masks (computed on the overlap of their boxes)."""
     if a.is_empty or b.is_empty:
         return 0
@@ -38,7 +40,7 @@ def iou_matrix(a: list[BoxMask], b: list[BoxMask]) -> np.ndarray:
     area_b = [m.area for m in b]
     for i, ma in enumerate(a):
         for j, mb in enumerate(b):
-            inter = intersection(ma, mb)
+            inter = _intersection(ma, mb)
             if inter:
                 out[i, j] = inter / (area_a[i] + area_b[j] - inter)
     return out

@@ -32,8 +32,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+__all__ = ["ClassScore", "PanopticTrackingEval", "TP_IOU", "TrackScore", "TrackingResult", "track_score"]
+
 TP_IOU = 0.5
-OFFSET = np.uint64(2 ** 32)
+_OFFSET = np.uint64(2 ** 32)
 
 
 @dataclass(frozen=True)
@@ -170,7 +172,7 @@ class PanopticTrackingEval:
             if missing:
                 raise ValueError(f"{name} ids {missing} have no class")
         both = (gt > 0) & (pr > 0)
-        combo, inter = np.unique(gt[both] * OFFSET + pr[both], return_counts=True)
+        combo, inter = np.unique(gt[both] * _OFFSET + pr[both], return_counts=True)
         pairs = []   # (g, p, iou) with iou > 0.5
         for key, n in zip(combo.tolist(), inter.tolist()):
             g, p = key // 2 ** 32, key % 2 ** 32

@@ -24,9 +24,11 @@ from scipy import ndimage
 from .propagate import SQUARE, BoxMask
 from ..io import write_png
 
-GAP = 2
-HEADER = 18
-WHITE = (255, 255, 255)
+__all__ = ["IdTile", "id_colour", "id_colours", "picture_scale", "render_tile", "row_band", "write_picture"]
+
+_GAP = 2
+_HEADER = 18
+_WHITE = (255, 255, 255)
 
 
 def id_colours(labels: np.ndarray) -> np.ndarray:
@@ -53,7 +55,7 @@ class IdTile:
     outlines: tuple = ()
 
 
-def boundary(mask: BoxMask) -> tuple[np.ndarray, np.ndarray]:
+def _boundary(mask: BoxMask) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) of the mask's pixels with a 4- or 8-neighbour outside it (on its box)."""
     if mask.is_empty:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -87,7 +89,7 @@ def render_tile(tile, band=None, scale: int = 1) -> np.ndarray:
         img = id_colours(tile.labels)
     if tile is not None:
         for tid, mask in tile.outlines:
-            r, c = boundary(mask)
+            r, c = _boundary(mask)
             img[r, c] = id_colour(tid)
     y0, y1 = (0, img.shape[0]) if band is None else band
     img = img[y0:y1]
@@ -97,13 +99,13 @@ def render_tile(tile, band=None, scale: int = 1) -> np.ndarray:
     if tile is not None:
         for bx0, by0, bx1, by1 in tile.new_boxes:
             cv2.rectangle(img, (bx0 * scale - 1, (by0 - y0) * scale - 1), (bx1 * scale, (by1 - y0) * scale),
-                          WHITE, 1)
+                          _WHITE, 1)
     return img
 
 
-def label(img: np.ndarray, text: str) -> None:
+def _label(img: np.ndarray, text: str) -> None:
     """Write ``text`` at the top-left corner of ``img`` (white on a black outline), in place."""
-    for colour, thick in (((0, 0, 0), 3), (WHITE, 1)):
+    for colour, thick in (((0, 0, 0), 3), (_WHITE, 1)):
         cv2.putText(img, text, (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, thick, cv2.LINE_AA)
 
 
@@ -117,14 +119,14 @@ def write_picture(rows: list[list], path, names=None, row_names=None, *, band=No
     w = None
     for k, row in enumerate(rows):
         cells = [render_tile(c, band, scale) for c in row]
-        w = cells[0].shape[1] + GAP
+        w = cells[0].shape[1] + _GAP
         if row_names is not None:
-            label(cells[0], str(row_names[k]))
-        sep = np.full((cells[0].shape[0], GAP, 3), 255, np.uint8)
+            _label(cells[0], str(row_names[k]))
+        sep = np.full((cells[0].shape[0], _GAP, 3), 255, np.uint8)
         tiles.append(np.hstack([x for c in cells for x in (c, sep)][:-1]))
-        tiles.append(np.full((GAP, tiles[-1].shape[1], 3), 255, np.uint8))
+        tiles.append(np.full((_GAP, tiles[-1].shape[1], 3), 255, np.uint8))
     if names:
-        head = np.full((HEADER, tiles[0].shape[1], 3), 255, np.uint8)
+        head = np.full((_HEADER, tiles[0].shape[1], 3), 255, np.uint8)
         for k, name in enumerate(names):
             cv2.putText(head, name, (k * w + 3, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
         tiles.insert(0, head)

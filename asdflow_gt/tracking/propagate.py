@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+__all__ = ["BoxMask", "SQUARE", "box_mask", "shift_mask", "warp_mask"]
+
 SQUARE = np.ones((3, 3), bool)
 
 
@@ -94,7 +96,7 @@ def box_mask(mask: np.ndarray, y0: int = 0, x0: int = 0, shape=None) -> BoxMask:
     return BoxMask(int(r0) + y0, int(c0) + x0, m[r0:r1, c0:c1].copy(), shape)
 
 
-def close_mask(mask: BoxMask, iterations: int = 1) -> BoxMask:
+def _close_mask(mask: BoxMask, iterations: int = 1) -> BoxMask:
     """Morphological closing (3 x 3 square) on the mask's box padded by ``iterations``; the result
     is clipped to the image."""
     if iterations <= 0 or mask.is_empty:
@@ -109,7 +111,7 @@ def close_mask(mask: BoxMask, iterations: int = 1) -> BoxMask:
     return BoxMask.from_pixels(r[keep], c[keep], mask.shape)
 
 
-def splat(rows: np.ndarray, cols: np.ndarray, du: np.ndarray, dv: np.ndarray, shape, *,
+def _splat(rows: np.ndarray, cols: np.ndarray, du: np.ndarray, dv: np.ndarray, shape, *,
           close: int = 1) -> BoxMask:
     """Move pixels (rows, cols) by (du, dv) pixels (u = column, v = row), round half up, drop those
     landing outside ``shape`` (H, W), then close (see module docstring)."""
@@ -117,7 +119,7 @@ def splat(rows: np.ndarray, cols: np.ndarray, du: np.ndarray, dv: np.ndarray, sh
     tr = np.floor(rows + np.asarray(dv, np.float64) + 0.5).astype(np.int64)
     H, W = shape
     inside = (tr >= 0) & (tr < H) & (tc >= 0) & (tc < W)
-    return close_mask(BoxMask.from_pixels(tr[inside], tc[inside], shape), close)
+    return _close_mask(BoxMask.from_pixels(tr[inside], tc[inside], shape), close)
 
 
 def warp_mask(mask: BoxMask, flow: np.ndarray, valid: np.ndarray | None = None, *,
@@ -137,11 +139,11 @@ def warp_mask(mask: BoxMask, flow: np.ndarray, valid: np.ndarray | None = None, 
     if rows.size == 0:
         return BoxMask.empty(mask.shape), np.zeros(2)
     f = flow[rows, cols].astype(np.float64)
-    return splat(rows, cols, f[:, 0], f[:, 1], mask.shape, close=close), f.mean(axis=0)
+    return _splat(rows, cols, f[:, 0], f[:, 1], mask.shape, close=close), f.mean(axis=0)
 
 
 def shift_mask(mask: BoxMask, displacement, *, close: int = 1) -> BoxMask:
     """``mask`` moved by one constant displacement (du, dv) pixels (constant-velocity coasting)."""
     rows, cols = mask.pixels()
     du, dv = (float(x) for x in displacement)
-    return splat(rows, cols, np.full(rows.shape, du), np.full(rows.shape, dv), mask.shape, close=close)
+    return _splat(rows, cols, np.full(rows.shape, du), np.full(rows.shape, dv), mask.shape, close=close)

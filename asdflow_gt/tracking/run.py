@@ -39,6 +39,9 @@ from .metrics import PanopticTrackingEval
 from .pictures import IdTile, picture_scale, row_band, write_picture
 from .propagate import BoxMask, shift_mask, warp_mask
 
+__all__ = ["METHODS", "MaskPropTracker", "REPORT_FORMAT", "TrackOptions", "amodal_layer", "propagate",
+           "track_samples", "write_report"]
+
 log = logging.getLogger(__name__)
 METHODS = ("modal", "amodal")
 REPORT_FORMAT = "asdflow-track-report/1"
@@ -160,7 +163,7 @@ class MaskPropTracker:
         return ids
 
 
-def panoptic_image(detections: list[Detection], ids: list[int], shape) -> tuple[np.ndarray, dict]:
+def _panoptic_image(detections: list[Detection], ids: list[int], shape) -> tuple[np.ndarray, dict]:
     """(H, W) uint32 track-id image painting each detection's visible mask, and id -> class."""
     out = np.zeros(shape, np.uint32)
     classes = {}
@@ -220,78 +223,105 @@ class _PictureRows:
 
 
 def track_samples(samples, *, options: TrackOptions = TrackOptions(), progress=None, pictures=None) -> dict:
-    """Run both methods over ``samples`` (an iterable of forward Samples, e.g.
-    :func:`asdflow_gt.dataset.iter_samples`, grouped by sequence and camera in frame order) and
-    return the report dict (PQ, TQ, PAT in percent per method). ``pictures``: a directory for one
-    PNG per (sequence, camera) (see :mod:`.pictures`), or None; the pictures are staged and moved
-    there only when the whole run succeeded. ``progress(n_done)`` after each sample."""
+    """Run both methods (Modal- and Amodal-MaskProp) over ``samples`` and score them.
+
+    Parameters
+    ----------
+    samples : iterable of Sample
+        Forward samples grouped by (sequence, camera), frames in order within each group (key order,
+        as :func:`asdflow_gt.dataset.iter_samples` yields them); each frame's ``full.instance``
+        (H, W) uint32 ids and meta.json objects are the ground truth.
+    options : TrackOptions
+        Tracker, degradation and metric settings.
+    progress : callable ``(n_done)``, optional
+        Called after each sample.
+    pictures : path, optional
+        A folder for one PNG per (sequence, camera) (see :mod:`.pictures`); the pictures are staged
+        and moved there only when the whole run succeeded.
+
+    Returns
+    -------
+    dict
+        The report (:data:`REPORT_FORMAT`): ``scenes`` ('sequence/camera' in order), ``frames``,
+        ``options``, per method ('modal', 'amodal') PQ, SQ, RQ, TQ, AQ, IS, PAT in percent with their
+        counts, per class and per track, and ``amodal_minus_modal``.
+
+    Raises
+    ------
+    InputError
+        A backward sample, a (sequence, camera) whose samples are not contiguous, a gap in the frames,
+        a change of image size, no samples, or no ground-truth object of ``options.min_pixels`` pixels.
+    """
     if pictures is None:
         return _track_samples(samples, options=options, progress=progress, pictures=None)
     with staged_output(pictures, "picture folder") as stage:
         return _track_samples(samples, options=options, progress=progress, pictures=stage)
 
 
-def _track_samples(samples, *, options: TrackOptions, progress, pictures) -> dict:
-    evals = {m: PanopticTrackingEval(min_pixels=options.min_pixels) for m in METHODS}
-    trackers: dict = {}
-    scenes: list[str] = []
-    frames = 0
-    current, last = None, None
-    rows: _PictureRows | None = None
+@dataclass
+class _Scene:
+    """The (sequence, camera) being tracked: one tracker per method, its last sample, its picture."""
+    name: str
+    trackers: dict              # method -> MaskPropTracker
+    rows: _PictureRows
+    last: Sample | None = None
 
-    def flush():
-        if pictures is None or rows is None or not rows.rows:
-            return
-        names = (["rgb"] if rows.with_rgb else []) + ["ground truth"]
-        for m in METHODS:
-            tq = [t.TQ for t in evals[m].result().tracks if t.scene == current]
-            names.append(f"{m}  TQ {100 * np.mean(tq):.1f}" if tq else m)
-        path = Path(pictures) / f"{current.replace('/', '_')}.png"
-        H, W = rows.rows[0][-1].labels.shape
-        band = row_band(rows.boxes, H)
-        scale = picture_scale(W)
-        names[0] += f"  (rows {band[0]}-{band[1] - 1}" + (f", x{scale})" if scale > 1 else ")")
-        write_picture(rows.rows, path, names, rows.names, band=band, scale=scale)
 
-    for sample in samples:
-        if sample.direction != "forward":
-            raise InputError("tracking needs forward samples", sample.key)
-        scene = f"{sample.sequence}/{sample.camera}"
-        if scene != current:
-            if scene in trackers:
-                raise InputError(f"samples of {scene} are not contiguous (key order)", sample.key)
-            flush()
-            current, last = scene, None
-            scenes.append(scene)
-            trackers[scene] = {m: MaskPropTracker(m, min_iou=options.min_iou, max_age=options.max_age,
-                                                  close=options.close) for m in METHODS}
-            rows = _PictureRows(sample.rgb is not None)
-        elif last is not None and last.meta.get("frame_target") != sample.frame:
-            raise InputError(f"sample follows frame {last.frame} whose target frame is "
-                             f"{last.meta.get('frame_target')!r}: the sequence has a gap", sample.key)
-        if last is not None and sample.shape != last.shape:
-            raise InputError(f"image size {sample.shape} differs from the previous frame's {last.shape}", sample.key)
-        gt_dets = gt_detections(sample)
-        dets = gt_dets
-        if options.degrade is not None:
-            dets = degrade(dets, sample.shape, key=sample.key, seed=options.seed, options=options.degrade)
-        gt = sample.channels["full.instance"]
-        gt_cls = object_classes(sample)
-        labels, per_method = {"gt": gt}, {}
-        for m in METHODS:
-            ids = trackers[scene][m].step(sample, dets)
-            pred, pred_cls = panoptic_image(dets, ids, sample.shape)
-            evals[m].add_frame(scene, gt, gt_cls, pred, pred_cls)
-            labels[m], per_method[m] = pred, (dets, ids)
-        if pictures is not None:
-            rows.add(sample, gt_dets, labels, per_method)
-        last = sample
-        frames += 1
-        if progress:
-            progress(frames)
-    flush()
-    if not frames:
-        raise InputError("no samples to track")
+def _start_scene(name: str, sample: Sample, options: TrackOptions) -> _Scene:
+    trackers = {m: MaskPropTracker(m, min_iou=options.min_iou, max_age=options.max_age, close=options.close)
+                for m in METHODS}
+    return _Scene(name, trackers, _PictureRows(sample.rgb is not None))
+
+
+def _check_continues(last: Sample, sample: Sample) -> None:
+    """``sample`` must be the frame after ``last`` (its target frame) with the same image size."""
+    if last.meta.get("frame_target") != sample.frame:
+        raise InputError(f"sample follows frame {last.frame} whose target frame is "
+                         f"{last.meta.get('frame_target')!r}: the sequence has a gap", sample.key)
+    if sample.shape != last.shape:
+        raise InputError(f"image size {sample.shape} differs from the previous frame's {last.shape}", sample.key)
+
+
+def _detections(sample: Sample, options: TrackOptions) -> tuple[list[Detection], list[Detection]]:
+    """The ground-truth detections of ``sample`` and those the trackers see (degraded, if asked)."""
+    gt_dets = gt_detections(sample)
+    if options.degrade is None:
+        return gt_dets, gt_dets
+    return gt_dets, degrade(gt_dets, sample.shape, key=sample.key, seed=options.seed, options=options.degrade)
+
+
+def _track_frame(scene: _Scene, sample: Sample, dets: list[Detection], evals: dict) -> tuple[dict, dict]:
+    """Both methods on one frame, each scored into ``evals[method]``. Returns the label images
+    ``{'gt' | method: (H, W) ids}`` and ``{method: (detections, track ids)}``."""
+    gt = sample.channels["full.instance"]
+    gt_cls = object_classes(sample)
+    labels, per_method = {"gt": gt}, {}
+    for m in METHODS:
+        ids = scene.trackers[m].step(sample, dets)
+        pred, pred_cls = _panoptic_image(dets, ids, sample.shape)
+        evals[m].add_frame(scene.name, gt, gt_cls, pred, pred_cls)
+        labels[m], per_method[m] = pred, (dets, ids)
+    return labels, per_method
+
+
+def _write_scene_picture(folder, scene: _Scene, evals: dict) -> None:
+    """The picture of a finished scene, its columns headed with each method's TQ on it."""
+    rows = scene.rows
+    if not rows.rows:
+        return
+    names = (["rgb"] if rows.with_rgb else []) + ["ground truth"]
+    for m in METHODS:
+        tq = [t.TQ for t in evals[m].result().tracks if t.scene == scene.name]
+        names.append(f"{m}  TQ {100 * np.mean(tq):.1f}" if tq else m)
+    path = Path(folder) / f"{scene.name.replace('/', '_')}.png"
+    H, W = rows.rows[0][-1].labels.shape
+    band = row_band(rows.boxes, H)
+    scale = picture_scale(W)
+    names[0] += f"  (rows {band[0]}-{band[1] - 1}" + (f", x{scale})" if scale > 1 else ")")
+    write_picture(rows.rows, path, names, rows.names, band=band, scale=scale)
+
+
+def _report(evals: dict, scenes: list[str], frames: int, options: TrackOptions) -> dict:
     results = {m: evals[m].result() for m in METHODS}
     if not results["modal"].tracks:
         raise InputError("no ground-truth objects with at least min_pixels visible pixels in the data")
@@ -303,6 +333,39 @@ def _track_samples(samples, *, options: TrackOptions, progress, pictures) -> dic
                                     for k in ("PQ", "TQ", "PAT", "AQ", "IS")}
     log.info("modal PAT %.2f, amodal PAT %.2f over %d frames", report["modal"]["PAT"], report["amodal"]["PAT"], frames)
     return report
+
+
+def _track_samples(samples, *, options: TrackOptions, progress, pictures) -> dict:
+    evals = {m: PanopticTrackingEval(min_pixels=options.min_pixels) for m in METHODS}
+    scenes: list[str] = []
+    scene: _Scene | None = None
+    frames = 0
+    for sample in samples:
+        if sample.direction != "forward":
+            raise InputError("tracking needs forward samples", sample.key)
+        name = f"{sample.sequence}/{sample.camera}"
+        if scene is None or name != scene.name:
+            if name in scenes:
+                raise InputError(f"samples of {name} are not contiguous (key order)", sample.key)
+            if scene is not None and pictures is not None:
+                _write_scene_picture(pictures, scene, evals)
+            scene = _start_scene(name, sample, options)
+            scenes.append(name)
+        else:
+            _check_continues(scene.last, sample)
+        gt_dets, dets = _detections(sample, options)
+        labels, per_method = _track_frame(scene, sample, dets, evals)
+        if pictures is not None:
+            scene.rows.add(sample, gt_dets, labels, per_method)
+        scene.last = sample
+        frames += 1
+        if progress:
+            progress(frames)
+    if scene is not None and pictures is not None:
+        _write_scene_picture(pictures, scene, evals)
+    if not frames:
+        raise InputError("no samples to track")
+    return _report(evals, scenes, frames, options)
 
 
 def write_report(report: dict, path) -> Path:

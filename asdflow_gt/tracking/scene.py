@@ -21,6 +21,8 @@ import numpy as np
 from ..analytic import AnalyticCapture, AnalyticObject, AnalyticScene, Box, Plane, Sphere, camera_pose, pose
 from ..capture.records import Intrinsics
 
+__all__ = ["occlusion_capture", "occlusion_scene"]
+
 
 def occlusion_scene(width: int = 96, height: int = 72, n_frames: int = 7) -> AnalyticScene:
     """The scene above with ``n_frames`` frames (>= 2) of a ``width`` x ``height`` camera."""
