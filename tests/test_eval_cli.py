@@ -212,10 +212,32 @@ def test_backward_samples_are_evaluated_with_direction_backward(both, tmp_path, 
     assert "no forward prediction matches" in err and "--direction backward" in err, err
 
 
+def test_the_other_direction_is_suggested_only_for_predictions_of_the_same_frame_pairs(both, tmp_path, capsys):
+    from asdflow_gt.eval.report import OtherDirectionError, evaluate_predictions
+    pred = tmp_path / "nb"
+    assert main(["baseline", "mean", "--data", str(both), "--out", str(pred), "--direction", "backward"]) == 0
+    # the library names its own parameter, the command its flag
+    with pytest.raises(OtherDirectionError, match="direction='backward'") as exc:
+        evaluate_predictions(iter_samples(both), pred)
+    assert exc.value.suggested == "backward" and "--direction" not in str(exc.value)
+    # backward predictions of another sequence are no reason to evaluate backward
+    other = tmp_path / "other"
+    shutil.copytree(pred / "analytic_0000", other / "elsewhere_0000")
+    assert find_predictions(other, "backward") and not find_predictions(other)
+    with pytest.raises(InputError, match="no forward prediction matches") as exc:
+        evaluate_predictions(iter_samples(both), other)
+    assert not isinstance(exc.value, OtherDirectionError) and "evaluate them" not in str(exc.value)
+    capsys.readouterr()
+    assert main(["evaluate", "--gt", str(both), "--pred", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert "no forward prediction matches" in err and "--direction" not in err, err
+
+
 def test_no_ground_truth_of_the_direction_is_an_error_naming_the_data(data, capsys):
     assert main(["evaluate", "--gt", str(data), "--pred", str(data), "--direction", "backward"]) == 2
     err = capsys.readouterr().err
     assert f"{data}: no backward ground-truth samples found" in err and "Traceback" not in err, err
+    assert "it holds 4 forward sample(s): evaluate them with --direction forward" in err, err
     assert main(["baseline", "mean", "--data", str(data), "--out", str(data.parent / "nb"),
                  "--direction", "backward"]) == 2
     assert "no backward ground-truth samples" in capsys.readouterr().err

@@ -1,6 +1,8 @@
 """``asdflow-gt baseline``: the paper's non-learned baselines, written as predictions."""
 from __future__ import annotations
 
+import inspect
+
 import click
 
 from ..dataset import iter_samples
@@ -8,6 +10,10 @@ from ..eval.baselines import METHODS, run_baseline
 from ..schema import DIRECTIONS
 from .evaluate import sample_count
 from .progress import progress_iter
+
+__all__ = ["baseline"]
+
+_DEFAULTS = inspect.signature(run_baseline).parameters
 
 
 @click.command("baseline")
@@ -17,7 +23,8 @@ from .progress import progress_iter
               help="prediction directory to write (new, empty, or an earlier baseline output, which is replaced)")
 @click.option("--masks", default="gt", show_default=True,
               help="'gt' (ground-truth masks) or a prediction-format directory with M{n}.mask channels")
-@click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTIONS),
+@click.option("--direction", default=_DEFAULTS["direction"].default, show_default=True,
+              type=click.Choice(DIRECTIONS),
               help="which samples of DATA (backward ones are written as {frame}.backward.flow.exr)")
 def baseline(method, data, out, masks, direction):
     """Fill each object's occluded region from its visible standard flow (METHOD: mean | near-boundary)."""

@@ -37,6 +37,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 from ..schema import NUM_LEVELS
 
+__all__ = ["AFQResult", "FULL", "LevelFigures", "LevelSums", "NOT_PENALISED", "PROTOCOLS", "PX_LIMITS",
+           "THRESHOLDS", "add_sums", "check_protocol", "endpoint_error", "frame_sums", "frame_wauc",
+           "level_sums", "level_weights", "summarise", "wauc_weights"]
+
 PROTOCOLS = ("reference", "paper")
 THRESHOLDS = np.arange(1, 101, dtype=np.float64) / 20.0   # delta_i = i / 20 px, i = 1..100
 PX_LIMITS = (1.0, 3.0, 5.0)
@@ -121,7 +125,7 @@ def frame_wauc(errors: np.ndarray, protocol: str = "reference") -> float:
     return float(np.sum(w * counts) / (e.size * np.sum(w)))
 
 
-def pixel_sums(errors: np.ndarray, *, protocol: str = "reference", tp: int = 0, fp: int = 0,
+def _pixel_sums(errors: np.ndarray, *, protocol: str = "reference", tp: int = 0, fp: int = 0,
                fn: int = 0) -> LevelSums | None:
     """Sums of one level in one frame from the 1-D float64 errors (px) of its evaluated pixels P_n
     (None when there are none: nothing recorded) and its mask counts."""
@@ -148,7 +152,7 @@ def level_sums(errors: np.ndarray, region: np.ndarray, *, protocol: str = "refer
         tp = int(np.count_nonzero(g & p))
         fp = int(np.count_nonzero(~g & p))
         fn = int(np.count_nonzero(g & ~p))
-    return pixel_sums(np.asarray(errors, np.float64)[region], protocol=protocol, tp=tp, fp=fp, fn=fn)
+    return _pixel_sums(np.asarray(errors, np.float64)[region], protocol=protocol, tp=tp, fp=fp, fn=fn)
 
 
 def _as_levels(x) -> dict:
@@ -160,58 +164,101 @@ def _as_levels(x) -> dict:
     return {n: a for n, a in enumerate(np.asarray(x))}
 
 
+def _level_flows(n: int, gf: dict, pf: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The checked ground-truth and predicted (H, W, 2) flows of level ``n`` (zero flow when the
+    prediction lacks the level)."""
+    if n >= NUM_LEVELS:
+        raise ValueError(f"level {n} is beyond M{NUM_LEVELS - 1}")
+    if n not in gf:
+        raise ValueError(f"level {n} has a ground-truth mask but no ground-truth flow")
+    g = _check_flow(f"ground-truth flow of level {n}", gf[n])
+    p = _check_flow(f"predicted flow of level {n}", pf[n]) if n in pf else np.zeros(g.shape, np.float32)
+    if p.shape != g.shape:
+        raise ValueError(f"level {n}: predicted flow {p.shape} and ground-truth flow {g.shape} differ in shape")
+    return g, p
+
+
+def _background_sums(g: np.ndarray, p: np.ndarray, surface, protocol: str) -> LevelSums | None:
+    """M0: every pixel (reference), or where the background has a surface (paper, ``surface`` given)."""
+    shape = g.shape[:2]
+    region = (np.ones(shape, bool) if protocol == "reference" or surface is None
+              else _check_mask("ground-truth mask of level 0", surface, shape) > 0.5)
+    return level_sums(endpoint_error(p, g), region, protocol=protocol)
+
+
+def _object_sums(n: int, g: np.ndarray, p: np.ndarray, gt_mask, pm: dict, protocol: str) -> LevelSums | None:
+    """Object level n >= 1 on P_n = its ground-truth mask: the ground-truth flow counts as it is, the
+    prediction's only where its own mask is (0 elsewhere); TP, FP, FN from the masks."""
+    shape = g.shape[:2]
+    g_in = _check_mask(f"ground-truth mask of level {n}", gt_mask, shape) > 0.5
+    p_in = (_check_mask(f"predicted mask of level {n}", pm[n], shape) > 0.5 if n in pm
+            else np.zeros(shape, bool))
+    inside = p_in[g_in]
+    d = np.where(inside[:, None], p[g_in], 0.0).astype(np.float64) - g[g_in].astype(np.float64)
+    tp = int(np.count_nonzero(inside))
+    return _pixel_sums(np.hypot(d[:, 0], d[:, 1]), protocol=protocol, tp=tp,
+                       fp=int(np.count_nonzero(p_in)) - tp, fn=inside.size - tp)
+
+
+def _full_sums(gt_full, pred_full, gt_full_valid, protocol: str) -> LevelSums | None:
+    """The standard flow: every pixel (reference), or where ``gt_full_valid`` (paper, if given)."""
+    g = _check_flow("ground-truth standard flow", gt_full)
+    region = (np.ones(g.shape[:2], bool) if protocol == "reference" or gt_full_valid is None
+              else _check_mask("ground-truth standard-flow validity", gt_full_valid, g.shape[:2]) > 0.5)
+    return level_sums(endpoint_error(pred_full, g), region, protocol=protocol)
+
+
 def frame_sums(gt_flows, gt_masks, pred_flows, pred_masks=None, *, gt_full=None, pred_full=None,
                gt_full_valid=None, protocol: str = "reference") -> dict:
-    """Per-level sums of one frame: ``{level n: LevelSums, 'full': LevelSums}``.
+    """Per-level sums of one frame.
 
-    gt_flows, pred_flows : ``{n: (H, W, 2) float flow px}`` (or stacked (L, H, W, 2) arrays, level =
-        index), n = 0 the background, 1..7 the occlusion levels.
-    gt_masks : ``{n: (H, W) mask}``; n = 0 is the background's surface mask (``M0.mask``; used by the
-        paper protocol only, every pixel counts when it is absent), n >= 1 the amodal masks. A level
-        absent from ``gt_masks`` or with an empty mask records nothing.
-    pred_masks : ``{n: (H, W) mask}``, float probability or 0/1 ints, thresholded at 0.5. A level
-        absent from the prediction is an empty mask with zero flow.
-    gt_full, pred_full : (H, W, 2) standard flow (optional); ``gt_full_valid`` (H, W) its evaluated
-        pixels under the paper protocol (every pixel under the reference protocol).
+    Parameters
+    ----------
+    gt_flows, pred_flows : dict ``{n: (H, W, 2) float flow, px}``, or stacked (L, H, W, 2) arrays
+        (level = index); n = 0 the background, 1..7 the occlusion levels.
+    gt_masks : dict ``{n: (H, W) mask}``, or a stacked (L, H, W) array
+        n = 0 is the background's surface mask (``M0.mask``; used by the paper protocol only, every
+        pixel counts when it is absent), n >= 1 the amodal masks. A level absent from ``gt_masks``
+        or with an empty mask records nothing.
+    pred_masks : dict ``{n: (H, W) mask}``, optional
+        Float probability or 0/1 ints, thresholded at 0.5. A level absent from the prediction is an
+        empty mask with zero flow.
+    gt_full, pred_full : (H, W, 2) float flow, px, optional
+        The standard flow; recorded as ``'full'`` when both are given.
+    gt_full_valid : (H, W) mask, optional
+        The standard flow's evaluated pixels under the paper protocol (every pixel under the
+        reference protocol).
+    protocol : {'reference', 'paper'}
+
+    Returns
+    -------
+    dict
+        ``{level n: LevelSums, 'full': LevelSums}`` (float64 sums, ``frames`` = 1) of the levels that
+        recorded something; add frames with :func:`add_sums`, turn totals into figures with
+        :func:`summarise`.
+
+    Raises
+    ------
+    ValueError
+        A flow that is not (H, W, 2) float, a mask of another shape, a level beyond M7, a ground-truth
+        mask without a ground-truth flow, an unknown protocol.
     """
     check_protocol(protocol)
     gf, gm = _as_levels(gt_flows), _as_levels(gt_masks)
     pf, pm = _as_levels(pred_flows), _as_levels(pred_masks)
     out = {}
     for n in sorted(set(gf) | set(gm)):
-        if n >= NUM_LEVELS:
-            raise ValueError(f"level {n} is beyond M{NUM_LEVELS - 1}")
-        g = _check_flow(f"ground-truth flow of level {n}", gf[n]) if n in gf else None
-        if g is None:
-            raise ValueError(f"level {n} has a ground-truth mask but no ground-truth flow")
-        shape = g.shape[:2]
-        p = _check_flow(f"predicted flow of level {n}", pf[n]) if n in pf else np.zeros(g.shape, np.float32)
-        if p.shape != g.shape:
-            raise ValueError(f"level {n}: predicted flow {p.shape} and ground-truth flow {g.shape} differ in shape")
+        g, p = _level_flows(n, gf, pf)
         if n == 0:
-            surface = gm.get(0)
-            region = (np.ones(shape, bool) if protocol == "reference" or surface is None
-                      else _check_mask("ground-truth mask of level 0", surface, shape) > 0.5)
-            rec = level_sums(endpoint_error(p, g), region, protocol=protocol)
+            rec = _background_sums(g, p, gm.get(0), protocol)
+        elif n in gm:
+            rec = _object_sums(n, g, p, gm[n], pm, protocol)
         else:
-            if n not in gm:
-                continue
-            g_in = _check_mask(f"ground-truth mask of level {n}", gm[n], shape) > 0.5
-            p_in = (_check_mask(f"predicted mask of level {n}", pm[n], shape) > 0.5 if n in pm
-                    else np.zeros(shape, bool))
-            # on P_n = the GT mask the GT flow counts as it is; the prediction's only where its mask is
-            inside = p_in[g_in]
-            d = np.where(inside[:, None], p[g_in], 0.0).astype(np.float64) - g[g_in].astype(np.float64)
-            tp = int(np.count_nonzero(inside))
-            rec = pixel_sums(np.hypot(d[:, 0], d[:, 1]), protocol=protocol, tp=tp,
-                             fp=int(np.count_nonzero(p_in)) - tp, fn=inside.size - tp)
+            continue
         if rec is not None:
             out[n] = rec
     if gt_full is not None and pred_full is not None:
-        g = _check_flow("ground-truth standard flow", gt_full)
-        region = (np.ones(g.shape[:2], bool) if protocol == "reference" or gt_full_valid is None
-                  else _check_mask("ground-truth standard-flow validity", gt_full_valid, g.shape[:2]) > 0.5)
-        rec = level_sums(endpoint_error(pred_full, g), region, protocol=protocol)
+        rec = _full_sums(gt_full, pred_full, gt_full_valid, protocol)
         if rec is not None:
             out[FULL] = rec
     return out
@@ -260,7 +307,7 @@ class AFQResult:
     full: LevelFigures | None
 
 
-def level_figures(s: LevelSums, *, with_iou: bool, weight: float | None) -> LevelFigures:
+def _level_figures(s: LevelSums, *, with_iou: bool, weight: float | None) -> LevelFigures:
     f = s.frames
     iou = tp = fp = fn = None
     if with_iou:
@@ -285,13 +332,13 @@ def summarise(total: dict, *, protocol: str = "reference") -> AFQResult:
         if not 0 <= n < NUM_LEVELS:
             raise ValueError(f"level {n} is beyond M{NUM_LEVELS - 1}")
         if total[n].frames:
-            levels[n] = level_figures(total[n], with_iou=n >= 1, weight=float(w[n]))
+            levels[n] = _level_figures(total[n], with_iou=n >= 1, weight=float(w[n]))
     wl = [(w[n], f.wauc) for n, f in levels.items()]
     il = [(w[n], f.iou) for n, f in levels.items() if n >= 1 and f.iou is not None]
     mwauc = sum(a * b for a, b in wl) / sum(a for a, _ in wl) if wl else None
     miou = sum(a * b for a, b in il) / sum(a for a, _ in il) if il else None
     afq = math.sqrt(mwauc * miou) if mwauc is not None and miou is not None else None
-    full = (level_figures(total[FULL], with_iou=False, weight=None)
+    full = (_level_figures(total[FULL], with_iou=False, weight=None)
             if FULL in total and total[FULL].frames else None)
     return AFQResult(protocol=protocol, afq=afq, mwauc=None if mwauc is None else float(mwauc),
                      miou=None if miou is None else float(miou), levels=levels, full=full)

@@ -34,6 +34,9 @@ from .report import write_report
 from .predictions import Prediction, prediction_path, read_prediction, write_prediction
 from ..io import staged_replacement
 
+__all__ = ["BaselineSummary", "LevelMasks", "METHODS", "SUMMARY", "baseline_layers", "fill_region",
+           "gt_level_masks", "predicted_level_masks", "run_baseline"]
+
 log = logging.getLogger(__name__)
 METHODS = ("mean", "near-boundary")
 SUMMARY = "baseline.json"   # written beside the predictions: method, masks, objects left unfilled
@@ -161,7 +164,7 @@ def _check_out(out: Path) -> None:
     """``out`` must be new, empty, or an earlier baseline output (it holds ``baseline.json``)."""
     if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / SUMMARY).is_file())):
         raise InputError(f"output exists and is neither empty nor an earlier baseline output (no {SUMMARY}); "
-                         f"remove it or choose another --out", out)
+                         f"remove it or choose another output folder", out)
 
 
 def run_baseline(samples: Iterable[Sample], out, method: str, *, masks_root=None, direction: str = "forward",

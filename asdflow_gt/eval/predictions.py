@@ -28,6 +28,9 @@ from ..io.exr import read_channels, write_channels
 from ..io import atomic_path
 from ..schema import DIRECTION_INFIX, DIRECTIONS, NUM_LEVELS, check_direction
 
+__all__ = ["FILE_END", "FILE_ENDS", "Prediction", "find_predictions", "prediction_path", "read_prediction",
+           "write_prediction"]
+
 #: a prediction file's name ends in this, after the key's frame and direction infix
 FILE_END = ".flow.exr"
 FILE_ENDS = {d: DIRECTION_INFIX[d] + FILE_END for d in DIRECTIONS}
@@ -72,58 +75,72 @@ def find_predictions(root, direction: str = "forward") -> dict:
     return dict(sorted(found.items()))
 
 
+def _levels(chans: dict, path: Path) -> list[int]:
+    """The level numbers n of the ``M{n}.u|v|mask`` channels, sorted; none beyond M7."""
+    levels = sorted({int(m.group(1)) for m in map(_LEVEL_CHANNEL.match, chans) if m})
+    beyond = [n for n in levels if n >= NUM_LEVELS]
+    if beyond:
+        raise InputError(f"levels {beyond} are beyond M{NUM_LEVELS - 1}", path)
+    return levels
+
+
+def _flow(chans: dict, prefix: str, path: Path) -> np.ndarray:
+    """(H, W, 2) float32 flow of ``{prefix}.u``, ``{prefix}.v``: both present, float32, finite."""
+    need = [f"{prefix}.u", f"{prefix}.v"]
+    missing = [c for c in need if c not in chans]
+    if missing:
+        raise InputError(f"missing channel(s) {missing}; has {sorted(chans)}", path)
+    for c in need:
+        if chans[c].dtype != np.float32:
+            raise InputError(f"channel {c}: flow must be float32, got {chans[c].dtype}", path)
+        if not np.all(np.isfinite(chans[c])):
+            raise InputError(f"channel {c}: {int(np.count_nonzero(~np.isfinite(chans[c])))} "
+                             f"non-finite values", path)
+    return np.dstack([chans[need[0]], chans[need[1]]])
+
+
+def _mask(chans: dict, n: int, path: Path) -> np.ndarray:
+    """The (H, W) ``M{n}.mask`` channel: present, float32 (finite) or uint32."""
+    c = f"M{n}.mask"
+    if c not in chans:
+        raise InputError(f"level {n} has flow but no channel {c}", path)
+    a = chans[c]
+    if a.dtype not in (np.float32, np.uint32):
+        raise InputError(f"channel {c}: mask must be float32 (probability) or uint32, got {a.dtype}", path)
+    if a.dtype == np.float32 and not np.all(np.isfinite(a)):
+        raise InputError(f"channel {c}: {int(np.count_nonzero(~np.isfinite(a)))} non-finite values", path)
+    return a
+
+
+def _key_of(path: Path) -> str:
+    """The key part of a prediction file's name (its folders are not part of it)."""
+    name = path.name
+    return name[: -len(FILE_ENDS["backward"])] if name.endswith(FILE_ENDS["backward"]) else name[: -len(FILE_END)]
+
+
 def read_prediction(path, key: str | None = None, *, masks_only: bool = False) -> Prediction:
-    """Read and check one prediction file; ``masks_only`` needs only the ``M{n}.mask`` channels."""
+    """Read and check one prediction file; ``masks_only`` needs only the ``M{n}.mask`` channels.
+
+    ``key`` names the prediction (default: the file name without its ending). Every problem (a
+    missing channel, a wrong dtype, non-finite values, a level beyond M7) is an InputError naming
+    the file."""
     path = Path(path)
     chans, _, _ = read_channels(path, full_frame=True)
     shape = next(iter(chans.values())).shape if chans else (0, 0)
-    levels: dict[int, dict] = {}
-    for name, a in chans.items():
-        m = _LEVEL_CHANNEL.match(name)
-        if m:
-            levels.setdefault(int(m.group(1)), {})[m.group(2)] = a
-    beyond = sorted(n for n in levels if n >= NUM_LEVELS)
-    if beyond:
-        raise InputError(f"levels {beyond} are beyond M{NUM_LEVELS - 1}", path)
-
-    def flow(prefix: str):
-        need = [f"{prefix}.u", f"{prefix}.v"]
-        missing = [c for c in need if c not in chans]
-        if missing:
-            raise InputError(f"missing channel(s) {missing}; has {sorted(chans)}", path)
-        for c in need:
-            if chans[c].dtype != np.float32:
-                raise InputError(f"channel {c}: flow must be float32, got {chans[c].dtype}", path)
-            if not np.all(np.isfinite(chans[c])):
-                raise InputError(f"channel {c}: {int(np.count_nonzero(~np.isfinite(chans[c])))} "
-                                 f"non-finite values", path)
-        return np.dstack([chans[need[0]], chans[need[1]]])
-
     masks, flows = {}, {}
-    for n in sorted(levels):
+    for n in _levels(chans, path):
         if n == 0:
             continue
-        c = f"M{n}.mask"
-        if c not in chans:
-            raise InputError(f"level {n} has flow but no channel {c}", path)
-        a = chans[c]
-        if a.dtype not in (np.float32, np.uint32):
-            raise InputError(f"channel {c}: mask must be float32 (probability) or uint32, got {a.dtype}", path)
-        if a.dtype == np.float32 and not np.all(np.isfinite(a)):
-            raise InputError(f"channel {c}: {int(np.count_nonzero(~np.isfinite(a)))} non-finite values", path)
-        masks[n] = a
+        masks[n] = _mask(chans, n, path)
         if not masks_only:
-            flows[n] = flow(f"M{n}")
+            flows[n] = _flow(chans, f"M{n}", path)
     full = None
     if not masks_only:
-        flows[0] = flow("M0")
-        full = flow("full")
+        flows[0] = _flow(chans, "M0", path)
+        full = _flow(chans, "full", path)
     if masks_only and not masks:
         raise InputError(f"no M{{n}}.mask channel (n = 1..{NUM_LEVELS - 1}); has {sorted(chans)}", path)
-    if key is None:
-        name = path.name
-        key = name[: -len(FILE_ENDS["backward"])] if name.endswith(FILE_ENDS["backward"]) else name[: -len(FILE_END)]
-    return Prediction(key=key, path=str(path), shape=tuple(shape),
+    return Prediction(key=_key_of(path) if key is None else key, path=str(path), shape=tuple(shape),
                       full=full, flows=dict(sorted(flows.items())), masks=masks)
 
 

@@ -12,6 +12,9 @@ from ..sample import Sample
 from .afq import FULL, NOT_PENALISED, AFQResult, add_sums, check_protocol, frame_sums, summarise
 from .predictions import FILE_ENDS, Prediction, find_predictions, read_prediction
 
+__all__ = ["Evaluation", "OtherDirectionError", "evaluate_predictions", "report_dict", "report_table",
+           "sample_sums", "write_report"]
+
 log = logging.getLogger(__name__)
 
 
@@ -38,17 +41,97 @@ class Evaluation:
     direction: str = "forward"
 
 
+class OtherDirectionError(InputError):
+    """Nothing of the requested direction to evaluate, where data of the other direction,
+    ``suggested``, would be: the message ends in a hint that names this library's parameter
+    (``direction='backward'``). A caller with other words for it (a command line flag) rewords the
+    hint with :meth:`with_hint`."""
+
+    def __init__(self, problem: str, path=None, *, suggested: str, hint: str | None = None):
+        self.problem, self.suggested = problem, suggested
+        self.hint = f"direction={suggested!r}" if hint is None else hint
+        super().__init__(f"{problem}: evaluate them with {self.hint}", path)
+
+    def with_hint(self, hint: str) -> "OtherDirectionError":
+        """The same error with ``hint`` in place of ``direction='...'``."""
+        return OtherDirectionError(self.problem, self.path, suggested=self.suggested, hint=hint)
+
+
+_OTHER = {"forward": "backward", "backward": "forward"}
+
+
+def _counterpart_key(sample: Sample) -> str | None:
+    """The key of the other direction's sample of the same frame pair (its frame is this sample's
+    target frame), None if meta.json does not say the target."""
+    target = sample.meta.get("frame_target")
+    return None if target is None else f"{sample.sequence}/{sample.camera}/{target}"
+
+
+def _no_ground_truth(direction: str, gt) -> InputError:
+    """The error for a data set without ``direction`` samples; it suggests the other direction
+    when ``gt`` (a path) holds samples of it."""
+    problem = f"no {direction} ground-truth samples found"
+    other = _OTHER[direction]
+    n_other = 0
+    if gt is not None:
+        from ..dataset.reader import count_samples
+        try:
+            n_other = count_samples(gt, other)
+        except (InputError, OSError):
+            n_other = 0
+    if n_other:
+        return OtherDirectionError(f"{problem}; it holds {n_other} {other} sample(s)", gt, suggested=other)
+    return InputError(problem, gt)
+
+
+def _no_match(direction: str, pred_root, missing: list, counterparts: set) -> InputError:
+    """The error for predictions of which none matches a ground-truth sample; it suggests the other
+    direction only when ``pred_root`` holds other-direction predictions of the same frame pairs
+    (``counterparts``: their keys)."""
+    problem = (f"no {direction} prediction matches any of the {len(missing)} ground-truth samples "
+               f"(expected e.g. {missing[0]}{FILE_ENDS[direction]})")
+    other = _OTHER[direction]
+    n_other = len(counterparts & set(find_predictions(pred_root, other)))
+    if n_other:
+        return OtherDirectionError(f"{problem}; it holds {n_other} {other} prediction(s) of these frame pairs",
+                                   pred_root, suggested=other)
+    return InputError(problem, pred_root)
+
+
 def evaluate_predictions(samples: Iterable[Sample], pred_root, *, protocol: str = "reference",
                          direction: str = "forward", gt=None) -> Evaluation:
-    """AFQ of the ``direction`` predictions under ``pred_root`` (``{key}.flow.exr``, or
-    ``{key}.backward.flow.exr`` for 'backward') for the ground-truth ``samples`` of that direction.
+    """AFQ of the ``direction`` predictions under ``pred_root`` for the ground-truth ``samples`` of
+    that direction.
 
-    Predictions are matched by key; a ground-truth sample without a prediction is listed in
-    ``missing`` and left out of the figures, a prediction without ground truth in ``extra``. A sample
-    of the other direction is an error; ``gt`` (the data set's path) only names it in errors."""
+    Parameters
+    ----------
+    samples : iterable of Sample
+        The ground truth, all of ``direction`` (another direction is an error).
+    pred_root : path
+        Prediction directory: ``{key}.flow.exr`` per sample, ``{key}.backward.flow.exr`` for
+        ``direction='backward'`` (:mod:`.predictions`).
+    protocol : {'reference', 'paper'}
+    direction : {'forward', 'backward'}
+    gt : path, optional
+        The data set ``samples`` come from: it names the data in errors, and lets the error for a
+        data set without ``direction`` samples suggest the other direction.
+
+    Returns
+    -------
+    Evaluation
+        Predictions are matched by key; a ground-truth sample without a prediction is listed in
+        ``missing`` and left out of the figures, a prediction without ground truth in ``extra``.
+
+    Raises
+    ------
+    InputError
+        A sample of the other direction, no ground-truth sample, no prediction matching any sample,
+        a malformed prediction. :class:`OtherDirectionError` (an InputError) where the other
+        direction's data would match.
+    """
     check_protocol(protocol)
     preds = find_predictions(pred_root, direction)
-    total, seen, missing = {}, set(), []
+    total, seen, missing, counterparts = {}, set(), [], set()
     n_gt = 0
     for sample in samples:
         if sample.direction != direction:
@@ -58,21 +141,15 @@ def evaluate_predictions(samples: Iterable[Sample], pred_root, *, protocol: str 
         seen.add(sample.key)
         if sample.key not in preds:
             missing.append(sample.key)
+            counterparts.add(_counterpart_key(sample))
             continue
         total = add_sums(total, sample_sums(sample, read_prediction(preds[sample.key], sample.key),
                                             protocol=protocol))
     extra = sorted(set(preds) - seen)
-    other = "backward" if direction == "forward" else "forward"
     if n_gt == 0:
-        raise InputError(f"no {direction} ground-truth samples found"
-                         + (" (try --direction backward)" if direction == "forward" else ""), gt)
+        raise _no_ground_truth(direction, gt)
     if n_gt == len(missing):
-        hint = ""
-        n_other = len(find_predictions(pred_root, other))
-        if n_other:
-            hint = f"; it holds {n_other} {other} prediction(s): evaluate them with --direction {other}"
-        raise InputError(f"no {direction} prediction matches any of the {n_gt} ground-truth samples "
-                         f"(expected e.g. {missing[0]}{FILE_ENDS[direction]}){hint}", pred_root)
+        raise _no_match(direction, pred_root, missing, counterparts)
     for what, keys in (("missing", missing), ("extra", extra)):
         if keys:
             log.warning("%d %s prediction(s), e.g. %s", len(keys), what, keys[0])
@@ -135,7 +212,3 @@ def report_table(ev: Evaluation) -> str:
             shown = ", ".join(keys[:5]) + (f", ... ({len(keys)} in all)" if len(keys) > 5 else "")
             lines.append(f"{what} predictions: {shown}")
     return "\n".join(lines)
-
-
-__all__ = ["Evaluation", "evaluate_predictions", "report_dict", "report_table", "sample_sums",
-           "write_report"]
