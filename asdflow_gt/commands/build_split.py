@@ -25,8 +25,7 @@ _DEFAULTS = inspect.signature(run_split).parameters
 @click.option("--sequences", "only", default=None,
               help="only these sequence indices (e.g. 0,3,7); the split manifest is then not written")
 @click.option("-q", "--quiet", is_flag=True, help="no line per finished sequence")
-@click.option("-v", "--verbose", is_flag=True, hidden=True, help="(the default; kept for old scripts)")
-def build_split(split, out, jobs, scheduler, cluster, only, quiet, verbose):
+def build_split(split, out, jobs, scheduler, cluster, only, quiet):
     """Build the data set of SPLIT (a pipelines/splits/*.yaml file) under --out."""
     if scheduler and cluster:
         raise click.UsageError("give --scheduler or --cluster, not both")
