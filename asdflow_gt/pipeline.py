@@ -12,7 +12,7 @@ from .errors import InputError
 from .flow import FlowOptions, SampleBuffers, compute_sample
 from .io import staged_output
 from .schema import directions_of
-from .sample import write_sample
+from .sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, write_sample
 
 
 def parse_frames(spec: str | None, n_frames: int) -> range:
@@ -103,7 +103,7 @@ def compute_samples(source: CaptureSource, jobs, *, options: FlowOptions = FlowO
 
 def run_capture(source: CaptureSource, out, *, cameras=None, frames: str | None = None,
                 options: FlowOptions = FlowOptions(), direction: str = "forward",
-                progress=None, compression: str = "zip") -> Summary:
+                progress=None, compression: str = DEFAULT_COMPRESSION, layout: str = DEFAULT_LAYOUT) -> Summary:
     """Compute and write every sample of ``source`` under ``out``; ``progress(n_done, n_total)``
     after each.
 
@@ -116,7 +116,7 @@ def run_capture(source: CaptureSource, out, *, cameras=None, frames: str | None 
     out = Path(out)
     with staged_output(out, "sample folder") as stage:
         for k, sample in enumerate(compute_samples(source, jobs, options=options)):
-            flow_path = write_sample(sample, stage, compression)["flow"]
+            flow_path = write_sample(sample, stage, compression, layout)["flow"]
             summary.paths.append(out / flow_path.relative_to(stage))
             _count(summary, sample)
             if progress:

@@ -24,13 +24,13 @@ from __future__ import annotations
 import io
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError
-from .io.exr import read_channels, write_channels
+from .io.exr import read_parts, write_channels, write_parts
 from .io.files import read_png
 from .io.jsonio import json_bytes
 from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, SAMPLE_FORMAT, channel_dtype,
@@ -38,6 +38,12 @@ from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, SAMPLE_FORMAT, 
 
 #: member extensions of a key, in the order they are written
 EXTENSIONS = ("flow.exr", "meta.json", "rgb.png", "rgb1.png", "backward.flow.exr", "backward.meta.json")
+#: how a sample's EXR holds its channels: every level over the whole image, or each in its box
+LAYOUTS = ("boxed", "single")
+DEFAULT_LAYOUT = "single"
+DEFAULT_COMPRESSION = "zip"
+#: the name of a boxed file's first part (``full.*`` and ``M0.*`` over the whole image)
+FIRST_PART = "full"
 
 
 @dataclass(frozen=True)
@@ -53,6 +59,8 @@ class Sample:
     direction: str = "forward"
     rgb: np.ndarray | None = None
     rgb1: np.ndarray | None = None
+    #: how the sample's EXR was stored, when it was read from one (:class:`~asdflow_gt.io.exr.PartInfo` per part)
+    stored: tuple | None = field(default=None, compare=False)
 
     def __post_init__(self):
         check_direction(self.direction)
@@ -111,13 +119,47 @@ def member_extensions(direction: str) -> tuple[str, str]:
 
 
 # ----------------------------------------------------------------------------- the codec
-def encode_sample(sample: Sample, compression: str = "zip") -> dict[str, bytes]:
-    """The members ``{extension: bytes}`` of one sample: its flow EXR and meta.json, and its RGB
-    frames as PNG (forward samples only have them)."""
+def level_box(sample: Sample, level: int) -> tuple[int, int, int, int]:
+    """The union box [x0, y0, x1, y1) of the meta.json bboxes of level ``level``'s objects."""
+    boxes = [o["bbox"] for o in sample.meta["objects"]
+             if o.get("level") == level and "dropped_level" not in o]
+    if not boxes:
+        raise ValueError(f"{sample.key}: level {level} is listed but no object of meta is at it")
+    return (min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes), max(b[3] for b in boxes))
+
+
+def exr_parts(sample: Sample, layout: str = DEFAULT_LAYOUT) -> list:
+    """The parts of a sample's EXR: ``[(name, {channel: array}, data window or None)]``.
+
+    *single*: one unnamed part, every channel over the whole image. *boxed*: a part ``full`` with
+    ``full.*`` and ``M0.*`` over the whole image, then one part ``M{n}`` per object level whose
+    data window is the union of its objects' bboxes (inclusive ends)."""
+    if layout == "single":
+        return [(None, sample.channels, None)]
+    if layout != "boxed":
+        raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+    ch = sample.channels
+    parts = [(FIRST_PART, {c: ch[c] for c in FULL_CHANNELS + level_channels(0)}, None)]
+    for n in sample.levels[1:]:
+        x0, y0, x1, y1 = level_box(sample, n)
+        parts.append((f"M{n}", {c: ch[c][y0:y1, x0:x1] for c in level_channels(n)}, (x0, y0, x1 - 1, y1 - 1)))
+    return parts
+
+
+def encode_sample(sample: Sample, compression: str = DEFAULT_COMPRESSION,
+                  layout: str = DEFAULT_LAYOUT) -> dict[str, bytes]:
+    """The members ``{extension: bytes}`` of one sample: its flow EXR (``layout`` 'boxed' or
+    'single', see :func:`exr_parts`) and meta.json, and its RGB frames as PNG (forward samples
+    only have them)."""
     import cv2        # here, not at import: a process that forks workers must not start OpenCV's threads
     flow_ext, meta_ext = member_extensions(sample.direction)
     buf = io.BytesIO()
-    write_channels(buf, sample.channels, compression)
+    parts = exr_parts(sample, layout)
+    if len(parts) == 1 and parts[0][0] is None:
+        write_channels(buf, sample.channels, compression)
+    else:
+        H, W = sample.shape
+        write_parts(buf, parts, compression, display_size=(W, H))
     out = {flow_ext: buf.getvalue(), meta_ext: json_bytes(sample.meta)}
     for name in ("rgb", "rgb1"):
         img = getattr(sample, name)
@@ -153,7 +195,7 @@ def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str =
             raise InputError(f"not valid JSON ({exc})", name_of(meta_ext)) from None
         if not isinstance(meta, dict):
             raise InputError(f"expected a JSON object, got {type(meta).__name__}", name_of(meta_ext))
-        channels, _, _ = read_channels(name_of(flow_ext), full_frame=True, stream=io.BytesIO(members[flow_ext]))
+        channels, _, parts = read_parts(name_of(flow_ext), stream=io.BytesIO(members[flow_ext]))
         rgb = rgb1 = None
         if direction == "forward":
             if "rgb.png" in members:
@@ -162,7 +204,8 @@ def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str =
                 rgb1 = read_png(members["rgb1.png"], name_of("rgb1.png"))
         try:
             s = Sample(sequence=meta["sequence"], camera=meta["camera"], frame=meta["frame"],
-                       channels=channels, meta=meta, direction=direction, rgb=rgb, rgb1=rgb1)
+                       channels=channels, meta=meta, direction=direction, rgb=rgb, rgb1=rgb1,
+                       stored=tuple(parts))
         except KeyError as exc:
             raise InputError(f"not a valid {SAMPLE_FORMAT} {direction} sample (key {exc.args[0]!r} is "
                              f"missing)", name_of(meta_ext)) from None
@@ -186,7 +229,7 @@ def member_path(root, key: str, extension: str) -> Path:
     return Path(root) / f"{key}.{extension}"
 
 
-def write_sample(sample: Sample, root, compression: str = "zip") -> dict:
+def write_sample(sample: Sample, root, compression: str = DEFAULT_COMPRESSION, layout: str = DEFAULT_LAYOUT) -> dict:
     """Write a sample under ``root`` as ``{root}/{sequence}/{camera}/{frame}[.backward].*`` files.
 
     Parameters
@@ -195,14 +238,17 @@ def write_sample(sample: Sample, root, compression: str = "zip") -> dict:
     root : path
         The sample directory (created if needed).
     compression : str
-        The EXR's lossless compression ('zip', the default, or 'zstd', ...).
+        The EXR's lossless compression: 'zstd' (the default) or 'zip' (every OpenEXR reader).
+    layout : str
+        'boxed' (the default: each level in its objects' box) or 'single' (one part, every
+        channel over the whole image).
 
     Returns
     -------
     dict
         ``{'flow', 'meta', 'rgb', 'rgb1'}`` -> the paths written (the RGB ones where the sample has them).
     """
-    members = encode_sample(sample, compression)
+    members = encode_sample(sample, compression, layout)
     names = dict(zip(member_extensions(sample.direction), ("flow", "meta")), **{"rgb.png": "rgb", "rgb1.png": "rgb1"})
     order = sorted(members, key=lambda ext: ext.endswith("meta.json"))
     final = {ext: member_path(root, sample.key, ext) for ext in order}
@@ -267,5 +313,5 @@ def find_samples(root, direction: str = "forward") -> list[Path]:
     return sorted(found)
 
 
-__all__ = ["EXTENSIONS", "Sample", "decode_entry", "encode_sample", "find_samples", "member_extensions",
+__all__ = ["DEFAULT_COMPRESSION", "DEFAULT_LAYOUT", "EXTENSIONS", "FIRST_PART", "LAYOUTS", "Sample", "exr_parts", "level_box", "decode_entry", "encode_sample", "find_samples", "member_extensions",
            "member_path", "read_sample", "sample_paths", "write_sample"]

@@ -7,6 +7,7 @@ from ..capture import DirectoryCapture
 from ..io.exr import COMPRESSION
 from ..flow import FlowOptions
 from ..pipeline import run_capture
+from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, LAYOUTS
 from .progress import progress_bar
 from ..schema import DIRECTION_CHOICES, NUM_LEVELS, OVERFLOW_POLICIES
 
@@ -22,9 +23,11 @@ from ..schema import DIRECTION_CHOICES, NUM_LEVELS, OVERFLOW_POLICIES
 @click.option("--min-visible-pixels", default=FlowOptions.min_visible_pixels, show_default=True, type=click.IntRange(0))
 @click.option("--direction", default="forward", show_default=True,
               type=click.Choice(DIRECTION_CHOICES))
-@click.option("--compression", default="zip", show_default=True, type=click.Choice(sorted(COMPRESSION)),
-              help="lossless EXR compression (zstd: about 5x smaller and 3x faster to write than zip)")
-def from_capture(capture, out, cameras, frames, levels, overflow, min_visible_pixels, direction, compression):
+@click.option("--compression", default=DEFAULT_COMPRESSION, show_default=True, type=click.Choice(sorted(COMPRESSION)),
+              help="lossless EXR compression (zstd: smaller and faster; zip: every OpenEXR reader)")
+@click.option("--layout", default=DEFAULT_LAYOUT, show_default=True, type=click.Choice(LAYOUTS),
+              help="boxed: each level in its objects' box (small); single: one part, every channel full frame")
+def from_capture(capture, out, cameras, frames, levels, overflow, min_visible_pixels, direction, compression, layout):
     """Turn CAPTURE (asdflow-capture/1) into ground-truth samples under --out."""
     source = DirectoryCapture(capture)
     opts = FlowOptions(levels=levels, overflow=overflow, min_visible_pixels=min_visible_pixels)
@@ -32,7 +35,7 @@ def from_capture(capture, out, cameras, frames, levels, overflow, min_visible_pi
     try:
         summary = run_capture(source, out, cameras=cameras.split(",") if cameras else None,
                               frames=frames, options=opts, direction=direction, progress=update,
-                              compression=compression)
+                              compression=compression, layout=layout)
     finally:
         close()
     click.echo(f"{source.info.sequence}: {summary.line()} -> {out}")

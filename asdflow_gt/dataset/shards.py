@@ -35,7 +35,7 @@ from typing import Iterable, Iterator
 from ..errors import InputError
 from ..io import staged_replacement
 from ..io.jsonio import write_json
-from ..sample import EXTENSIONS, Sample, encode_sample
+from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, EXTENSIONS, Sample, encode_sample
 from .layout import layout_of
 from .manifest import MANIFEST, SHARD_NAME, SHARD_RE, Generators, build_manifest
 
@@ -199,10 +199,10 @@ class ShardWriter:
     """
 
     def __init__(self, out, *, shard_size=DEFAULT_SHARD_SIZE, config: dict | None = None,
-                 seed: int | None = None, compression: str = "zip"):
+                 seed: int | None = None, compression: str = DEFAULT_COMPRESSION, layout: str = DEFAULT_LAYOUT):
         self.out = check_dataset_out(out)
         self.shard_size = parse_size(shard_size)
-        self.config, self.seed, self.compression = config, seed, compression
+        self.config, self.seed, self.compression, self.layout = config, seed, compression, layout
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / MANIFEST).unlink(missing_ok=True)   # the data set is incomplete until close()
         self.shards: list[ShardInfo] = []
@@ -217,7 +217,7 @@ class ShardWriter:
     # --- adding
     def add_sample(self, sample: Sample) -> None:
         """Add one in-memory sample (forward or backward)."""
-        self.add(sample.key, encode_sample(sample, self.compression))
+        self.add(sample.key, encode_sample(sample, self.compression, self.layout))
 
     def add(self, key: str, members: dict[str, bytes]) -> None:
         """Add raw members ``{extension: bytes}`` (extensions of ``EXTENSIONS``) of ``key``."""
@@ -316,9 +316,10 @@ class ShardWriter:
 
 
 def write_shards(samples: Iterable[Sample], out, *, shard_size=DEFAULT_SHARD_SIZE, config: dict | None = None,
-                 seed: int | None = None, compression: str = "zip") -> dict:
+                 seed: int | None = None, compression: str = DEFAULT_COMPRESSION, layout: str = DEFAULT_LAYOUT) -> dict:
     """Write in-memory samples (sorted by key) as a data set; returns the manifest."""
-    with ShardWriter(out, shard_size=shard_size, config=config, seed=seed, compression=compression) as w:
+    with ShardWriter(out, shard_size=shard_size, config=config, seed=seed, compression=compression,
+                     layout=layout) as w:
         for s in samples:
             w.add_sample(s)
     return w.manifest

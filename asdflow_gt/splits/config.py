@@ -9,6 +9,7 @@ import yaml
 from ..errors import InputError
 from ..flow import FlowOptions
 from ..io import short_hash
+from ..sample import DEFAULT_COMPRESSION
 from ..schema import check_direction
 
 __all__ = ["SOURCES", "SPLIT_FORMAT", "SplitConfig", "config_digest", "load_split"]
@@ -30,7 +31,7 @@ class SplitConfig:
     source: str = "town"
     direction: str = "forward"
     shard_size: str = "1GB"
-    compression: str = "zip"
+    compression: str = DEFAULT_COMPRESSION
     flow: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)
 
