@@ -15,10 +15,8 @@ import numpy as np
 
 from .capture.records import (CameraFrame, CaptureInfo, FramePoses, InMemoryCapture, Intrinsics,
                               ObjectDepth, ObjectPose)
-from .geometry import invert_pose, pixel_grid, project, ray_directions, transform_points
-
-#: OpenCV camera axes expressed in this world: camera x = -y (right), camera y = -z (down), z = +x.
-CAMERA_AXES_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+from .geometry import (CAMERA_AXES_FORWARD, invert_pose, pixel_grid, project, ray_directions, rot_z,
+                       transform_points)
 
 
 def pose(R=None, t=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -27,11 +25,6 @@ def pose(R=None, t=(0.0, 0.0, 0.0)) -> np.ndarray:
         m[:3, :3] = R
     m[:3, 3] = t
     return m
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def rot_x(a: float) -> np.ndarray:

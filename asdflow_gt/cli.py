@@ -75,8 +75,8 @@ def main(argv=None) -> int:
 
 def entry() -> int:
     """The ``asdflow-gt`` executable: :func:`main` in a process that runs only our code, so
-    trimesh's package import is deferred (see :mod:`asdflow_gt.render._deferred`)."""
-    from .render._deferred import defer_trimesh_init
+    trimesh's package import is deferred (see :mod:`asdflow_gt.render.deferred`)."""
+    from .render import defer_trimesh_init
     defer_trimesh_init()
     return main()
 

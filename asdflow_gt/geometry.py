@@ -12,6 +12,10 @@ Conventions (stated once for the whole project; see also the README):
 OpenGL renderers look down -Z with +Y up and put the centre of pixel i at i + 0.5; the one
 conversion lives in :func:`opengl_from_opencv_pose` / :func:`opengl_principal_point`, used only
 by the renderer boundary.
+
+Vehicle and world frames of the scenes (:mod:`asdflow_gt.analytic`, :mod:`asdflow_gt.render`):
+x forward, y left, z up; :data:`CAMERA_AXES_FORWARD` turns an OpenCV camera into such a frame
+looking along +x, and :func:`rot_z` turns about the up axis.
 """
 from __future__ import annotations
 
@@ -19,8 +23,14 @@ import numpy as np
 
 ROTATION_TOLERANCE = 1e-5
 
-#: right-multiplying an OpenCV camera-to-world pose by this gives the OpenGL one (and back).
-GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
+#: ``cv_from_gl``: OpenGL camera coordinates (x right, y up, looking down -z) to OpenCV ones
+#: (x right, y down, z forward), so ``world_from_gl = world_from_cv @ CV_FROM_GL``. It is its own
+#: inverse (it is also ``gl_from_cv``), but it is named for the way it is used.
+CV_FROM_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+
+#: ``body_from_camera`` rotation (3, 3) of an OpenCV camera looking along +x of a body frame with
+#: x forward, y left, z up: camera x = body -y (right), camera y = body -z (down), camera z = +x.
+CAMERA_AXES_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
 def _matrix(x, name: str, n: int) -> np.ndarray:
@@ -76,9 +86,34 @@ def pixel_grid(x0: int, y0: int, width: int, height: int) -> tuple[np.ndarray, n
 
 
 def unproject(us: np.ndarray, vs: np.ndarray, depth: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Points in the camera frame, (N, 3) float64 metres, of pixels ``(us, vs)`` with z-``depth``.
+    """Points in the camera frame of pixels ``(us, vs)`` with z-``depth``: ``X = depth * K^-1 [u, v, 1]^T``.
 
-    ``X = depth * K^-1 [u, v, 1]^T``; all inputs are 1-D of length N.
+    Parameters
+    ----------
+    us, vs : ndarray, shape (N,), float64, pixels
+        Pixel-centre coordinates (column, row).
+    depth : ndarray, shape (N,), float32 or float64, metres
+        Planar z-depth of each pixel (0 gives the camera centre: filter "no surface" first).
+    K : ndarray, shape (3, 3), float64
+        Pinhole intrinsics (skew allowed).
+
+    Returns
+    -------
+    points_cam : ndarray, shape (N, 3), float64, metres
+        Points in the OpenCV camera frame; ``points_cam[:, 2] == depth``.
+
+    Examples
+    --------
+    The inverse of :func:`project`:
+
+    >>> K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
+    >>> us, vs, z = np.array([0.0, 319.5, 600.25]), np.array([10.0, 239.5, 470.0]), np.array([2.0, 5.0, 80.0])
+    >>> p = unproject(us, vs, z, K)
+    >>> p[1].tolist()
+    [0.0, 0.0, 5.0]
+    >>> u2, v2, z2 = project(p, K)
+    >>> bool(np.allclose(u2, us) and np.allclose(v2, vs) and np.array_equal(z2, z))
+    True
     """
     fx, s, cx = K[0]
     fy, cy = K[1, 1], K[1, 2]
@@ -89,12 +124,54 @@ def unproject(us: np.ndarray, vs: np.ndarray, depth: np.ndarray, K: np.ndarray) 
 
 
 def transform_points(b_from_a: np.ndarray, points_a: np.ndarray) -> np.ndarray:
-    """Apply a 4x4 rigid transform to (N, 3) points of frame a; returns (N, 3) points of frame b."""
+    """Apply a 4x4 rigid transform to points of frame a: ``points_b = R points_a + t``.
+
+    Parameters
+    ----------
+    b_from_a : ndarray, shape (4, 4), float64
+        Rigid transform (rotation R, translation t in metres) from frame a to frame b.
+    points_a : ndarray, shape (N, 3), float64, metres
+        Points in frame a.
+
+    Returns
+    -------
+    points_b : ndarray, shape (N, 3), float64, metres
+        The same points in frame b.
+
+    Examples
+    --------
+    >>> b_from_a = np.eye(4)
+    >>> b_from_a[:3, :3], b_from_a[:3, 3] = rot_z(np.pi / 2), (1.0, 0.0, 0.0)
+    >>> transform_points(b_from_a, np.array([[1.0, 0.0, 0.0]])).round(12).tolist()
+    [[1.0, 1.0, 0.0]]
+    """
     return points_a @ b_from_a[:3, :3].T + b_from_a[:3, 3]
 
 
 def project(points_cam: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixel coordinates ``(us, vs)`` and depth ``z`` of (N, 3) camera points (z <= 0: us, vs not finite)."""
+    """Pixel coordinates and z-depth of camera points: ``[u, v, 1]^T ~ K X``.
+
+    Parameters
+    ----------
+    points_cam : ndarray, shape (N, 3), float64, metres
+        Points in the OpenCV camera frame.
+    K : ndarray, shape (3, 3), float64
+        Pinhole intrinsics (skew allowed).
+
+    Returns
+    -------
+    us, vs : ndarray, shape (N,), float64, pixels
+        Pixel-centre coordinates; not finite where ``z <= 0`` (behind or at the camera centre).
+    z : ndarray, shape (N,), float64, metres
+        ``points_cam[:, 2]`` (a view, not a copy).
+
+    Examples
+    --------
+    >>> K = np.array([[100.0, 0.0, 50.0], [0.0, 100.0, 40.0], [0.0, 0.0, 1.0]])
+    >>> us, vs, z = project(np.array([[1.0, -0.5, 4.0], [0.0, 0.0, -1.0]]), K)
+    >>> us[0].item(), vs[0].item(), z.tolist(), bool(np.isfinite(us[1]) or np.isfinite(vs[1]))
+    (75.0, 27.5, [4.0, -1.0], False)
+    """
     z = points_cam[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = np.where(z > 0, 1.0 / np.where(z > 0, z, 1.0), np.inf)
@@ -117,10 +194,49 @@ def range_to_z(range_m: np.ndarray, us: np.ndarray, vs: np.ndarray, K: np.ndarra
 
 
 def opengl_from_opencv_pose(world_from_camera_cv: np.ndarray) -> np.ndarray:
-    """World pose of an OpenGL camera (looks down -Z, +Y up) from an OpenCV ``world_from_camera``."""
-    return world_from_camera_cv @ GL_FROM_CV
+    """World pose of an OpenGL camera (looks down -Z, +Y up) from an OpenCV ``world_from_camera``.
+
+    Parameters
+    ----------
+    world_from_camera_cv : ndarray, shape (4, 4), float64
+        Pose of the OpenCV camera (x right, y down, z forward) in the world.
+
+    Returns
+    -------
+    world_from_camera_gl : ndarray, shape (4, 4), float64
+        ``world_from_camera_cv @ CV_FROM_GL``: the same centre, y and z axes flipped.
+
+    Examples
+    --------
+    >>> opengl_from_opencv_pose(np.eye(4)).diagonal().tolist()
+    [1.0, -1.0, -1.0, 1.0]
+    """
+    return world_from_camera_cv @ CV_FROM_GL
 
 
 def opengl_principal_point(K: np.ndarray) -> tuple[float, float]:
     """(cx, cy) for an OpenGL renderer whose pixel i has its centre at i + 0.5."""
     return float(K[0, 2]) + 0.5, float(K[1, 2]) + 0.5
+
+
+def rot_z(angle: float) -> np.ndarray:
+    """Rotation about +z (the up axis of the scene frames) by ``angle``, counter-clockwise seen from above.
+
+    Parameters
+    ----------
+    angle : float, radians
+
+    Returns
+    -------
+    R : ndarray, shape (3, 3), float64
+        ``[[cos, -sin, 0], [sin, cos, 0], [0, 0, 1]]``; ``R @ x`` turns +x towards +y.
+
+    Examples
+    --------
+    >>> (rot_z(np.pi / 2) @ [1.0, 0.0, 0.0]).round(12).tolist()
+    [0.0, 1.0, 0.0]
+    >>> bool(np.allclose(rot_z(0.3) @ rot_z(-0.3), np.eye(3)))
+    True
+    """
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -317,7 +317,7 @@ def _local_pool(config: dict, todo: list, out: str, jobs: int, method: str | Non
     ctx = multiprocessing.get_context(method)
     if method == "forkserver":
         ctx.set_forkserver_preload([__name__])
-    from .render._deferred import defer_trimesh_init
+    from .render import defer_trimesh_init
     pool = cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=defer_trimesh_init)   # workers run only our code
     try:
         futures = {pool.submit(build_sequence, config, i, out): i for i in todo}

@@ -195,3 +195,60 @@ def sample_picture(sample: Sample, columns: int = 4, *, max_panel_width: int = 6
 def write_picture(sample: Sample, path, *, max_flow: float | None = None) -> Path:
     """Write :func:`sample_picture` as a PNG (atomically); returns the path."""
     return write_png(path, sample_picture(sample, max_flow=max_flow))
+
+
+# -- pictures of capture frames (the renderer's passes) ---------------------------------------------
+
+#: Cityscapes colours of the semantic ids used here (others grey).
+SEMANTIC_COLORS = {7: (128, 64, 128), 8: (244, 35, 232), 11: (70, 70, 70), 12: (102, 102, 156),
+                   13: (190, 153, 153), 18: (153, 153, 153), 19: (250, 170, 30), 20: (220, 220, 0),
+                   21: (107, 142, 35), 22: (152, 251, 152), 23: (70, 130, 180), 24: (220, 20, 60),
+                   25: (255, 0, 0), 26: (0, 0, 142), 27: (0, 0, 70), 28: (0, 60, 100), 29: (0, 0, 90),
+                   30: (0, 0, 110), 31: (0, 80, 100), 32: (0, 0, 230), 33: (119, 11, 32)}
+
+
+def depth_to_rgb(depth: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB of a depth map (H, W) (metres, 0 = no surface): inverse depth in the
+    magma colour map scaled to its 99th percentile (near = bright), black where there is no surface."""
+    inv = np.where(depth > 0, 1.0 / np.maximum(depth, 1e-6), 0.0)
+    top = float(np.quantile(inv[depth > 0], 0.99)) if (depth > 0).any() else 1.0
+    g = np.clip(inv / max(top, 1e-9) * 255, 0, 255).astype(np.uint8)
+    out = cv2.applyColorMap(g, cv2.COLORMAP_MAGMA)[..., ::-1].copy()
+    out[depth <= 0] = 0
+    return out
+
+
+def ids_to_rgb(ids: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB of an id map (H, W) (instance or plane ids): a fixed pseudo-random
+    colour per id, black for 0."""
+    x = ids.astype(np.uint64) * np.uint64(2654435761)
+    rgb = np.stack([(x >> np.uint64(s)) & np.uint64(255) for s in (0, 8, 16)], axis=-1).astype(np.uint8)
+    rgb[ids == 0] = 0
+    return rgb
+
+
+def frame_picture(cf) -> np.ndarray:
+    """(2H, 3W, 3) uint8 RGB picture of the passes of one capture frame (a ``CameraFrame``): rgb,
+    depth, empty-scene depth / instances, semantic ids (:data:`SEMANTIC_COLORS`), amodal masks (the
+    nearest object on top). Draws on copies, never on the frame's own arrays."""
+    H, W = cf.intrinsics.shape
+    sem = np.full((H, W, 3), 128, np.uint8)
+    for k, c in SEMANTIC_COLORS.items():
+        sem[cf.semantic == k] = c
+    amodal = np.zeros((H, W), np.uint32)
+    for oid, od in sorted(cf.objects.items(), key=lambda kv: -kv[1].depth[kv[1].mask].mean()):
+        x0, y0, x1, y1 = od.window
+        win = amodal[y0:y1, x0:x1]
+        win[od.mask] = oid
+    panels = [("rgb", cf.rgb if cf.rgb is not None else np.zeros((H, W, 3), np.uint8)),
+              ("depth", depth_to_rgb(cf.depth)), ("empty scene depth", depth_to_rgb(cf.background)),
+              ("instance", ids_to_rgb(cf.instance)), ("semantic", sem), ("amodal masks", ids_to_rgb(amodal))]
+    grid = np.zeros((2 * H, 3 * W, 3), np.uint8)
+    for i, (name, img) in enumerate(panels):
+        r, c = divmod(i, 3)
+        tile = np.array(img, np.uint8, copy=True)          # never draw on the capture's own arrays
+        scale = max(0.4, H / 450)
+        cv2.putText(tile, name, (int(4 * scale), int(30 * scale)), cv2.FONT_HERSHEY_SIMPLEX, scale,
+                    (255, 255, 255), max(1, int(round(scale))), cv2.LINE_AA)
+        grid[r * H:(r + 1) * H, c * W:(c + 1) * W] = tile
+    return grid

@@ -168,3 +168,38 @@ def test_frame_with_nothing_in_the_world_renders_as_sky():
     assert (cf.semantic == 23).all()
     sky = np.round(np.asarray(scene.lighting.sky_color) * 255)
     assert np.abs(cf.rgb.reshape(-1, 3) - sky).max() <= 1
+
+
+def test_plane_groups_number_coplanar_triangles_in_order_of_appearance():
+    from asdflow_gt.render.capture import plane_groups
+    quad = np.array([[0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 0, 1], [1, 1, 1], [0, 1, 1]], float)   # z = 1, 2 triangles
+    wall = np.array([[0, 0, 0], [0, 1, 0], [0, 1, 1]], float)                                   # x = 0
+    v = np.concatenate([wall, quad, wall + [0, 0, 5], quad + [0, 0, 0.5]])
+    assert plane_groups(v).tolist() == [0, 1, 1, 0, 2, 2]
+
+
+def test_near_far_is_the_largest_safe_znear():
+    from asdflow_gt.render.capture import near_far
+    K_ = np.array([[100.0, 0.0, 49.5], [0.0, 100.0, 39.5], [0.0, 0.0, 1.0]])
+    boxes = np.array([[[-1.0, -1.0, 10.0], [1.0, 1.0, 12.0]]])        # 10 m ahead of a camera at the origin
+    opts = RenderOptions(znear_min=0.05, znear_max=20.0, near_margin=0.9)
+    znear, zfar = near_far(boxes, np.eye(4), K_, 100, 80, opts)
+    ex, ey = 50.0 / 100.0, 40.0 / 100.0                               # tangents of the corner (pixel edges)
+    assert znear == pytest.approx(0.9 * 10.0 / np.sqrt(1 + ex * ex + ey * ey))
+    assert zfar > np.linalg.norm([1.0, 1.0, 12.0])
+    assert near_far(boxes, np.eye(4), K_, 100, 80, RenderOptions(znear_max=2.0))[0] == 2.0    # clamped
+    assert near_far(np.zeros((0, 2, 3)), np.eye(4), K_, 100, 80, opts) == (20.0, 40.0)        # empty world
+
+
+def test_compare_crop_counts_on_a_hand_built_case():
+    from asdflow_gt.capture.records import ObjectDepth
+    from asdflow_gt.render.capture import CropComparison, compare_crop
+    full = np.zeros((4, 5), np.float32)
+    full[1:3, 1:4] = [[2.0, 2.0, 2.0], [4.0, 4.0, 0.0]]
+    crop = np.array([[2.0, 2.0, 2.0], [4.0, 4.001, 4.0]], np.float32)     # one extra pixel, one off by 1e-3
+    c = compare_crop(full, ObjectDepth(1, 1, 1, crop))
+    assert isinstance(c, CropComparison)
+    assert (c.mask_mismatch_pixels, c.pixels_compared, c.pixels_over_1e4_relative) == (1, 5, 1)
+    assert c.max_depth_difference_m == pytest.approx(1e-3, rel=1e-3)
+    assert c.max_relative_depth_difference == pytest.approx(2.5e-4, rel=1e-3)
+    assert compare_crop(np.zeros((4, 5), np.float32), ObjectDepth(1, 1, 1, crop)) == (6, 0.0, 0.0, 0, 0)

@@ -99,7 +99,7 @@ def test_rendering_starts_without_trimesh_package_and_trimesh_still_works(tmp_pa
     __init__ (nor importing scipy); trimesh used afterwards is the whole package."""
     code = """
 import json, sys
-from asdflow_gt.render._deferred import defer_trimesh_init
+from asdflow_gt.render import defer_trimesh_init
 defer_trimesh_init()
 from asdflow_gt.render.town import town_scene
 from asdflow_gt.render.capture import render_capture

@@ -162,3 +162,34 @@ def test_yaw_turns_the_shorter_way_between_waypoints():
     np.testing.assert_allclose(tr.pose(0.25), placement((0, 0, 0), 175.0), atol=1e-12)
     straight = Trajectory((Waypoint(0.0, (0, 0, 0), 10.0), Waypoint(1.0, (0, 0, 0), 50.0)))
     np.testing.assert_allclose(straight.pose(0.5), placement((0, 0, 0), 30.0), atol=1e-12)
+
+
+def test_town_scenes_are_those_of_the_seed_forever():
+    """The town's random draws happen in a fixed order: splitting ``town_scene`` into steps (or
+    any later change) must give the very same scenes. Update these hashes only for an intended
+    change of the town, which changes every rendered split."""
+    assert scene_hash(town_scene(7, n_frames=7, width=100, height=60)) == "d36066369041cb5b"
+    assert scene_hash(town_scene(3466196061, n_frames=7, width=100, height=60, density=0.3)) == "6a4ee9678114f31c"
+
+
+def test_scene_io_is_the_home_of_files_and_hash_and_scene_re_exports_it(tmp_path):
+    from asdflow_gt.render import scene, scene_io
+    for name in scene_io.__all__:
+        assert getattr(scene, name) is getattr(scene_io, name)
+    with pytest.raises(AttributeError):
+        scene.no_such_name
+    s = town_scene(2, n_frames=2, width=32, height=24)
+    assert scene_io.load_scene(scene_io.save_scene(s, tmp_path / "s.yaml")) == s
+    assert set(scene.__all__).isdisjoint(scene_io.__all__)
+
+
+def test_records_take_mappings_for_nested_records_and_name_the_field():
+    from asdflow_gt.render.scene import Rig, StaticItem
+    item = StaticItem("building", {"kind": "box", "size": [1, 2, 3]}, {"texture": "brick"})
+    assert item.shape.size == (1.0, 2.0, 3.0) and item.material.texture == "brick"
+    rig = Rig({"waypoints": [{"t": 0, "xyz": [0, 0, 0]}, {"t": 1, "xyz": [1, 0, 0]}]}, [{"name": "front"}])
+    assert rig.trajectory.waypoints[1].xyz == (1.0, 0.0, 0.0) and rig.cameras[0].width == 480
+    with pytest.raises(ValueError, match=r"shape: box size \(length_x, width_y, height_z\): expected 3"):
+        StaticItem("building", {"kind": "box", "size": [1, 2]})
+    with pytest.raises(ValueError, match="shape: expected a mapping"):
+        StaticItem("building", 7)

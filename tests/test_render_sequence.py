@@ -172,7 +172,7 @@ def test_rerun_replaces_the_sequence_folder_and_a_failed_run_leaves_nothing(tmp_
 def test_frame_picture_does_not_draw_on_the_capture():
     import numpy as np
     from asdflow_gt.render.capture import render_capture
-    from asdflow_gt.render.sequence import frame_picture
+    from asdflow_gt.viz import frame_picture
     from asdflow_gt.render.town import town_scene
     cap = render_capture(town_scene(1, n_frames=2, width=96, height=54).with_overrides(cameras=["front"])).capture
     cf = cap.frames_by_camera[("000000", "front")]

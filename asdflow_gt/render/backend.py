@@ -1,14 +1,17 @@
-"""The only OpenGL code of the project: pyrender, headless, one renderer per process.
+"""The renderer behind a small interface: nodes in, depth / id / colour passes out (pyrender, headless).
 
-* Platform: ``PYOPENGL_PLATFORM`` chooses (``egl`` by default, set here if unset; ``osmesa`` as the
-  fallback where EGL is unavailable, which needs PyOpenGL >= 3.1.4 and libosmesa6). It must be
-  set before anything imports OpenGL.
+* Platform: ``PYOPENGL_PLATFORM`` chooses (``egl`` when unset; ``osmesa`` as the fallback where
+  EGL is unavailable, which needs PyOpenGL >= 3.1.4 and libosmesa6). Nothing is imported or set
+  when this module is imported: the first renderer made (:func:`offscreen_renderer`) applies the
+  global effects and imports pyrender (:func:`.pyrender_patches.import_pyrender`).
 * One ``pyrender.OffscreenRenderer`` per process, created on first use and reused (deleting one on
   EGL terminates the shared display). One ``pyrender.Scene`` per rendered sequence: meshes are
   uploaded once, passes toggle ``mesh.is_visible`` and move the camera node.
-* MSAA is off for every pass: pyrender's offscreen framebuffer is rebuilt with 0 samples (its stock
-  setup uses 4, which makes depth come from sample 0, not the pixel centre, and blends ids at edges).
-  Each pixel therefore shows exactly the surface through its centre.
+* pyrender's internals are touched only by :mod:`.pyrender_patches` (pinned pyrender 0.1.45,
+  checked): MSAA is off for every pass (pyrender's stock framebuffer has 4 samples, which makes
+  depth come from sample 0, not the pixel centre, and blends ids at edges), so each pixel shows
+  exactly the surface through its centre; windows are scissored; the context update and the draw
+  sort skip work that cannot change the pixels.
 * Conventions: OpenCV poses and intrinsics come in; :func:`geometry.opengl_from_opencv_pose` and
   :func:`geometry.opengl_principal_point` convert them, nowhere else.
 * Windows: a pass can be restricted to a pixel window (x0, y0, w, h) of the image. The camera and
@@ -24,158 +27,64 @@
 from __future__ import annotations
 
 import logging
-import os
-import types
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+import numpy as np
 
-import numpy as np  # noqa: E402
+from ..geometry import opengl_from_opencv_pose, opengl_principal_point
+from .pyrender_patches import RendererPatches, import_pyrender, opengl_platform
+from .textures import texture
 
-if not hasattr(np, "infty"):       # pyrender 0.1.45 uses np.infty (removed in numpy 2)
-    np.infty = np.inf
-
-import pyrender  # noqa: E402
-from OpenGL import GL  # noqa: E402
-
-from ..geometry import opengl_from_opencv_pose, opengl_principal_point  # noqa: E402
-from .textures import texture  # noqa: E402
+if TYPE_CHECKING:
+    import pyrender
 
 log = logging.getLogger(__name__)
 
-_STATE: dict = {}
+__all__ = ["NodeSpec", "PrimitiveSpec", "SceneRenderer", "View", "decode_ids", "gl_info", "id_colors",
+           "offscreen_renderer", "platform", "renderer_patches"]
+
+#: the process's renderer and its patches (made once by :func:`offscreen_renderer`)
+_PROCESS: dict = {}
 
 
 def platform() -> str:
-    return os.environ.get("PYOPENGL_PLATFORM", "egl")
-
-
-def _single_sample_framebuffer(self) -> None:
-    """pyrender ``Renderer._configure_main_framebuffer`` with 0 samples (MSAA off)."""
-    dims = (self.viewport_width, self.viewport_height)
-    if self._main_fb is not None and dims != self._main_fb_dims:
-        self._delete_main_framebuffer()
-    if self._main_fb is not None:
-        return
-    w, h = dims
-    self._main_cb, self._main_db = GL.glGenRenderbuffers(2)
-    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._main_cb)
-    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_RGBA, w, h)
-    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._main_db)
-    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, w, h)
-    self._main_fb = GL.glGenFramebuffers(1)
-    GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
-    GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, self._main_cb)
-    GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, self._main_db)
-    # the "multisample" target pyrender draws into and blits from: 0 samples = a plain buffer
-    self._main_cb_ms, self._main_db_ms = GL.glGenRenderbuffers(2)
-    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._main_cb_ms)
-    GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, 0, GL.GL_RGBA, w, h)
-    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._main_db_ms)
-    GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, 0, GL.GL_DEPTH_COMPONENT24, w, h)
-    self._main_fb_ms = GL.glGenFramebuffers(1)
-    GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb_ms)
-    GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER,
-                                 self._main_cb_ms)
-    GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER,
-                                 self._main_db_ms)
-    self._main_fb_dims = dims
-
-
-def _forward_viewport_with_scissor(self, flags) -> None:
-    """pyrender's forward-pass viewport setup, then the scissor of the current window (if any)."""
-    type(self)._configure_forward_pass_viewport(self, flags)
-    win = getattr(self, "_asdflow_window", None)
-    if win is None:
-        GL.glDisable(GL.GL_SCISSOR_TEST)
-        return
-    x0, y0, w, h = win
-    GL.glEnable(GL.GL_SCISSOR_TEST)
-    GL.glScissor(int(x0), int(self.viewport_height - y0 - h), int(w), int(h))
-
-
-def _read_window(self, scene, flags):
-    """pyrender's framebuffer read-back, limited to the current window; depth linearised in float64.
-
-    Returns depth (h, w) float32 for DEPTH_ONLY passes, else (color (h, w, 3) uint8, depth)."""
-    W, H = self._main_fb_dims
-    x0, y0, w, h = getattr(self, "_asdflow_window", None) or (0, 0, W, H)
-    gl_y = H - y0 - h
-    GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb_ms)     # single-sampled: read directly
-    raw = GL.glReadPixels(x0, gl_y, w, h, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT)
-    d = np.flip(np.frombuffer(raw, dtype=np.float32).reshape(h, w), axis=0).astype(np.float64)
-    cam = scene.main_camera_node.camera
-    n, f = float(cam.znear), float(cam.zfar)
-    hit = d < 1.0
-    ndc = 2.0 * d - 1.0
-    depth = np.where(hit, 2.0 * n * f / np.where(hit, f + n - ndc * (f - n), 1.0), 0.0).astype(np.float32)
-    if flags & pyrender.RenderFlags.DEPTH_ONLY or getattr(self, "_asdflow_depth_only", False):
-        return depth
-    raw = GL.glReadPixels(x0, gl_y, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
-    color = np.flip(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3), axis=0)
-    return np.ascontiguousarray(color), depth
-
-
-def _update_context_once_per_scene(self, scene, flags) -> None:
-    """pyrender's ``_update_context`` (upload new meshes and textures), skipped while the scene and
-    its mesh and light sets are those of the last pass: our scenes only toggle visibility and move
-    nodes, and the stock version walks every primitive's textures on every pass."""
-    key = (len(scene.meshes), len(scene.lights), int(flags) & int(pyrender.RenderFlags.SHADOWS_ALL))
-    if getattr(self, "_asdflow_ctx_scene", None) is scene and self._asdflow_ctx_key == key:
-        return
-    type(self)._update_context(self, scene, flags)
-    self._asdflow_ctx_scene, self._asdflow_ctx_key = scene, key
-
-
-def _sorted_visible_mesh_nodes(self, scene):
-    """pyrender's draw order (solid then transparent, far to near) over the visible nodes only.
-    Python's sort is stable, so the visible nodes keep exactly the order the stock function gives
-    them among all nodes: the same draws, the same pixels, without sorting hidden nodes."""
-    cam_loc = scene.get_pose(scene.main_camera_node)[:3, 3]
-    solid, trans = [], []
-    for node in scene.mesh_nodes:
-        if node.mesh.is_visible:
-            (trans if node.mesh.is_transparent else solid).append(node)
-    key = lambda n: -np.linalg.norm(scene.get_pose(n)[:3, 3] - cam_loc)
-    trans.sort(key=key)
-    solid.sort(key=key)
-    return solid + trans
+    """The PyOpenGL platform (``PYOPENGL_PLATFORM``, ``egl`` by default)."""
+    return opengl_platform()
 
 
 def offscreen_renderer() -> pyrender.OffscreenRenderer:
-    """The process's renderer (created once; its GL renderer patched: MSAA off, windowed passes)."""
-    r = _STATE.get("renderer")
+    """The process's renderer (created once, with pyrender imported and its renderer patched:
+    MSAA off, windowed passes; see :mod:`.pyrender_patches`)."""
+    r = _PROCESS.get("renderer")
     if r is None:
+        pyrender = import_pyrender()
         try:
             r = pyrender.OffscreenRenderer(64, 64)
         except Exception as exc:   # EGL/OSMesa raise assorted errors when no context can be made
             raise RuntimeError(f"cannot create a headless OpenGL context with PYOPENGL_PLATFORM="
                                f"{platform()} ({type(exc).__name__}: {exc}); try PYOPENGL_PLATFORM=osmesa "
                                f"(needs libosmesa6 and PyOpenGL >= 3.1.4) or egl") from None
-        _STATE["renderer"] = r
         log.info("pyrender %s renderer: %s", platform(), gl_info(r))
-    _patch(r)
+        patches = RendererPatches(r._renderer, r._platform)
+        patches.install()
+        _PROCESS["renderer"], _PROCESS["patches"] = r, patches
     return r
 
 
-def _patch(r: pyrender.OffscreenRenderer) -> None:
-    inner = r._renderer
-    if getattr(inner, "_asdflow_patched", False):
-        return
-    inner._configure_main_framebuffer = types.MethodType(_single_sample_framebuffer, inner)
-    inner._configure_forward_pass_viewport = types.MethodType(_forward_viewport_with_scissor, inner)
-    inner._read_main_framebuffer = types.MethodType(_read_window, inner)
-    inner._update_context = types.MethodType(_update_context_once_per_scene, inner)
-    inner._sorted_mesh_nodes = types.MethodType(_sorted_visible_mesh_nodes, inner)
-    inner._delete_main_framebuffer()
-    inner._asdflow_window = None
-    inner._asdflow_patched = True
+def renderer_patches() -> RendererPatches:
+    """The patches (and pass state) of the process's renderer, made by :func:`offscreen_renderer`."""
+    offscreen_renderer()
+    return _PROCESS["patches"]
 
 
 def gl_info(r: pyrender.OffscreenRenderer | None = None) -> dict:
-    r = r or _STATE.get("renderer")
+    """Platform, GL renderer and GL version strings of ``r`` (default: the process's renderer;
+    only the platform while none has been made)."""
+    r = r or _PROCESS.get("renderer")
     if r is None:
         return {"platform": platform()}
+    from OpenGL import GL
     r._platform.make_current()
     try:
         txt = lambda e: (GL.glGetString(e) or b"").decode(errors="replace")
@@ -244,15 +153,14 @@ def decode_ids(color: np.ndarray) -> np.ndarray:
     return c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16)
 
 
-FLAGS = pyrender.RenderFlags.SKIP_CULL_FACES
-
-
 class SceneRenderer:
     """All nodes of one sequence in one pyrender scene, drawn by the process's renderer."""
 
     def __init__(self, nodes, *, sky_color=(0.6, 0.75, 0.9), ambient: float = 0.35,
                  sun_direction=(0.4, 0.3, 0.85), sun_intensity: float = 3.0):
         self.renderer = offscreen_renderer()
+        self._patches = renderer_patches()
+        pyrender = import_pyrender()
         self.scene = pyrender.Scene(bg_color=[*sky_color, 1.0], ambient_light=[ambient] * 3)
         self._textures: dict = {}
         self.nodes: dict = {}
@@ -271,6 +179,7 @@ class SceneRenderer:
         self._visible = None
 
     def _primitive(self, p: PrimitiveSpec) -> pyrender.Primitive:
+        pyrender = import_pyrender()
         tex = None
         if p.texture is not None:
             key = tuple(p.texture)
@@ -309,15 +218,11 @@ class SceneRenderer:
         self.scene.set_pose(self.camera_node, opengl_from_opencv_pose(view.world_from_camera))
         self.renderer.viewport_width, self.renderer.viewport_height = int(view.width), int(view.height)
 
-    def _render(self, view: View, flags):
+    def _render(self, view: View, flags, *, depth_only: bool = False):
+        """One pass: (color, depth) of the view's window, or depth alone with ``depth_only``."""
         self._set_view(view)
-        _patch(self.renderer)
-        inner = self.renderer._renderer
-        inner._asdflow_window = view.window
-        try:
-            out = self.renderer.render(self.scene, flags=flags | FLAGS)
-        finally:
-            inner._asdflow_window = None
+        with self._patches.pass_state(window=view.window, depth_only=depth_only):
+            out = self.renderer.render(self.scene, flags=flags | import_pyrender().RenderFlags.SKIP_CULL_FACES)
         if view.window is not None and not self.renderer._platform.supports_framebuffers():
             # OSMesa draws into its default buffer, read back whole by pyrender: cut the window out
             x0, y0, w, h = view.window
@@ -334,12 +239,7 @@ class SceneRenderer:
         depth-only program rounds vertex positions differently, so a face seen edge-on could
         cover a pixel in one pass and not in the other (seen: a rider's frame along the centre
         column, 7 pixels 1 cm apart)."""
-        inner = self.renderer._renderer
-        inner._asdflow_depth_only = True
-        try:
-            out = self._render(view, pyrender.RenderFlags.FLAT)
-        finally:
-            inner._asdflow_depth_only = False
+        out = self._render(view, import_pyrender().RenderFlags.FLAT, depth_only=True)
         depth = out[1] if isinstance(out, tuple) else out
         return np.ascontiguousarray(depth, np.float32)
 
@@ -349,12 +249,12 @@ class SceneRenderer:
         sky = self.scene.bg_color.copy()
         self.scene.bg_color = np.array([0.0, 0.0, 0.0, 1.0])
         try:
-            color, depth = self._render(view, pyrender.RenderFlags.FLAT)
+            color, depth = self._render(view, import_pyrender().RenderFlags.FLAT)
         finally:
             self.scene.bg_color = sky
         return decode_ids(color), np.ascontiguousarray(depth, np.float32)
 
     def rgb(self, view: View) -> np.ndarray:
         """Lit, textured colour (h, w, 3) uint8 (no MSAA: each pixel shows its centre's surface)."""
-        color, _ = self._render(view, pyrender.RenderFlags.NONE)
+        color, _ = self._render(view, import_pyrender().RenderFlags.NONE)
         return np.ascontiguousarray(color[..., :3], np.uint8)

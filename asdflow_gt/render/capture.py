@@ -29,6 +29,7 @@ import logging
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,9 +40,13 @@ from ..errors import InputError
 from ..geometry import invert_pose, project, transform_points
 from .backend import NodeSpec, PrimitiveSpec, SceneRenderer, View, id_colors
 from .meshes import hull_points, part_material, shape_parts
-from .scene import CLASS_IDS, PARTICIPANT_CLASSES, SKY_ID, Scene, scene_hash
+from .scene import CLASS_IDS, PARTICIPANT_CLASSES, SKY_ID, Scene
+from .scene_io import scene_hash
 
 log = logging.getLogger(__name__)
+
+__all__ = ["MAX_PLANES", "CropComparison", "RenderOptions", "RenderedSequence", "SceneNodes", "capture_info",
+           "compare_crop", "near_far", "plane_groups", "projected_bbox", "render_capture", "scene_nodes"]
 
 #: plane ids are 24-bit colours of the id pass
 MAX_PLANES = (1 << 24) - 1
@@ -190,23 +195,32 @@ class SceneNodes:
     hulls: dict
 
 
-def scene_nodes(scene: Scene) -> SceneNodes:
-    by_texture: dict = defaultdict(list)
-    id_pieces, boxes, inst, sem = [], [], [0], [SKY_ID]
-    next_id = 1
+class _PlaneIds:
+    """Numbers the planar face groups of one item after another (1, 2, ...) and records the
+    instance and semantic id of each (index 0: sky)."""
 
-    def take(vertices, instance_id, semantic_id):
-        nonlocal next_id
+    def __init__(self):
+        self.instance, self.semantic = [0], [SKY_ID]
+        self.next_id = 1
+
+    def colors(self, vertices: np.ndarray, instance_id: int, semantic_id: int) -> np.ndarray:
+        """Per-vertex id colours (3 M, 3) float32 of an item's flat-shaded ``vertices`` (3 M, 3)."""
         groups = plane_groups(vertices)
         n = int(groups.max()) + 1
-        if next_id + n > MAX_PLANES:
+        if self.next_id + n > MAX_PLANES:
             raise InputError(f"the scene has more than {MAX_PLANES} planar faces; the id pass holds 24 bits")
-        inst.extend([instance_id] * n)
-        sem.extend([semantic_id] * n)
-        colors = id_colors(np.repeat(next_id + groups, 3))
-        next_id += n
+        self.instance.extend([instance_id] * n)
+        self.semantic.extend([semantic_id] * n)
+        colors = id_colors(np.repeat(self.next_id + groups, 3))
+        self.next_id += n
         return colors
 
+
+def _background_nodes(scene: Scene, planes: _PlaneIds) -> tuple[list, list]:
+    """The ``"bg"`` and ``"bg_ids"`` nodes (none without background) and the world bounding box
+    (2, 3) of each background item."""
+    by_texture: dict = defaultdict(list)
+    id_pieces, boxes = [], []
     for item in scene.background:
         item_pts, verts, norms, uvs = [], [], [], []
         for part in shape_parts(item.shape, item.material):
@@ -217,28 +231,42 @@ def scene_nodes(scene: Scene) -> SceneNodes:
             by_texture[(mat.texture, mat.seed)].append((v, n, part.uv, col))
             verts.append(v), norms.append(n), uvs.append(part.uv)
         v = np.concatenate(verts)
-        id_pieces.append((v, np.concatenate(norms), np.concatenate(uvs), take(v, 0, CLASS_IDS[item.class_name])))
+        id_pieces.append((v, np.concatenate(norms), np.concatenate(uvs),
+                          planes.colors(v, 0, CLASS_IDS[item.class_name])))
         boxes.append(_box_of(np.concatenate(item_pts).astype(np.float64)))
     nodes = []
     if scene.background:
         nodes.append(NodeSpec("bg", tuple(_merged(by_texture[k], k) for k in sorted(by_texture)), np.eye(4)))
         nodes.append(NodeSpec("bg_ids", (_merged(id_pieces),), np.eye(4)))
+    return nodes, boxes
+
+
+def _object_nodes(ob, planes: _PlaneIds) -> tuple[NodeSpec, NodeSpec, tuple]:
+    """The ``("obj", id)`` and ``("obj_ids", id)`` nodes of one object, at its first pose, and its hull."""
+    parts = shape_parts(ob.shape, ob.material)
+    pose = ob.trajectory.pose(ob.trajectory.waypoints[0].t)
+    prims = []
+    for part in parts:
+        mat = part_material(part.role, ob.material)
+        prims.append(PrimitiveSpec(part.vertices, part.normals, part.faces, part.uv,
+                                   (mat.texture, mat.seed), None, mat.color))
+    v = np.concatenate([p.vertices for p in parts])
+    ids = _merged([(v, np.concatenate([p.normals for p in parts]), np.concatenate([p.uv for p in parts]),
+                    planes.colors(v, ob.instance_id, ob.class_id))])
+    return (NodeSpec(("obj", ob.instance_id), tuple(prims), pose), NodeSpec(("obj_ids", ob.instance_id), (ids,), pose),
+            hull_points(parts))
+
+
+def scene_nodes(scene: Scene) -> SceneNodes:
+    """Everything the renderer draws of ``scene`` (see :class:`SceneNodes`); plane ids number the
+    background items first, then the objects in scene order."""
+    planes = _PlaneIds()
+    nodes, boxes = _background_nodes(scene, planes)
     hulls = {}
     for ob in scene.objects:
-        parts = shape_parts(ob.shape, ob.material)
-        pose = ob.trajectory.pose(ob.trajectory.waypoints[0].t)
-        prims = []
-        for part in parts:
-            mat = part_material(part.role, ob.material)
-            prims.append(PrimitiveSpec(part.vertices, part.normals, part.faces, part.uv,
-                                       (mat.texture, mat.seed), None, mat.color))
-        nodes.append(NodeSpec(("obj", ob.instance_id), tuple(prims), pose))
-        v = np.concatenate([p.vertices for p in parts])
-        ids = _merged([(v, np.concatenate([p.normals for p in parts]), np.concatenate([p.uv for p in parts]),
-                        take(v, ob.instance_id, ob.class_id))])
-        nodes.append(NodeSpec(("obj_ids", ob.instance_id), (ids,), pose))
-        hulls[ob.instance_id] = hull_points(parts)
-    return SceneNodes(tuple(nodes), np.asarray(inst, np.uint32), np.asarray(sem, np.uint16),
+        node, id_node, hulls[ob.instance_id] = _object_nodes(ob, planes)
+        nodes += [node, id_node]
+    return SceneNodes(tuple(nodes), np.asarray(planes.instance, np.uint32), np.asarray(planes.semantic, np.uint16),
                       np.stack(boxes) if boxes else np.zeros((0, 2, 3)), hulls)
 
 
@@ -271,110 +299,42 @@ class _Timer:
 
 # -- rendering -------------------------------------------------------------------------------------
 
-def render_capture(scene: Scene, *, options: RenderOptions = RenderOptions(), progress=None) -> RenderedSequence:
-    """Render every pass of every camera and frame of ``scene`` into an in-memory capture.
+class CropComparison(NamedTuple):
+    """A full-frame render of one object against its crop (``RenderOptions.compare_full_frame``)."""
+    mask_mismatch_pixels: int          # pixels covered in one and not the other
+    max_depth_difference_m: float      # max |depth difference| where both are covered, metres
+    max_relative_depth_difference: float
+    pixels_over_1e4_relative: int      # pixels whose relative difference exceeds 1e-4
+    pixels_compared: int               # pixels covered in both
 
-    ``progress(done, total)`` is called after each (frame, camera)."""
-    timer = _Timer()
-    t0 = time.perf_counter()
-    sn = scene_nodes(scene)
-    renderer = SceneRenderer(sn.nodes, sky_color=scene.lighting.sky_color, ambient=scene.lighting.ambient,
-                             sun_direction=scene.lighting.sun_direction,
-                             sun_intensity=scene.lighting.sun_intensity)
-    obj_corners = {k: _corners(v[0]) for k, v in sn.hulls.items()}
-    class_of = {ob.instance_id: ob.class_id for ob in scene.objects}
-    bg_vis, bg_ids = (["bg"], ["bg_ids"]) if scene.background else ([], [])
-    timer.seconds["build_scene"] = time.perf_counter() - t0
 
-    capture = InMemoryCapture(info=capture_info(scene))
-    surfaces = {}
-    stats = {"crops": 0, "crop_pixels": 0, "object_crops_kept": 0}
-    znears, comparison = [], []
-    total, done = scene.n_frames * len(scene.rig.cameras), 0
-    warm = True     # the first passes build GL objects (shaders, buffers, textures): timed apart
-    for i in range(scene.n_frames):
-        t = scene.time(i)
-        frame = scene.frame_name(i)
-        obj_poses = {}
-        for ob in scene.objects:
-            pose = ob.trajectory.pose(t)
-            if pose is not None:
-                obj_poses[ob.instance_id] = pose
-                renderer.set_pose(("obj", ob.instance_id), pose)
-                renderer.set_pose(("obj_ids", ob.instance_id), pose)
-        boxes = np.concatenate([sn.background_boxes] +
-                               [_box_of(transform_points(p, obj_corners[k]))[None] for k, p in obj_poses.items()])
-        world_from_camera = {c.name: scene.world_from_camera(c.name, i) for c in scene.rig.cameras}
-        capture.frame_poses[frame] = FramePoses(
-            world_from_camera, {k: ObjectPose(p, class_of[k]) for k, p in obj_poses.items()})
-        for cam in scene.rig.cameras:
-            intr = cam.intrinsics
-            K, W, H = intr.K, intr.width, intr.height
-            wc = world_from_camera[cam.name]
-            znear, zfar = near_far(boxes, wc, K, W, H, options)
-            znears.append(znear)
-            view = View(K, wc, W, H, znear, zfar)
-            cam_from_world = invert_pose(wc)
-            in_view = {}
-            for oid, pose in obj_poses.items():
-                pts, edges = sn.hulls[oid]
-                box = projected_bbox(pts, edges, cam_from_world @ pose, K, znear, W, H)
-                if box is not None:
-                    in_view[oid] = box
-            id_keys = bg_ids + [("obj_ids", k) for k in in_view]
-            vis_keys = bg_vis + [("obj", k) for k in in_view]
-            if warm:
-                renderer.show(id_keys)
-                timer("warm_up", renderer.ids, view)
-                renderer.show(vis_keys)
-                timer("warm_up", renderer.rgb, view)
-                warm = False
-            renderer.show(id_keys)
-            sid, depth = timer("full", renderer.ids, view)
-            renderer.show(vis_keys)
-            rgb = timer("rgb", renderer.rgb, view)
-            renderer.show(bg_ids)
-            background = timer("background", renderer.depth, view)
-            objects = {}
-            for oid, box in in_view.items():
-                renderer.show([("obj_ids", oid)])
-                crop = timer("objects", renderer.depth, view.crop(*box))
-                stats["crops"] += 1
-                stats["crop_pixels"] += crop.size
-                od = ObjectDepth(oid, box[0], box[1], crop).tight()
-                if od is None:
-                    continue
-                _check_inside(od, box, W, H, f"{scene.name}/{frame}/{cam.name}")
-                objects[oid] = od
-                if options.compare_full_frame and i == 0:
-                    comparison.append(_compare(timer("objects_full_frame", renderer.depth, view), od))
-            if sid.max() >= len(sn.instance_lut):
-                raise RuntimeError(f"{scene.name}/{frame}/{cam.name}: the id pass returned an unknown plane id")
-            stats["object_crops_kept"] += len(objects)
-            surfaces[(frame, cam.name)] = sid
-            capture.frames_by_camera[(frame, cam.name)] = CameraFrame(
-                cam.name, frame, intr, depth, sn.instance_lut[sid], background, objects,
-                sn.semantic_lut[sid], rgb)
-            done += 1
-            if progress:
-                progress(done, total)
-    z = np.asarray(znears)
-    stats["znear_m"] = {"min": float(z.min()), "median": float(np.median(z)), "max": float(z.max())}
-    stats["passes"] = dict(timer.calls)
-    stats["mean_ms"] = {k: round(1000 * timer.mean(k), 3) for k in timer.calls}
-    stats["mean_crop_pixels"] = stats["crop_pixels"] / max(stats["crops"], 1)
-    stats["full_frame_comparison"] = None
-    if comparison:
-        stats["full_frame_comparison"] = {
-            "objects": len(comparison),
-            "mask_mismatch_pixels": int(sum(c[0] for c in comparison)),
-            "max_depth_difference_m": float(max(c[1] for c in comparison)),
-            "max_relative_depth_difference": float(max(c[2] for c in comparison)),
-            "pixels_compared": int(sum(c[4] for c in comparison)),
-            "pixels_over_1e-4_relative": int(sum(c[3] for c in comparison)),
+def compare_crop(full: np.ndarray, od: ObjectDepth) -> CropComparison:
+    """Compare a full-frame depth (H, W) float32 of one object with its crop ``od``."""
+    x0, y0, x1, y1 = od.window
+    placed = np.zeros_like(full)
+    placed[y0:y1, x0:x1] = od.depth
+    mismatch = int(np.count_nonzero((full > 0) != (placed > 0)))
+    both = (full > 0) & (placed > 0)
+    if not both.any():
+        return CropComparison(mismatch, 0.0, 0.0, 0, 0)
+    diff = np.abs(full[both] - placed[both])
+    rel = diff / full[both]
+    return CropComparison(mismatch, float(diff.max()), float(rel.max()), int(np.count_nonzero(rel > 1e-4)),
+                          int(both.sum()))
+
+
+def _comparison_summary(comparison: list, timer: _Timer) -> dict | None:
+    """``stats["full_frame_comparison"]`` of the crops compared (None when none was)."""
+    if not comparison:
+        return None
+    return {"objects": len(comparison),
+            "mask_mismatch_pixels": int(sum(c.mask_mismatch_pixels for c in comparison)),
+            "max_depth_difference_m": float(max(c.max_depth_difference_m for c in comparison)),
+            "max_relative_depth_difference": float(max(c.max_relative_depth_difference for c in comparison)),
+            "pixels_compared": int(sum(c.pixels_compared for c in comparison)),
+            "pixels_over_1e-4_relative": int(sum(c.pixels_over_1e4_relative for c in comparison)),
             "crop_ms_per_object": round(1000 * timer.mean("objects"), 3),
             "full_frame_ms_per_object": round(1000 * timer.mean("objects_full_frame"), 3)}
-    return RenderedSequence(capture, surfaces, dict(timer.seconds), stats)
 
 
 def _check_inside(od: ObjectDepth, box, W: int, H: int, where: str) -> None:
@@ -385,16 +345,150 @@ def _check_inside(od: ObjectDepth, box, W: int, H: int, where: str) -> None:
                            f"the projected bounding box is too small")
 
 
-def _compare(full: np.ndarray, od: ObjectDepth) -> tuple:
-    """A full-frame render of one object against its crop: (mask mismatch pixels, max |depth
-    difference| m, max relative difference, pixels over 1e-4 relative, pixels compared)."""
-    x0, y0, x1, y1 = od.window
-    placed = np.zeros_like(full)
-    placed[y0:y1, x0:x1] = od.depth
-    mismatch = int(np.count_nonzero((full > 0) != (placed > 0)))
-    both = (full > 0) & (placed > 0)
-    if not both.any():
-        return mismatch, 0.0, 0.0, 0, 0
-    diff = np.abs(full[both] - placed[both])
-    rel = diff / full[both]
-    return mismatch, float(diff.max()), float(rel.max()), int(np.count_nonzero(rel > 1e-4)), int(both.sum())
+class _CaptureRun:
+    """One :func:`render_capture`: the scene's renderer, the capture being filled and the
+    statistics, with one method per step (scene setup, a frame's poses, a view's passes)."""
+
+    def __init__(self, scene: Scene, options: RenderOptions):
+        self.scene, self.options = scene, options
+        self.timer = _Timer()
+        t0 = time.perf_counter()
+        self.nodes = sn = scene_nodes(scene)
+        light = scene.lighting
+        self.renderer = SceneRenderer(sn.nodes, sky_color=light.sky_color, ambient=light.ambient,
+                                      sun_direction=light.sun_direction, sun_intensity=light.sun_intensity)
+        self.obj_corners = {k: _corners(v[0]) for k, v in sn.hulls.items()}
+        self.class_of = {ob.instance_id: ob.class_id for ob in scene.objects}
+        self.bg_vis, self.bg_ids = (["bg"], ["bg_ids"]) if scene.background else ([], [])
+        self.timer.seconds["build_scene"] = time.perf_counter() - t0
+        self.capture = InMemoryCapture(info=capture_info(scene))
+        self.surfaces = {}
+        self.stats = {"crops": 0, "crop_pixels": 0, "object_crops_kept": 0}
+        self.znears, self.comparison = [], []
+        self.warm = True     # the first passes build GL objects (shaders, buffers, textures): timed apart
+
+    # -- per frame -------------------------------------------------------------------------------
+    def place_objects(self, t: float) -> dict:
+        """Move every object existing at time ``t`` (both its nodes); their ``world_from_object``."""
+        obj_poses = {}
+        for ob in self.scene.objects:
+            pose = ob.trajectory.pose(t)
+            if pose is not None:
+                obj_poses[ob.instance_id] = pose
+                self.renderer.set_pose(("obj", ob.instance_id), pose)
+                self.renderer.set_pose(("obj_ids", ob.instance_id), pose)
+        return obj_poses
+
+    def world_boxes(self, obj_poses: dict) -> np.ndarray:
+        """World bounding boxes (N, 2, 3) of the background items and the placed objects."""
+        return np.concatenate([self.nodes.background_boxes] +
+                              [_box_of(transform_points(p, self.obj_corners[k]))[None] for k, p in obj_poses.items()])
+
+    def record_poses(self, frame: str, world_from_camera: dict, obj_poses: dict) -> None:
+        self.capture.frame_poses[frame] = FramePoses(
+            world_from_camera, {k: ObjectPose(p, self.class_of[k]) for k, p in obj_poses.items()})
+
+    # -- per view --------------------------------------------------------------------------------
+    def view(self, intr, wc: np.ndarray, boxes: np.ndarray) -> View:
+        """The full-frame view of a camera (``Intrinsics``) at ``world_from_camera`` ``wc``, its
+        near and far planes from the world ``boxes``."""
+        znear, zfar = near_far(boxes, wc, intr.K, intr.width, intr.height, self.options)
+        self.znears.append(znear)
+        return View(intr.K, wc, intr.width, intr.height, znear, zfar)
+
+    def in_view(self, view: View, obj_poses: dict) -> dict:
+        """Instance id -> pixel box (x0, y0, x1, y1) of every object the view can see."""
+        cam_from_world = invert_pose(view.world_from_camera)
+        boxes = {}
+        for oid, pose in obj_poses.items():
+            pts, edges = self.nodes.hulls[oid]
+            box = projected_bbox(pts, edges, cam_from_world @ pose, view.K, view.znear, view.width, view.height)
+            if box is not None:
+                boxes[oid] = box
+        return boxes
+
+    def scene_passes(self, view: View, in_view: dict) -> tuple:
+        """Plane ids (H, W) uint32 and depth of the id pass, rgb, empty-scene depth (the objects
+        out of view hidden in all)."""
+        r, timer = self.renderer, self.timer
+        id_keys = self.bg_ids + [("obj_ids", k) for k in in_view]
+        vis_keys = self.bg_vis + [("obj", k) for k in in_view]
+        if self.warm:
+            r.show(id_keys)
+            timer("warm_up", r.ids, view)
+            r.show(vis_keys)
+            timer("warm_up", r.rgb, view)
+            self.warm = False
+        r.show(id_keys)
+        sid, depth = timer("full", r.ids, view)
+        r.show(vis_keys)
+        rgb = timer("rgb", r.rgb, view)
+        r.show(self.bg_ids)
+        background = timer("background", r.depth, view)
+        return sid, depth, rgb, background
+
+    def object_passes(self, view: View, in_view: dict, where: str, *, compare: bool) -> dict:
+        """Instance id -> :class:`ObjectDepth` (tight) of each object in view drawn alone in its
+        box; ``compare``: also against a full-frame render of it (``stats``)."""
+        r, timer = self.renderer, self.timer
+        objects = {}
+        for oid, box in in_view.items():
+            r.show([("obj_ids", oid)])
+            crop = timer("objects", r.depth, view.crop(*box))
+            self.stats["crops"] += 1
+            self.stats["crop_pixels"] += crop.size
+            od = ObjectDepth(oid, box[0], box[1], crop).tight()
+            if od is None:
+                continue
+            _check_inside(od, box, view.width, view.height, where)
+            objects[oid] = od
+            if compare:
+                self.comparison.append(compare_crop(timer("objects_full_frame", r.depth, view), od))
+        return objects
+
+    def render_camera(self, i: int, cam, wc: np.ndarray, obj_poses: dict, boxes: np.ndarray) -> None:
+        """Every pass of camera ``cam`` at frame ``i``, into the capture and ``surfaces``."""
+        frame = self.scene.frame_name(i)
+        where = f"{self.scene.name}/{frame}/{cam.name}"
+        intr = cam.intrinsics
+        view = self.view(intr, wc, boxes)
+        in_view = self.in_view(view, obj_poses)
+        sid, depth, rgb, background = self.scene_passes(view, in_view)
+        objects = self.object_passes(view, in_view, where, compare=self.options.compare_full_frame and i == 0)
+        sn = self.nodes
+        if sid.max() >= len(sn.instance_lut):
+            raise RuntimeError(f"{where}: the id pass returned an unknown plane id")
+        self.stats["object_crops_kept"] += len(objects)
+        self.surfaces[(frame, cam.name)] = sid
+        self.capture.frames_by_camera[(frame, cam.name)] = CameraFrame(
+            cam.name, frame, intr, depth, sn.instance_lut[sid], background, objects,
+            sn.semantic_lut[sid], rgb)
+
+    def result(self) -> RenderedSequence:
+        stats, timer = self.stats, self.timer
+        z = np.asarray(self.znears)
+        stats["znear_m"] = {"min": float(z.min()), "median": float(np.median(z)), "max": float(z.max())}
+        stats["passes"] = dict(timer.calls)
+        stats["mean_ms"] = {k: round(1000 * timer.mean(k), 3) for k in timer.calls}
+        stats["mean_crop_pixels"] = stats["crop_pixels"] / max(stats["crops"], 1)
+        stats["full_frame_comparison"] = _comparison_summary(self.comparison, timer)
+        return RenderedSequence(self.capture, self.surfaces, dict(timer.seconds), stats)
+
+
+def render_capture(scene: Scene, *, options: RenderOptions = RenderOptions(), progress=None) -> RenderedSequence:
+    """Render every pass of every camera and frame of ``scene`` into an in-memory capture.
+
+    ``progress(done, total)`` is called after each (frame, camera)."""
+    run = _CaptureRun(scene, options)
+    total, done = scene.n_frames * len(scene.rig.cameras), 0
+    for i in range(scene.n_frames):
+        obj_poses = run.place_objects(scene.time(i))
+        boxes = run.world_boxes(obj_poses)
+        world_from_camera = {c.name: scene.world_from_camera(c.name, i) for c in scene.rig.cameras}
+        run.record_poses(scene.frame_name(i), world_from_camera, obj_poses)
+        for cam in scene.rig.cameras:
+            run.render_camera(i, cam, world_from_camera[cam.name], obj_poses, boxes)
+            done += 1
+            if progress:
+                progress(done, total)
+    return run.result()

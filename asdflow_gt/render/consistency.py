@@ -1,18 +1,19 @@
 """Proof that the flow matches the rendered frames, computed for every rendered sequence.
 
-Depth consistency (per forward sample t -> t+1; a backward sample t+1 -> t is checked the same way): take the pixels p with ``full.noc = 1``, move
-their 3-D point with its surface's rigid motion into camera t+1 (predicted depth z1) and land at
-q = p + flow. Where the four pixels around q at t+1 all show the same plane as p (the renderer's
-plane ids: one planar face group of one object or background item), the depth rendered at t+1 is
-interpolated bilinearly in *inverse* depth there (exact on a plane: 1/z is affine in the pixel
-coordinates) and compared with z1: relative error ``|z1 - z_interp| / z_interp``. Instance agreement: the instance
-at t+1 at the pixel nearest to q equals the instance at p (over all noc pixels landing inside).
+Depth consistency (per forward sample t -> t+1; a backward sample t+1 -> t is checked the same
+way): take the pixels p with ``full.noc = 1``, move their 3-D point with its surface's rigid motion
+into camera t+1 (predicted depth z1) and land at q = p + flow. Where the four pixels around q at
+t+1 all show the same plane as p (the renderer's plane ids: one planar face group of one object or
+background item), the depth rendered at t+1 is interpolated bilinearly in *inverse* depth there
+(exact on a plane: 1/z is affine in the pixel coordinates) and compared with z1: relative error
+``|z1 - z_interp| / z_interp``. Instance agreement: the instance at t+1 at the pixel nearest to q
+equals the instance at p (over all noc pixels landing inside).
 
 Why 1e-3 relative is a defensible bound: the depth buffer's step is ``z^2 / znear * 2^-24``
 (relative ``z / znear * 6e-8``, 1.2e-5 at 200 m with znear 1 m), float32 flow adds ~1e-7, and
-the compared pixels lie on one plane, so a correct flow stays ~100x below 1e-3; a half-pixel error moves q by 0.5 px, which on
-a road seen at 20 m changes depth by several per cent. Tests require >= 99% of compared pixels
-within 1e-3 (:data:`DEPTH_REL_TOL`, :data:`MIN_FRACTION_WITHIN`).
+the compared pixels lie on one plane, so a correct flow stays ~100x below 1e-3; a half-pixel error
+moves q by 0.5 px, which on a road seen at 20 m changes depth by several per cent. Tests require
+>= 99% of compared pixels within 1e-3 (:data:`DEPTH_REL_TOL`, :data:`MIN_FRACTION_WITHIN`).
 
 Photometric check: frame t+1 warped back to t with the flow (bilinear at q) against frame t, mean
 absolute RGB error on noc pixels, versus the unwarped error |I_{t+1}(p) - I_t(p)| on the same
@@ -26,6 +27,9 @@ import numpy as np
 
 from ..flow import folded_transform, rigid_flow
 from ..sample import Sample
+
+__all__ = ["DEPTH_REL_TOL", "MAX_PHOTOMETRIC_RATIO", "MIN_FRACTION_WITHIN", "sample_consistency",
+           "sequence_consistency"]
 
 DEPTH_REL_TOL = 1e-3
 MIN_FRACTION_WITHIN = 0.99

@@ -20,6 +20,8 @@ import trimesh.transformations as tf
 from ..errors import InputError
 from .scene import Material, Shape
 
+__all__ = ["ROLE_MATERIALS", "MeshPart", "Tris", "hull_points", "part_material", "shape_parts"]
+
 ROLE_MATERIALS = {
     "glass": Material("glass", (1.0, 1.0, 1.0)),
     "tyre": Material("tyre", (1.0, 1.0, 1.0)),

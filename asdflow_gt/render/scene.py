@@ -3,9 +3,11 @@
 A scene is static background geometry, traffic participants with trajectories, an ego vehicle
 carrying a camera rig, lighting, a frame rate and a number of frames. It is written by
 :mod:`asdflow_gt.render.town` from a seed, or by hand as a YAML or JSON file
-(:func:`load_scene` / :func:`save_scene`, chosen by the file's extension). Every record converts
-to a plain dict with one generic :func:`scene_to_dict` and back with :func:`scene_from_dict`, so a
-saved scene reloads into an equal record and re-renders byte-identically.
+(:func:`.scene_io.load_scene` / :func:`.scene_io.save_scene`, chosen by the file's extension).
+Every record converts to a plain dict with one generic :func:`.scene_io.scene_to_dict` and back
+with :func:`.scene_io.scene_from_dict` (the typed reader :func:`.serde.from_dict`), so a saved scene
+reloads into an equal record and re-renders byte-identically. This module holds the records;
+:mod:`.scene_io` their files, dict form and hash (its names can still be imported from here).
 
 World frame: x forward along the road, y left, z up (right-handed), metres. An object's own frame
 has its origin on the ground under its centre, x forward, y left, z up; its pose at time t is
@@ -43,26 +45,20 @@ A saved scene writes mesh paths relative to the file.
 Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
 objects must be traffic participants, background items must not. An object exists from its first
 to its last waypoint time (inclusive); between waypoints position and yaw are interpolated
-linearly, yaw the shorter way round (170 -> -170 degrees turns 20 degrees). Camera yaw 0 looks forward, 90 left, 180 back, -90 right; pitch > 0 looks up.
+linearly, yaw the shorter way round (170 -> -170 degrees turns 20 degrees). Camera yaw 0 looks
+forward, 90 left, 180 back, -90 right; pitch > 0 looks up.
 """
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
-import os
-import types
-import typing
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
-import yaml
 
-from ..analytic import CAMERA_AXES_FORWARD, rot_z
-from ..capture.records import Intrinsics, to_dict
+from ..capture.records import Intrinsics
 from ..errors import InputError
-from ..io import short_hash
+from ..geometry import CAMERA_AXES_FORWARD, rot_z
+from .serde import from_dict
 
 SCENE_FORMAT = "asdflow-scene/1"
 
@@ -177,7 +173,7 @@ class Trajectory:
     """Piecewise-linear motion through ``waypoints`` (strictly increasing times); yaw turns the
     shorter way between two waypoints (170 -> -170 deg is a 20 deg turn). The item exists from the
     first to the last waypoint time; a single waypoint = exists only at that time."""
-    waypoints: tuple
+    waypoints: tuple = field(metadata={"items": Waypoint})
 
     def __post_init__(self):
         wps = tuple(w if isinstance(w, Waypoint) else Waypoint(**w) for w in self.waypoints)
@@ -319,7 +315,7 @@ class CameraSpec:
 class Rig:
     """The ego vehicle's trajectory and the cameras it carries."""
     trajectory: Trajectory
-    cameras: tuple
+    cameras: tuple = field(metadata={"items": CameraSpec})
 
     def __post_init__(self):
         _coerce(self, "trajectory", Trajectory)
@@ -361,8 +357,8 @@ class Scene:
     """A whole sequence to render (see the module docstring for the file layout)."""
     name: str
     rig: Rig
-    background: tuple = ()
-    objects: tuple = ()
+    background: tuple = field(default=(), metadata={"items": StaticItem})
+    objects: tuple = field(default=(), metadata={"items": SceneObject})
     frame_rate_hz: float = 10.0
     n_frames: int = 10
     lighting: Lighting = Lighting()
@@ -419,156 +415,27 @@ class Scene:
 
 
 def _coerce(record, name: str, cls) -> None:
+    """Field ``name`` of a record under construction as a ``cls`` record (given one, or a mapping)."""
     v = getattr(record, name)
     if not isinstance(v, cls):
         if not isinstance(v, dict):
             raise ValueError(f"{name}: expected a mapping, got {type(v).__name__}")
-        object.__setattr__(record, name, _from_dict(cls, v, name))
+        object.__setattr__(record, name, from_dict(cls, v, name))
 
 
-def _from_dict(cls, data: dict, where: str):
-    """Build dataclass ``cls`` from a plain dict, naming the key path in every error."""
-    if not isinstance(data, dict):
-        raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    fields = dataclasses.fields(cls)
-    names = {f.name for f in fields}
-    unknown = sorted(set(data) - names, key=str)
-    if unknown:
-        raise ValueError(f"{where or 'scene'}: unknown key(s) {', '.join(map(str, unknown))} "
-                         f"(known: {', '.join(sorted(names))})")
-    missing = [f.name for f in fields if f.name not in data and f.default is dataclasses.MISSING
-               and f.default_factory is dataclasses.MISSING]
-    if missing:
-        raise ValueError(f"{where or 'scene'}: missing key(s) {', '.join(missing)}")
-    kwargs = {}
-    for k, v in data.items():
-        hint = hints[k]
-        sub = f"{where}.{k}" if where else k
-        _check_scalar(hint, v, sub)
-        if dataclasses.is_dataclass(hint):
-            v = _from_dict(hint, v, sub)
-        elif k in _LISTS:
-            if not isinstance(v, list):
-                raise ValueError(f"{sub}: expected a list, got {type(v).__name__}")
-            v = tuple(_from_dict(_LISTS[k], x, f"{sub}[{i}]") for i, x in enumerate(v))
-        kwargs[k] = v
-    try:
-        return cls(**kwargs)
-    except TypeError as exc:
-        raise ValueError(f"{where or 'scene'}: {exc}") from None
-    except ValueError as exc:
-        raise ValueError(f"{where or 'scene'}: {exc}") from None
+#: names of :mod:`.scene_io` that can still be imported from this module
+_SCENE_IO = ("load_scene", "save_scene", "scene_from_dict", "scene_hash", "scene_to_dict")
 
 
-def _check_scalar(hint, value, where: str) -> None:
-    """Raise ``ValueError`` naming ``where`` unless ``value`` suits a scalar type hint (str, int,
-    float, optionally None); other hints (records, lists, vectors) are checked by their records.
-    Booleans are no numbers here, and an integer must be integral (480.0 is accepted)."""
-    args = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
-    base = [a for a in args if a is not type(None)]
-    if len(base) != 1 or base[0] not in (str, int, float):
-        return
-    kind, nullable = base[0], type(None) in args
-    if value is None and nullable:
-        return
-    number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    ok = {str: isinstance(value, str),
-          int: number and float(value).is_integer(),
-          float: number}[kind]
-    if not ok:
-        what = {str: "a string", int: "an integer", float: "a number"}[kind]
-        raise ValueError(f"{where}: expected {what}{' or null' if nullable else ''}, got {value!r}")
+def __getattr__(name: str):
+    """``from asdflow_gt.render.scene import load_scene`` (and the rest of :data:`_SCENE_IO`) keeps
+    working: they live in :mod:`.scene_io`, which imports this module (so it is looked up lazily)."""
+    if name in _SCENE_IO:
+        from . import scene_io
+        return getattr(scene_io, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-#: list-valued keys and the record type of their items.
-_LISTS = {"waypoints": Waypoint, "cameras": CameraSpec, "background": StaticItem, "objects": SceneObject}
-
-
-def scene_to_dict(scene: Scene) -> dict:
-    """Plain dict (lists, numbers, strings) of a scene: the file layout of the module docstring."""
-    return to_dict(scene)
-
-
-def scene_from_dict(data: dict, where: str = "") -> Scene:
-    """Inverse of :func:`scene_to_dict`; raises ``ValueError`` naming the offending key."""
-    return _from_dict(Scene, data, where)
-
-
-def scene_hash(scene: Scene) -> str:
-    """sha256 (first 16 hex digits) of the scene's canonical JSON, each mesh file path replaced by
-    the sha256 of the file's bytes: the same scene gives the same hash wherever its files lie."""
-    return short_hash(_map_meshes(scene_to_dict(scene), _file_digest))
-
-
-def _file_digest(path: str) -> str:
-    p = Path(path)
-    return "sha256:" + hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else path
-
-
-def _map_meshes(data: dict, fn) -> dict:
-    """``data`` (a scene dict) with ``fn(path)`` for the mesh of every item whose shape has one."""
-    def item(x):
-        if x["shape"].get("mesh") is None:
-            return x
-        return {**x, "shape": {**x["shape"], "mesh": fn(x["shape"]["mesh"])}}
-    return {**data, "background": [item(x) for x in data["background"]],
-            "objects": [item(x) for x in data["objects"]]}
-
-
-def load_scene(path) -> Scene:
-    """Read a scene file (``.yaml``/``.yml`` or ``.json``); mesh paths become absolute (relative
-    to the file). Raises :class:`InputError` naming the file and the problem."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("scene file is missing", path)
-    try:
-        text = path.read_text()
-        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError, UnicodeDecodeError) as exc:
-        kind = "JSON" if path.suffix.lower() == ".json" else "YAML"
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(f"not valid {kind} ({first})", path) from None
-    if not isinstance(data, dict):
-        raise InputError(f"expected a mapping at the top level, got {type(data).__name__}", path)
-    try:
-        scene = scene_from_dict(data)
-    except ValueError as exc:
-        raise InputError(str(exc), path) from None
-    return _resolve_meshes(scene, path.parent)
-
-
-def _resolve_meshes(scene: Scene, base: Path) -> Scene:
-    def fix(x):
-        if x.shape.kind != "mesh":
-            return x
-        p = Path(x.shape.mesh)
-        p = p if p.is_absolute() else (base / p).resolve()
-        if not p.is_file():
-            raise InputError(f"mesh file {x.shape.mesh!r} is missing", p)
-        return dataclasses.replace(x, shape=dataclasses.replace(x.shape, mesh=str(p)))
-    return dataclasses.replace(scene, background=tuple(fix(b) for b in scene.background),
-                               objects=tuple(fix(o) for o in scene.objects))
-
-
-def save_scene(scene: Scene, path) -> Path:
-    """Write a scene file (YAML unless the extension is ``.json``), atomically. Mesh paths are
-    written relative to the file's folder, so the file and its meshes can move together."""
-    path = Path(path)
-    base = path.parent.resolve()
-    body = _map_meshes(scene_to_dict(scene), lambda m: Path(os.path.relpath(Path(m).resolve(), base)).as_posix())
-    data = {"format": body.pop("format"), **body}
-    if path.suffix.lower() == ".json":
-        text = json.dumps(data, indent=1, sort_keys=False) + "\n"
-    else:
-        text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
-
-
-__all__ = ["CLASS_IDS", "PARTICIPANT_CLASSES", "SCENE_FORMAT", "SHAPE_SIZES", "CameraSpec", "Lighting",
-           "Material", "Rig", "Scene", "SceneObject", "Shape", "StaticItem", "Trajectory", "Waypoint",
-           "load_scene", "placement", "save_scene", "scene_from_dict", "scene_hash", "scene_to_dict"]
+__all__ = ["CLASS_IDS", "MAX_INSTANCE_ID", "PARTICIPANT_CLASSES", "SCENE_FORMAT", "SHAPE_SIZES", "SKY_ID",
+           "CameraSpec", "Lighting", "Material", "Rig", "Scene", "SceneObject", "Shape", "StaticItem",
+           "Trajectory", "Waypoint", "placement"]

@@ -30,6 +30,9 @@ LANES_FORWARD = tuple(-HALF_ROAD + PARKING_M + LANE_M * (k + 0.5) for k in range
 LANES_BACKWARD = tuple(HALF_ROAD - PARKING_M - LANE_M * (k + 0.5) for k in range(N_LANES // 2))
 PARKING_Y = HALF_ROAD - PARKING_M / 2
 
+__all__ = ["HALF_ROAD", "LANES_BACKWARD", "LANES_FORWARD", "PARKING_Y", "SIDEWALK_M", "X_MAX", "X_MIN",
+           "default_rig", "town_scene"]
+
 PAINT = [(0.75, 0.1, 0.1), (0.1, 0.2, 0.6), (0.85, 0.85, 0.85), (0.1, 0.1, 0.1), (0.5, 0.5, 0.55),
          (0.2, 0.45, 0.25), (0.85, 0.6, 0.1), (0.45, 0.2, 0.5), (0.6, 0.75, 0.85), (0.35, 0.2, 0.1)]
 SHIRTS = [(0.8, 0.2, 0.2), (0.2, 0.3, 0.7), (0.9, 0.9, 0.85), (0.15, 0.15, 0.15), (0.2, 0.6, 0.3),
@@ -65,6 +68,13 @@ def _mover(ids, cls, shape, material, xyz, yaw, speed, t1, t0=0.0) -> SceneObjec
 
 
 def _background(rng) -> list:
+    """The static street (see the module doc) without the crossing: ground, buildings and walls,
+    street furniture."""
+    return _ground(rng) + _buildings(rng) + _street_furniture(rng)
+
+
+def _ground(rng) -> list:
+    """Grass, the road and both sidewalks."""
     bg = []
     length = X_MAX - X_MIN
     xc = (X_MIN + X_MAX) / 2
@@ -77,7 +87,12 @@ def _background(rng) -> list:
         y = side * (HALF_ROAD + SIDEWALK_M / 2)
         bg.append(StaticItem("sidewalk", Shape("slab", (length, SIDEWALK_M, 0.3)),
                              Material("sidewalk", (1.0, 1.0, 1.0), int(rng.integers(8))), (xc, y, CURB_M)))
-    # buildings with gaps; walls in some gaps
+    return bg
+
+
+def _buildings(rng) -> list:
+    """Rows of buildings along both sides, with gaps; walls in some gaps."""
+    bg = []
     for side in (-1, 1):
         x = X_MIN
         while x < X_MAX:
@@ -98,7 +113,12 @@ def _background(rng) -> list:
                                  Material("facade", tint, int(rng.integers(8)), (4.0, 3.5)),
                                  (_r(x + length_b / 2), _r(side * (HALF_ROAD + SIDEWALK_M + 0.2 + depth_b / 2)), -0.2)))
             x += length_b
-    # street furniture on the sidewalks, near the curb
+    return bg
+
+
+def _street_furniture(rng) -> list:
+    """Street lights, trees and signs on both sidewalks, near the curb."""
+    bg = []
     y_curb = HALF_ROAD + 0.6
     for side in (-1, 1):
         for x in np.arange(X_MIN + 5, X_MAX, 25.0) + rng.uniform(-2, 2):
@@ -123,71 +143,75 @@ def _background(rng) -> list:
     return bg
 
 
-def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int = 480,
-               height: int = 270, hfov_deg: float = 90.0, density: float = 0.7) -> Scene:
-    """The town street of ``seed`` (see the module docstring); ``density`` scales the traffic."""
-    rng = np.random.default_rng(int(seed))
-    t1 = (n_frames - 1) / frame_rate_hz
-    ids = _Ids()
-    background = _background(rng)
-    objects = []
-
-    # ego car: right inner lane (next to the centre line), heading +x
-    v_ego = _r(rng.uniform(6.0, 10.0), 2)
-    ego_lane = LANES_FORWARD[-1]
-    rig_traj = Trajectory.constant((0.0, ego_lane, 0.0), 0.0, v_ego, 0.0, t1)
-
-    # crossing ahead of the ego car's reach, with a traffic light
-    x_cw = _r(max(24.0, v_ego * t1 + 16.0) + rng.uniform(0, 6), 1)
-    background.append(StaticItem("road", Shape("plane", (4.0, 2 * HALF_ROAD - 0.2)),
-                                 Material("crosswalk", (1, 1, 1), 0, (1.0, 1.0)), (x_cw, 0.0, 0.005)))
+def _crossing(x_cw: float) -> list:
+    """The zebra crossing at ``x_cw`` and a traffic light on each side (no random draws)."""
+    items = [StaticItem("road", Shape("plane", (4.0, 2 * HALF_ROAD - 0.2)),
+                        Material("crosswalk", (1, 1, 1), 0, (1.0, 1.0)), (x_cw, 0.0, 0.005))]
     for side in (-1, 1):
-        background.append(StaticItem("pole", Shape("pole", (3.4,)), Material("metal", (0.3, 0.3, 0.3)),
-                                     (_r(x_cw - side * 3.0), side * (HALF_ROAD + 0.4), CURB_M)))
-        background.append(StaticItem("traffic light", Shape("box", (0.3, 0.3, 0.9)),
-                                     Material("plain", (0.15, 0.15, 0.12)),
-                                     (_r(x_cw - side * 3.0), side * (HALF_ROAD + 0.4), CURB_M + 3.4 + 0.45)))
+        items.append(StaticItem("pole", Shape("pole", (3.4,)), Material("metal", (0.3, 0.3, 0.3)),
+                                (_r(x_cw - side * 3.0), side * (HALF_ROAD + 0.4), CURB_M)))
+        items.append(StaticItem("traffic light", Shape("box", (0.3, 0.3, 0.9)),
+                                Material("plain", (0.15, 0.15, 0.12)),
+                                (_r(x_cw - side * 3.0), side * (HALF_ROAD + 0.4), CURB_M + 3.4 + 0.45)))
+    return items
 
-    def vehicle(kind):
-        if kind == "car":
-            return Shape("car", (_r(rng.uniform(4.0, 4.9), 2), _r(rng.uniform(1.7, 1.95), 2), _r(rng.uniform(1.38, 1.65), 2)))
-        if kind == "truck":
-            return Shape("truck", (_r(rng.uniform(6.5, 9.0), 2), 2.45, _r(rng.uniform(3.0, 3.6), 2)))
-        return Shape("bus", (_r(rng.uniform(10.5, 12.0), 2), 2.55, 3.1))
 
-    def paint():
-        return Material("paint", PAINT[int(rng.integers(len(PAINT)))], int(rng.integers(8)))
+def _vehicle(rng, kind: str) -> Shape:
+    if kind == "car":
+        return Shape("car", (_r(rng.uniform(4.0, 4.9), 2), _r(rng.uniform(1.7, 1.95), 2),
+                             _r(rng.uniform(1.38, 1.65), 2)))
+    if kind == "truck":
+        return Shape("truck", (_r(rng.uniform(6.5, 9.0), 2), 2.45, _r(rng.uniform(3.0, 3.6), 2)))
+    return Shape("bus", (_r(rng.uniform(10.5, 12.0), 2), 2.55, 3.1))
 
-    # moving traffic, one speed per lane
+
+def _paint(rng) -> Material:
+    return Material("paint", PAINT[int(rng.integers(len(PAINT)))], int(rng.integers(8)))
+
+
+def _person_material(rng) -> Material:
+    return Material("cloth", SHIRTS[int(rng.integers(len(SHIRTS)))], int(rng.integers(8)))
+
+
+def _moving_traffic(rng, ids, v_ego: float, t1: float, density: float) -> list:
+    """Cars, trucks and buses in every lane, one speed per lane (the ego's lane at the ego's
+    speed, leaving room around the ego car)."""
+    ego_lane = LANES_FORWARD[-1]
+    objects = []
     for lanes, yaw in ((LANES_FORWARD, 0.0), (LANES_BACKWARD, 180.0)):
         for lane in lanes:
             speed = v_ego if lane == ego_lane else _r(rng.uniform(5.0, 12.0), 2)
             x = X_MIN + rng.uniform(0, 10)
             while x < X_MAX - 10:
                 kind = str(rng.choice(["car"] * 6 + ["truck", "bus"]))
-                shape = vehicle(kind)
+                shape = _vehicle(rng, kind)
                 length = shape.size[0]
                 xc = x + length / 2
                 clear = lane != ego_lane or (xc - length / 2 > 6.0 + 2.0) or (xc + length / 2 < -4.0)
                 if clear and rng.random() < 0.75 * density:
-                    objects.append(_mover(ids, kind, shape, paint(), (xc, lane, 0.0), yaw, speed, t1))
+                    objects.append(_mover(ids, kind, shape, _paint(rng), (xc, lane, 0.0), yaw, speed, t1))
                 x += length + rng.uniform(8.0, 30.0) / max(density, 0.1)
+    return objects
 
-    # parked cars, both sides, facing the direction of their side's traffic
+
+def _parked_cars(rng, ids, x_cw: float, t1: float, density: float) -> list:
+    """Rows of parked cars (a few trucks) on both sides, facing their side's traffic, none on the crossing."""
+    objects = []
     for side, yaw in ((-1, 0.0), (1, 180.0)):
         x = -40.0 + rng.uniform(0, 4)
         while x < 120.0:
-            shape = vehicle("car" if rng.random() < 0.92 else "truck")
+            shape = _vehicle(rng, "car" if rng.random() < 0.92 else "truck")
             if abs(x + shape.size[0] / 2 - x_cw) > 6.0 and rng.random() < 0.8 * min(density, 1.0):
                 y = side * (PARKING_Y + rng.uniform(-0.15, 0.15))
-                objects.append(_mover(ids, "car" if shape.kind == "car" else "truck", shape, paint(),
+                objects.append(_mover(ids, "car" if shape.kind == "car" else "truck", shape, _paint(rng),
                                       (x + shape.size[0] / 2, y, 0.0), yaw + rng.uniform(-3, 3), 0.0, t1))
             x += shape.size[0] + rng.uniform(0.8, 3.0)
+    return objects
 
-    def person_material():
-        return Material("cloth", SHIRTS[int(rng.integers(len(SHIRTS)))], int(rng.integers(8)))
 
-    # pedestrians on the sidewalks
+def _sidewalk_pedestrians(rng, ids, t1: float, density: float) -> list:
+    """People walking (or standing) along both sidewalks."""
+    objects = []
     for side in (-1, 1):
         for _ in range(int(round(14 * density))):
             x = rng.uniform(-30.0, 110.0)
@@ -195,8 +219,13 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
             yaw = float(rng.choice([0.0, 180.0])) + rng.uniform(-8, 8)
             speed = rng.uniform(0.0, 1.7) if rng.random() < 0.85 else 0.0
             objects.append(_mover(ids, "person", Shape("person", (_r(rng.uniform(1.5, 1.95), 2),)),
-                                  person_material(), (x, y, CURB_M), yaw, speed, t1))
-    # pedestrians crossing: at the zebra and jaywalking between parked cars
+                                  _person_material(rng), (x, y, CURB_M), yaw, speed, t1))
+    return objects
+
+
+def _crossing_pedestrians(rng, ids, x_cw: float, t1: float, density: float) -> list:
+    """People crossing the road: at the zebra and jaywalking between parked cars."""
+    objects = []
     for k in range(int(round(5 * density))):
         at_zebra = k < 3
         x = x_cw + rng.uniform(-1.5, 1.5) if at_zebra else rng.uniform(x_cw + 8.0, 90.0)
@@ -206,9 +235,14 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
         speed = rng.uniform(1.0, 1.6)
         yaw = (-90.0 if side > 0 else 90.0) + rng.uniform(-10, 10)
         objects.append(_mover(ids, "person", Shape("person", (_r(rng.uniform(1.5, 1.95), 2),)),
-                              person_material(), (x, y, z), yaw, speed, t1))
+                              _person_material(rng), (x, y, z), yaw, speed, t1))
+    return objects
 
-    # riders: cyclists near the right edge of the outer lanes, a motorcyclist in the opposite lane
+
+def _riders(rng, ids, t1: float) -> list:
+    """Cyclists near the right edge of the outer lanes, a motorcyclist in the opposite lane (rider
+    and vehicle are separate instances moving together)."""
+    objects = []
     riders = [("bicycle", LANES_FORWARD[0] - 1.1, 0.0), ("bicycle", LANES_BACKWARD[0] + 1.1, 180.0),
               ("motorcycle", LANES_BACKWARD[-1], 180.0)]
     for vehicle_kind, y, yaw in riders:
@@ -217,9 +251,31 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
         length = 1.75 if vehicle_kind == "bicycle" else 2.1
         vshape = Shape(vehicle_kind, (length, 1.05 if vehicle_kind == "bicycle" else 1.15))
         objects.append(_mover(ids, "rider", Shape("rider", (_r(rng.uniform(1.6, 1.9), 2),)),
-                              person_material(), (x, y, 0.0), yaw, speed, t1))
-        objects.append(_mover(ids, vehicle_kind, vshape, paint(), (x, y, 0.0), yaw, speed, t1))
+                              _person_material(rng), (x, y, 0.0), yaw, speed, t1))
+        objects.append(_mover(ids, vehicle_kind, vshape, _paint(rng), (x, y, 0.0), yaw, speed, t1))
+    return objects
 
+
+def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int = 480,
+               height: int = 270, hfov_deg: float = 90.0, density: float = 0.7) -> Scene:
+    """The town street of ``seed`` (see the module docstring); ``density`` scales the traffic.
+
+    The steps below draw from one generator in a fixed order; reordering them changes every scene."""
+    rng = np.random.default_rng(int(seed))
+    t1 = (n_frames - 1) / frame_rate_hz
+    ids = _Ids()
+    background = _background(rng)
+    # ego car: right inner lane (next to the centre line), heading +x
+    v_ego = _r(rng.uniform(6.0, 10.0), 2)
+    rig_traj = Trajectory.constant((0.0, LANES_FORWARD[-1], 0.0), 0.0, v_ego, 0.0, t1)
+    # crossing ahead of the ego car's reach, with a traffic light
+    x_cw = _r(max(24.0, v_ego * t1 + 16.0) + rng.uniform(0, 6), 1)
+    background += _crossing(x_cw)
+    objects = _moving_traffic(rng, ids, v_ego, t1, density)
+    objects += _parked_cars(rng, ids, x_cw, t1, density)
+    objects += _sidewalk_pedestrians(rng, ids, t1, density)
+    objects += _crossing_pedestrians(rng, ids, x_cw, t1, density)
+    objects += _riders(rng, ids, t1)
     sun = tuple(_r(v) for v in (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), 0.8))
     return Scene(name=f"town_{int(seed):04d}", rig=Rig(rig_traj, default_rig(width, height, hfov_deg)),
                  background=tuple(background), objects=tuple(objects), frame_rate_hz=frame_rate_hz,

@@ -29,6 +29,8 @@ import importlib.util
 import sys
 import types
 
+__all__ = ["DeferredPackage", "defer_trimesh_init", "run_deferred_init"]
+
 
 class DeferredPackage(types.ModuleType):
     """A package whose ``__init__`` runs on the first access to a name it has not defined yet."""
