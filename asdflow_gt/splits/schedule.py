@@ -66,7 +66,7 @@ def _local_pool(config: dict, todo: list, out: str, jobs: int, method: str | Non
     in the GL driver) stops the run with :class:`~asdflow_gt.errors.WorkerError`."""
     import concurrent.futures as cf
     import multiprocessing
-    from ..render._deferred import defer_trimesh_init
+    from ..render import defer_trimesh_init
     method = worker_start_method(method)
     ctx = multiprocessing.get_context(method)
     if method == "forkserver":
