@@ -187,7 +187,7 @@ def test_render_sequence_help_states_the_town_defaults():
     """The defaults live in town_scene's signature; the option help that repeats them must agree."""
     import inspect
 
-    from asdflow_gt.commands.render_sequence import render_sequence
+    from asdflow_gt.cli.render_sequence import render_sequence
     from asdflow_gt.render.town import town_scene
     sig = inspect.signature(town_scene).parameters
     helps = {p.name: p.help for p in render_sequence.params}

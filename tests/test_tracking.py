@@ -277,7 +277,7 @@ def test_cli_bad_input_exits_2(occlusion_samples, tmp_path, capsys):
 
 
 def test_shards_give_the_directory_report_with_progress(occlusion_samples, tmp_path, monkeypatch):
-    from asdflow_gt.commands import track as track_cmd
+    from asdflow_gt.cli import track as track_cmd
     from asdflow_gt.dataset import pack
     calls = []
 

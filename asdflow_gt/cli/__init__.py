@@ -1,6 +1,8 @@
 """The ``asdflow-gt`` command line: parsing only; every command calls library functions.
 
-Commands are listed in ``COMMANDS`` (name -> "module:function") and imported only when used.
+One module per command in this package; ``COMMANDS`` lists them (name -> "module:function"),
+and each is imported only when used.
+
 Errors a user can fix (:class:`asdflow_gt.errors.InputError`, bad options) print one line on
 stderr and exit with code 2, without a traceback; a worker process that dies
 (:class:`asdflow_gt.errors.WorkerError`) prints one line and exits with code 1. Anything else is a
@@ -13,20 +15,20 @@ import sys
 
 import click
 
-from .errors import InputError, WorkerError
+from ..errors import InputError, WorkerError
 
 COMMANDS = {
-    "from-capture": "asdflow_gt.commands.from_capture:from_capture",
-    "stats": "asdflow_gt.commands.stats:stats",
-    "evaluate": "asdflow_gt.commands.evaluate:evaluate",
-    "baseline": "asdflow_gt.commands.baseline:baseline",
-    "build-split": "asdflow_gt.commands.build_split:build_split",
-    "pack": "asdflow_gt.commands.pack:pack",
-    "verify": "asdflow_gt.commands.verify:verify",
-    "export": "asdflow_gt.commands.export:export",
-    "show": "asdflow_gt.commands.show:show",
-    "track": "asdflow_gt.commands.track:track",
-    "render-sequence": "asdflow_gt.commands.render_sequence:render_sequence",
+    "from-capture": "asdflow_gt.cli.from_capture:from_capture",
+    "stats": "asdflow_gt.cli.stats:stats",
+    "evaluate": "asdflow_gt.cli.evaluate:evaluate",
+    "baseline": "asdflow_gt.cli.baseline:baseline",
+    "build-split": "asdflow_gt.cli.build_split:build_split",
+    "pack": "asdflow_gt.cli.pack:pack",
+    "verify": "asdflow_gt.cli.verify:verify",
+    "export": "asdflow_gt.cli.export:export",
+    "show": "asdflow_gt.cli.show:show",
+    "track": "asdflow_gt.cli.track:track",
+    "render-sequence": "asdflow_gt.cli.render_sequence:render_sequence",
 }
 
 
@@ -87,14 +89,9 @@ def main(argv=None) -> int:
 def entry() -> int:
     """The ``asdflow-gt`` executable: :func:`main` in a process that runs only our code, so
     trimesh's package import is deferred (see :mod:`asdflow_gt.render.deferred`)."""
-    from .render import defer_trimesh_init
+    from ..render import defer_trimesh_init
     defer_trimesh_init()
     return main()
 
 
 __all__ = ["COMMANDS", "LazyGroup", "cli", "entry", "main"]
-
-
-if __name__ == "__main__":
-    sys.exit(entry())
-

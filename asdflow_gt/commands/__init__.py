@@ -1,4 +1,0 @@
-"""One module per CLI command (argument parsing only)."""
-
-
-__all__ = []
