@@ -31,7 +31,7 @@ from ..flow import FlowOptions
 from ..io import check_output_dir, first_missing, swap_folder
 from ..io.jsonio import write_json
 from ..pipeline import run_capture
-from ..sample import read_sample
+from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, read_sample
 from ..viz import frame_picture, write_picture
 from .backend import gl_info
 from .capture import RenderOptions, render_capture
@@ -55,6 +55,8 @@ class _Job:
     render_progress: object
     sample_progress: object
     extra_seconds: dict | None
+    compression: str = DEFAULT_COMPRESSION
+    layout: str = DEFAULT_LAYOUT
 
     @property
     def checked(self) -> str:
@@ -65,7 +67,8 @@ class _Job:
 def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "forward",
                     flow_options: FlowOptions = FlowOptions(), render_options: RenderOptions = RenderOptions(),
                     pictures: bool = True, render_progress=None, sample_progress=None,
-                    extra_seconds: dict | None = None) -> dict:
+                    extra_seconds: dict | None = None, compression: str = DEFAULT_COMPRESSION,
+                    layout: str = DEFAULT_LAYOUT) -> dict:
     """Render ``scene``, write its samples under ``out`` and its report; returns the report dict.
 
     ``{out}/{sequence}`` is written in full to ``{out}/.{sequence}.partial`` first, then renamed,
@@ -73,7 +76,7 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
     sample of an earlier, longer or other-camera run stays beside the new report. Folders the run
     had to create for ``out`` are removed again when it fails."""
     job = _Job(capture_dir, direction, flow_options, render_options, pictures, render_progress,
-               sample_progress, extra_seconds)
+               sample_progress, extra_seconds, compression, layout)
     out = check_output_dir(out, "sample folder")
     created = first_missing(out)             # removed again if the run fails
     final, stage = out / scene.name, out / f".{scene.name}.partial"
@@ -124,6 +127,7 @@ def _render_and_write(scene: Scene, out: Path, job: _Job, seconds: dict):
     rendered = render_capture(scene, options=job.render_options, progress=job.render_progress)
     seconds["render"] = time.perf_counter() - t
     summary = run_capture(rendered.capture, out, direction=job.direction, options=job.flow_options,
+                          compression=job.compression, layout=job.layout,
                           progress=job.sample_progress)
     seconds["flow_and_write_samples"] = summary.seconds
     if job.capture_dir is not None:

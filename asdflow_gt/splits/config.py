@@ -9,7 +9,8 @@ import yaml
 from ..errors import InputError
 from ..flow import FlowOptions
 from ..io import short_hash
-from ..sample import DEFAULT_COMPRESSION
+from ..io.exr import COMPRESSION
+from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, LAYOUTS
 from ..schema import check_direction
 
 __all__ = ["SOURCES", "SPLIT_FORMAT", "SplitConfig", "config_digest", "load_split"]
@@ -32,6 +33,7 @@ class SplitConfig:
     direction: str = "forward"
     shard_size: str = "1GB"
     compression: str = DEFAULT_COMPRESSION
+    layout: str = DEFAULT_LAYOUT
     flow: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)
 
@@ -43,6 +45,10 @@ class SplitConfig:
         if self.source not in SOURCES:
             raise ValueError(f"source must be one of {SOURCES}, got {self.source!r}")
         check_direction(self.direction, both=True)
+        if self.compression not in COMPRESSION:
+            raise ValueError(f"compression must be one of {', '.join(sorted(COMPRESSION))}, got {self.compression!r}")
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
         object.__setattr__(self, "cameras", tuple(self.cameras))
         object.__setattr__(self, "resolution", tuple(int(x) for x in self.resolution))
         FlowOptions(**self.flow)

@@ -67,7 +67,7 @@ def _write_shards(work: Path, cfg: SplitConfig, index: int, source, jobs: list, 
     options = FlowOptions(**cfg.flow)
     n_samples = 0
     with ShardWriter(work, shard_size=cfg.shard_size, config=cfg.to_dict(), seed=sequence_seed(cfg.seed, index),
-                     compression=cfg.compression) as w:
+                     compression=cfg.compression, layout=cfg.layout) as w:
         for s in compute_samples(source, jobs, options=options, timings=timings):
             t = time.perf_counter()
             w.add_sample(s)
