@@ -40,8 +40,8 @@ from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, SAMPLE_FORMAT, 
 EXTENSIONS = ("flow.exr", "meta.json", "rgb.png", "rgb1.png", "backward.flow.exr", "backward.meta.json")
 #: how a sample's EXR holds its channels: every level over the whole image, or each in its box
 LAYOUTS = ("boxed", "single")
-DEFAULT_LAYOUT = "single"
-DEFAULT_COMPRESSION = "zip"
+DEFAULT_LAYOUT = "boxed"
+DEFAULT_COMPRESSION = "zstd"
 #: the name of a boxed file's first part (``full.*`` and ``M0.*`` over the whole image)
 FIRST_PART = "full"
 

@@ -81,8 +81,11 @@ def _replace(sample, channels=None, meta=None):
 
 
 def _off_mask(sample, layer):
-    ys, xs = np.nonzero(sample.channels[f"{layer}.mask"] == 0)
-    return ys[0], xs[0]
+    """A pixel off the level's mask but inside its box (the boxed layout stores only the box)."""
+    from asdflow_gt.sample import level_box
+    x0, y0, x1, y1 = level_box(sample, int(layer[1:]))
+    ys, xs = np.nonzero(sample.channels[f"{layer}.mask"][y0:y1, x0:x1] == 0)
+    return ys[0] + y0, xs[0] + x0
 
 
 def _first(mask):

@@ -17,9 +17,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..sample import Sample
-from ..schema import NUM_LEVELS, SAMPLE_FORMAT
+from ..schema import FULL_CHANNELS, NUM_LEVELS, SAMPLE_FORMAT, level_channels
 from ..stratify import Edge, greedy_acyclic
-from ..sample import EXTENSIONS
+from ..sample import EXTENSIONS, FIRST_PART, level_box
 from .layout import Layout, layout_of
 from .manifest import MANIFEST, SHARD_RE, file_sha256, read_manifest
 from .shards import check_key, iter_tar_entries
@@ -88,6 +88,47 @@ def check_sample(sample: Sample, key: str | None = None) -> list[str]:
     if unknown:
         out.append(f"full.instance holds instance(s) {unknown[:10]} that meta does not list")
     out.extend(_check_levels(meta))
+    return out
+
+
+def check_storage(sample: Sample) -> list[str]:
+    """How the sample's EXR holds its channels (when it was read from one), as the sample format
+    allows: *single-part*, every channel over the whole image; or *boxed*, a first part ``full``
+    with exactly ``full.*`` and ``M0.*`` over the whole image, then one part ``M{n}`` per present
+    level n >= 1, in order, holding exactly that level's channels, its data window the union of its
+    objects' meta.json bboxes. (A channel stored twice does not decode at all.)"""
+    parts = sample.stored
+    if not parts:
+        return []
+    try:
+        return _check_parts(sample, parts)
+    except (KeyError, TypeError, ValueError) as exc:      # meta too broken to say (check_sample says why)
+        return [f"cannot check the EXR's parts against meta.json ({exc})"]
+
+
+def _check_parts(sample: Sample, parts) -> list[str]:
+    H, W = sample.shape
+    whole = (0, 0, W - 1, H - 1)
+    if len(parts) == 1 and parts[0].name is None:
+        return [] if parts[0].window == whole else \
+            [f"single-part EXR with data window {parts[0].window}, not the whole image {whole}"]
+    out = []
+    first, levels = parts[0], sample.levels[1:]
+    want = tuple(sorted(FULL_CHANNELS + level_channels(0)))
+    if first.name != FIRST_PART or first.channels != want or first.window != whole:
+        out.append(f"first part {first.name!r} must be {FIRST_PART!r}, holding exactly full.* and M0.* over the "
+                   f"whole image (holds {list(first.channels)[:4]}..., window {first.window})")
+    names = [p.name for p in parts[1:]]
+    if names != [f"M{n}" for n in levels]:
+        out.append(f"level parts {names} must be {[f'M{n}' for n in levels]} (one per present level, in order)")
+        return out
+    for p, n in zip(parts[1:], levels):
+        if p.channels != tuple(sorted(level_channels(n))):
+            out.append(f"part {p.name} holds {list(p.channels)}, not exactly the channels of level {n}")
+        x0, y0, x1, y1 = level_box(sample, n)
+        if p.window != (x0, y0, x1 - 1, y1 - 1):
+            out.append(f"part {p.name}: data window {p.window} is not the union of its objects' bboxes "
+                       f"{(x0, y0, x1 - 1, y1 - 1)} (inclusive)")
     return out
 
 
@@ -323,7 +364,7 @@ def _check_entry(report: VerifyReport, layout: Layout, where: str, key: str, mem
         report.problems.append(Problem(label, "no sample (no flow.exr / meta.json member)"))
     for s in samples:
         report.samples += 1
-        for msg in check_sample(s, key):
+        for msg in check_sample(s, key) + check_storage(s):
             report.problems.append(Problem(label, f"{s.direction}: {msg}"))
 
 
@@ -478,4 +519,4 @@ def report_dict(report: VerifyReport) -> dict:
             "problems": [{"where": p.where, "message": p.message} for p in report.problems]}
 
 
-__all__ = ["verify", "check_sample", "VerifyReport", "Problem", "report_dict"]
+__all__ = ["verify", "check_sample", "check_storage", "VerifyReport", "Problem", "report_dict"]
