@@ -1,12 +1,15 @@
 """``make bench``: speed and size of each stage against what the machine allows, measured side by
 side in one run. Writes ``benchmarks/results.json`` and the table in ``BENCHMARKS.md``.
 
-    python benchmarks/bench.py [--quick] [--only flow,encode,render,end_to_end]
+    python benchmarks/bench.py [--quick] [--only flow,encode,decode,render,end_to_end]
 
 Stages (see BENCHMARKS.md for the goals):
 - flow: ms per sample at 1920x1080 with 20 objects, against the memory floor (copying the bytes the
   stage must read and write) and the obvious dense version (full-frame arrays per object).
-- encode: bytes and ms per sample (EXR, lossless) against raw float32 bytes and np.savez_compressed.
+- encode: bytes and ms per sample (EXR, lossless) against raw float32 bytes and np.savez_compressed;
+  every layout (boxed, single-part) and compression (ZIP, ZSTD) on the street and on a 1080p town
+  sample, each against the flow stage's time on the same sample.
+- decode: the default layout's decode time against the flow stage's (from the encode stage).
 - render: per-object crop passes against a full-frame render per object; all passes against
   full-scene renders.
 - end_to_end: samples per second on the mini split, --jobs 1 vs --jobs 2; peak memory per worker.
@@ -106,17 +109,63 @@ def bench_flow(quick: bool) -> dict:
             "dense_ms": round(dense_t * 1e3, 1), "speedup_vs_dense": round(dense_t / med, 1)}
 
 
+def town_sample_1080p(seed: int = 3):
+    """The issue's town sample: seed 3, front camera, 1920x1080, frames 0 -> 1 (rendered here);
+    returns (capture, render ms per camera-frame)."""
+    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.town import town_scene
+    scene = town_scene(seed, n_frames=2, width=1920, height=1080).with_overrides(cameras=["front"])
+    t = time.perf_counter()
+    r = render_capture(scene)
+    return r.capture, (time.perf_counter() - t) / 2
+
+
+def flow_ms(cap, quick: bool) -> tuple[float, object]:
+    """Median ms of the flow stage on frames 0 -> 1 of the front camera, arrays reused as in the
+    pipeline, and a sample of it computed into new arrays."""
+    from asdflow_gt.flow import SampleBuffers, compute_sample
+    cf0, cf1 = cap.camera_frame("000000", "front"), cap.camera_frame("000001", "front")
+    buffers = SampleBuffers()
+    run = lambda: compute_sample(cap, "000000", "000001", "front", cf0=cf0, cf1=cf1, buffers=buffers)
+    run()
+    med, _, _ = timed(run, 3 if quick else 7)
+    return med * 1e3, compute_sample(cap, "000000", "000001", "front", cf0=cf0, cf1=cf1)
+
+
+def codec_figures(sample, flow: float, quick: bool) -> dict:
+    """Bytes, encode and decode ms of ``sample``'s flow.exr + meta.json (RGB not included) in
+    every layout and compression, with ratios to the flow stage's ``flow`` ms on the same sample."""
+    import dataclasses
+    from asdflow_gt.sample import decode_entry, encode_sample
+    s = dataclasses.replace(sample, rgb=None, rgb1=None)
+    raw = sum(a.nbytes for a in s.channels.values())
+    out = {}
+    for layout in ("boxed", "single"):
+        for comp in ("zip", "zstd"):
+            enc, _, members = timed(lambda: encode_sample(s, comp, layout), 2 if quick else 5)
+            dec, _, _ = timed(lambda: decode_entry(s.key, members, directions=("forward",)), 2 if quick else 5)
+            size = sum(len(b) for b in members.values())
+            out[f"{layout}_{comp}"] = {"bytes": size, "fraction_of_raw": round(size / raw, 4),
+                                       "encode_ms": round(enc * 1e3, 1), "decode_ms": round(dec * 1e3, 1),
+                                       "encode_vs_flow": round(enc * 1e3 / flow, 2),
+                                       "decode_vs_flow": round(dec * 1e3 / flow, 2)}
+    return {"raw_bytes": raw, "levels": s.levels, "flow_ms": round(flow, 1), "layouts": out}
+
+
 def bench_encode(quick: bool) -> dict:
-    from asdflow_gt.flow import compute_sample
-    from asdflow_gt.sample import write_sample
+    """The street sample of the flow stage in every layout (the single-part ZIP and ZSTD keys as
+    before), and the issue's 1080p town sample; ``default`` is the writer's default layout and
+    compression on the town sample, beside the same on the street."""
+    from asdflow_gt.sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, write_sample
     cap = AnalyticCapture(street_1080p())
-    s = compute_sample(cap, "000000", "000001", "front")
+    street_flow, s = flow_ms(cap, quick)
     raw = sum(a.nbytes for a in s.channels.values())
     out = {"raw_bytes": raw, "channels": len(s.channels)}
     tmp = Path(tempfile.mkdtemp())
     try:
         for comp in ("zip", "zstd"):
-            med, _, paths = timed(lambda: write_sample(s, tmp / comp, compression=comp), 2 if quick else 5)
+            med, _, paths = timed(lambda: write_sample(s, tmp / comp, compression=comp, layout="single"),
+                                  2 if quick else 5)
             size = paths["flow"].stat().st_size + paths["meta"].stat().st_size
             out[comp] = {"bytes": size, "ms": round(med * 1e3, 1), "fraction_of_raw": round(size / raw, 4)}
         buf = io.BytesIO()
@@ -132,7 +181,36 @@ def bench_encode(quick: bool) -> dict:
         shutil.rmtree(tmp)
     out["fraction_of_raw"] = out["zip"]["fraction_of_raw"]
     out["speedup_vs_savez"] = round(out["savez_compressed"]["ms"] / out["zip"]["ms"], 2)
+    town_cap, render_ms = town_sample_1080p()
+    town_flow, town = flow_ms(town_cap, quick)
+    out["samples"] = {"street": codec_figures(s, street_flow, quick), "town": codec_figures(town, town_flow, quick)}
+    out["samples"]["town"]["render_ms_per_camera_frame"] = round(render_ms * 1e3, 1)
+    import cv2
+    png_ms, _, png = timed(lambda: cv2.imencode(".png", np.ascontiguousarray(town.rgb[..., ::-1]))[1], 3)
+    out["samples"]["town"]["rgb_png"] = {"bytes": int(png.nbytes), "ms": round(png_ms * 1e3, 1)}
+    key = f"{DEFAULT_LAYOUT}_{DEFAULT_COMPRESSION}"
+
+    def default(name):
+        f = out["samples"][name]["layouts"][key]
+        return {"layout": DEFAULT_LAYOUT, "compression": DEFAULT_COMPRESSION, "bytes": f["bytes"],
+                "ms": f["encode_ms"], "fraction_of_raw": f["fraction_of_raw"], "ms_vs_flow": f["encode_vs_flow"]}
+    out["default"] = dict(default("town"), sample="town 3, front, 1920x1080, frames 0 -> 1", street=default("street"))
     return out
+
+
+def bench_decode(quick: bool, encode: dict | None = None) -> dict:
+    """Decode time of the default layout (from the encode stage's measurements of the same run)."""
+    from asdflow_gt.sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT
+    encode = encode or bench_encode(quick)
+    key = f"{DEFAULT_LAYOUT}_{DEFAULT_COMPRESSION}"
+
+    def figures(name):
+        f = encode["samples"][name]["layouts"][key]
+        return {"ms": f["decode_ms"], "ms_vs_flow": f["decode_vs_flow"]}
+    return {"default": dict(figures("town"), layout=DEFAULT_LAYOUT, compression=DEFAULT_COMPRESSION,
+                            sample=encode["default"]["sample"], street=figures("street"),
+                            one_level="the OpenEXR binding decodes every part of a file, so one level "
+                                      "costs the whole sample's decode")}
 
 
 def bench_render(quick: bool) -> dict:
@@ -199,7 +277,8 @@ def bench_end_to_end(quick: bool) -> dict:
     return out
 
 
-STAGES = {"flow": bench_flow, "encode": bench_encode, "render": bench_render, "end_to_end": bench_end_to_end}
+STAGES = {"flow": bench_flow, "encode": bench_encode, "decode": bench_decode, "render": bench_render,
+          "end_to_end": bench_end_to_end}
 
 
 def versions() -> dict:
@@ -240,6 +319,31 @@ def table(r: dict) -> str:
                     f"{e['savez_compressed']['bytes'] / 1e6:.1f} MB, {e['savez_compressed']['ms']} ms: "
                     f"**{e['speedup_vs_savez']}x faster** | <= 10% of raw, lossless, faster than savez | "
                     f"{ok(e['fraction_of_raw'] <= 0.1)}; {ok(e['speedup_vs_savez'] > 1)} |")
+    if e.get("default") and r.get("decode"):
+        d, dd, t = e["default"], r["decode"]["default"], e["samples"]["town"]
+        st = e["default"]["street"]
+        rows.append(f"| sample codec, default ({d['layout']} {d['compression'].upper()}), {d['sample']} | "
+                    f"{d['bytes'] / 1e6:.2f} MB = **{100 * d['fraction_of_raw']:.2f}% of raw**; encode {d['ms']} ms = "
+                    f"**{d['ms_vs_flow']}x flow**; decode {dd['ms']} ms = **{dd['ms_vs_flow']}x flow** | flow stage "
+                    f"{t['flow_ms']} ms on the same sample; single-part ZIP (the old default) "
+                    f"{t['layouts']['single_zip']['bytes'] / 1e6:.1f} MB, {t['layouts']['single_zip']['encode_ms']} ms, "
+                    f"decode {t['layouts']['single_zip']['decode_ms']} ms | <= 1.5% of raw; encode <= 3x flow; "
+                    f"decode <= 2x flow | {ok(d['fraction_of_raw'] <= 0.015)}; {ok(d['ms_vs_flow'] <= 3)}; "
+                    f"{ok(dd['ms_vs_flow'] <= 2)} |")
+        rows.append(f"| the same on the flow stage's street (20 objects, levels over 70% of the frame) | "
+                    f"{st['bytes'] / 1e6:.2f} MB = **{100 * st['fraction_of_raw']:.2f}%**; encode **{st['ms_vs_flow']}x "
+                    f"flow**; decode **{dd['street']['ms_vs_flow']}x flow** | flow {e['samples']['street']['flow_ms']} ms | "
+                    f"as above | {ok(st['fraction_of_raw'] <= 0.015)}; {ok(st['ms_vs_flow'] <= 3)}; "
+                    f"{ok(dd['street']['ms_vs_flow'] <= 2)} |")
+    if e.get("samples", {}).get("town", {}).get("rgb_png"):
+        t = e["samples"]["town"]
+        d = t["layouts"][f"{e['default']['layout']}_{e['default']['compression']}"]
+        total = t["render_ms_per_camera_frame"] + t["flow_ms"] + d["encode_ms"] + t["rgb_png"]["ms"]
+        rows.append(f"| one 1080p town camera-frame, as a split makes it (one process) | render "
+                    f"{t['render_ms_per_camera_frame']:.0f} ms + flow {t['flow_ms']:.0f} ms + encode {d['encode_ms']:.0f} ms "
+                    f"+ RGB PNG {t['rgb_png']['ms']:.0f} ms = **{total:.0f} ms**; sample {(d['bytes'] + t['rgb_png']['bytes']) / 1e6:.1f} MB "
+                    f"(EXR + meta {d['bytes'] / 1e6:.1f} MB, PNG {t['rgb_png']['bytes'] / 1e6:.1f} MB) | the old default "
+                    f"(single-part ZIP) encoded in {t['layouts']['single_zip']['encode_ms']:.0f} ms | (breakdown) | - |")
     if ee:
         j1, j2 = ee["jobs_1"], ee["jobs_2"]
         mem = max(j2["peak_rss_mb_per_worker"].values())
@@ -277,7 +381,7 @@ def main(argv=None) -> int:
     for name in stages:
         print(f"bench: {name} ...", file=sys.stderr, flush=True)
         t = time.perf_counter()
-        results[name] = STAGES[name](a.quick)
+        results[name] = bench_decode(a.quick, results.get("encode")) if name == "decode" else STAGES[name](a.quick)
         print(f"bench: {name} done in {time.perf_counter() - t:.1f} s: {json.dumps(results[name])[:300]}",
               file=sys.stderr, flush=True)
     results["machine"] = machine()
