@@ -158,3 +158,18 @@ def test_cli_layout_and_compression(tmp_path, capture_dir):
     assert len(o) == 1 and o[0].compression == "zip"
     meta = json.loads(sample_paths(tmp_path / "d", "analytic_0000", "front", "000000")["meta"].read_text())
     assert [p.name for p in d[1:]] == [f"M{n}" for n in meta["levels"][1:]]
+
+
+def test_a_sample_of_before_the_greedy_rule_still_verifies(tmp_path):
+    """Samples written before this session's changes: single-part ZIP, meta.json with the
+    ``implied_edges`` key of the old cycle rule. They read and verify."""
+    import dataclasses
+
+    from asdflow_gt.sample import write_sample
+    s = compute_sample(AnalyticCapture(random_street(5, 120, 90, 3, n_objects=12)), "000000", "000001", "front")
+    old = dataclasses.replace(s, meta=dict(s.meta, implied_edges=[]))
+    write_sample(old, tmp_path / "old", compression="zip", layout="single")
+    r = verify(tmp_path / "old")
+    assert r.ok and r.samples == 1, [p.message for p in r.problems]
+    back = read_sample(sample_paths(tmp_path / "old", s.sequence, s.camera, s.frame)["flow"])
+    assert back.meta["implied_edges"] == [] and len(back.stored) == 1

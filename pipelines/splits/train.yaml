@@ -11,5 +11,6 @@ resolution: 1920x1080
 source: town
 direction: forward
 shard_size: 1GB
-compression: zip
+compression: zstd           # lossless EXR: zstd (default, smaller and faster) or zip (every OpenEXR reader)
+layout: boxed              # each level in its objects' box (default), or single (one part, full frame)
 flow: {levels: 8, overflow: drop, min_visible_pixels: 1}
