@@ -18,7 +18,15 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e ".[test]"
 	touch $(STAMP)
 
-test: $(STAMP)
+# The tests of the training loader and of RAFT's readers need torch (its CPU build, a 190 MB wheel):
+# installed into the virtual environment by `make test`, not a dependency of the package.
+TORCH_STAMP := $(VENV)/.torch
+TORCH_VERSION ?= 2.13.0
+$(TORCH_STAMP): $(STAMP)
+	$(PY) -m pip install -q "torch==$(TORCH_VERSION)+cpu" --extra-index-url https://download.pytorch.org/whl/cpu
+	touch $(TORCH_STAMP)
+
+test: $(STAMP) $(TORCH_STAMP)
 	$(PY) -m pytest
 
 demo: $(STAMP)

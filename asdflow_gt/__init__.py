@@ -28,7 +28,7 @@ _PUBLIC = {
     "run_capture": "pipeline",
     "stratify": "stratify",
     # data sets
-    "DataSet": "dataset", "ShardWriter": "dataset", "iter_samples": "dataset", "iter_records": "dataset",
+    "DataSet": "dataset", "FlowPairs": "dataset", "ShardWriter": "dataset", "iter_samples": "dataset", "iter_records": "dataset",
     "decode_entry": "dataset", "pack": "dataset", "write_shards": "dataset",
     "verify": "dataset.verify",
     # errors

@@ -5,14 +5,16 @@
 * :mod:`.manifest`  the manifest, assembled, read and hashed in one place
 * :mod:`.shards`    ``ShardWriter`` / ``write_shards`` / ``pack``: shards + manifest.json
 * :mod:`.reader`    ``iter_samples``, ``iter_records``, ``DataSet``, ``decode_entry``: read any layout
+* :mod:`.pairs`     ``FlowPairs``: a training data set of frame pairs and their flow (no torch needed)
 * :mod:`.verify`    ``verify``: sha256, decoding, sample-spec invariants
 * :mod:`.export`    KITTI PNG / .flo / AmodalSynthDrive (:mod:`.asd`) exports; :mod:`.kitti`, :mod:`.flo`
 
 Samples become bytes and back only in :mod:`asdflow_gt.sample` (``encode_sample``, ``decode_entry``).
 """
 from .layout import Layout, layout_of
+from .pairs import FlowPairs
 from .reader import DataSet, count_samples, decode_entry, iter_records, iter_samples, to_record
 from .shards import ShardWriter, pack, write_shards
 
-__all__ = ["DataSet", "Layout", "ShardWriter", "count_samples", "decode_entry", "iter_records", "iter_samples",
+__all__ = ["DataSet", "FlowPairs", "Layout", "ShardWriter", "count_samples", "decode_entry", "iter_records", "iter_samples",
            "layout_of", "pack", "to_record", "write_shards"]

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Iterator
 
 from ..errors import InputError
-from ..sample import EXTENSIONS, Sample, decode_entry
+from ..sample import EXTENSIONS, Sample, decode_entry, member_path
 from ..schema import directions_of
 from .layout import directory_entry, layout_of
 from .shards import split_member
@@ -133,6 +133,26 @@ class DataSet:
                     f.seek(offs[ext][0])
                     out[ext] = f.read(offs[ext][1])
         return str(path), out
+
+    def extensions(self, key: str) -> frozenset:
+        """The member extensions that ``key`` has (none for an unknown key), without reading them."""
+        if self.layout.kind == "samples":
+            if key not in self._keyset:
+                return frozenset()
+            return frozenset(ext for ext in EXTENSIONS if member_path(self.data, key, ext).is_file())
+        entry = self._index.get(key)
+        return frozenset(entry[1]) if entry else frozenset()
+
+    def member(self, key: str, ext: str) -> tuple[str, bytes]:
+        """``(where, bytes)`` of one member of ``key``."""
+        if ext not in self.extensions(key):
+            raise InputError(f"key {key!r} has no member {ext}", self.data)
+        if self.layout.kind == "samples":
+            return str(self.data), member_path(self.data, key, ext).read_bytes()
+        path, offs = self._index[key]
+        with open(path, "rb") as f:
+            f.seek(offs[ext][0])
+            return str(path), f.read(offs[ext][1])
 
     def get(self, key: str, direction: str = "both") -> list[Sample]:
         where, members = self.members(key)

@@ -1,0 +1,121 @@
+"""``FlowPairs``: a map-style training data set over the samples of one direction, with frames t
+and t+1 beside each sample (what torchvision's optical-flow data sets give).
+
+``FlowPairs(DATA, direction="forward")[i]`` is a dict of numpy arrays (no torch needed; torch's
+``DataLoader`` with worker processes and the default collate takes it, batch size 1 or, for
+same-sized samples with ``levels="fixed"``, more):
+
+* ``key``: the sample's key ``{sequence}/{camera}/{frame}``; ``direction``;
+* ``img1``, ``img2``: (H, W, 3) uint8 RGB of the sample's frame and of the frame its pixels move to
+  (forward: t and t+1; backward: t+1 and t);
+* ``flow``: (H, W, 2) float32 standard flow in pixels; ``valid``, ``noc``: (H, W) bool;
+* ``layers`` (``levels="list"``, the default): one dict per present level, M0 first, with
+  ``level`` (int), ``flow`` (H, W, 2) float32, ``mask``, ``valid``, ``visible`` (H, W) bool and
+  ``instance``, ``class`` (H, W) int64 (M0 has no visible/instance/class: visible = mask, ids 0);
+* ``levels="fixed"`` instead gives the paper's fixed-layer layout: ``layer_flow`` (8, H, W, 2)
+  float32, ``layer_mask``, ``layer_valid``, ``layer_visible`` (8, H, W) bool, ``layer_instance``,
+  ``layer_class`` (8, H, W) int64, absent levels all zero.
+
+Frame t+1's image is the next key's ``rgb.png`` or, at a sequence end, this key's ``rgb1.png``;
+``images=False`` leaves img1/img2 out (for data without RGB). A sample whose frames are missing
+is an :class:`~asdflow_gt.errors.InputError` naming the key.
+"""
+from __future__ import annotations
+
+
+import numpy as np
+
+from ..errors import InputError
+from ..io.files import read_png
+from ..sample import Sample, member_extensions
+from ..schema import NUM_LEVELS, check_direction
+from .reader import DataSet
+
+LEVEL_MODES = ("list", "fixed")
+
+
+class FlowPairs:
+    """Every sample of one direction of ``data`` (any layout), in key order; see the module doc."""
+
+    def __init__(self, data, direction: str = "forward", *, levels: str = "list", images: bool = True):
+        self.direction = check_direction(direction)
+        if levels not in LEVEL_MODES:
+            raise ValueError(f"levels must be one of {', '.join(LEVEL_MODES)}, got {levels!r}")
+        self.levels, self.images = levels, images
+        self.data = DataSet(data)
+        flow_ext = member_extensions(self.direction)[0]
+        self.keys = [k for k in self.data.keys if flow_ext in self.data.extensions(k)]
+        if not self.keys:
+            other = "backward" if self.direction == "forward" else "forward"
+            have = sum(member_extensions(other)[0] in self.data.extensions(k) for k in self.data.keys)
+            hint = f"; it holds {have} {other} sample(s)" if have else ""
+            raise InputError(f"no {self.direction} samples{hint}", self.data.data)
+        self._frames = {}
+        for k in self.data.keys:
+            seq, cam, frame = k.split("/")
+            self._frames.setdefault((seq, cam), []).append(frame)
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def __getitem__(self, i: int) -> dict:
+        if not -len(self.keys) <= i < len(self.keys):
+            raise IndexError(f"index {i} out of range for {len(self.keys)} {self.direction} samples")
+        key = self.keys[i]
+        sample = self.data.get(key, self.direction)[0]
+        item = {"key": key, "direction": self.direction, "flow": sample.flow("full"),
+                "valid": sample.channels["full.valid"] > 0, "noc": sample.channels["full.noc"] > 0}
+        if self.images:
+            item["img1"] = self._image(sample.sequence, sample.camera, sample.frame, key)
+            item["img2"] = self._image(sample.sequence, sample.camera, sample.meta["frame_target"], key)
+        item.update(_fixed_layers(sample) if self.levels == "fixed" else {"layers": _layer_list(sample)})
+        return item
+
+    def _image(self, sequence: str, camera: str, frame: str, key: str) -> np.ndarray:
+        """RGB of ``frame``: its key's rgb.png, else the rgb1.png of the key before it."""
+        own = f"{sequence}/{camera}/{frame}"
+        if "rgb.png" in self.data.extensions(own):
+            return read_png(*self._member(own, "rgb.png"))
+        frames = self._frames.get((sequence, camera), [])
+        earlier = [f for f in frames if f < frame]
+        if earlier:
+            prev = f"{sequence}/{camera}/{earlier[-1]}"
+            if "rgb1.png" in self.data.extensions(prev):
+                return read_png(*self._member(prev, "rgb1.png"))
+        raise InputError(f"{key}: no RGB image of frame {frame} (rgb.png of {own}, or rgb1.png of the key "
+                         f"before it); images=False reads the flow alone", self.data.data)
+
+    def _member(self, key: str, ext: str) -> tuple[bytes, str]:
+        where, data = self.data.member(key, ext)
+        return data, f"{where}:{key}.{ext}"
+
+
+def _layer_list(sample: Sample) -> list[dict]:
+    out = []
+    for n in sample.levels:
+        lay = sample.layer(f"M{n}")
+        mask = lay["mask"] > 0
+        zeros = np.zeros(mask.shape, np.int64)
+        out.append({"level": n, "flow": sample.flow(f"M{n}"), "mask": mask, "valid": lay["valid"] > 0,
+                    "visible": lay["visible"] > 0 if "visible" in lay else mask,
+                    "instance": lay["instance"].astype(np.int64) if "instance" in lay else zeros,
+                    "class": lay["class"].astype(np.int64) if "class" in lay else zeros})
+    return out
+
+
+def _fixed_layers(sample: Sample) -> dict:
+    H, W = sample.shape
+    out = {"layer_flow": np.zeros((NUM_LEVELS, H, W, 2), np.float32)}
+    for f in ("mask", "valid", "visible"):
+        out[f"layer_{f}"] = np.zeros((NUM_LEVELS, H, W), bool)
+    for f in ("instance", "class"):
+        out[f"layer_{f}"] = np.zeros((NUM_LEVELS, H, W), np.int64)
+    for lay in _layer_list(sample):
+        n = lay["level"]
+        out["layer_flow"][n] = lay["flow"]
+        for f in ("mask", "valid", "visible", "instance", "class"):
+            out[f"layer_{f}"][n] = lay[f]
+    return out
+
+
+__all__ = ["FlowPairs", "LEVEL_MODES"]

@@ -1,0 +1,101 @@
+"""FlowPairs: every sample of one direction, with frames t and t+1, equal to the samples; picklable;
+torch's DataLoader with worker processes iterates it."""
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from asdflow_gt.dataset import DataSet, FlowPairs, pack
+from asdflow_gt.errors import InputError
+from asdflow_gt.sample import find_samples, read_sample
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pairs")
+    r = subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "render-sequence", "--seed", "1", "--frames", "3",
+                        "--resolution", "64x48", "--cameras", "front,back", "--direction", "both", "--out",
+                        str(root / "samples"), "--no-pictures"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    pack(root / "samples", root / "data")
+    return root
+
+
+def frames_of(samples_dir):
+    """(sequence, camera, frame) -> RGB, from the forward samples' rgb and rgb1."""
+    out = {}
+    for p in find_samples(samples_dir, "forward"):
+        s = read_sample(p)
+        out[(s.sequence, s.camera, s.frame)] = s.rgb
+        if s.rgb1 is not None:
+            out[(s.sequence, s.camera, s.meta["frame_target"])] = s.rgb1
+    return out
+
+
+@pytest.mark.parametrize("layout", ["samples", "data"])
+@pytest.mark.parametrize("direction", ["forward", "backward"])
+def test_every_item_equals_its_sample(rendered, layout, direction):
+    ds = FlowPairs(rendered / layout, direction)
+    want = find_samples(rendered / "samples", direction)
+    assert len(ds) == len(want) == 4                   # 2 pairs x 2 cameras, every index works
+    frames = frames_of(rendered / "samples")
+    for i, p in enumerate(want):
+        s, item = read_sample(p, direction), ds[i]
+        assert item["key"] == s.key and item["direction"] == direction
+        assert np.array_equal(item["flow"], s.flow("full")) and item["flow"].dtype == np.float32
+        assert np.array_equal(item["valid"], s.channels["full.valid"] > 0) and item["valid"].dtype == bool
+        assert np.array_equal(item["noc"], s.channels["full.noc"] > 0)
+        assert np.array_equal(item["img1"], frames[(s.sequence, s.camera, s.frame)])
+        assert np.array_equal(item["img2"], frames[(s.sequence, s.camera, s.meta["frame_target"])])
+        assert item["img1"].shape == s.shape + (3,) and item["img1"].dtype == np.uint8
+        assert [lay["level"] for lay in item["layers"]] == s.levels
+        for lay in item["layers"][1:]:
+            n = lay["level"]
+            assert np.array_equal(lay["flow"], s.flow(f"M{n}"))
+            for f in ("mask", "valid", "visible"):
+                assert np.array_equal(lay[f], s.channels[f"M{n}.{f}"] > 0), f
+            assert np.array_equal(lay["instance"], s.channels[f"M{n}.instance"].astype(np.int64))
+            assert np.array_equal(lay["class"], s.channels[f"M{n}.class"].astype(np.int64))
+    with pytest.raises(IndexError):
+        ds[len(ds)]
+
+
+def test_fixed_layers_and_pickling(rendered):
+    ds = FlowPairs(rendered / "data", levels="fixed")
+    item, s = ds[0], DataSet(rendered / "data").get(ds.keys[0], "forward")[0]
+    assert item["layer_flow"].shape == (8,) + s.shape + (2,)
+    for n in range(8):
+        if n in s.levels:
+            assert np.array_equal(item["layer_mask"][n], s.channels[f"M{n}.mask"] > 0)
+        else:
+            assert not item["layer_mask"][n].any() and not item["layer_flow"][n].any()
+    again = pickle.loads(pickle.dumps(ds))
+    assert all(np.array_equal(again[1][k], ds[1][k]) for k in ("flow", "img1", "img2", "layer_flow"))
+
+
+def test_no_samples_of_that_direction_says_what_there_is(tmp_path, rendered):
+    from asdflow_gt.pipeline import run_capture
+    from asdflow_gt.analytic import default_capture
+    run_capture(default_capture(48, 36, 3), tmp_path / "fw")
+    with pytest.raises(InputError, match="no backward samples; it holds 4 forward sample"):
+        FlowPairs(tmp_path / "fw", "backward")
+    with pytest.raises(InputError, match="no RGB image of frame 000000"):
+        FlowPairs(tmp_path / "fw")[0]
+    assert "img1" not in FlowPairs(tmp_path / "fw", images=False)[0]
+
+
+def test_torch_dataloader_with_two_workers(rendered):
+    torch = pytest.importorskip("torch", reason="make test installs torch (CPU)")
+    ds = FlowPairs(rendered / "data")
+    loader = torch.utils.data.DataLoader(ds, batch_size=1, num_workers=2, shuffle=False)
+    seen = []
+    for i, batch in enumerate(loader):
+        assert tuple(batch["flow"].shape) == (1,) + ds[i]["flow"].shape
+        assert torch.equal(batch["img2"][0], torch.from_numpy(ds[i]["img2"]))
+        assert batch["layers"][1]["mask"].dtype == torch.bool
+        seen.append(batch["key"][0])
+    assert seen == ds.keys
