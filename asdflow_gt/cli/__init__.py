@@ -19,6 +19,7 @@ from ..errors import InputError, WorkerError
 
 COMMANDS = {
     "from-capture": "asdflow_gt.cli.from_capture:from_capture",
+    "check-capture": "asdflow_gt.cli.check_capture:check_capture",
     "stats": "asdflow_gt.cli.stats:stats",
     "evaluate": "asdflow_gt.cli.evaluate:evaluate",
     "baseline": "asdflow_gt.cli.baseline:baseline",
