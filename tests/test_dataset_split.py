@@ -114,9 +114,10 @@ def test_manifest_counts_and_duplicate_keys(split, tmp_path):
 
 def test_exports_and_show_read_a_split(split, tmp_path, capsys):
     keys = [s.key.replace("/", "_") for s in iter_samples(split)]
-    r = export(split, tmp_path / "k", "kitti")
+    r = export(split, tmp_path / "k", "kitti", missing_rgb="grey")     # analytic samples have no RGB
     assert r.counts["samples"] == 4
-    assert sorted(p.stem for p in (tmp_path / "k" / "flow_occ").iterdir()) == keys
+    assert sorted(json.loads((tmp_path / "k" / "index.json").read_text()).values()) == \
+        sorted(s.key for s in iter_samples(split))
     export(split, tmp_path / "f", "flo")
     assert sorted(p.stem for p in (tmp_path / "f").glob("*.flo")) == keys
     r = export(split, tmp_path / "a", "asd", missing_rgb="grey")       # analytic samples have no RGB

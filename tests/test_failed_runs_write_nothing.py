@@ -107,7 +107,7 @@ def samples(tmp_path_factory, capture_dir):
     ["evaluate", "--gt", "{bad}", "--pred", "{pred}", "--out", "{out}/report.json"],
     ["track", "{bad}", "--out", "{out}/track.json", "--pictures", "{out}/pictures"],
     ["baseline", "mean", "--data", "{bad}", "--out", "{out}"],
-    ["export", "{bad}", "--format", "kitti", "--out", "{out}"],
+    ["export", "{bad}", "--format", "kitti", "--out", "{out}", "--missing-rgb", "grey"],
     ["export", "{bad}", "--format", "flo", "--out", "{out}"],
     ["export", "{bad}", "--format", "asd", "--out", "{out}", "--missing-rgb", "grey"],
     ["pack", "{bad}", "--out", "{out}"],

@@ -1,24 +1,38 @@
-"""``asdflow-gt export``: KITTI PNG, .flo or the AmodalSynthDrive layout."""
+"""``asdflow-gt export``: KITTI 2015 or MPI-Sintel layout, .flo files, or the AmodalSynthDrive layout."""
 from __future__ import annotations
 
 import click
 
 from ..dataset.asd import SPLITS
-from ..dataset.export import FORMATS, export as export_data
+from ..dataset.export import FORMATS, MISSING_RGB, export as export_data
 from ..dataset.reader import count_samples
 from .progress import progress_bar
 
 
 @click.command("export")
 @click.argument("data", type=click.Path())
-@click.option("--format", "fmt", required=True, type=click.Choice(FORMATS), help="output format")
+@click.option("--format", "fmt", required=True, type=click.Choice(FORMATS),
+              help="output layout (listed above)")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="directory to write (new or empty)")
 @click.option("--split", default="train", show_default=True, type=click.Choice(SPLITS),
               help="asd: split of amsynthdrive.json that lists the sequences")
-@click.option("--missing-rgb", default="error", show_default=True, type=click.Choice(["error", "grey"]),
-              help="asd: samples without RGB frames are an error, or get counted mid-grey placeholders")
+@click.option("--missing-rgb", default="error", show_default=True, type=click.Choice(MISSING_RGB),
+              help="kitti, sintel, asd: samples without RGB frames are an error, or get counted mid-grey placeholders")
 def export(data, fmt, out, split, missing_rgb):
-    """Export the forward samples of DATA (data set or sample directory) to --out."""
+    """Export the forward samples of DATA (data set or sample directory) to --out.
+
+    \b
+    kitti   training/image_2/{n:06d}_10.png and _11.png (frames t, t+1),
+            training/flow_occ/{n:06d}_10.png, flow_noc/... (KITTI 16-bit flow),
+            index.json (n -> sample key)
+    sintel  training/clean/{sequence}_{camera}/frame_{k:04d}.png (k from 1),
+            training/flow/.../frame_{k:04d}.flo, occlusions/...png, invalid/...png,
+            index.json
+    flo     {sequence}_{camera}_{frame}.flo, one per sample
+    asd     the AmodalSynthDrive layout of the paper authors' loader
+
+    RAFT's KITTI and MpiSintel data sets read the kitti and sintel exports (root = --out).
+    Frame t+1 is the next sample's RGB, or the sample's own rgb1 at a sequence end."""
     total = count_samples(data, "forward")
     update, close = progress_bar(f"export {fmt}")
     try:
