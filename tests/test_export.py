@@ -6,7 +6,6 @@ sintel layouts: tests/test_export_raft.py."""
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import itertools
 import json
 import re
@@ -34,7 +33,6 @@ from dataset_helpers import add_rgb, make_samples
 
 BIG_KEY = "analytic_0000/front/000001"
 ASD_STEP = (695 - (-1687)) / 65535          # 0.0363 px per code
-RAFT = Path(__file__).resolve().parent / "third_party" / "raft"
 
 
 @pytest.fixture(scope="module")
@@ -407,17 +405,6 @@ def test_a_gap_takes_frame_t1_from_rgb1_in_kitti_and_is_refused_by_sintel(street
     r = export(streets / "gap_bare", tmp_path / "k2", "kitti", missing_rgb="grey")
     assert r.counts["placeholder_images"] == 1 and r.counts["images"] == 29
     assert (read_png(tmp_path / "k2" / "training" / "image_2" / f"{n[before]}_11.png") == 128).all()
-
-
-def test_vendored_raft_files_are_unchanged():
-    """tests/third_party/raft holds RAFT's files byte for byte: sizes and sha256 as its README lists them."""
-    rows = re.findall(r"^\| `([^`]+)` \| `([^`]+)` \| (\d+) \| `([0-9a-f]{64})` \|$",
-                      (RAFT / "README.md").read_text(), re.M)
-    assert {here for here, *_ in rows} == {"datasets.py", "utils/frame_utils.py"}
-    for here, _, size, sha in rows:
-        raw = (RAFT / here).read_bytes()
-        assert (len(raw), hashlib.sha256(raw).hexdigest()) == (int(size), sha), here
-    assert "BSD 3-Clause License" in (RAFT / "LICENSE").read_text()
 
 
 def test_asd_flow_png_reader_round_trip(tmp_path):

@@ -1,17 +1,22 @@
-"""RAFT's own ``KITTI`` and ``MpiSintel`` data sets (princeton-vl/RAFT ``core/datasets.py`` with
-``core/utils/frame_utils.py``, vendored unchanged in tests/third_party/raft) read our ``kitti`` and
-``sintel`` exports: every item's images are frames t and t+1, its flow is the sample's standard
-flow (KITTI: within 1/128 px, half its 1/64 px step, clamped at +-512 px; .flo: exact) and its
-valid mask is the one RAFT computes (KITTI: the B channel = ``full.valid``; Sintel: |flow| < 1000).
+"""RAFT's ``KITTI`` and ``MpiSintel`` data sets read our ``kitti`` and ``sintel`` exports: every
+item's images are frames t and t+1, its flow is the sample's standard flow (KITTI: within 1/128 px,
+half its 1/64 px step, clamped at +-512 px; .flo: exact) and its valid mask is the one RAFT computes
+(KITTI: the B channel = ``full.valid``; Sintel: |flow| < 1000).
 
-One accommodation, in the test and not in RAFT's files: RAFT's ``.flo`` reader takes ``int()`` of
-a 1-element array, which the NumPy of this project refuses; see :class:`_NumpyOf2020`."""
+The readers are ``tests/raft_mirror.py``, RAFT's reading logic written out (no third-party code in
+the repository). With ``ASDFLOW_RAFT_CORE`` set to a checkout of princeton-vl/RAFT's ``core/``
+folder, the same tests also run RAFT's own, unchanged classes (``import datasets`` from there, with
+a stand-in for ``utils.augmentor``, which needs torchvision but is never used with
+``aug_params=None``). One accommodation for RAFT's own code, in the test: its ``.flo`` reader takes
+``int()`` of a 1-element array, which the NumPy of this project refuses; see :class:`_NumpyOf2020`."""
 from __future__ import annotations
 
 import dataclasses
 import importlib
 import json
+import os
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +31,6 @@ from asdflow_gt.sample import write_sample                       # noqa: E402
 
 from dataset_helpers import add_rgb, make_samples                # noqa: E402
 
-RAFT = Path(__file__).resolve().parent / "third_party" / "raft"
 BIG_KEY = "analytic_0000/back/000000"
 
 
@@ -42,8 +46,7 @@ class _NumpyOf2020:
     """numpy as RAFT's ``frame_utils.readFlow`` (2020) expects it. readFlow reads the .flo header
     with ``w = np.fromfile(f, np.int32, count=1)`` and takes ``int(w)``: int() of a 1-element 1-D
     array, deprecated since NumPy 1.25 and a TypeError in the NumPy we run (2.4). This gives
-    ``fromfile(..., count=1)`` as a 0-d array (same value, same dtype); everything else is numpy.
-    Only ``frame_utils``' global ``np`` is swapped, in this test module: the file is unchanged."""
+    ``fromfile(..., count=1)`` as a 0-d array (same value, same dtype); everything else is numpy."""
 
     def __getattr__(self, name):
         return getattr(np, name)
@@ -54,25 +57,43 @@ class _NumpyOf2020:
         return a.reshape(()) if count == 1 and a.size == 1 else a
 
 
-@pytest.fixture(scope="module")
-def raft():
-    """RAFT's ``datasets`` module, imported the way RAFT's train.py does (``core/`` on sys.path:
-    ``import datasets``, which does ``from utils import frame_utils``). sys.path and sys.modules
-    are restored afterwards, so no other test sees RAFT's ``utils`` or ``datasets``."""
-    names = ("datasets", "utils")
-    ours = lambda name: name.split(".")[0] in names                 # noqa: E731
+def _raft_own():
+    """RAFT's ``datasets`` module from ``$ASDFLOW_RAFT_CORE``, imported as RAFT's train.py does."""
+    core = Path(os.environ["ASDFLOW_RAFT_CORE"]).resolve()
+    augmentor = types.ModuleType("utils.augmentor")
+
+    class _Unused:
+        def __init__(self, *a, **k):
+            raise RuntimeError("augmentation is not used with aug_params=None")
+    augmentor.FlowAugmentor = augmentor.SparseFlowAugmentor = _Unused
+    sys.path.insert(0, str(core))
+    utils = importlib.import_module("utils")
+    sys.modules["utils.augmentor"] = augmentor
+    utils.augmentor = augmentor
+    module = importlib.import_module("datasets")
+    assert Path(module.__file__).resolve().parent == core
+    if not _int_of_1d_array_works():
+        sys.modules["utils.frame_utils"].np = _NumpyOf2020()
+    return module, core
+
+
+@pytest.fixture(scope="module", params=["mirror", "raft"])
+def raft(request):
+    """The readers: our mirror always; RAFT's own code where ``ASDFLOW_RAFT_CORE`` names it. For
+    RAFT's, sys.path and sys.modules are restored afterwards."""
+    if request.param == "mirror":
+        import raft_mirror
+        yield raft_mirror
+        return
+    if not os.environ.get("ASDFLOW_RAFT_CORE"):
+        pytest.skip("RAFT's own classes: set ASDFLOW_RAFT_CORE to a princeton-vl/RAFT checkout's core/ folder")
+    ours = lambda name: name.split(".")[0] in ("datasets", "utils")      # noqa: E731
     saved = {k: sys.modules.pop(k) for k in list(sys.modules) if ours(k)}
-    sys.path.insert(0, str(RAFT))
+    module, core = _raft_own()
     try:
-        module = importlib.import_module("datasets")
-        assert Path(module.__file__).parent == RAFT
-        frame_utils = sys.modules["utils.frame_utils"]
-        assert Path(frame_utils.__file__).parent == RAFT / "utils"
-        if not _int_of_1d_array_works():
-            frame_utils.np = _NumpyOf2020()
         yield module
     finally:
-        sys.path.remove(str(RAFT))
+        sys.path.remove(str(core))
         for k in [k for k in sys.modules if ours(k)]:
             del sys.modules[k]
         sys.modules.update(saved)
@@ -163,8 +184,3 @@ def test_raft_mpisintel_reads_the_sintel_export(raft, exports):
         assert (np.abs(got[~ok]) >= 1e9).all()                           # invalid stored as 1e10
         loader_invalid += int((ok & ~raft_ok).sum())
     assert loader_invalid == 3
-
-
-def test_raft_augmentor_stub_refuses_to_be_used(raft):
-    with pytest.raises(RuntimeError, match="aug_params=None"):
-        raft.FlowAugmentor(crop_size=(8, 8))
