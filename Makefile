@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PYOPENGL_PLATFORM ?= egl
 SPLIT ?= mini
 
-.PHONY: venv test demo bench split splits stats clean
+.PHONY: venv test demo bench bench-record split splits stats clean
 JOBS ?= 2
 DATA_ROOT ?= data
 
@@ -32,8 +32,13 @@ test: $(STAMP) $(TORCH_STAMP)
 demo: $(STAMP)
 	$(PY) -m asdflow_gt.demo --out out/demo
 
+# writes out/bench/ (results.json and the table); `make bench-record` rewrites the tracked
+# benchmarks/results.json and BENCHMARKS.md
 bench: $(STAMP)
 	$(PY) benchmarks/bench.py
+
+bench-record: $(STAMP)
+	$(PY) benchmarks/bench.py --record
 
 clean:
 	rm -rf out build .pytest_cache

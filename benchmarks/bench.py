@@ -372,9 +372,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--only", default=None, help="comma-separated stages")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
-    ap.add_argument("--markdown", default=str(ROOT / "BENCHMARKS.md"), help="'' to skip")
+    ap.add_argument("--out", default=str(ROOT / "out" / "bench" / "results.json"),
+                    help="results file (default out/bench/results.json; --record: benchmarks/results.json)")
+    ap.add_argument("--markdown", default=None, help="file whose results table to rewrite ('' to skip; "
+                                                     "default out/bench/BENCHMARKS.md, --record: BENCHMARKS.md)")
+    ap.add_argument("--record", action="store_true",
+                    help="write the tracked benchmarks/results.json and BENCHMARKS.md (only when asked)")
     a = ap.parse_args(argv)
+    if a.record:
+        a.out, a.markdown = str(ROOT / "benchmarks" / "results.json"), str(ROOT / "BENCHMARKS.md")
+    elif a.markdown is None:
+        a.markdown = str(Path(a.out).with_name("BENCHMARKS.md"))
+        if not Path(a.markdown).exists() and (ROOT / "BENCHMARKS.md").exists():
+            Path(a.markdown).parent.mkdir(parents=True, exist_ok=True)
+            Path(a.markdown).write_text((ROOT / "BENCHMARKS.md").read_text())
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     stages = a.only.split(",") if a.only else list(STAGES)
     path = Path(a.out)
     results = json.loads(path.read_text()) if path.exists() else {}

@@ -134,12 +134,41 @@ def test_exr_bytes_do_not_depend_on_threads_and_zstd_is_lossless(tmp_path, small
     import asdflow_gt.io.exr as exr
     s = compute_sample(small_capture, "000000", "000001", "front")
     blobs = []
+    exr._use_threads()
     for n in (1, 2):
         OpenEXR.set_global_thread_count(n)
-        exr._threads_set = True
         blobs.append(write_sample(s, tmp_path / f"t{n}")["flow"].read_bytes())
-    exr._threads_set = False
+    exr._pool_pid = None            # the next call sets the pool up as the package does
     assert blobs[0] == blobs[1]
     z = read_sample(write_sample(s, tmp_path / "zstd", compression="zstd")["flow"])
     for k, a in s.channels.items():
         np.testing.assert_array_equal(z.channels[k], a)
+
+
+def test_a_forked_child_reads_and_writes_exr_without_hanging(tmp_path, small_capture):
+    """A process forked after the parent used OpenEXR's thread pool (a torch DataLoader worker)
+    inherits a pool without threads: the child must not wait on it."""
+    import os
+    import time
+    s = compute_sample(small_capture, "000000", "000001", "front")
+    path = write_sample(s, tmp_path / "parent")["flow"]
+    read_sample(path)                                           # the parent's pool is in use
+    pid = os.fork()
+    if pid == 0:                                                # the child: read and write, then leave
+        try:
+            back = read_sample(path)
+            write_sample(back, tmp_path / "child")
+            os._exit(0 if np.array_equal(back.channels["full.u"], s.channels["full.u"]) else 3)
+        except BaseException:
+            os._exit(4)
+    deadline = time.time() + 20
+    while time.time() < deadline:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            assert os.WEXITSTATUS(status) == 0
+            assert (tmp_path / "child").is_dir()
+            return
+        time.sleep(0.05)
+    os.kill(pid, 9)
+    os.waitpid(pid, 0)
+    raise AssertionError("the forked child hung in OpenEXR")

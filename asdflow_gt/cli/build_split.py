@@ -30,6 +30,7 @@ def build_split(split, out, jobs, scheduler, cluster, only, quiet):
     if scheduler and cluster:
         raise click.UsageError("give --scheduler or --cluster, not both")
     logging.basicConfig(level=logging.WARNING if quiet else logging.INFO, format="%(message)s")
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)     # not "No OpenGL_accelerate module loaded"
     cfg = load_split(split)
     indices = None
     if only:

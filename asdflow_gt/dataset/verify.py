@@ -381,7 +381,14 @@ def verify(data, *, progress=None) -> VerifyReport:
             _check_entry(report, layout, where, key, members)
             if progress:
                 progress(i + 1, len(keys))
-        if not keys:
+        done = sorted(p.parent.name for p in (data / "sequences").glob(f"*/{MANIFEST}")) \
+            if (data / "sequences").is_dir() else []
+        if (data / "sequences").is_dir() and not keys:
+            report.problems.append(Problem(str(data), f"an unfinished split (no {MANIFEST} at the top): "
+                                                      f"{len(done)} sequence(s) complete{' (' if done else ''}{', '.join(done[:4])}"
+                                                      f"{', ...' if len(done) > 4 else ''}{')' if done else ''}; rerun build-split "
+                                                      f"with the same output folder to resume it"))
+        elif not keys:
             report.problems.append(Problem(str(data), "no samples ({sequence}/{camera}/{frame}.flow.exr) found"))
         report.seconds = time.perf_counter() - t0
         return report

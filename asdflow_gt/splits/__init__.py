@@ -31,6 +31,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from ..errors import InputError
 from ..io import read_json, write_bytes, write_json
 from .config import SOURCES, SPLIT_FORMAT, SplitConfig, config_digest, load_split
 from .resume import clean_leftovers, sequence_done
@@ -60,6 +61,23 @@ def split_manifest(cfg: SplitConfig, out: Path) -> dict:
         config=dict(cfg.to_dict(), split_format=SPLIT_FORMAT, config_hash=config_digest(cfg)),
         sequences=[{"name": sequence_name(cfg, i), "index": i, "seed": sequence_seed(cfg.seed, i)}
                    for i in range(cfg.sequences)])
+
+
+#: what a split's folder holds (a rerun into it resumes)
+SPLIT_ENTRIES = ("manifest.json", "sequences", "run")
+
+
+def _check_split_out(out: Path) -> Path:
+    """A split's folder is new, empty, or a split's (finished or interrupted): anything else is
+    refused, so that a rerun never mixes with other files (and ``verify`` finds no strays)."""
+    if out.exists():
+        if not out.is_dir():
+            raise InputError("output exists and is not a folder", out)
+        other = sorted(p.name for p in out.iterdir() if p.name not in SPLIT_ENTRIES)
+        if other:
+            raise InputError(f"output folder is not empty and not a split's (holds {other[:3]}); choose "
+                             f"a new or empty folder", out)
+    return out
 
 
 @dataclass
@@ -161,7 +179,7 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
     -------
     SplitSummary
     """
-    out = Path(out)
+    out = _check_split_out(Path(out))
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     (out / "manifest.json").unlink(missing_ok=True)      # complete only once every sequence is

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from typing import Iterator
 
 from ..errors import WorkerError
 from .tasks import build_sequence
 
-__all__ = ["WORKER_THREAD_ENV", "sequence_tasks", "worker_environment", "worker_start_method"]
+__all__ = ["WORKER_THREAD_ENV", "die_with_parent", "sequence_tasks", "worker_environment", "worker_start_method"]
 
 #: environment of parallel workers (one core each): EXR compression on one thread, and Mesa's
 #: llvmpipe rasterising in the calling thread (LP_NUM_THREADS=0) instead of a thread per core
@@ -66,12 +67,11 @@ def _local_pool(config: dict, todo: list, out: str, jobs: int, method: str | Non
     in the GL driver) stops the run with :class:`~asdflow_gt.errors.WorkerError`."""
     import concurrent.futures as cf
     import multiprocessing
-    from ..render import defer_trimesh_init
     method = worker_start_method(method)
     ctx = multiprocessing.get_context(method)
     if method == "forkserver":
         ctx.set_forkserver_preload(_PRELOAD)
-    pool = cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=defer_trimesh_init)   # workers run only our code
+    pool = cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),))
     try:
         futures = {pool.submit(build_sequence, config, i, out): i for i in todo}
         for f in cf.as_completed(futures):
@@ -88,6 +88,50 @@ def _local_pool(config: dict, todo: list, out: str, jobs: int, method: str | Non
         pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
+
+
+def _worker_init(parent: int) -> None:
+    """Start of a pool worker: it never outlives the process that started the run, and it runs
+    only our code (trimesh's package import deferred)."""
+    from ..render import defer_trimesh_init
+    die_with_parent(parent)
+    defer_trimesh_init()
+
+
+def die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` (the process that started the run) dies, even by SIGKILL.
+
+    On Linux the kernel sends SIGKILL when this process's parent exits (``PR_SET_PDEATHSIG``); a
+    forkserver's children get it when the forkserver exits, which it does when the run's process
+    is gone. Elsewhere a daemon thread watches for the parent to change. If the parent is already
+    gone when this runs, the process exits at once."""
+    original = os.getppid()
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)          # PR_SET_PDEATHSIG
+    else:
+        import threading
+        import time
+
+        def watch():
+            while os.getppid() == original:
+                time.sleep(0.5)
+            os._exit(1)
+        threading.Thread(target=watch, name="asdflow-parent-watch", daemon=True).start()
+    if original == 1 or not _alive(parent):
+        os._exit(1)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _terminate_workers(pool) -> None:
