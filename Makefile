@@ -18,12 +18,15 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e ".[test]"
 	touch $(STAMP)
 
-# The tests of the training loader and of RAFT's readers need torch (its CPU build, a 190 MB wheel):
+# The tests of the training loader and of RAFT's readers need torch (its CPU build, a 190 MB wheel,
+# from the configured registries, else from PyTorch's own index):
 # installed into the virtual environment by `make test`, not a dependency of the package.
 TORCH_STAMP := $(VENV)/.torch
 TORCH_VERSION ?= 2.13.0
 $(TORCH_STAMP): $(STAMP)
-	$(PY) -m pip install -q "torch==$(TORCH_VERSION)+cpu" --extra-index-url https://download.pytorch.org/whl/cpu
+	$(PY) -m pip install -q "torch==$(TORCH_VERSION)+cpu" || \
+	  $(PY) -m pip install -q "torch==$(TORCH_VERSION)+cpu" --index-url https://download.pytorch.org/whl/cpu \
+	    --extra-index-url https://pypi.org/simple
 	touch $(TORCH_STAMP)
 
 test: $(STAMP) $(TORCH_STAMP)
