@@ -90,9 +90,21 @@ def flow_scale(sample: Sample) -> float:
     return max([float(m.max()) for m in mags if m.size] + [1e-3])
 
 
+def layer_scale(sample: Sample, layer: str) -> float:
+    """A layer's own colour-wheel radius: the 99th percentile of its valid |flow| (px), so that a
+    few fast pixels do not wash the rest out (longer flow is drawn at full saturation)."""
+    valid = sample.channels[f"{layer}.valid"] > 0
+    if not valid.any():
+        return 1e-3
+    mag = np.hypot(sample.channels[f"{layer}.u"][valid], sample.channels[f"{layer}.v"][valid])
+    return max(float(np.percentile(mag, 99)), 1e-3)
+
+
 def sample_panels(sample: Sample, *, max_flow: float | None = None) -> list[tuple[str, np.ndarray]]:
-    """Labelled (H, W, 3) uint8 RGB panels of one sample, all flow on one scale (:func:`flow_scale`,
-    or ``max_flow`` px when given: longer flow is drawn at full saturation):
+    """Labelled (H, W, 3) uint8 RGB panels of one sample. Each flow panel has its own scale
+    (:func:`layer_scale`, in its label), so an object level is not washed out by the road's
+    motion; with ``max_flow`` (px) every panel shares that scale instead. Longer flow is drawn at
+    full saturation. The panels:
 
     frame t (and t+1 when stored), the standard flow, every level M0, M1, ... (objects' amodal
     extent over the dimmed frame, or dark grey without RGB; black where invalid), the layered
@@ -101,15 +113,22 @@ def sample_panels(sample: Sample, *, max_flow: float | None = None) -> list[tupl
     dimmed frame (outlined in yellow), and the colour-wheel legend whose radius is the scale."""
     H, W = sample.shape
     ch = sample.channels
-    scale = flow_scale(sample) if max_flow is None else float(max_flow)
-    if not scale > 0:
+    if max_flow is not None and not float(max_flow) > 0:
         raise ValueError(f"max_flow must be a positive number of pixels, got {max_flow!r}")
+    shared = max_flow is not None
+
+    def scale_of(layer):
+        return float(max_flow) if shared else layer_scale(sample, layer)
+
+    def label(name, layer):
+        return name if shared else f"{name}, scale {scale_of(layer):.2f} px"
+    first, second = ("frame t", "frame t+1") if sample.direction == "forward" else ("frame t+1", "frame t")
     panels = []
     if sample.rgb is not None:
-        panels.append(("frame t", sample.rgb))
+        panels.append((first, sample.rgb))
     if sample.rgb1 is not None:
-        panels.append(("frame t+1", sample.rgb1))
-    panels.append(("standard flow", flow_to_rgb(sample.flow("full"), ch["full.valid"], scale)))
+        panels.append((second, sample.rgb1))
+    panels.append((label("standard flow", "full"), flow_to_rgb(sample.flow("full"), ch["full.valid"], scale_of("full"))))
     composite = np.zeros((H, W, 3), np.uint8)
     if sample.rgb is not None:
         grey = cv2.cvtColor(sample.rgb, cv2.COLOR_RGB2GRAY)[..., None] // 3
@@ -118,7 +137,7 @@ def sample_panels(sample: Sample, *, max_flow: float | None = None) -> list[tupl
         dimmed = np.full((H, W, 3), 40, np.uint8)
     vis = dimmed.copy()
     for n in sample.levels:
-        img = flow_to_rgb(sample.flow(f"M{n}"), ch[f"M{n}.valid"], scale)
+        img = flow_to_rgb(sample.flow(f"M{n}"), ch[f"M{n}.valid"], scale_of(f"M{n}"))
         mask = ch[f"M{n}.mask"] > 0
         composite[mask] = img[mask]
         name = "M0 background" if n == 0 else f"M{n}"
@@ -131,10 +150,11 @@ def sample_panels(sample: Sample, *, max_flow: float | None = None) -> list[tupl
             img = np.where(mask[..., None], img, dimmed)
             k = len(np.unique(ch[f"M{n}.instance"][mask]))
             name = f"M{n} ({k} object{'s' if k != 1 else ''})"
-        panels.append((name, img))
+        panels.append((label(name, f"M{n}"), img))
     panels.append(("composite M0.." + f"M{sample.levels[-1]}", composite))
     panels.append(("visible (green) / occluded (red)", vis))
-    panels.append((f"wheel radius {scale:.2f} px", _legend_panel(H, W)))
+    panels.append((f"wheel radius {float(max_flow):.2f} px" if shared else "wheel radius = each panel's scale",
+                   _legend_panel(H, W)))
     return panels
 
 
@@ -255,4 +275,4 @@ def frame_picture(cf) -> np.ndarray:
 
 
 __all__ = ["SEMANTIC_COLORS", "WHEEL", "depth_to_rgb", "flow_scale", "flow_to_rgb", "frame_picture",
-           "ids_to_rgb", "picture_shape", "sample_panels", "sample_picture", "wheel_legend", "write_picture"]
+           "ids_to_rgb", "layer_scale", "picture_shape", "sample_panels", "sample_picture", "wheel_legend", "write_picture"]

@@ -85,6 +85,7 @@ def test_from_capture_into_an_existing_non_directory(tmp_path, cap):
     f.write_text("keep me")
     one_line_error(cli("from-capture", cap, "--out", f), str(f))
     assert f.read_text() == "keep me"
+    one_line_error(cli("from-capture", cap, "--out", "/dev/null"), "/dev/null", "not a folder")
 
 
 @pytest.fixture(scope="module")

@@ -99,3 +99,43 @@ def test_torch_dataloader_with_two_workers(rendered):
         assert batch["layers"][1]["mask"].dtype == torch.bool
         seen.append(batch["key"][0])
     assert seen == ds.keys
+
+
+def test_iter_samples_says_when_only_the_other_direction_is_there(tmp_path, caplog):
+    from asdflow_gt.analytic import default_capture
+    from asdflow_gt.dataset import iter_samples
+    from asdflow_gt.pipeline import run_capture
+    run_capture(default_capture(48, 36, 3), tmp_path / "fw")
+    with caplog.at_level("WARNING"):
+        assert list(iter_samples(tmp_path / "fw", "backward")) == []
+    assert "no backward samples; it holds 4 forward sample(s)" in caplog.text
+
+
+def test_show_draws_a_backward_sample_with_its_frames_and_writes_jpeg(rendered, tmp_path, capsys):
+    import cv2
+
+    from asdflow_gt.cli import main
+    from asdflow_gt.viz import sample_panels
+    key = FlowPairs(rendered / "data", "backward").keys[-1]            # the last frame: its image is an rgb1
+    assert main(["show", str(rendered / "data"), key, "--direction", "backward", "--out", str(tmp_path / "b.jpg")]) == 0
+    data = (tmp_path / "b.jpg").read_bytes()
+    assert data[:2] == b"\xff\xd8"                                     # JPEG, as the name says
+    item = FlowPairs(rendered / "data", "backward")[-1]
+    s = DataSet(rendered / "data").get(key, "backward")[0]
+    import dataclasses
+    names = [n for n, _ in sample_panels(dataclasses.replace(s, rgb=item["img1"], rgb1=item["img2"]))]
+    assert names[:2] == ["frame t+1", "frame t"]
+    assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) is not None
+
+
+def test_render_sequence_max_flow_reaches_its_pictures(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "render-sequence", "--seed", "1", "--frames", "2",
+                        "--resolution", "64x48", "--cameras", "front", "--out", str(tmp_path), "--max-flow", "2.5"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    pictures = list((tmp_path / "town_0001" / "pictures").glob("front_*_flow.png"))
+    assert len(pictures) == 1
+    r = subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "render-sequence", "--seed", "1", "--frames", "2",
+                        "--resolution", "64x48", "--out", str(tmp_path / "x"), "--max-flow", "-3"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--max-flow" in r.stderr and len(r.stderr.strip().splitlines()) == 1

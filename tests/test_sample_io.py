@@ -172,3 +172,11 @@ def test_a_forked_child_reads_and_writes_exr_without_hanging(tmp_path, small_cap
     os.kill(pid, 9)
     os.waitpid(pid, 0)
     raise AssertionError("the forked child hung in OpenEXR")
+
+
+def test_a_sample_prints_in_one_line_and_names_its_layers(small_capture):
+    s = compute_sample(small_capture, "000000", "000001", "front")
+    text = repr(s)
+    assert "\n" not in text and len(text) < 300 and s.key in text and "levels=" in text
+    with pytest.raises(KeyError, match="has no layer 'M7'; its layers are full, M0"):
+        s.flow("M7")

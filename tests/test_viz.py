@@ -44,13 +44,18 @@ def test_panels_and_shared_scale(data):
     s = DataSet(data / "data").get(KEY, "forward")[0]
     names = [n for n, _ in sample_panels(s)]
     assert s.rgb1 is not None                                # last pair of the sequence: frame t+1 stored
-    assert names[:4] == ["frame t", "frame t+1", "standard flow", "M0 background"]
+    assert names[:2] == ["frame t", "frame t+1"]
+    assert names[2].startswith("standard flow, scale ") and names[3].startswith("M0 background, scale ")
     assert [n.split(" ")[0] for n in names[4:4 + len(s.levels) - 1]] == [f"M{n}" for n in s.levels[1:]]
     assert names[-3:-1] == [f"composite M0..M{s.levels[-1]}", "visible (green) / occluded (red)"]
     mags = [np.hypot(*np.moveaxis(s.flow(l), -1, 0))[s.channels[f"{l}.valid"] > 0].max()
             for l in ["full"] + [f"M{n}" for n in s.levels]]
     assert flow_scale(s) == pytest.approx(max(mags))
-    assert names[-1] == f"wheel radius {max(mags):.2f} px"
+    assert names[-1] == "wheel radius = each panel's scale"
+    # each flow panel on its own scale: the 99th percentile of its valid |flow|
+    for name, layer in zip(names[2:4 + len(s.levels) - 1], ["full"] + [f"M{n}" for n in s.levels]):
+        m = np.hypot(*np.moveaxis(s.flow(layer), -1, 0))[s.channels[f"{layer}.valid"] > 0]
+        assert name.endswith(f"scale {max(np.percentile(m, 99), 1e-3):.2f} px"), name
     panels = dict(sample_panels(s))
     vis = panels["visible (green) / occluded (red)"]
     occluded = np.zeros(s.shape, bool)
@@ -89,7 +94,7 @@ def test_small_frames_are_enlarged_pixel_blocks(data):
     panels = sample_panels(s)
     grid = sample_picture(s, min_panel_width=300)             # 96 px -> ceil(300 / 96) = 4x
     assert grid.shape[1] == 4 * 384
-    i = [n for n, _ in panels].index("standard flow")
+    i = next(k for k, (n, _) in enumerate(panels) if n.startswith("standard flow"))
     r, c = divmod(i, 4)
     block = grid[r * 288:(r + 1) * 288, c * 384:(c + 1) * 384]
     expect = np.repeat(np.repeat(panels[i][1], 4, axis=0), 4, axis=1)

@@ -44,12 +44,15 @@ def _resolution(value: str | None):
 @click.option("--compare-full-frame", is_flag=True,
               help="also render every object of frame 0 at full frame and report the comparison with its crop")
 @click.option("--no-pictures", is_flag=True, help="skip the PNG pictures")
+@click.option("--max-flow", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="colour-wheel radius in px shared by every flow panel of the pictures (default: each "
+                   "panel its own)")
 @click.option("--compression", default=DEFAULT_COMPRESSION, show_default=True, type=click.Choice(sorted(COMPRESSION)),
               help="lossless EXR compression of the samples (zstd: smaller and faster; zip: every OpenEXR reader)")
 @click.option("--layout", default=DEFAULT_LAYOUT, show_default=True, type=click.Choice(LAYOUTS),
               help="boxed: each level in its objects' box; single: one part, every channel full frame")
 def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_dir, save_scene, direction,
-                    levels, compare_full_frame, no_pictures, compression, layout):
+                    levels, compare_full_frame, no_pictures, compression, layout, max_flow):
     """Render a driving sequence (procedural town or scene file) and write its ground-truth samples."""
     from ..render.capture import RenderOptions
     from ..render.scene import load_scene, save_scene as write_scene
@@ -95,6 +98,7 @@ def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_
                      flow_options=FlowOptions(levels=levels),
                      render_options=RenderOptions(compare_full_frame=compare_full_frame),
                      pictures=not no_pictures, extra_seconds=seconds, compression=compression, layout=layout,
+                     max_flow=max_flow,
                      render_progress=on_render, sample_progress=sample_update)
     finally:
         close("render")

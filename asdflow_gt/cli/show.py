@@ -1,6 +1,7 @@
 """``asdflow-gt show``: the picture of one sample."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import click
@@ -18,7 +19,8 @@ from ..schema import DIRECTIONS
 @click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTIONS),
               help="with DATA KEY: which sample of the key")
 @click.option("--max-flow", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="colour-wheel radius in px shared by every flow panel (default: the sample's largest valid |flow|)")
+              help="colour-wheel radius in px shared by every flow panel (default: each panel its own, "
+                   "the 99th percentile of its |flow|)")
 def show(target, out, direction, max_flow):
     """Draw SAMPLE (a .flow.exr / .meta.json path) or DATA KEY (data set or sample directory and
     {sequence}/{camera}/{frame}) to --out: frames, standard flow, every level, composite, visibility."""
@@ -33,6 +35,14 @@ def show(target, out, direction, max_flow):
         if not samples:
             raise InputError(f"key {target[1]!r} has no {direction} sample", target[0])
         sample = samples[0]
+        if sample.direction == "backward":          # its frames: t+1 (its pixels) and t
+            from ..dataset.pairs import FlowPairs
+            try:
+                pairs = FlowPairs(target[0], "backward")
+                item = pairs[pairs.keys.index(target[1])]
+                sample = dataclasses.replace(sample, rgb=item["img1"], rgb1=item["img2"])
+            except InputError:
+                pass                                  # no RGB: the picture has no frame panels
     else:
         raise click.UsageError("give SAMPLE_FILE or DATA KEY")
     path = write_picture(sample, Path(out), max_flow=max_flow)

@@ -12,6 +12,7 @@ WebDataset-style dict ``{extension: bytes}`` into samples (for ``webdataset.WebD
 """
 from __future__ import annotations
 
+import logging
 import tarfile
 from pathlib import Path
 from typing import Iterator
@@ -21,6 +22,8 @@ from ..sample import EXTENSIONS, Sample, decode_entry, member_path
 from ..schema import directions_of
 from .layout import directory_entry, layout_of
 from .shards import split_member
+
+log = logging.getLogger(__name__)
 
 
 def iter_samples(data, direction: str = "forward") -> Iterator[Sample]:
@@ -40,7 +43,17 @@ def iter_samples(data, direction: str = "forward") -> Iterator[Sample]:
         Channels (H, W): flow float32 pixels, masks and ids uint32; ``rgb`` (H, W, 3) uint8 or None.
     """
     dirs = directions_of(direction)
-    yield from layout_of(data).samples(dirs)
+    layout = layout_of(data)
+    n = 0
+    for s in layout.samples(dirs):
+        n += 1
+        yield s
+    if n == 0 and len(dirs) == 1:
+        other = "backward" if dirs[0] == "forward" else "forward"
+        have = layout.count((other,))
+        if have:
+            log.warning("%s: no %s samples; it holds %d %s sample(s) (direction=%r reads them)",
+                        layout.path, dirs[0], have, other, other)
 
 
 def count_samples(data, direction: str = "forward") -> int:

@@ -274,7 +274,7 @@ class ShardWriter:
         os.replace(self._tmp, self.out / name)
         self.shards.append(ShardInfo(name, self._hash.sha.hexdigest(), self._hash.n, tuple(self._keys),
                                      self._forward, self._backward))
-        log.info("wrote %s/%s: %d keys, %d bytes", self.out.name, name, len(self._keys), self._hash.n)
+        log.debug("wrote %s/%s: %d keys, %d bytes", self.out, name, len(self._keys), self._hash.n)
         self._tar = self._raw = self._hash = self._tmp = None
 
     def close(self) -> dict:

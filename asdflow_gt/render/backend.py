@@ -65,7 +65,7 @@ def offscreen_renderer() -> pyrender.OffscreenRenderer:
             raise RuntimeError(f"cannot create a headless OpenGL context with PYOPENGL_PLATFORM="
                                f"{platform()} ({type(exc).__name__}: {exc}); try PYOPENGL_PLATFORM=osmesa "
                                f"(needs libosmesa6 and PyOpenGL >= 3.1.4) or egl") from None
-        log.info("pyrender %s renderer: %s", platform(), gl_info(r))
+        log.debug("pyrender %s renderer: %s", platform(), gl_info(r))      # in report.json too
         patches = RendererPatches(r._renderer, r._platform)
         patches.install()
         _PROCESS["renderer"], _PROCESS["patches"] = r, patches

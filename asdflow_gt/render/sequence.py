@@ -57,6 +57,7 @@ class _Job:
     extra_seconds: dict | None
     compression: str = DEFAULT_COMPRESSION
     layout: str = DEFAULT_LAYOUT
+    max_flow: float | None = None
 
     @property
     def checked(self) -> str:
@@ -68,7 +69,7 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
                     flow_options: FlowOptions = FlowOptions(), render_options: RenderOptions = RenderOptions(),
                     pictures: bool = True, render_progress=None, sample_progress=None,
                     extra_seconds: dict | None = None, compression: str = DEFAULT_COMPRESSION,
-                    layout: str = DEFAULT_LAYOUT) -> dict:
+                    layout: str = DEFAULT_LAYOUT, max_flow: float | None = None) -> dict:
     """Render ``scene``, write its samples under ``out`` and its report; returns the report dict.
 
     ``{out}/{sequence}`` is written in full to ``{out}/.{sequence}.partial`` first, then renamed,
@@ -76,7 +77,7 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
     sample of an earlier, longer or other-camera run stays beside the new report. Folders the run
     had to create for ``out`` are removed again when it fails."""
     job = _Job(capture_dir, direction, flow_options, render_options, pictures, render_progress,
-               sample_progress, extra_seconds, compression, layout)
+               sample_progress, extra_seconds, compression, layout, max_flow)
     out = check_output_dir(out, "sample folder")
     created = first_missing(out)             # removed again if the run fails
     final, stage = out / scene.name, out / f".{scene.name}.partial"
@@ -102,7 +103,7 @@ def _render_sequence(scene: Scene, out: Path, job: _Job) -> dict:
     seq_dir = out / scene.name
     pic_dir = seq_dir / "pictures"
     (pic_dir if job.pictures else seq_dir).mkdir(parents=True, exist_ok=True)
-    samples = _CheckedSamples(summary.paths, job.checked, pic_dir if job.pictures else None)
+    samples = _CheckedSamples(summary.paths, job.checked, pic_dir if job.pictures else None, job.max_flow)
     t = time.perf_counter()
     consistency = sequence_consistency(rendered, samples, direction=job.checked)
     seconds["consistency"] = time.perf_counter() - t - samples.seconds_pictures
@@ -143,8 +144,8 @@ class _CheckedSamples:
     deepest level, and writes the picture of each camera's first sample into ``pic_dir`` (None:
     no pictures), timed in ``seconds_pictures``."""
 
-    def __init__(self, paths, direction: str, pic_dir: Path | None):
-        self.paths, self.direction, self.pic_dir = paths, direction, pic_dir
+    def __init__(self, paths, direction: str, pic_dir: Path | None, max_flow: float | None = None):
+        self.paths, self.direction, self.pic_dir, self.max_flow = paths, direction, pic_dir, max_flow
         self.levels, self.deepest = Counter(), Counter()
         self.seconds_pictures = 0.0
         self._drawn = set()
@@ -162,7 +163,7 @@ class _CheckedSamples:
                 t0 = time.perf_counter()
                 name = f"{s.camera}_{s.frame}_flow.png" if self.direction == "forward" else \
                     f"{s.camera}_{s.frame}_backward_flow.png"
-                write_picture(s, self.pic_dir / name)
+                write_picture(s, self.pic_dir / name, max_flow=self.max_flow)
                 self.seconds_pictures += time.perf_counter() - t0
             yield s
 
