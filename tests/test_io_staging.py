@@ -70,3 +70,16 @@ def test_replacement_swaps_the_whole_folder(tmp_path):
         (stage / "new.txt").write_text("new")
     assert tree(out) == {"new.txt": "new"}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_a_conflict_is_found_before_anything_is_moved(tmp_path):
+    out = tmp_path / "out"
+    (out / "b").mkdir(parents=True)                      # a folder where the run has a file
+    (out / "keep.txt").write_text("old")
+    with pytest.raises(InputError, match="would replace a folder"):
+        with staged_output(out) as stage:
+            (stage / "a.txt").write_text("new")          # sorts before the conflict
+            (stage / "keep.txt").write_text("new")
+            (stage / "b").write_text("a file")
+    assert tree(out) == {"keep.txt": "old"}             # nothing of the run got in
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]

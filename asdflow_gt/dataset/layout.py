@@ -106,12 +106,13 @@ class Layout:
         return sum(any(e in exts for e in member_extensions(d)) for exts in have.values() for d in directions)
 
     # --- reading
-    def entries(self, extensions=EXTENSIONS) -> Iterator[tuple[str, str, dict[str, bytes]]]:
+    def entries(self, extensions=EXTENSIONS, keys=None) -> Iterator[tuple[str, str, dict[str, bytes]]]:
         """``(where, key, members)`` of every key in key order. A sample directory reads only the
-        member files among ``extensions``; a shard yields every member."""
+        member files among ``extensions`` (of ``keys``, when the caller already listed them); a
+        shard yields every member."""
         from .shards import iter_tar_entries
         if self.kind == "samples":
-            for key in directory_keys(self.path):
+            for key in directory_keys(self.path) if keys is None else keys:
                 yield str(self.path), key, directory_entry(self.path, key, extensions)
             return
         seen: dict[str, Path] = {}

@@ -23,6 +23,8 @@ is an :class:`~asdflow_gt.errors.InputError` naming the key.
 from __future__ import annotations
 
 
+import bisect
+
 import numpy as np
 
 from ..errors import InputError
@@ -77,9 +79,9 @@ class FlowPairs:
         if "rgb.png" in self.data.extensions(own):
             return read_png(*self._member(own, "rgb.png"))
         frames = self._frames.get((sequence, camera), [])
-        earlier = [f for f in frames if f < frame]
-        if earlier:
-            prev = f"{sequence}/{camera}/{earlier[-1]}"
+        i = bisect.bisect_left(frames, frame)              # frames are sorted (the keys are)
+        if i > 0:
+            prev = f"{sequence}/{camera}/{frames[i - 1]}"
             if "rgb1.png" in self.data.extensions(prev):
                 return read_png(*self._member(prev, "rgb1.png"))
         raise InputError(f"{key}: no RGB image of frame {frame} (rgb.png of {own}, or rgb1.png of the key "

@@ -335,14 +335,15 @@ def pack(data, out, *, shard_size=DEFAULT_SHARD_SIZE, progress=None) -> dict:
     out = Path(out)
     if out.resolve() == layout.path.resolve():
         raise InputError("the output must differ from the input", out)
-    if layout.kind == "samples" and not layout.keys():
+    keys = layout.keys() if layout.kind != "tar" else None       # a lone tar is not read twice
+    if layout.kind == "samples" and not keys:
         raise InputError("no samples ({sequence}/{camera}/{frame}.flow.exr) to pack", layout.path)
     source = "sample directory" if layout.kind == "samples" else "shards"
-    total = len(layout.keys()) if layout.kind != "tar" else 0
+    total = len(keys or ())
     check_dataset_out(out)
     with staged_replacement(out, "data set folder") as stage:
         with ShardWriter(stage, shard_size=shard_size, config={"command": "pack", "source": source}) as w:
-            for i, (where, key, members) in enumerate(layout.entries()):
+            for i, (where, key, members) in enumerate(layout.entries(keys=keys)):
                 layout.decode(where, key, members)        # every sample is checked as packed
                 w.add(key, members)
                 if progress:

@@ -376,7 +376,7 @@ def verify(data, *, progress=None) -> VerifyReport:
     if layout.kind == "samples":
         report = VerifyReport(str(data), "samples")
         keys = layout.keys()
-        for i, (where, key, members) in enumerate(layout.entries()):
+        for i, (where, key, members) in enumerate(layout.entries(keys=keys)):
             report.keys += 1
             _check_entry(report, layout, where, key, members)
             if progress:

@@ -27,13 +27,13 @@ _ALLOWED = (np.dtype(np.float32), np.dtype(np.uint32))
 _pool_pid: int | None = None
 
 
-def _use_threads() -> int:
+def _use_threads() -> None:
     """Set up OpenEXR's global thread pool for this process, once: every core (the bytes do not
     depend on it), or ``ASDFLOW_EXR_THREADS`` threads (split workers run one each, so as not to
     oversubscribe). A process forked after its parent started the pool (a torch DataLoader worker,
     say) inherits a pool whose threads are gone, and waiting on it would hang for ever: the child
     first drops that pool (``set_global_thread_count(0)`` does not wait on its threads) and starts
-    its own. Returns the ``num_threads`` to pass to OpenEXR calls (-1: the global pool)."""
+    its own. Every OpenEXR call then uses the global pool (its default)."""
     global _pool_pid
     pid = os.getpid()
     if _pool_pid != pid:
@@ -42,7 +42,6 @@ def _use_threads() -> int:
         n = int(os.environ.get("ASDFLOW_EXR_THREADS") or min(os.cpu_count() or 1, 8))
         OpenEXR.set_global_thread_count(max(n, 0))
         _pool_pid = pid
-    return -1
 
 
 def _first_line(text: str, path) -> str:
@@ -65,7 +64,7 @@ def write_channels(path, channels: dict, compression: str = "zip",
     if compression not in COMPRESSION:
         raise ValueError(f"unknown EXR compression {compression!r}; one of {sorted(COMPRESSION)}")
     arrays, shape = _checked(channels)
-    threads = _use_threads()
+    _use_threads()
     header = {"compression": COMPRESSION[compression], "type": OpenEXR.scanlineimage}
     if data_window is not None:
         x0, y0, x1, y1 = data_window
@@ -74,7 +73,7 @@ def write_channels(path, channels: dict, compression: str = "zip",
         w, h = display_size
         header["dataWindow"] = (np.array([x0, y0], np.int32), np.array([x1, y1], np.int32))
         header["displayWindow"] = (np.array([0, 0], np.int32), np.array([w - 1, h - 1], np.int32))
-    OpenEXR.File(header, arrays, num_threads=threads).write(path if hasattr(path, "write") else str(path))
+    OpenEXR.File(header, arrays).write(path if hasattr(path, "write") else str(path))
 
 
 @dataclass(frozen=True)
@@ -105,7 +104,8 @@ def write_parts(path, parts: list, compression: str = "zip", display_size: tuple
                   "dataWindow": (np.array([x0, y0], np.int32), np.array([x1, y1], np.int32)),
                   "displayWindow": display}
         out.append(OpenEXR.Part(header, arrays, name=name))
-    OpenEXR.File(out, num_threads=_use_threads()).write(path if hasattr(path, "write") else str(path))
+    _use_threads()
+    OpenEXR.File(out).write(path if hasattr(path, "write") else str(path))
 
 
 def _checked(channels: dict) -> tuple[dict, tuple]:
@@ -125,10 +125,10 @@ _COMPRESSION_NAME = {v: k for k, v in COMPRESSION.items()}
 
 
 def _open(path: Path, stream):
+    _use_threads()
     with native_output_captured() as native:
         try:
-            f = OpenEXR.File(str(path) if stream is None else stream, separate_channels=True,
-                             num_threads=_use_threads())
+            f = OpenEXR.File(str(path) if stream is None else stream, separate_channels=True)
             parts = [(p.name() if len(f.parts) > 1 else None, p.header,
                       {n: np.asarray(c.pixels) for n, c in p.channels.items()}) for p in f.parts]
             return parts

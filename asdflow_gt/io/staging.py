@@ -43,15 +43,21 @@ def first_missing(path: Path) -> Path | None:
 
 def _merge(stage: Path, out: Path) -> None:
     """Rename every file under ``stage`` to the same place under ``out``; ``.meta.json`` files
-    last, so a sample becomes visible only once its other files are in place."""
+    last, so a sample becomes visible only once its other files are in place. Every destination
+    is checked first: a file that would replace a folder (or sit below a file) stops the run
+    before anything is moved."""
     files = sorted((p for p in stage.rglob("*") if p.is_file() or p.is_symlink()),
                    key=lambda p: (p.name.endswith(".meta.json"), p.as_posix()))
-    out.mkdir(parents=True, exist_ok=True)
-    for src in files:
-        dst = out / src.relative_to(stage)
-        dst.parent.mkdir(parents=True, exist_ok=True)
+    moves = [(src, out / src.relative_to(stage)) for src in files]
+    for _, dst in moves:
         if dst.is_dir() and not dst.is_symlink():
             raise InputError("a file of this run would replace a folder", dst)
+        blocker = next((p for p in dst.parents if p != out and out in p.parents and p.is_file()), None)
+        if blocker is not None:
+            raise InputError("a folder of this run would replace a file", blocker)
+    out.mkdir(parents=True, exist_ok=True)
+    for src, dst in moves:
+        dst.parent.mkdir(parents=True, exist_ok=True)
         os.replace(src, dst)
 
 
