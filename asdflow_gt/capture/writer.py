@@ -23,16 +23,21 @@ def _as_depth(z: np.ndarray, x0: int, y0: int, K: np.ndarray, depth: str) -> np.
     return (z * norm).astype(np.float32)
 
 
-def write_capture(source: CaptureSource, root, compression: str = "zip", depth: str = "z") -> Path:
+def write_capture(source: CaptureSource, root, compression: str = "zip", depth: str = "z", *,
+                  also=None) -> Path:
     """Write every frame and camera of ``source`` to ``root``; returns ``root``.
 
     ``depth='range'`` stores Euclidean range along each pixel's ray instead of z-depth.
+    ``also(folder)``, when given, runs on the staged capture folder before it is moved into place
+    (a writer's extra files go there; an exception leaves nothing behind).
     """
     if depth not in ("z", "range"):
         raise ValueError(f"depth must be 'z' or 'range', got {depth!r}")
     root = Path(root)
     with staged_replacement(root, "capture folder") as tmp:
         _write_frames(source, tmp, compression, depth)
+        if also is not None:
+            also(tmp)
     return root
 
 

@@ -1,0 +1,488 @@
+"""The Blender side of ``blender-capture``: runs *inside* Blender's Python (``bpy`` 5.0.1, numpy < 2).
+
+This file is a script, not a module of the package's environment: :mod:`asdflow_gt.blender.runner`
+starts it as ``BLENDER_PYTHON worker.py JOB.json`` and it imports only ``bpy``, numpy and the
+standard library. It renders raw passes into the job's folder; the package side reads them,
+converts them and writes the capture (so every check and file format stays in one place).
+
+Events go to the file descriptor ``job["events_fd"]``, one JSON object per line:
+``{"event": "progress", "done": i, "total": n}``, ``{"event": "refused", "message": ..., "path": ...}``
+(bad input: exit 2) and ``{"event": "done"}``. Blender's own chatter goes to stdout/stderr.
+
+What it writes into ``job["raw"]``::
+
+    info.json                              cameras, frames, participants, poses, boxes, timings
+    {frame}/{camera}/passes.exr            full scene, 1 sample at the pixel centre: Depth, Vector, Object Index
+    {frame}/{camera}/background.exr        participants hidden: Depth
+    {frame}/{camera}/objects/{id}.exr      one participant alone, rendered inside its box: Depth
+    {frame}/{camera}/rgb.png               Cycles, ``samples`` samples, the scene's pixel filter, denoised
+
+Conventions at this boundary (converted here, once): Blender's camera looks down -Z with +Y up; the
+capture's camera is OpenCV (x right, y down, z forward), so ``world_from_camera = matrix_world @
+diag(1, -1, -1, 1)`` (scale removed). Blender's pixel i covers [i, i + 1); the capture puts pixel
+centres at integers, which is where the pass renders sample (box filter of width 0.01, 1 sample).
+"""
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: Blender object types whose geometry Cycles renders
+GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "META", "FONT", "CURVES", "POINTCLOUD", "VOLUME"}
+#: Depth-pass values at or above this are "no surface" (Blender writes 1e10 for the world, 1e11
+#: outside a render border)
+NO_SURFACE = 1e9
+CV_FROM_BLENDER_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+class Refusal(Exception):
+    """Input the capture cannot represent: reported as one line, exit 2."""
+
+    def __init__(self, message, path=None):
+        super().__init__(message)
+        self.message, self.path = message, path
+
+
+def main(argv):
+    job = json.loads(Path(argv[1]).read_text())
+    events = os.fdopen(int(job["events_fd"]), "w", buffering=1)
+
+    def emit(event, **kw):
+        events.write(json.dumps(dict(event=event, **kw)) + "\n")
+
+    try:
+        import bpy  # noqa: F401
+    except ImportError as exc:
+        emit("missing", message=f"bpy cannot be imported ({exc})")
+        return 3
+    try:
+        run(job, emit)
+    except Refusal as r:
+        emit("refused", message=r.message, path=r.path)
+        return 2
+    emit("done")
+    return 0
+
+
+# -- the scene -------------------------------------------------------------------------------------
+def open_scene(job):
+    import bpy
+    if job.get("build"):
+        from_description(job["build"])
+    else:
+        path = job["blend"]
+        try:
+            bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
+        except RuntimeError as exc:
+            raise Refusal(f"Blender cannot open it: {str(exc).strip().splitlines()[-1]}", path) from None
+    scene = bpy.context.scene
+    if job.get("save_blend"):
+        bpy.ops.wm.save_as_mainfile(filepath=job["save_blend"], compress=False)
+    return scene
+
+
+def render_visible_collections(view_layer):
+    """Collections whose objects Cycles renders (not excluded, not hidden from render)."""
+    out = set()
+
+    def walk(lc, parent_ok):
+        ok = parent_ok and not lc.exclude and not lc.collection.hide_render
+        if ok:
+            out.add(lc.collection.name)
+        for child in lc.children:
+            walk(child, ok)
+    walk(view_layer.layer_collection, True)
+    return out
+
+
+def renderable_objects(scene, view_layer):
+    cols = render_visible_collections(view_layer)
+    out = []
+    for ob in scene.objects:
+        if ob.type not in GEOMETRY_TYPES or ob.hide_render:
+            continue
+        if any(c.name in cols for c in ob.users_collection):
+            out.append(ob)
+    return sorted(out, key=lambda o: o.name)
+
+
+def participants_of(scene, renderable, classes, where):
+    """{instance id: {"object", "class", "members"}}: objects with an ``asdflow_class`` property and
+    their descendants without one (ids in name order, from 1)."""
+    roots = sorted((o for o in scene.objects if "asdflow_class" in o.keys()), key=lambda o: o.name)
+    render_set = {o.name for o in renderable}
+    out = {}
+    for i, root in enumerate(roots, start=1):
+        cls = root["asdflow_class"]
+        if not isinstance(cls, str) or cls not in classes:
+            raise Refusal(f"object {root.name!r}: asdflow_class {cls!r} is not a traffic-participant class "
+                          f"({', '.join(classes)})", where)
+        members = []
+
+        def collect(ob):
+            if ob.name in render_set:
+                members.append(ob.name)
+            for child in ob.children:
+                if "asdflow_class" not in child.keys():
+                    collect(child)
+        collect(root)
+        if not members:
+            continue                        # hidden from render: not in the capture
+        out[i] = {"object": root.name, "class": cls, "members": sorted(members)}
+    return {new: p for new, (_, p) in enumerate(sorted(out.items()), start=1)}
+
+
+def check_camera(cam, where):
+    name = cam.name
+    if not name or name in (".", "..") or any(c in name for c in '/\\,\0'):
+        raise Refusal(f"camera {name!r}: the name is used as a folder and in --cameras; rename it without "
+                      f"'/', '\\' or ','", where)
+    kind = cam.data.type
+    if kind == "ORTHO":
+        raise Refusal(f"camera {name!r} is orthographic; the capture needs a perspective camera", where)
+    if kind == "PANO":
+        raise Refusal(f"camera {name!r} is panoramic; the capture needs a perspective camera", where)
+    if kind != "PERSP":
+        raise Refusal(f"camera {name!r} has type {kind}; the capture needs a perspective camera", where)
+
+
+def intrinsics(cam, scene, width, height):
+    """K (3, 3), OpenCV, pixel centres at integers, from Blender's own projection matrix (lens,
+    sensor, sensor fit, shift and pixel aspect all included)."""
+    import bpy
+    dg = bpy.context.evaluated_depsgraph_get()
+    P = np.array(cam.calc_matrix_camera(dg, x=width, y=height, scale_x=scene.render.pixel_aspect_x,
+                                        scale_y=scene.render.pixel_aspect_y))
+    # ndc_x = P00 x/z - P02 and ndc_y = -P11 y/z - P12 for OpenCV camera coordinates (x, y, z);
+    # u = (ndc_x + 1) W/2 - 1/2, v = (1 - ndc_y) H/2 - 1/2
+    fx, fy = P[0, 0] * width / 2, P[1, 1] * height / 2
+    cx, cy = width / 2 * (1 - P[0, 2]) - 0.5, height / 2 * (1 + P[1, 2]) - 0.5
+    return [[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]
+
+
+def rigid(matrix, what, where):
+    """4x4 matrix_world without its scale (columns normalised); a mirror is refused."""
+    M = np.array(matrix, dtype=np.float64)
+    R = M[:3, :3]
+    norms = np.linalg.norm(R, axis=0)
+    if np.any(norms < 1e-12):
+        raise Refusal(f"{what} has zero scale", where)
+    R = R / norms
+    if np.linalg.det(R) < 0:
+        raise Refusal(f"{what} is mirrored (negative scale)", where)
+    u, _, vt = np.linalg.svd(R)
+    out = np.eye(4)
+    out[:3, :3] = u @ vt
+    out[:3, 3] = M[:3, 3]
+    return out
+
+
+def world_from_camera(cam, where):
+    return rigid(cam.matrix_world, f"camera {cam.name!r}", where) @ CV_FROM_BLENDER_CAMERA
+
+
+def evaluated_points(ob, dg):
+    """(n, 3) float64 evaluated vertex positions of ``ob`` in its own (local) coordinates."""
+    ev = ob.evaluated_get(dg)
+    try:
+        me = ev.to_mesh()
+    except RuntimeError:
+        return np.zeros((0, 3))
+    try:
+        n = len(me.vertices)
+        co = np.empty(n * 3, np.float32)
+        me.vertices.foreach_get("co", co)
+        return co.reshape(n, 3).astype(np.float64)
+    finally:
+        ev.to_mesh_clear()
+
+
+def corners_local(ob, dg):
+    """The 8 corners (8, 3) of the evaluated object's bounding box, local coordinates."""
+    return np.array([tuple(c) for c in ob.evaluated_get(dg).bound_box], dtype=np.float64)
+
+
+def may_deform(ob):
+    """Whether the object's geometry (not its transform) can change over time."""
+    if ob.modifiers or ob.find_armature() is not None:
+        return True
+    data = ob.data
+    keys = getattr(data, "shape_keys", None)
+    return keys is not None or (data is not None and data.animation_data is not None)
+
+
+def apply(M, pts):
+    return pts @ M[:3, :3].T + M[:3, 3]
+
+
+class Motion:
+    """Collects, frame by frame, what proves a participant rigid and a background still."""
+
+    def __init__(self, scene, participants, background, where):
+        self.scene, self.where = scene, where
+        self.participants, self.background = participants, background
+        self.first = {}
+
+    def _compare(self, key, pts, name, what):
+        ref = self.first.setdefault(key, pts)
+        if ref.shape != pts.shape:
+            raise Refusal(f"{what} changes its number of vertices between frames ({len(ref)} -> {len(pts)}); "
+                          f"the capture cannot represent that yet", self.where)
+        if ref.size == 0:
+            return
+        extent = float(np.ptp(ref, axis=0).max()) if len(ref) else 0.0
+        tol = 1e-5 * (1.0 + extent)
+        err = float(np.abs(pts - ref).max())
+        if err > tol:
+            raise Refusal(what + f" (moved by {err:.3g} m); non-rigid motion is not supported yet", self.where)
+
+    def observe(self, dg, objects, object_poses):
+        for oid, p in self.participants.items():
+            object_from_world = np.linalg.inv(object_poses[oid])
+            for name in p["members"]:
+                ob = objects[name]
+                M = object_from_world @ np.array(ob.matrix_world)
+                pts = evaluated_points(ob, dg) if (may_deform(ob) or name != p["object"]) else None
+                if pts is None:
+                    # the root's own undeformed mesh: rigid by construction, but its scale may change
+                    pts = corners_local(ob, dg)
+                if name == p["object"]:
+                    what = f"participant {name!r} deforms (armature, shape keys, animated modifiers or scale)"
+                else:
+                    what = f"object {name!r} moves relative to participant {p['object']!r} (or deforms)"
+                self._compare(("p", oid, name), apply(M, pts), name, what)
+        for name in self.background:
+            ob = objects[name]
+            pts = evaluated_points(ob, dg) if may_deform(ob) else corners_local(ob, dg)
+            self._compare(("b", name), apply(np.array(ob.matrix_world), pts), name,
+                          f"background object {name!r} moves or deforms; give it an asdflow_class property "
+                          f"if it is a traffic participant, or keep it still")
+
+
+def box_in_view(points_world, world_from_cam, K, width, height, clip_start):
+    """Pixel window (x0, y0, x1, y1), exclusive ends, of points seen by the camera, one pixel wider
+    on each side; the whole image when a point is near or behind the camera; None when out of view."""
+    cam_from_world = np.linalg.inv(world_from_cam)
+    pc = apply(cam_from_world, points_world)
+    if np.any(pc[:, 2] <= clip_start):
+        if np.all(pc[:, 2] <= 0):
+            return None
+        return [0, 0, width, height]
+    u = K[0][0] * pc[:, 0] / pc[:, 2] + K[0][2]
+    v = K[1][1] * pc[:, 1] / pc[:, 2] + K[1][2]
+    x0, x1 = int(math.floor(u.min())) - 1, int(math.ceil(u.max())) + 2
+    y0, y1 = int(math.floor(v.min())) - 1, int(math.ceil(v.max())) + 2
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
+    if x0 >= x1 or y0 >= y1:
+        return None
+    return [x0, y0, x1, y1]
+
+
+# -- rendering ---------------------------------------------------------------------------------------
+class Renders:
+    """Switches the scene between the ground-truth passes and the RGB render."""
+
+    def __init__(self, scene, width, height, samples):
+        self.scene = scene
+        r, c = scene.render, scene.cycles
+        r.engine = "CYCLES"
+        c.device = "CPU"
+        r.resolution_x, r.resolution_y, r.resolution_percentage = width, height, 100
+        r.use_motion_blur = False           # the Vector pass needs it off; the capture has no blur
+        r.use_persistent_data = True
+        r.film_transparent = False
+        self.rgb_filter = (c.pixel_filter_type, c.filter_width)
+        self.rgb_bounces = c.max_bounces
+        self.samples = samples
+        vl = scene.view_layers[0] if len(scene.view_layers) == 1 else bpy_view_layer(scene)
+        self.view_layer = vl
+        vl.use_pass_z = vl.use_pass_vector = vl.use_pass_object_index = True
+        for cam in scene.objects:
+            if cam.type == "CAMERA":
+                cam.data.dof.use_dof = False
+        c.seed = 0
+        c.use_animated_seed = False
+
+    def _gt_settings(self):
+        r, c = self.scene.render, self.scene.cycles
+        c.samples = 1
+        c.max_bounces = 0                   # the passes need the camera ray's first hit only
+        c.use_adaptive_sampling = False
+        c.pixel_filter_type, c.filter_width = "BOX", 0.01
+        c.use_denoising = False
+        s = r.image_settings
+        s.media_type = "MULTI_LAYER_IMAGE"
+        s.file_format = "OPEN_EXR_MULTILAYER"
+        s.color_depth = "32"
+        s.exr_codec = "ZIP"
+
+    def gt(self, path, border=None):
+        import bpy
+        self._gt_settings()
+        r = self.scene.render
+        if border is None:
+            r.use_border = False
+        else:
+            x0, y0, x1, y1 = border
+            W, H = r.resolution_x, r.resolution_y
+            r.use_border, r.use_crop_to_border = True, False
+            # one pixel of slack: the region Blender rounds to must cover the box
+            r.border_min_x, r.border_max_x = max(x0 - 1, 0) / W, min(x1 + 1, W) / W
+            r.border_min_y, r.border_max_y = 1 - min(y1 + 1, H) / H, 1 - max(y0 - 1, 0) / H
+        r.filepath = str(path)
+        bpy.ops.render.render(write_still=True)
+        r.use_border = False
+
+    def rgb(self, path):
+        import bpy
+        r, c = self.scene.render, self.scene.cycles
+        c.samples = self.samples
+        c.max_bounces = self.rgb_bounces
+        c.pixel_filter_type, c.filter_width = self.rgb_filter
+        c.use_denoising = True
+        c.denoiser = "OPENIMAGEDENOISE"
+        r.use_border = False
+        s = r.image_settings
+        s.media_type = "IMAGE"
+        s.file_format = "PNG"
+        s.color_mode = "RGB"
+        s.color_depth = "8"
+        s.compression = 15
+        r.filepath = str(path)
+        bpy.ops.render.render(write_still=True)
+
+
+def bpy_view_layer(scene):
+    import bpy
+    return bpy.context.view_layer if bpy.context.view_layer.name in scene.view_layers else scene.view_layers[0]
+
+
+def show_only(objects, visible_names, renderable):
+    for ob in renderable:
+        want = ob.name in visible_names
+        if ob.hide_render == want:
+            ob.hide_render = not want
+
+
+def run(job, emit):
+    import bpy
+    where = job.get("blend")
+    scene = open_scene(job)
+    view_layer = bpy_view_layer(scene)
+    classes = list(job["classes"])
+    objects = {o.name: o for o in scene.objects}
+    # cameras
+    all_cams = sorted((o for o in scene.objects if o.type == "CAMERA"), key=lambda o: o.name)
+    if not all_cams:
+        raise Refusal("the scene has no camera", where)
+    if job.get("cameras"):
+        missing = [c for c in job["cameras"] if c not in objects or objects[c].type != "CAMERA"]
+        if missing:
+            raise Refusal(f"no camera {missing[0]!r} in the scene (cameras: {', '.join(o.name for o in all_cams)})",
+                          where)
+        cams = [objects[c] for c in job["cameras"]]
+    else:
+        cams = all_cams
+    for cam in cams:
+        check_camera(cam, where)
+    # frames
+    a, b = job.get("frames") or (scene.frame_start, scene.frame_end)
+    if a < 0 or b <= a:
+        raise Refusal(f"frames {a}:{b}: need 0 <= A < B (two frames or more)", where)
+    frames = list(range(a, b + 1))
+    r = scene.render
+    if job.get("resolution"):
+        width, height = job["resolution"]
+    else:
+        width = int(round(r.resolution_x * r.resolution_percentage / 100))
+        height = int(round(r.resolution_y * r.resolution_percentage / 100))
+    renderable = renderable_objects(scene, view_layer)
+    participants = participants_of(scene, renderable, classes, where)
+    if not participants:
+        raise Refusal("the scene has no traffic participant (a mesh with a custom property asdflow_class, "
+                      "e.g. 'car', visible in renders)", where)
+    member_of = {m: oid for oid, p in participants.items() for m in p["members"]}
+    background = [o.name for o in renderable if o.name not in member_of]
+    for ob in bpy.data.objects:
+        ob.pass_index = member_of.get(ob.name, 0)
+    renders = Renders(scene, width, height, int(job["samples"]))
+    raw = Path(job["raw"])
+    motion = Motion(scene, participants, background, where)
+    info = {"blender": bpy.app.version_string, "scene": scene.name, "frames": frames,
+            "frame_rate_hz": r.fps / r.fps_base, "width": width, "height": height,
+            "cameras": {}, "participants": {str(k): v for k, v in participants.items()},
+            "background": background, "poses": {}, "boxes": {}, "seconds": {}}
+    seconds = {"passes": 0.0, "background": 0.0, "objects": 0.0, "rgb": 0.0, "scene": 0.0}
+    total, done = len(frames) * len(cams), 0
+    emit("progress", done=0, total=total)
+    for f in frames:
+        t = time.perf_counter()
+        scene.frame_set(f)
+        dg = bpy.context.evaluated_depsgraph_get()
+        poses = {"cameras": {}, "objects": {}}
+        for oid, p in participants.items():
+            poses["objects"][str(oid)] = rigid(objects[p["object"]].matrix_world,
+                                               f"participant {p['object']!r}", where)
+        motion.observe(dg, objects, {int(k): v for k, v in poses["objects"].items()})
+        world_pts = {}
+        for oid, p in participants.items():
+            world_pts[oid] = np.concatenate([apply(np.array(objects[m].matrix_world), corners_local(objects[m], dg))
+                                             for m in p["members"]])
+        seconds["scene"] += time.perf_counter() - t
+        for cam in cams:
+            K = intrinsics(cam, scene, width, height)
+            prev = info["cameras"].setdefault(cam.name, K)
+            if not np.allclose(prev, K, rtol=1e-9, atol=1e-9):
+                raise Refusal(f"camera {cam.name!r} changes its intrinsics between frames (lens, sensor or shift "
+                              f"animated); the capture has one K per camera", where)
+            wc = world_from_camera(cam, where)
+            poses["cameras"][cam.name] = wc
+            scene.camera = cam
+            folder = raw / f"{f:06d}" / cam.name
+            (folder / "objects").mkdir(parents=True, exist_ok=True)
+            boxes = {}
+            for oid in participants:
+                box = box_in_view(world_pts[oid], wc, K, width, height, cam.data.clip_start)
+                if box is not None:
+                    boxes[str(oid)] = box
+            info["boxes"][f"{f:06d}/{cam.name}"] = boxes
+            t = time.perf_counter()
+            show_only(objects, set(member_of) | set(background), renderable)
+            renders.gt(folder / "passes.exr")
+            seconds["passes"] += time.perf_counter() - t
+            t = time.perf_counter()
+            show_only(objects, set(background), renderable)
+            renders.gt(folder / "background.exr")
+            seconds["background"] += time.perf_counter() - t
+            t = time.perf_counter()
+            for oid, box in boxes.items():
+                show_only(objects, set(participants[int(oid)]["members"]), renderable)
+                renders.gt(folder / "objects" / f"{oid}.exr", border=box)
+            seconds["objects"] += time.perf_counter() - t
+            show_only(objects, set(member_of) | set(background), renderable)
+            if job["samples"] > 0:
+                t = time.perf_counter()
+                renders.rgb(folder / "rgb.png")
+                seconds["rgb"] += time.perf_counter() - t
+            done += 1
+            emit("progress", done=done, total=total)
+        info["poses"][f"{f:06d}"] = {"cameras": {k: v.tolist() for k, v in poses["cameras"].items()},
+                                     "objects": {k: v.tolist() for k, v in poses["objects"].items()}}
+    info["seconds"] = seconds
+    (raw / "info.json").write_text(json.dumps(info, indent=1))
+
+
+# -- scenes built from a description (render-sequence --renderer blender) -----------------------------
+def from_description(path):
+    """Build the Blender scene described by ``path`` (written by :mod:`asdflow_gt.blender.town`)."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    import build_scene
+    build_scene.build(path)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
