@@ -7,7 +7,7 @@ this package never imports ``bpy``. :mod:`.runner` finds that environment and ru
 what it rendered into an ``asdflow-capture/1`` folder.
 """
 from .capture import BLENDER_FILE, REPORT_FILE, blender_capture, check_blend_file, parse_frames
-from .runner import BLENDER_ENV_VAR, SETUP_COMMAND, WorkerError, blender_python
+from .runner import BLENDER_ENV_VAR, SETUP_COMMAND, blender_python
 
-__all__ = ["BLENDER_ENV_VAR", "BLENDER_FILE", "REPORT_FILE", "SETUP_COMMAND", "WorkerError", "blender_capture",
+__all__ = ["BLENDER_ENV_VAR", "BLENDER_FILE", "REPORT_FILE", "SETUP_COMMAND", "blender_capture",
            "blender_python", "check_blend_file", "parse_frames"]

@@ -32,7 +32,7 @@ from ..io import write_json
 from ..io.exr import read_parts, write_channels
 from ..io.files import read_png
 from ..render.scene import CLASS_IDS, PARTICIPANT_CLASSES
-from .runner import WorkerError, run_worker
+from .runner import run_worker
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +79,7 @@ def parse_frames(value: str | None) -> tuple[int, int] | None:
 def _channel(chans: dict, suffix: str, path: Path) -> np.ndarray:
     hits = [k for k in chans if k.endswith(suffix)]
     if len(hits) != 1:
-        raise WorkerError(f"{path}: expected one channel ending in {suffix!r}, got {sorted(chans)}")
+        raise RuntimeError(f"{path}: expected one channel ending in {suffix!r}, got {sorted(chans)}")
     return chans[hits[0]]
 
 
@@ -97,7 +97,7 @@ def _instance(chans: dict, path: Path, ids) -> np.ndarray:
     a = _channel(chans, ".Object Index.X", path)
     r = np.rint(a)
     if np.abs(a - r).max(initial=0) > 1e-3 or not set(np.unique(r).astype(int)) <= {0, *ids}:
-        raise WorkerError(f"{path}: object index pass holds {np.unique(a)[:8]} (expected 0 and {sorted(ids)})")
+        raise RuntimeError(f"{path}: object index pass holds {np.unique(a)[:8]} (expected 0 and {sorted(ids)})")
     return r.astype(np.uint32)
 
 
@@ -106,14 +106,14 @@ def _object(path: Path, oid: int, box, shape) -> ObjectDepth | None:
     x0, y0, x1, y1 = box
     raw = _channel(chans, ".Depth.Z", path)[y0:y1, x0:x1]
     if np.any(raw >= _OUTSIDE_BORDER):
-        raise WorkerError(f"{path}: the render border does not cover the object's box {box}")
+        raise RuntimeError(f"{path}: the render border does not cover the object's box {box}")
     od = ObjectDepth(oid, x0, y0, _depth(raw))
     m = od.mask
     H, W = shape
     edges = [(m[:, 0].any() and x0 > 0), (m[:, -1].any() and x1 < W), (m[0].any() and y0 > 0),
              (m[-1].any() and y1 < H)]
     if any(edges):
-        raise WorkerError(f"{path}: object {oid}'s mask reaches an inner edge of its box {box}")
+        raise RuntimeError(f"{path}: object {oid}'s mask reaches an inner edge of its box {box}")
     return od.tight()
 
 
@@ -156,7 +156,8 @@ class _Raw:
                                                 **vector_flow(chans, folder / "passes.exr")}
         objects = {}
         for oid, box in self.info["boxes"][f"{frame}/{camera}"].items():
-            od = _object(folder / "objects" / f"{oid}.exr", int(oid), box, intr.shape)
+            name = self.info["object_files"][f"{frame}/{camera}/{oid}"]
+            od = _object(folder / "objects" / name, int(oid), box, intr.shape)
             if od is not None:
                 objects[int(oid)] = od
         rgb_path = folder / "rgb.png"
@@ -168,6 +169,10 @@ class _Raw:
                            instance=_instance(chans, folder / "passes.exr", self.ids),
                            background=_depth(_channel(bg, ".Depth.Z", folder / "background.exr")),
                            objects=objects, rgb=rgb)
+
+    def passes_channels(self, frame: str, camera: str) -> dict:
+        """Every channel of the full-scene pass file of one view (AOVs included)."""
+        return read_parts(self.raw / frame / camera / "passes.exr")[0]
 
     def capture(self) -> InMemoryCapture:
         info = self.capture_info()

@@ -15,11 +15,11 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, WorkerError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BLENDER_ENV_VAR", "SETUP_COMMAND", "WorkerError", "blender_python", "run_worker"]
+__all__ = ["BLENDER_ENV_VAR", "SETUP_COMMAND", "blender_python", "run_worker"]
 
 #: environment variable naming the Python that has bpy (overrides the default location)
 BLENDER_ENV_VAR = "ASDFLOW_BLENDER_PYTHON"
@@ -27,10 +27,6 @@ BLENDER_ENV_VAR = "ASDFLOW_BLENDER_PYTHON"
 SETUP_COMMAND = "make blender"
 WORKER = Path(__file__).with_name("worker.py")
 _MISSING_EXIT = 3
-
-
-class WorkerError(RuntimeError):
-    """The worker failed for a reason of ours (a traceback in its log), not bad input."""
 
 
 def _default_python() -> Path:
@@ -61,8 +57,8 @@ def run_worker(job: dict, *, where=None, progress=None) -> dict:
     """Run the worker on ``job`` (see :mod:`.worker`); returns its ``done`` event.
 
     ``progress(done, total)`` is called per rendered camera-frame. A refusal of the worker becomes
-    an :class:`InputError` naming ``where``; a crash a :class:`WorkerError` carrying the tail of
-    Blender's log."""
+    an :class:`InputError` naming ``where``; a crash an :class:`~asdflow_gt.errors.WorkerError`
+    carrying the tail of Blender's log (its traceback)."""
     python = blender_python()
     read_fd, write_fd = os.pipe()
     with tempfile.TemporaryDirectory(prefix="asdflow-blender-job-") as tmp:

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = ["Refusal", "main", "run"]
+
 #: Blender object types whose geometry Cycles renders
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "META", "FONT", "CURVES", "POINTCLOUD", "VOLUME"}
 #: Depth-pass values at or above this are "no surface" (Blender writes 1e10 for the world, 1e11
@@ -73,6 +75,8 @@ def open_scene(job):
     import bpy
     if job.get("build"):
         from_description(job["build"])
+        desc = json.loads(Path(job["build"]).read_text())
+        job["intrinsics"] = {c["name"]: c["K"] for c in desc["cameras"]}
     else:
         path = job["blend"]
         try:
@@ -115,8 +119,8 @@ def participants_of(scene, renderable, classes, where):
     their descendants without one (ids in name order, from 1)."""
     roots = sorted((o for o in scene.objects if "asdflow_class" in o.keys()), key=lambda o: o.name)
     render_set = {o.name for o in renderable}
-    out = {}
-    for i, root in enumerate(roots, start=1):
+    out = []
+    for root in roots:
         cls = root["asdflow_class"]
         if not isinstance(cls, str) or cls not in classes:
             raise Refusal(f"object {root.name!r}: asdflow_class {cls!r} is not a traffic-participant class "
@@ -132,8 +136,17 @@ def participants_of(scene, renderable, classes, where):
         collect(root)
         if not members:
             continue                        # hidden from render: not in the capture
-        out[i] = {"object": root.name, "class": cls, "members": sorted(members)}
-    return {new: p for new, (_, p) in enumerate(sorted(out.items()), start=1)}
+        absent = root.get("asdflow_absent_frames", [])
+        out.append({"object": root.name, "class": cls, "members": sorted(members),
+                    "instance": root.get("asdflow_instance"), "absent": sorted(int(f) for f in absent)})
+    fixed = [p["instance"] for p in out if p["instance"] is not None]
+    bad = [i for i in fixed if not isinstance(i, int) or not 0 < i < 65536]
+    if bad or len(set(fixed)) != len(fixed):
+        raise Refusal(f"asdflow_instance must be distinct integers 1..65535, got {sorted(map(str, fixed))}", where)
+    ids, free = {}, (i for i in range(1, 65536) if i not in set(fixed))
+    for p in out:
+        ids[p["instance"] if p["instance"] is not None else next(free)] = p
+    return dict(sorted(ids.items()))
 
 
 def check_camera(cam, where):
@@ -240,8 +253,8 @@ class Motion:
         if err > tol:
             raise Refusal(what + f" (moved by {err:.3g} m); non-rigid motion is not supported yet", self.where)
 
-    def observe(self, dg, objects, object_poses):
-        for oid, p in self.participants.items():
+    def observe(self, dg, objects, object_poses, present):
+        for oid, p in present.items():
             object_from_world = np.linalg.inv(object_poses[oid])
             for name in p["members"]:
                 ob = objects[name]
@@ -280,6 +293,29 @@ def box_in_view(points_world, world_from_cam, K, width, height, clip_start):
     if x0 >= x1 or y0 >= y1:
         return None
     return [x0, y0, x1, y1]
+
+
+def _overlap(a, b):
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def disjoint_groups(boxes):
+    """Participants whose pixel boxes are pairwise disjoint, grouped (largest boxes first): the
+    members of a group are rendered together, since inside one box only its own object can show."""
+    order = sorted(boxes, key=lambda k: (-(boxes[k][2] - boxes[k][0]) * (boxes[k][3] - boxes[k][1]), int(k)))
+    groups = []
+    for k in order:
+        for g in groups:
+            if not any(_overlap(boxes[k], boxes[o]) for o in g):
+                g.append(k)
+                break
+        else:
+            groups.append([k])
+    return [sorted(g, key=int) for g in groups]
+
+
+def union_box(boxes):
+    return [min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes), max(b[3] for b in boxes)]
 
 
 # -- rendering ---------------------------------------------------------------------------------------
@@ -415,7 +451,7 @@ def run(job, emit):
     info = {"blender": bpy.app.version_string, "scene": scene.name, "frames": frames,
             "frame_rate_hz": r.fps / r.fps_base, "width": width, "height": height,
             "cameras": {}, "participants": {str(k): v for k, v in participants.items()},
-            "background": background, "poses": {}, "boxes": {}, "seconds": {}}
+            "background": background, "poses": {}, "boxes": {}, "object_files": {}, "seconds": {}}
     seconds = {"passes": 0.0, "background": 0.0, "objects": 0.0, "rgb": 0.0, "scene": 0.0}
     total, done = len(frames) * len(cams), 0
     emit("progress", done=0, total=total)
@@ -424,17 +460,22 @@ def run(job, emit):
         scene.frame_set(f)
         dg = bpy.context.evaluated_depsgraph_get()
         poses = {"cameras": {}, "objects": {}}
-        for oid, p in participants.items():
+        present = {oid: p for oid, p in participants.items() if f not in p["absent"]}
+        present_members = {m for p in present.values() for m in p["members"]}
+        for oid, p in present.items():
             poses["objects"][str(oid)] = rigid(objects[p["object"]].matrix_world,
                                                f"participant {p['object']!r}", where)
-        motion.observe(dg, objects, {int(k): v for k, v in poses["objects"].items()})
+        motion.observe(dg, objects, {int(k): v for k, v in poses["objects"].items()}, present)
         world_pts = {}
-        for oid, p in participants.items():
+        for oid, p in present.items():
             world_pts[oid] = np.concatenate([apply(np.array(objects[m].matrix_world), corners_local(objects[m], dg))
                                              for m in p["members"]])
         seconds["scene"] += time.perf_counter() - t
         for cam in cams:
             K = intrinsics(cam, scene, width, height)
+            wanted = job.get("intrinsics", {}).get(cam.name)
+            if wanted is not None and not np.allclose(K, wanted, rtol=1e-6, atol=1e-5):
+                raise RuntimeError(f"camera {cam.name}: built with K {K}, the description has {wanted}")
             prev = info["cameras"].setdefault(cam.name, K)
             if not np.allclose(prev, K, rtol=1e-9, atol=1e-9):
                 raise Refusal(f"camera {cam.name!r} changes its intrinsics between frames (lens, sensor or shift "
@@ -445,13 +486,13 @@ def run(job, emit):
             folder = raw / f"{f:06d}" / cam.name
             (folder / "objects").mkdir(parents=True, exist_ok=True)
             boxes = {}
-            for oid in participants:
+            for oid in present:
                 box = box_in_view(world_pts[oid], wc, K, width, height, cam.data.clip_start)
                 if box is not None:
                     boxes[str(oid)] = box
             info["boxes"][f"{f:06d}/{cam.name}"] = boxes
             t = time.perf_counter()
-            show_only(objects, set(member_of) | set(background), renderable)
+            show_only(objects, present_members | set(background), renderable)
             renders.gt(folder / "passes.exr")
             seconds["passes"] += time.perf_counter() - t
             t = time.perf_counter()
@@ -459,11 +500,14 @@ def run(job, emit):
             renders.gt(folder / "background.exr")
             seconds["background"] += time.perf_counter() - t
             t = time.perf_counter()
-            for oid, box in boxes.items():
-                show_only(objects, set(participants[int(oid)]["members"]), renderable)
-                renders.gt(folder / "objects" / f"{oid}.exr", border=box)
+            for group in disjoint_groups(boxes):
+                show_only(objects, {m for oid in group for m in participants[int(oid)]["members"]}, renderable)
+                name = "+".join(group)
+                renders.gt(folder / "objects" / f"{name}.exr", border=union_box([boxes[o] for o in group]))
+                for oid in group:
+                    info["object_files"][f"{f:06d}/{cam.name}/{oid}"] = f"{name}.exr"
             seconds["objects"] += time.perf_counter() - t
-            show_only(objects, set(member_of) | set(background), renderable)
+            show_only(objects, present_members | set(background), renderable)
             if job["samples"] > 0:
                 t = time.perf_counter()
                 renders.rgb(folder / "rgb.png")
@@ -481,7 +525,7 @@ def from_description(path):
     """Build the Blender scene described by ``path`` (written by :mod:`asdflow_gt.blender.town`)."""
     sys.path.insert(0, str(Path(__file__).parent))
     import build_scene
-    build_scene.build(path)
+    return build_scene.build(path)
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ COMMANDS = {
     "show": "asdflow_gt.cli.show:show",
     "track": "asdflow_gt.cli.track:track",
     "render-sequence": "asdflow_gt.cli.render_sequence:render_sequence",
+    "blender-capture": "asdflow_gt.cli.blender_capture:blender_capture",
 }
 
 

@@ -51,8 +51,13 @@ def _resolution(value: str | None):
               help="lossless EXR compression of the samples (zstd: smaller and faster; zip: every OpenEXR reader)")
 @click.option("--layout", default=DEFAULT_LAYOUT, show_default=True, type=click.Choice(LAYOUTS),
               help="boxed: each level in its objects' box; single: one part, every channel full frame")
+@click.option("--renderer", default="pyrender", show_default=True, type=click.Choice(("pyrender", "blender")),
+              help="pyrender: the built-in GL backend; blender: Cycles, the same scene with sun shadows "
+                   "(needs `make blender`)")
+@click.option("--samples", default=16, show_default=True, type=click.IntRange(1),
+              help="--renderer blender: Cycles samples per RGB pixel (denoised)")
 def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_dir, save_scene, direction,
-                    levels, compare_full_frame, no_pictures, compression, layout, max_flow):
+                    levels, compare_full_frame, no_pictures, compression, layout, max_flow, renderer, samples):
     """Render a driving sequence (procedural town or scene file) and write its ground-truth samples."""
     from ..render.capture import RenderOptions
     from ..render.scene import load_scene, save_scene as write_scene
@@ -98,7 +103,7 @@ def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_
                      flow_options=FlowOptions(levels=levels),
                      render_options=RenderOptions(compare_full_frame=compare_full_frame),
                      pictures=not no_pictures, extra_seconds=seconds, compression=compression, layout=layout,
-                     max_flow=max_flow,
+                     max_flow=max_flow, renderer=renderer, samples=samples,
                      render_progress=on_render, sample_progress=sample_update)
     finally:
         close("render")

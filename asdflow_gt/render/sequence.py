@@ -41,7 +41,10 @@ from .scene_io import scene_hash
 
 log = logging.getLogger(__name__)
 
-__all__ = ["render_sequence"]
+__all__ = ["RENDERERS", "render_sequence"]
+
+#: the renderers of :func:`render_sequence`
+RENDERERS = ("pyrender", "blender")
 
 
 @dataclass(frozen=True)
@@ -58,6 +61,8 @@ class _Job:
     compression: str = DEFAULT_COMPRESSION
     layout: str = DEFAULT_LAYOUT
     max_flow: float | None = None
+    renderer: str = "pyrender"
+    samples: int = 16
 
     @property
     def checked(self) -> str:
@@ -69,15 +74,22 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
                     flow_options: FlowOptions = FlowOptions(), render_options: RenderOptions = RenderOptions(),
                     pictures: bool = True, render_progress=None, sample_progress=None,
                     extra_seconds: dict | None = None, compression: str = DEFAULT_COMPRESSION,
-                    layout: str = DEFAULT_LAYOUT, max_flow: float | None = None) -> dict:
+                    layout: str = DEFAULT_LAYOUT, max_flow: float | None = None, renderer: str = "pyrender",
+                    samples: int = 16) -> dict:
     """Render ``scene``, write its samples under ``out`` and its report; returns the report dict.
+
+    ``renderer``: ``'pyrender'`` (the built-in GL backend) or ``'blender'`` (Cycles in Blender's own
+    environment, see :mod:`asdflow_gt.blender.town`: the same geometry and poses, with sun shadows;
+    ``samples`` Cycles samples per RGB pixel, denoised).
 
     ``{out}/{sequence}`` is written in full to ``{out}/.{sequence}.partial`` first, then renamed,
     replacing the folder of an earlier run as a whole: a failed run leaves nothing behind, and no
     sample of an earlier, longer or other-camera run stays beside the new report. Folders the run
     had to create for ``out`` are removed again when it fails."""
+    if renderer not in RENDERERS:
+        raise ValueError(f"renderer must be one of {', '.join(RENDERERS)}, got {renderer!r}")
     job = _Job(capture_dir, direction, flow_options, render_options, pictures, render_progress,
-               sample_progress, extra_seconds, compression, layout, max_flow)
+               sample_progress, extra_seconds, compression, layout, max_flow, renderer, samples)
     out = check_output_dir(out, "sample folder")
     created = first_missing(out)             # removed again if the run fails
     final, stage = out / scene.name, out / f".{scene.name}.partial"
@@ -125,7 +137,11 @@ def _render_and_write(scene: Scene, out: Path, job: _Job, seconds: dict):
     """Render the scene, write its samples under ``out`` (and the capture to ``job.capture_dir``);
     returns the :class:`~.capture.RenderedSequence` and the pipeline's summary, ``seconds`` updated."""
     t = time.perf_counter()
-    rendered = render_capture(scene, options=job.render_options, progress=job.render_progress)
+    if job.renderer == "blender":
+        from ..blender.town import render_capture_blender
+        rendered = render_capture_blender(scene, samples=job.samples, progress=job.render_progress)
+    else:
+        rendered = render_capture(scene, options=job.render_options, progress=job.render_progress)
     seconds["render"] = time.perf_counter() - t
     summary = run_capture(rendered.capture, out, direction=job.direction, options=job.flow_options,
                           compression=job.compression, layout=job.layout,
@@ -186,7 +202,8 @@ def _report(scene: Scene, job: _Job, rendered, summary, samples: _CheckedSamples
         "resolution": [scene.rig.cameras[0].width, scene.rig.cameras[0].height],    # the first camera's
         "resolution_per_camera": {c.name: [c.width, c.height] for c in scene.rig.cameras},
         "direction": job.direction, "samples": summary.samples,
-        "backend": gl_info(),
+        "renderer": job.renderer,
+        "backend": gl_info() if job.renderer == "pyrender" else rendered.stats,
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
         "render_seconds": {k: round(v, 4) for k, v in rendered.seconds.items()},
         "render": rendered.stats,
