@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PYOPENGL_PLATFORM ?= egl
 SPLIT ?= mini
 
-.PHONY: venv test demo bench bench-record split splits stats clean
+.PHONY: venv test demo bench bench-record split splits stats clean blender blender-demo
 JOBS ?= 2
 DATA_ROOT ?= data
 
@@ -29,7 +29,29 @@ $(TORCH_STAMP): $(STAMP)
 	    --extra-index-url https://pypi.org/simple
 	touch $(TORCH_STAMP)
 
-test: $(STAMP) $(TORCH_STAMP)
+# Blender (issue 17): bpy 5.0.1 needs Python 3.11 and numpy < 2, so it gets an environment of its own
+# (a 374 MB wheel, about 1 GB installed); the package finds it at .venv-blender (or $$ASDFLOW_BLENDER_PYTHON).
+BLENDER_PYTHON ?= python3.11
+BLENDER_VENV := .venv-blender
+BLENDER_STAMP := $(BLENDER_VENV)/.installed
+BPY_VERSION ?= 5.0.1
+
+blender: $(BLENDER_STAMP)
+
+$(BLENDER_STAMP):
+	test -x $(BLENDER_VENV)/bin/python || $(BLENDER_PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/python -m pip install -q --upgrade pip
+	$(BLENDER_VENV)/bin/python -m pip install -q "bpy==$(BPY_VERSION)" "numpy>=1.26,<2"
+	$(BLENDER_VENV)/bin/python -c "import bpy; print('bpy', bpy.app.version_string)"
+	touch $(BLENDER_STAMP)
+
+# the Blender example: a small animated street -> capture -> samples (out/blender)
+blender-demo: $(STAMP) $(BLENDER_STAMP)
+	$(BLENDER_VENV)/bin/python examples/blender_scene.py out/blender/street.blend
+	$(PY) -m asdflow_gt.cli blender-capture out/blender/street.blend --out out/blender/capture
+	$(PY) -m asdflow_gt.cli from-capture out/blender/capture --out out/blender/samples
+
+test: $(STAMP) $(TORCH_STAMP) $(BLENDER_STAMP)
 	$(PY) -m pytest
 
 demo: $(STAMP)

@@ -1,0 +1,87 @@
+"""Scenes for the Blender tests, built by Blender's Python (not collected by pytest).
+
+    BLENDER_PYTHON tests/blender_scenes.py KIND OUT.blend
+
+KIND: ``street`` (examples/blender_scene.py as it is), ``shifted`` (the street seen by a camera with
+lens shift, vertical sensor fit, a portrait image and a rolled pose), or a scene the capture must
+refuse: ``shape-keys``, ``armature``, ``child-moves``, ``background-moves``, ``ortho``, ``pano``,
+``no-camera``, ``no-participant``, ``bad-class``.
+"""
+import math
+import sys
+from pathlib import Path
+
+import bpy
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+import blender_scene  # noqa: E402
+
+
+def main(kind, out):
+    scene = blender_scene.build()
+    ob = bpy.data.objects
+    if kind == "shifted":
+        cam = ob["Front"]
+        cam.data.shift_x, cam.data.shift_y = 0.08, -0.05
+        cam.data.sensor_fit, cam.data.sensor_height = "VERTICAL", 20.0
+        scene.render.resolution_x, scene.render.resolution_y = 180, 240
+        cam.rotation_euler[1] = math.radians(4)
+        cam.keyframe_insert("rotation_euler", frame=3)
+    elif kind == "shape-keys":
+        person = ob["Person"]
+        person.shape_key_add(name="Basis")
+        k = person.shape_key_add(name="lean")
+        for v in k.data:
+            v.co.x += 0.3 * v.co.z
+        k.value = 0.0
+        k.keyframe_insert("value", frame=1)
+        k.value = 1.0
+        k.keyframe_insert("value", frame=5)
+    elif kind == "armature":
+        arm = bpy.data.objects.new("Skeleton", bpy.data.armatures.new("Skeleton"))
+        scene.collection.objects.link(arm)
+        bpy.context.view_layer.objects.active = arm
+        bpy.ops.object.mode_set(mode="EDIT")
+        bone = arm.data.edit_bones.new("spine")
+        bone.head, bone.tail = (12, 5, 0), (12, 5, 1.75)
+        bpy.ops.object.mode_set(mode="OBJECT")
+        person = ob["Person"]
+        person.animation_data_clear()
+        person.location = (12, 5, 0.875)
+        group = person.vertex_groups.new(name="spine")
+        group.add([v.index for v in person.data.vertices if v.co.z > 0], 1.0, "REPLACE")
+        mod = person.modifiers.new("Armature", "ARMATURE")
+        mod.object = arm
+        pb = arm.pose.bones["spine"]
+        pb.rotation_mode = "XYZ"
+        pb.rotation_euler = (0, 0, 0)
+        pb.keyframe_insert("rotation_euler", frame=1)
+        pb.rotation_euler = (math.radians(20), 0, 0)
+        pb.keyframe_insert("rotation_euler", frame=5)
+    elif kind == "child-moves":
+        wheel = ob["Car.Wheel.FL"]
+        wheel.rotation_euler = (0, 0, 0)
+        wheel.keyframe_insert("rotation_euler", frame=1)
+        wheel.rotation_euler = (0, math.radians(90), 0)
+        wheel.keyframe_insert("rotation_euler", frame=5)
+    elif kind == "background-moves":
+        house = ob["House.L"]
+        house.keyframe_insert("location", frame=1)
+        house.location.x += 2
+        house.keyframe_insert("location", frame=5)
+    elif kind in ("ortho", "pano"):
+        ob["Front"].data.type = "ORTHO" if kind == "ortho" else "PANO"
+    elif kind == "no-camera":
+        bpy.data.objects.remove(ob["Front"])
+    elif kind == "no-participant":
+        for name in ("Car", "Person", "Van"):
+            del ob[name]["asdflow_class"]
+    elif kind == "bad-class":
+        ob["Van"]["asdflow_class"] = "lorry"
+    elif kind != "street":
+        raise SystemExit(f"unknown kind {kind!r}")
+    bpy.ops.wm.save_as_mainfile(filepath=str(out))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])

@@ -1,0 +1,290 @@
+"""Blender as a capture source (issue 17): blender-capture and render-sequence --renderer blender.
+
+Needs Blender's environment (``make blender``; ``make test`` creates it). Without it these tests
+skip, except under CI (``CI`` set), where a missing environment is a failure.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from asdflow_gt.blender.runner import blender_python
+from asdflow_gt.capture import DirectoryCapture
+from asdflow_gt.cli import main
+from asdflow_gt.errors import InputError
+from asdflow_gt.geometry import invert_pose
+from asdflow_gt.io.exr import read_channels
+from asdflow_gt.sample import find_samples, read_sample
+
+ROOT = Path(__file__).resolve().parents[1]
+
+try:
+    BLENDER = blender_python()
+except InputError as exc:
+    if os.environ.get("CI"):
+        raise RuntimeError(f"CI needs Blender's environment: {exc}") from None
+    pytest.skip(f"Blender's environment is missing ({exc})", allow_module_level=True)
+
+
+def build(kind: str, path: Path) -> Path:
+    subprocess.run([str(BLENDER), str(ROOT / "tests" / "blender_scenes.py"), kind, str(path)], check=True,
+                   capture_output=True)
+    return path
+
+
+@pytest.fixture(scope="module")
+def street(tmp_path_factory):
+    root = tmp_path_factory.mktemp("blender")
+    blend = build("street", root / "street.blend")
+    cap = root / "capture"
+    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "2"]) == 0
+    samples = root / "samples"
+    assert main(["from-capture", str(cap), "--out", str(samples), "--direction", "both"]) == 0
+    return blend, cap, samples
+
+
+def _project(K, pts):
+    return np.stack([K[0, 0] * pts[:, 0] / pts[:, 2] + K[0, 2], K[1, 1] * pts[:, 1] / pts[:, 2] + K[1, 2]], axis=1)
+
+
+def _flow_of(depth, rows, cols, K, cam1_from_cam0_point):
+    """Independent ground truth: unproject (rows, cols) at ``depth``, move, project; (n, 2)."""
+    z = depth[rows, cols].astype(np.float64)
+    x = (cols - K[0, 2]) / K[0, 0] * z
+    y = (rows - K[1, 2]) / K[1, 1] * z
+    p1 = cam1_from_cam0_point(np.stack([x, y, z], axis=1))
+    return _project(K, p1) - np.stack([cols, rows], axis=1)
+
+
+def _mover(wc0, wc1, wo0=None, wo1=None):
+    M = invert_pose(wc1) @ (np.eye(4) if wo0 is None else wo1 @ invert_pose(wo0)) @ wc0
+    return lambda p: p @ M[:3, :3].T + M[:3, 3]
+
+
+def test_capture_layout_names_and_report(street):
+    blend, cap, _ = street
+    info = json.loads((cap / "capture.json").read_text())
+    assert info["format"] == "asdflow-capture/1" and list(info["cameras"]) == ["Front"]
+    assert info["frames"] == [f"{f:06d}" for f in range(1, 6)]
+    names = info["blender"]["objects"]
+    assert sorted(names.values()) == ["Car", "Person", "Van"]
+    car = next(k for k, v in names.items() if v == "Car")
+    assert sorted(info["blender"]["members"][car]) == ["Car"] + [f"Car.Wheel.{w}" for w in ("FL", "FR", "RL", "RR")]
+    assert info["classes"] == {"24": "person", "26": "car", "27": "truck"}
+    K = np.array(info["cameras"]["Front"]["K"])
+    np.testing.assert_allclose(K, [[24 / 36 * 320, 0, 159.5], [0, 24 / 36 * 320, 119.5], [0, 0, 1]], rtol=1e-6)
+    report = json.loads((cap / "blender_report.json").read_text())
+    rows = report["standard_flow_vs_vector_pass"]["rows"]
+    assert len(rows) == 8 and all(r["pixels"] > 40000 for r in rows)
+    assert report["standard_flow_vs_vector_pass"]["worst_within_1e-3"] >= 0.99
+    assert report["depth_vs_depth_pass"]["worst_within_1e-4_relative"] >= 0.99
+    assert (cap / "frames" / "000001" / "Front" / "rgb.png").is_file()
+    assert main(["check-capture", str(cap)]) == 0
+
+
+def test_standard_flow_equals_blenders_vector_pass(street):
+    """Our samples against Blender's own Vector pass (kept as blender.exr), recomputed here."""
+    _, cap, samples = street
+    paths = find_samples(samples, "forward") + find_samples(samples, "backward")
+    assert len(paths) == 8
+    seen_occluded = False
+    for p in paths:
+        s = read_sample(p)
+        chans, _, _ = read_channels(cap / "frames" / s.frame / "Front" / "blender.exr")
+        theirs = np.dstack([chans[f"{s.direction}.u"], chans[f"{s.direction}.v"]])
+        inst = s.channels["full.instance"] if "full.instance" in s.channels else None
+        cf = DirectoryCapture(cap).camera_frame(s.frame, "Front")
+        inst = cf.instance
+        inside = np.zeros(inst.shape, bool)
+        c = inst[1:-1, 1:-1]
+        ok = np.ones_like(c, bool)
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                ok &= inst[1 + dy:inst.shape[0] - 1 + dy, 1 + dx:inst.shape[1] - 1 + dx] == c
+        inside[1:-1, 1:-1] = ok
+        inside &= (cf.depth > 0) & (s.channels["full.valid"] > 0)
+        err = np.linalg.norm(s.flow("full") - theirs, axis=2)[inside]
+        assert inside.sum() > 40000
+        assert np.mean(err <= 1e-3) >= 0.99, (p, np.quantile(err, 0.99))
+        # participants' own pixels too (not only the background)
+        part = inside & (inst > 0)
+        assert part.sum() > 500 and np.mean(np.linalg.norm(s.flow("full") - theirs, axis=2)[part] <= 1e-3) >= 0.99
+        seen_occluded |= any(o["level"] is not None and o.get("occluded_pixels", 0) > 0 for o in s.meta["objects"])
+        for o in s.meta["objects"]:
+            seen_occluded |= o.get("visible_pixels", 1) < o.get("amodal_pixels", 0)
+    assert seen_occluded, "the car should pass behind the van"
+
+
+def test_every_layer_equals_an_independent_ground_truth(street):
+    _, cap, samples = street
+    c = DirectoryCapture(cap)
+    frames = c.info.frames
+    K = c.info.cameras["Front"].K
+    for p in find_samples(samples, "forward") + find_samples(samples, "backward"):
+        s = read_sample(p)
+        i = frames.index(s.frame)
+        j = i + 1 if s.direction == "forward" else i - 1
+        cf = c.camera_frame(s.frame, "Front")
+        P0, P1 = c.poses(s.frame), c.poses(frames[j])
+        wc0, wc1 = P0.world_from_camera["Front"], P1.world_from_camera["Front"]
+        # standard flow: each visible pixel moves with its instance (background: static)
+        full = s.flow("full")
+        for iid in np.unique(cf.instance):
+            rows, cols = np.nonzero((cf.instance == iid) & (cf.depth > 0))
+            mover = _mover(wc0, wc1) if iid == 0 else _mover(wc0, wc1, P0.objects[iid].world_from_object,
+                                                               P1.objects[iid].world_from_object)
+            np.testing.assert_allclose(full[rows, cols], _flow_of(cf.depth, rows, cols, K, mover), atol=2e-3)
+        # every amodal level: each object over its whole amodal mask, from its own depth
+        for o in s.meta["objects"]:
+            if o["level"] is None:
+                continue
+            od = cf.objects[o["instance_id"]]
+            depth = np.zeros(cf.depth.shape, np.float32)
+            x0, y0, x1, y1 = od.window
+            depth[y0:y1, x0:x1] = od.depth
+            rows, cols = np.nonzero(depth > 0)
+            lv = s.flow(f"M{o['level']}")
+            mask = s.channels[f"M{o['level']}.instance"][rows, cols] == o["instance_id"]
+            assert mask.mean() > 0.95
+            mover = _mover(wc0, wc1, P0.objects[o["instance_id"]].world_from_object,
+                           P1.objects[o["instance_id"]].world_from_object)
+            np.testing.assert_allclose(lv[rows, cols][mask], _flow_of(depth, rows, cols, K, mover)[mask], atol=2e-3)
+
+
+def test_camera_shift_vertical_fit_and_portrait(tmp_path):
+    blend = build("shifted", tmp_path / "shifted.blend")
+    cap = tmp_path / "capture"
+    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0", "--frames", "2:4"]) == 0
+    info = json.loads((cap / "capture.json").read_text())
+    assert info["frames"] == ["000002", "000003", "000004"]
+    cam = info["cameras"]["Front"]
+    assert (cam["width"], cam["height"]) == (180, 240)
+    K = np.array(cam["K"])
+    f = 24 / 20 * 240                       # vertical fit: the sensor height spans the image height
+    np.testing.assert_allclose(K[:2, :2], [[f, 0], [0, f]], rtol=1e-6)
+    np.testing.assert_allclose(K[:2, 2], [89.5 - 0.08 * 240, 119.5 - 0.05 * 240], atol=1e-3)
+    report = json.loads((cap / "blender_report.json").read_text())
+    assert report["standard_flow_vs_vector_pass"]["worst_within_1e-3"] >= 0.99
+    assert not (cap / "frames" / "000002" / "Front" / "rgb.png").exists()
+
+
+@pytest.mark.parametrize("kind,needle", [
+    ("shape-keys", "participant 'Person' deforms"),
+    ("armature", "participant 'Person' deforms"),
+    ("child-moves", "object 'Car.Wheel.FL' moves relative to participant 'Car'"),
+    ("background-moves", "background object 'House.L' moves"),
+    ("ortho", "camera 'Front' is orthographic"),
+    ("pano", "camera 'Front' is panoramic"),
+    ("no-camera", "no camera"),
+    ("no-participant", "no traffic participant"),
+    ("bad-class", "asdflow_class 'lorry'"),
+])
+def test_refused_scenes_exit_2_with_one_line_and_no_capture(tmp_path, capfd, kind, needle):
+    blend = build(kind, tmp_path / f"{kind}.blend")
+    out = tmp_path / "capture"
+    capfd.readouterr()
+    assert main(["blender-capture", str(blend), "--out", str(out), "--samples", "0", "--frames", "1:3"]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and str(blend) in err[0], err
+    assert not out.exists()
+
+
+def test_not_a_blend_file_missing_file_and_missing_environment(tmp_path, capfd, monkeypatch):
+    fake = tmp_path / "scene.blend"
+    fake.write_text("not blender")
+    for args, needle in [([str(fake)], "not a .blend file"), ([str(tmp_path / "none.blend")], "file is missing"),
+                         ([str(tmp_path)], "not a file")]:
+        capfd.readouterr()
+        assert main(["blender-capture", *args, "--out", str(tmp_path / "out")]) == 2
+        err = capfd.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], err
+    monkeypatch.setenv("ASDFLOW_BLENDER_PYTHON", str(tmp_path / "no-python"))
+    blend = build("street", tmp_path / "street.blend")
+    assert main(["blender-capture", str(blend), "--out", str(tmp_path / "out")]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "make blender" in err[0], err
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_earlier_capture_survives_a_refused_run(street, tmp_path):
+    _, cap, _ = street
+    before = sorted(p.relative_to(cap) for p in cap.rglob("*"))
+    blend = build("ortho", tmp_path / "ortho.blend")
+    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0"]) == 2
+    assert sorted(p.relative_to(cap) for p in cap.rglob("*")) == before
+
+
+def test_capture_is_deterministic(street, tmp_path):
+    blend, cap, _ = street
+    again = tmp_path / "again"
+    assert main(["blender-capture", str(blend), "--out", str(again), "--samples", "2"]) == 0
+    for p in sorted(cap.rglob("*")):
+        if p.is_file() and p.name != "blender_report.json":
+            assert (again / p.relative_to(cap)).read_bytes() == p.read_bytes(), p
+
+
+@pytest.fixture(scope="module")
+def town_both():
+    from asdflow_gt.blender.town import render_capture_blender
+    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.town import town_scene
+    scene = town_scene(0, n_frames=3, width=256, height=160).with_overrides(cameras=["front"])
+    return scene, render_capture_blender(scene, samples=1), render_capture(scene)
+
+
+def _at_silhouette(instance: np.ndarray, pixels) -> np.ndarray:
+    """Whether each (row, col) has a 4-neighbour of another instance."""
+    H, W = instance.shape
+    rows, cols = pixels
+    out = np.zeros(rows.shape, bool)
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        r, c = np.clip(rows + dy, 0, H - 1), np.clip(cols + dx, 0, W - 1)
+        out |= instance[r, c] != instance[rows, cols]
+    return out
+
+
+def test_town_through_cycles_agrees_with_pyrender_except_at_silhouettes(town_both):
+    scene, blender, gl = town_both
+    assert blender.capture.info.frames == gl.capture.info.frames
+    for key, cb in blender.capture.frames_by_camera.items():
+        cg = gl.capture.frames_by_camera[key]
+        differ = np.nonzero(cb.instance != cg.instance)
+        assert differ[0].size <= 0.002 * cb.instance.size, key
+        assert np.all(_at_silhouette(cb.instance, differ) | _at_silhouette(cg.instance, differ)), key
+        both = (cb.depth > 0) & (cg.depth > 0) & (cb.instance == cg.instance)
+        rel = np.abs(cb.depth - cg.depth)[both] / cg.depth[both]
+        assert np.mean(rel <= 1e-4) >= 0.995, (key, np.quantile(rel, 0.99))
+        assert ((cb.depth > 0) != (cg.depth > 0)).sum() <= 0.001 * cb.depth.size
+        assert sorted(cb.objects) == sorted(cg.objects), key
+        for oid, ob in cb.objects.items():
+            og = cg.objects[oid]
+            mb, mg = np.zeros(cb.depth.shape, bool), np.zeros(cb.depth.shape, bool)
+            for m, od in ((mb, ob), (mg, og)):
+                x0, y0, x1, y1 = od.window
+                m[y0:y1, x0:x1] = od.mask
+            assert (mb != mg).sum() <= max(3, 0.05 * mg.sum()), (key, oid)
+        np.testing.assert_array_equal(np.sort(np.unique(cb.instance)), np.sort(np.unique(cg.instance)))
+    # the same objects exist at the same frames, with the same poses (float32 keyframes)
+    for f in blender.capture.info.frames:
+        pb, pg = blender.capture.poses(f), gl.capture.poses(f)
+        assert sorted(pb.objects) == sorted(o for o in pg.objects if o in pb.objects)
+        for oid, o in pb.objects.items():
+            np.testing.assert_allclose(o.world_from_object, pg.objects[oid].world_from_object, atol=2e-5)
+
+
+def test_render_sequence_with_blender_is_consistent(tmp_path):
+    assert main(["render-sequence", "--renderer", "blender", "--frames", "2", "--resolution", "200x120",
+                 "--cameras", "front", "--samples", "2", "--out", str(tmp_path / "out"),
+                 "--capture-dir", str(tmp_path / "cap")]) == 0
+    report = json.loads((tmp_path / "out" / "town_0000" / "report.json").read_text())
+    c = report["consistency"]["sequence"]
+    assert report["renderer"] == "blender" and c["depth_ok"] and c["photometric_ok"]
+    assert c["fraction_within_1e-3"] >= 0.99
+    assert len(report["levels"]["objects_per_level"]) >= 3
+    assert (tmp_path / "cap" / "frames" / "000000" / "front" / "rgb.png").is_file()
+    assert main(["check-capture", str(tmp_path / "cap")]) == 0
