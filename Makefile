@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PYOPENGL_PLATFORM ?= egl
 SPLIT ?= mini
 
-.PHONY: venv test demo bench bench-record split splits stats clean blender blender-demo
+.PHONY: venv test demo bench bench-record split splits stats clean blender blender-demo bench-blender
 JOBS ?= 2
 DATA_ROOT ?= data
 
@@ -61,6 +61,10 @@ demo: $(STAMP)
 # benchmarks/results.json and BENCHMARKS.md
 bench: $(STAMP)
 	$(PY) benchmarks/bench.py
+
+# Blender: seconds per camera-frame of blender-capture and --renderer blender vs pyrender -> out/bench/blender.json
+bench-blender: $(STAMP) $(BLENDER_STAMP)
+	$(PY) benchmarks/blender_bench.py
 
 bench-record: $(STAMP)
 	$(PY) benchmarks/bench.py --record
