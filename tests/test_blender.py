@@ -286,5 +286,7 @@ def test_render_sequence_with_blender_is_consistent(tmp_path):
     assert report["renderer"] == "blender" and c["depth_ok"] and c["photometric_ok"]
     assert c["fraction_within_1e-3"] >= 0.99
     assert len(report["levels"]["objects_per_level"]) >= 3
+    agreement = report["render"]["blender_passes_agreement"]
+    assert agreement["standard_flow_vs_vector_pass"] >= 0.99 and agreement["depth_vs_depth_pass"] >= 0.99
     assert (tmp_path / "cap" / "frames" / "000000" / "front" / "rgb.png").is_file()
     assert main(["check-capture", str(tmp_path / "cap")]) == 0

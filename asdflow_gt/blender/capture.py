@@ -37,7 +37,7 @@ from .runner import run_worker
 log = logging.getLogger(__name__)
 
 __all__ = ["BLENDER_FILE", "REPORT_FILE", "agreement", "blender_capture", "check_blend_file", "interior_mask",
-           "parse_frames", "vector_flow"]
+           "parse_frames", "vector_flow", "vector_pass_agreement"]
 
 #: Blender's own passes kept in the capture, per frame and camera
 BLENDER_FILE = "blender.exr"
@@ -211,9 +211,8 @@ def agreement(ours: np.ndarray, theirs: np.ndarray, where: np.ndarray, tol: floa
             "p99": float(np.quantile(e, 0.99)), "max": float(e.max())}
 
 
-def _report(folder: Path, raw: _Raw, seconds: dict) -> dict:
-    """Our samples (read back from the written capture) against Blender's own passes."""
-    cap = DirectoryCapture(folder)
+def vector_pass_agreement(cap, raw: _Raw) -> dict:
+    """Samples of ``cap`` (any capture source) against Blender's own Vector and Depth passes."""
     frames = cap.info.frames
     pairs, depth_rows = [], []
     for cam in cap.info.cameras:
@@ -230,13 +229,18 @@ def _report(folder: Path, raw: _Raw, seconds: dict) -> dict:
                 valid = s.channels["full.valid"] > 0
                 row = agreement(s.flow("full"), theirs[direction], inside & valid, 1e-3)
                 pairs.append({"camera": cam, "frame": frame, "to": frames[j], "direction": direction, **row})
-    n_cf = len(frames) * len(cap.info.cameras)
     return {"standard_flow_vs_vector_pass": {"rows": pairs, "worst_within_1e-3": min(
                 (r.get("within_0.001", 1.0) for r in pairs), default=None)},
             "depth_vs_depth_pass": {"rows": depth_rows, "worst_within_1e-4_relative": min(
                 (r.get("within_0.0001", 1.0) for r in depth_rows), default=None)},
-            "pixels": "interior: 3x3 neighbourhood of one instance (background included), a surface, valid flow",
-            "seconds": seconds,
+            "pixels": "interior: 3x3 neighbourhood of one instance (background included), a surface, valid flow"}
+
+
+def _report(folder: Path, raw: _Raw, seconds: dict) -> dict:
+    """Our samples (read back from the written capture) against Blender's own passes, and timings."""
+    cap = DirectoryCapture(folder)
+    n_cf = len(cap.info.frames) * len(cap.info.cameras)
+    return {**vector_pass_agreement(cap, raw), "seconds": seconds,
             "seconds_per_camera_frame": {k: v / max(n_cf, 1) for k, v in seconds.items()}}
 
 

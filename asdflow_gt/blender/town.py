@@ -24,7 +24,7 @@ from ..errors import InputError
 from ..render.capture import RenderedSequence, capture_info, plane_groups, scene_nodes
 from ..render.scene import Scene
 from ..render.textures import texture
-from .capture import _channel, _Raw
+from .capture import _channel, _Raw, vector_pass_agreement
 from .runner import run_worker
 
 __all__ = ["PLANE_AOV", "render_capture_blender", "write_description"]
@@ -137,6 +137,9 @@ def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None, sa
         info = capture_info(scene)
         cap.info = dataclasses.replace(info, cameras=cap.info.cameras, extra={
             **info.extra, "renderer": f"blender {raw.info['blender']} cycles", "rgb_samples": int(samples)})
+        agreement = vector_pass_agreement(cap, raw)
+        summary = {k: agreement[k][w] for k, w in (("standard_flow_vs_vector_pass", "worst_within_1e-3"),
+                                                   ("depth_vs_depth_pass", "worst_within_1e-4_relative"))}
         surfaces = {}
         for frame in cap.info.frames:
             for cam in cap.info.cameras:
@@ -144,4 +147,5 @@ def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None, sa
                 surfaces[(frame, cam)] = np.rint(_channel(chans, f".{PLANE_AOV}.X", raw_dir)).astype(np.uint32)
     seconds = {"description": t_desc, **{f"blender.{k}": v for k, v in raw.info["seconds"].items()}}
     return RenderedSequence(capture=cap, surfaces=surfaces, seconds=seconds,
-                            stats={"renderer": "blender", "blender": raw.info["blender"], "rgb_samples": int(samples)})
+                            stats={"renderer": "blender", "blender": raw.info["blender"], "rgb_samples": int(samples),
+                                   "blender_passes_agreement": summary})

@@ -57,7 +57,7 @@ def main(argv):
         events.write(json.dumps(dict(event=event, **kw)) + "\n")
 
     try:
-        import bpy  # noqa: F401
+        __import__("bpy")
     except ImportError as exc:
         emit("missing", message=f"bpy cannot be imported ({exc})")
         return 3
@@ -240,7 +240,7 @@ class Motion:
         self.participants, self.background = participants, background
         self.first = {}
 
-    def _compare(self, key, pts, name, what):
+    def _compare(self, key, pts, name, what, suffix="; non-rigid motion is not supported yet"):
         ref = self.first.setdefault(key, pts)
         if ref.shape != pts.shape:
             raise Refusal(f"{what} changes its number of vertices between frames ({len(ref)} -> {len(pts)}); "
@@ -251,7 +251,7 @@ class Motion:
         tol = 1e-5 * (1.0 + extent)
         err = float(np.abs(pts - ref).max())
         if err > tol:
-            raise Refusal(what + f" (moved by {err:.3g} m); non-rigid motion is not supported yet", self.where)
+            raise Refusal(what + f" (moved by {err:.3g} m){suffix}", self.where)
 
     def observe(self, dg, objects, object_poses, present):
         for oid, p in present.items():
@@ -272,8 +272,8 @@ class Motion:
             ob = objects[name]
             pts = evaluated_points(ob, dg) if may_deform(ob) else corners_local(ob, dg)
             self._compare(("b", name), apply(np.array(ob.matrix_world), pts), name,
-                          f"background object {name!r} moves or deforms; give it an asdflow_class property "
-                          f"if it is a traffic participant, or keep it still")
+                          f"background object {name!r} moves or deforms", suffix="; give it an asdflow_class "
+                          "property if it is a traffic participant, or keep it still")
 
 
 def box_in_view(points_world, world_from_cam, K, width, height, clip_start):
@@ -330,6 +330,7 @@ class Renders:
         r.resolution_x, r.resolution_y, r.resolution_percentage = width, height, 100
         r.use_motion_blur = False           # the Vector pass needs it off; the capture has no blur
         r.use_persistent_data = True
+        r.use_single_layer = True           # the active view layer only: one Depth, one Vector pass
         r.film_transparent = False
         self.rgb_filter = (c.pixel_filter_type, c.filter_width)
         self.rgb_bounces = c.max_bounces
