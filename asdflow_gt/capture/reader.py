@@ -16,7 +16,7 @@ from ..io.exr import read_channels
 from ..geometry import pixel_grid, range_to_z
 from ..io.jsonio import read_json
 from ..io.files import read_png
-from .records import CAPTURE_FORMAT, CameraFrame, CaptureInfo, FramePoses, Intrinsics, ObjectDepth, ObjectPose
+from .records import CAPTURE_FORMAT, MOTION_CHANNELS, CameraFrame, CaptureInfo, FramePoses, Intrinsics, ObjectDepth, ObjectPose
 from .rules import check_camera_frame, check_depth
 
 def _read_png(path: Path, shape, kinds=("uint8", "uint16"), channels=None) -> np.ndarray:
@@ -40,6 +40,26 @@ def _mapping(value, where: str) -> dict:
     if not isinstance(value, dict):
         raise ValueError(f"{where}: expected a mapping, got {type(value).__name__}")
     return value
+
+
+def _motion(chans: dict, path: Path) -> dict:
+    """The per-pixel motion groups (``'next'``, ``'prev'``) present in an object file's channels,
+    each (h, w, 3) float32. A group with only some of its three channels, or not float32, is an
+    error naming the file."""
+    out = {}
+    for which, names in MOTION_CHANNELS.items():
+        have = [n for n in names if n in chans]
+        if not have:
+            continue
+        if len(have) < 3:
+            missing = [n for n in names if n not in chans]
+            raise InputError(f"has {', '.join(have)} but not {', '.join(missing)} (per-pixel motion needs "
+                             f"all three of {', '.join(names)})", path)
+        for n in names:
+            if chans[n].dtype != np.float32:
+                raise InputError(f"channel {n} must be float32, got {chans[n].dtype}", path)
+        out[which] = np.stack([chans[n] for n in names], axis=-1)
+    return out
 
 
 class DirectoryCapture:
@@ -102,8 +122,11 @@ class DirectoryCapture:
         except ValueError as exc:
             raise InputError(str(exc), path) from None
 
-    def _depth(self, path: Path, cam: Intrinsics, crop_ok: bool) -> tuple[np.ndarray, int, int]:
-        chans, (x0, y0), size = read_channels(path, names=["Z"])
+    def _depth(self, path: Path, cam: Intrinsics, crop_ok: bool, chans=None) -> tuple[np.ndarray, int, int]:
+        if chans is None:
+            chans, (x0, y0), size = read_channels(path, names=["Z"])
+        else:
+            chans, (x0, y0), size = chans
         if size != (cam.width, cam.height):
             raise InputError(f"display window {size[0]}x{size[1]} differs from the camera's "
                              f"{cam.width}x{cam.height}", path)
@@ -134,8 +157,12 @@ class DirectoryCapture:
             for p in sorted(odir.glob("*.exr")):
                 if not p.stem.isdigit() or int(p.stem) <= 0:
                     raise InputError("object depth files are named {id}.exr with a positive id", p)
-                z, x0, y0 = self._depth(p, cam, crop_ok=True)
-                od = ObjectDepth(int(p.stem), x0, y0, z).tight()
+                raw = read_channels(p)
+                if "Z" not in raw[0]:
+                    raise InputError(f"missing channel(s) ['Z']; has {sorted(raw[0])}", p)
+                motion = _motion(raw[0], p)
+                z, x0, y0 = self._depth(p, cam, crop_ok=True, chans=({"Z": raw[0]["Z"]},) + raw[1:])
+                od = ObjectDepth(int(p.stem), x0, y0, z, motion.get("next"), motion.get("prev")).tight()
                 if od is not None:
                     objects[od.instance_id] = od
         semantic = rgb = None

@@ -71,16 +71,29 @@ class FramePoses:
         object.__setattr__(self, "objects", dict(sorted(objs.items())))
 
 
+#: the channel groups of per-pixel surface motion in ``objects/{id}.exr`` (see :class:`ObjectDepth`)
+MOTION_CHANNELS = {"next": ("next.X", "next.Y", "next.Z"), "prev": ("prev.X", "prev.Y", "prev.Z")}
+
+
 @dataclass(frozen=True)
 class ObjectDepth:
     """One object rendered alone, as a crop: z-depth (h, w) float32 placed at pixel (x0, y0).
 
     Depth is 0 outside the object's amodal mask; the amodal mask is ``depth > 0``.
+
+    ``next_points`` / ``prev_points``: optional per-pixel motion of a non-rigid surface, (h, w, 3)
+    float32 metres (the ``next.X/Y/Z`` / ``prev.X/Y/Z`` channels): the surface point rendered at
+    each pixel, at the next (previous) listed frame, in the object's coordinates at that frame
+    (``object_from_world(t+1) . X_world(t+1)``). None = the object moves rigidly with its pose.
+    Only the values inside the amodal mask mean anything (they must be finite there, see
+    :func:`asdflow_gt.capture.rules.check_camera_frame`).
     """
     instance_id: int
     x0: int
     y0: int
     depth: np.ndarray
+    next_points: np.ndarray | None = None
+    prev_points: np.ndarray | None = None
 
     def __post_init__(self):
         d = np.asarray(self.depth)
@@ -88,10 +101,26 @@ class ObjectDepth:
             raise ValueError(f"object {self.instance_id}: expected (h, w) float32 depth, got {d.shape} {d.dtype}")
         if self.x0 < 0 or self.y0 < 0:
             raise ValueError(f"object {self.instance_id}: crop origin ({self.x0}, {self.y0}) is negative")
+        for name in ("next_points", "prev_points"):
+            p = getattr(self, name)
+            if p is not None and (p.shape != d.shape + (3,) or p.dtype != np.float32):
+                raise ValueError(f"object {self.instance_id}: expected {name} of shape {d.shape + (3,)} float32 "
+                                 f"(the depth's window), got {p.shape} {p.dtype}")
 
     @property
     def mask(self) -> np.ndarray:
         return self.depth > 0
+
+    @property
+    def rigid(self) -> bool:
+        """True when the object carries no per-pixel motion (neither ``next`` nor ``prev``)."""
+        return self.next_points is None and self.prev_points is None
+
+    def motion(self, which: str) -> np.ndarray | None:
+        """``next_points`` (``which='next'``) or ``prev_points`` (``'prev'``)."""
+        if which not in MOTION_CHANNELS:
+            raise ValueError(f"which must be 'next' or 'prev', got {which!r}")
+        return self.next_points if which == "next" else self.prev_points
 
     @property
     def window(self) -> tuple[int, int, int, int]:
@@ -100,14 +129,21 @@ class ObjectDepth:
         return (self.x0, self.y0, self.x0 + w, self.y0 + h)
 
     def tight(self) -> "ObjectDepth | None":
-        """The same object cropped to its amodal mask's bounding box (None when the mask is empty)."""
+        """The same object cropped to its amodal mask's bounding box (None when the mask is empty);
+        motion values outside the mask are set to 0."""
         m = self.mask
         rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
         if rows.size == 0:
             return None
         r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+
+        def crop(p):
+            if p is None:
+                return None
+            return np.ascontiguousarray(np.where(m[r0:r1, c0:c1, None], p[r0:r1, c0:c1], np.float32(0)))
         return ObjectDepth(self.instance_id, self.x0 + int(c0), self.y0 + int(r0),
-                           np.ascontiguousarray(self.depth[r0:r1, c0:c1]))
+                           np.ascontiguousarray(self.depth[r0:r1, c0:c1]),
+                           crop(self.next_points), crop(self.prev_points))
 
 
 @dataclass(frozen=True)
@@ -216,5 +252,5 @@ class InMemoryCapture:
         return cf
 
 
-__all__ = ["CAPTURE_FORMAT", "CameraFrame", "CaptureInfo", "CaptureSource", "FramePoses", "InMemoryCapture",
+__all__ = ["CAPTURE_FORMAT", "MOTION_CHANNELS", "CameraFrame", "CaptureInfo", "CaptureSource", "FramePoses", "InMemoryCapture",
            "Intrinsics", "ObjectDepth", "ObjectPose"]

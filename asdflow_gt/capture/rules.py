@@ -1,7 +1,8 @@
 """The rules every capture source must pass, whoever made it (a directory on disk, a renderer's
 memory): valid depth, and the cross-file rules of one camera frame (visible ids have a pose and
 an amodal depth file; visible pixels lie in their object's amodal mask with agreeing depth, up
-to a small tolerance). Errors name the file and say what was wrong.
+to a small tolerance; per-pixel motion, where an object has it, is finite inside its amodal
+mask). Errors name the file and say what was wrong.
 """
 from __future__ import annotations
 
@@ -43,14 +44,28 @@ def check_depth(depth: np.ndarray, path) -> np.ndarray:
     return np.where(np.isinf(d), np.float32(0), d).astype(np.float32, copy=False)
 
 
+def check_motion(od, path) -> None:
+    """Per-pixel motion (``next.*`` / ``prev.*``) of an :class:`~.records.ObjectDepth` must be
+    finite wherever its amodal mask is set (outside, values are ignored)."""
+    for which in ("next", "prev"):
+        points = od.motion(which)
+        if points is None:
+            continue
+        bad = int(np.count_nonzero(od.mask & ~np.isfinite(points).all(axis=-1)))
+        if bad:
+            raise InputError(f"object {od.instance_id}: {which}.X/Y/Z is NaN or infinite at {bad} pixel(s) "
+                             f"of its amodal mask", path)
+
+
 def check_camera_frame(cf: "CameraFrame", poses: "FramePoses", where) -> None:
     """Cross-file rules of one camera frame. ``where(part)`` names the file of part
     ('instance', 'poses', or an object id) for the message."""
     if cf.camera not in poses.world_from_camera:
         raise InputError(f"no world_from_camera for camera {cf.camera!r}", where("poses"))
-    for oid in cf.objects:
+    for oid, od in cf.objects.items():
         if oid not in poses.objects:
             raise InputError(f"object {oid} has a depth file but is not listed in poses.json", where(oid))
+        check_motion(od, where(oid))
     ids, counts = np.unique(cf.instance, return_counts=True)
     for oid, count in zip(ids.tolist(), counts.tolist()):
         if oid == 0:
@@ -79,4 +94,5 @@ def check_camera_frame(cf: "CameraFrame", poses: "FramePoses", where) -> None:
 
 
 __all__ = ["DEPTH_ABS_TOL", "DEPTH_REL_TOL", "MISMATCH_ABS", "MISMATCH_FRAC", "check_camera_frame", "check_depth",
+           "check_motion",
            "depth_agrees"]

@@ -1,4 +1,6 @@
-"""Writer of ``asdflow-capture/1`` directories (object depth as crops with EXR data windows).
+"""Writer of ``asdflow-capture/1`` directories (object depth as crops with EXR data windows; an
+object's per-pixel motion, where it has any, as the ``next.X/Y/Z`` / ``prev.X/Y/Z`` channels of
+its file, in the same data window).
 
 The whole capture is written into a temporary sibling directory and renamed into place at the end,
 so an interrupted write leaves no half capture; an existing capture is replaced only then.
@@ -12,7 +14,7 @@ import numpy as np
 from ..io.exr import write_channels
 from ..io import staged_replacement, write_json, write_png
 from ..geometry import pixel_grid, ray_directions
-from .records import CaptureSource
+from .records import MOTION_CHANNELS, CaptureSource
 
 
 def _as_depth(z: np.ndarray, x0: int, y0: int, K: np.ndarray, depth: str) -> np.ndarray:
@@ -60,7 +62,12 @@ def _write_frames(source: CaptureSource, tmp: Path, compression: str, depth: str
             write_png(cdir / "instance.png", cf.instance.astype(np.uint16))
             for oid, od in cf.objects.items():
                 x0, y0, x1, y1 = od.window
-                write_channels(cdir / "objects" / f"{oid}.exr", {"Z": _as_depth(od.depth, x0, y0, K, depth)}, compression,
+                channels = {"Z": _as_depth(od.depth, x0, y0, K, depth)}
+                for which, names in MOTION_CHANNELS.items():
+                    points = od.motion(which)
+                    if points is not None:
+                        channels.update({n: np.ascontiguousarray(points[..., k]) for k, n in enumerate(names)})
+                write_channels(cdir / "objects" / f"{oid}.exr", channels, compression,
                                data_window=(x0, y0, x1 - 1, y1 - 1), display_size=(cam.width, cam.height))
             if cf.semantic is not None:
                 write_png(cdir / "semantic.png", cf.semantic.astype(np.uint16))
