@@ -1,7 +1,8 @@
 """Exact ray-cast scenes: a capture source whose depth is the closed-form ray intersection.
 
 Shapes (planes, spheres, boxes) live in their own frame; objects move by ``world_from_object``
-per frame. Pixel rays are ``world_from_camera @ K^-1 [u, v, 1]`` (z = 1 in the camera), so the
+per frame, and a non-rigid object's points also move within its frame (``AnalyticObject.motion``,
+e.g. :class:`TwistUpperHalf`): its capture then carries exact ``next.*`` / ``prev.*`` channels. Pixel rays are ``world_from_camera @ K^-1 [u, v, 1]`` (z = 1 in the camera), so the
 ray parameter of a hit is its z-depth. :func:`closed_form_flow` gives the flow of any pixel from
 the exact hit point (float64, not the float32 depth files), to check the pipeline against.
 
@@ -79,11 +80,27 @@ class Box:
 
 
 @dataclass(frozen=True)
+class TwistUpperHalf:
+    """Non-rigid motion in the object's frame: the half above ``z = 0`` turns about the object's z
+    axis by ``rate`` radians per frame, the lower half moves rigidly with the object. On a shape
+    symmetric about that axis (a sphere centred on it) the surface stays where it is, only its
+    points move: depth is the rigid shape's, the flow is not."""
+    rate: float
+
+    def move(self, points_obj: np.ndarray, frame0: int, frame1: int) -> np.ndarray:
+        """Points (N, 3) of the surface in the object's frame at ``frame0`` -> where the same
+        material points are, in the object's frame at ``frame1``."""
+        turned = points_obj @ rot_z(self.rate * (frame1 - frame0)).T
+        return np.where(points_obj[:, 2:3] > 0, turned, points_obj)
+
+
+@dataclass(frozen=True)
 class AnalyticObject:
     instance_id: int
     class_id: int
     shape: object
     poses: tuple          # world_from_object per frame; None = the object does not exist then
+    motion: object = None  # None = rigid; else non-rigid: ``motion.move(points_obj, frame0, frame1)``
 
 
 @dataclass(frozen=True)
@@ -115,6 +132,30 @@ def _hit(shape, world_from_shape, o, d):
         return shape.intersect(o, d)
     s_from_w = invert_pose(world_from_shape)
     return shape.intersect(transform_points(s_from_w, o), d @ s_from_w[:3, :3].T)
+
+
+def surface_points(scene: AnalyticScene, camera: str, frame: int, ob: AnalyticObject):
+    """Exact hit points (H, W, 3) float64 of ``ob`` at ``frame`` in its own frame (NaN = no hit)."""
+    o, d, cam = _rays(scene, camera, frame)
+    s_from_w = invert_pose(ob.poses[frame])
+    o_s, d_s = transform_points(s_from_w, o), d @ s_from_w[:3, :3].T
+    t = ob.shape.intersect(o_s, d_s)
+    pts = np.where(np.isfinite(t)[:, None], o_s + np.where(np.isfinite(t), t, 0)[:, None] * d_s, np.nan)
+    return pts.reshape(cam.shape + (3,))
+
+
+def motion_channels(scene: AnalyticScene, camera: str, frame: int, ob: AnalyticObject) -> dict:
+    """The capture's per-pixel motion of a non-rigid ``ob`` at ``frame``: ``{'next': (H, W, 3)
+    float32, 'prev': ...}`` for the neighbouring frames where the object exists (0 = no hit)."""
+    pts = surface_points(scene, camera, frame, ob)
+    hit = np.isfinite(pts[..., 0])
+    out = {}
+    for which, other in (("next", frame + 1), ("prev", frame - 1)):
+        if 0 <= other < scene.n_frames and ob.poses[other] is not None:
+            moved = np.zeros(pts.shape)
+            moved[hit] = ob.motion.move(pts[hit], frame, other)
+            out[which] = moved.astype(np.float32)
+    return out
 
 
 def cast(scene: AnalyticScene, camera: str, frame: int):
@@ -162,8 +203,10 @@ class AnalyticCapture(InMemoryCapture):
                 inst[front] = oid
             z = lambda a: np.where(np.isfinite(a), a, 0).astype(np.float32)
             objects = {}
+            by_id = {ob.instance_id: ob for ob in self.scene.objects}
             for oid, t in objs.items():
-                od = ObjectDepth(oid, 0, 0, z(t)).tight()
+                motion = {} if by_id[oid].motion is None else motion_channels(self.scene, camera, i, by_id[oid])
+                od = ObjectDepth(oid, 0, 0, z(t), motion.get("next"), motion.get("prev")).tight()
                 if od is not None:
                     objects[oid] = od
             self.frames_by_camera[(frame, camera)] = CameraFrame(
@@ -190,7 +233,12 @@ def closed_form_flow(scene: AnalyticScene, camera: str, frame0: int, frame1: int
     ok = np.zeros(o.shape[0], bool)
     if move is not None and hit.any():
         x_world = o[hit] + t[hit, None] * d[hit]
-        x_cam1 = transform_points(invert_pose(scene.camera_poses[camera][frame1]), transform_points(move, x_world))
+        if surface is not None and ob.motion is not None:     # non-rigid: each point's own motion
+            x_obj = transform_points(invert_pose(ob.poses[frame0]), x_world)
+            moved_world = transform_points(ob.poses[frame1], ob.motion.move(x_obj, frame0, frame1))
+        else:
+            moved_world = transform_points(move, x_world)
+        x_cam1 = transform_points(invert_pose(scene.camera_poses[camera][frame1]), moved_world)
         u1, v1, z1 = project(x_cam1, scene.cameras[camera].K)
         us, vs = pixel_grid(0, 0, cam.width, cam.height)
         flow[hit, 0] = u1 - us.ravel()[hit]
@@ -271,5 +319,6 @@ def random_street(seed: int, width: int = 160, height: int = 120, n_frames: int 
                          background=background, objects=tuple(objects), n_frames=n_frames, sequence=sequence)
 
 
-__all__ = ["AnalyticCapture", "AnalyticObject", "AnalyticScene", "Box", "Plane", "Sphere", "camera_pose",
-           "cast", "closed_form_flow", "default_capture", "default_scene", "pose", "random_street", "rot_x"]
+__all__ = ["AnalyticCapture", "AnalyticObject", "AnalyticScene", "Box", "Plane", "Sphere", "TwistUpperHalf",
+           "camera_pose", "cast", "closed_form_flow", "default_capture", "default_scene", "motion_channels", "pose",
+           "random_street", "rot_x", "surface_points"]

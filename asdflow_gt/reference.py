@@ -4,6 +4,12 @@ Every object is handled on full-frame arrays (its depth pasted into an H x W fra
 unprojected, moved and projected with the three pure functions of :mod:`geometry`). It is slow by
 design and shares no code with :mod:`flow` beyond those functions and the stratification, so the
 tests that hold the two equal check the crop, window and composition logic of the fast path.
+
+A non-rigid object (per-pixel ``next.*`` / ``prev.*`` in its capture file) is moved the obvious
+way too: its points pasted into H x W x 3 arrays, every pixel moved by
+``camera1_from_world @ world_from_object(t1)`` and projected; where its visible pixels' full-scene
+depth disagrees with its own depth, or a visible pixel lies outside its mask, the standard flow is
+invalid (no motion is known there).
 """
 from __future__ import annotations
 
@@ -11,7 +17,8 @@ import numpy as np
 
 from .capture.records import CaptureSource
 from .flow import folded_transform
-from .geometry import pixel_grid, project, transform_points, unproject
+from .capture.rules import depth_agrees
+from .geometry import invert_pose, pixel_grid, project, transform_points, unproject
 from .stratify import Footprint, stratify
 
 
@@ -21,6 +28,18 @@ def _dense_flow(depth, K0, K1, T):
     p1 = transform_points(T, unproject(us.ravel(), vs.ravel(), depth.ravel(), K0))
     u1, v1, z1 = project(p1, K1)
     ok = (z1 > 0) & (depth.ravel() > 0)
+    du = np.where(ok, u1 - us.ravel(), 0).reshape(H, W)
+    dv = np.where(ok, v1 - vs.ravel(), 0).reshape(H, W)
+    return du, dv, ok.reshape(H, W), np.where(ok, z1, 0).reshape(H, W), u1.reshape(H, W), v1.reshape(H, W)
+
+
+def _dense_points_flow(points, mask, K1, cam1_from_object1):
+    """Flow of every pixel of a full-frame (H, W, 3) array of object points at t+1 (mask: (H, W))."""
+    H, W = mask.shape
+    us, vs = pixel_grid(0, 0, W, H)
+    p1 = transform_points(cam1_from_object1, np.where(mask[..., None], points, 0).reshape(-1, 3).astype(np.float64))
+    u1, v1, z1 = project(p1, K1)
+    ok = (z1 > 0) & mask.ravel()
     du = np.where(ok, u1 - us.ravel(), 0).reshape(H, W)
     dv = np.where(ok, v1 - vs.ravel(), 0).reshape(H, W)
     return du, dv, ok.reshape(H, W), np.where(ok, z1, 0).reshape(H, W), u1.reshape(H, W), v1.reshape(H, W)
@@ -39,12 +58,20 @@ def dense_layers(source: CaptureSource, frame0: str, frame1: str, camera: str, *
     out.update({"M0.u": du, "M0.v": dv, "M0.mask": cf0.background > 0, "M0.valid": ok})
 
     transforms = {0: folded_transform(wc0, wc1)}
-    frames = {}
+    frames, moved = {}, {}
+    order = list(source.info.frames)
+    step = order.index(frame1) - order.index(frame0)
     for oid, od in cf0.objects.items():
         full = np.zeros((H, W), np.float32)
         x0, y0, x1, y1 = od.window
         full[y0:y1, x0:x1] = od.depth
-        if oid in p1.objects:
+        points = od.next_points if step == 1 else od.prev_points if step == -1 else None
+        if oid in p1.objects and points is not None:
+            pts = np.zeros((H, W, 3), np.float32)
+            pts[y0:y1, x0:x1] = points
+            moved[oid] = _dense_points_flow(pts, full > 0, K1, invert_pose(wc1) @ p1.objects[oid].world_from_object)
+            frames[oid] = (full,) + moved[oid][:3]
+        elif oid in p1.objects:
             transforms[oid] = folded_transform(wc0, wc1, p0.objects[oid].world_from_object,
                                                p1.objects[oid].world_from_object)
             frames[oid] = (full,) + _dense_flow(full, K0, K1, transforms[oid])[:3]
@@ -57,9 +84,16 @@ def dense_layers(source: CaptureSource, frame0: str, frame1: str, camera: str, *
     far = np.where(cf1.depth > 0, cf1.depth, np.inf).astype(np.float64)
     for sid in np.unique(cf0.instance):
         sel = (cf0.instance == sid) & (cf0.depth > 0)
-        if int(sid) not in transforms:
+        if int(sid) in moved:         # non-rigid: its own points, where the visible surface is the object's
+            obj = frames[int(sid)][0]
+            known = sel & (obj > 0) & depth_agrees(cf0.depth, obj)
+            du, dv, ok, z1, u1, v1 = moved[int(sid)]
+            ok = ok & known
+            du, dv, z1 = np.where(ok, du, 0), np.where(ok, dv, 0), np.where(ok, z1, 0)
+        elif int(sid) not in transforms:
             continue
-        du, dv, ok, z1, u1, v1 = _dense_flow(np.where(sel, cf0.depth, 0), K0, K1, transforms[int(sid)])
+        else:
+            du, dv, ok, z1, u1, v1 = _dense_flow(np.where(sel, cf0.depth, 0), K0, K1, transforms[int(sid)])
         fu[sel], fv[sel], fok[sel] = du[sel], dv[sel], ok[sel]
         inside = sel & ok & (u1 >= -0.5) & (u1 < W - 0.5) & (v1 >= -0.5) & (v1 < H - 0.5)
         xa = np.clip(np.floor(np.where(inside, u1, 0)).astype(int), 0, W - 1)

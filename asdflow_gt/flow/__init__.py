@@ -3,7 +3,9 @@
 Each surface S (an object, or the static world for the background) has one folded transform
 ``cam1_from_cam0 = camera1_from_world @ world_from_S(t1) @ S_from_world(t0) @ world_from_camera0``
 computed once; flow at a pixel p with depth d is ``pi(K1 cam1_from_cam0 d K0^-1 p~) - p``, valid
-where the moved point has z > 0. Work is done only on each object's crop (its amodal bounding
+where the moved point has z > 0. A non-rigid object (its capture carries ``next.*`` / ``prev.*``)
+moves each pixel's own point instead: ``X1 = camera1_from_world @ world_from_S(t1) @ next(p)``
+(``prev`` when frame1 is the previous listed frame); any other pair of frames is undefined for it. Work is done only on each object's crop (its amodal bounding
 box), never on a full-frame array per object; the only full-frame arrays are the output layers.
 
 ``full.noc``: the moved point lands inside the image (pixel centres at 0 .. W-1, the image
@@ -42,6 +44,15 @@ class FlowOptions:
         check_overflow(self.overflow)
         if self.min_visible_pixels < 0:
             raise ValueError("min_visible_pixels must be >= 0")
+
+
+def _motion_of(source: CaptureSource, frame0: str, frame1: str) -> str | None:
+    """Which per-pixel motion of a non-rigid object moves frame0's pixels to frame1: 'next' when
+    frame1 is the next listed frame, 'prev' when it is the previous one, else None (undefined)."""
+    frames = source.info.frames
+    if frame0 not in frames or frame1 not in frames:
+        return None
+    return {1: "next", -1: "prev"}.get(frames.index(frame1) - frames.index(frame0))
 
 
 def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str, *,
@@ -85,7 +96,8 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
     wc1 = poses1.world_from_camera[camera]
     K1 = cf1.intrinsics.K
     channels, background = background_layer(cf0, poses0, wc1, K1, buffers)
-    objects = object_flows(cf0, poses0, poses1, wc1, K1)
+    objects = object_flows(cf0, poses0, poses1, wc1, K1, _motion_of(source, frame0, frame1),
+                           f"sequence {source.info.sequence}, camera {camera}, frame {frame0} -> {frame1}")
     channels.update(full_layer(cf0, background, objects, max_depth_2x2(cf1.depth, buffers), poses0, poses1,
                                 wc1, K1, options, buffers))
     participants = [o for o in objects if int(o.visible.sum()) >= max(options.min_visible_pixels, 0)]

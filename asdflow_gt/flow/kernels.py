@@ -1,5 +1,6 @@
 """The flow kernels: one folded rigid transform per surface, applied to a window of pixels
-(unproject -> move -> reproject), the 2x2 depth bound at t+1 and the occlusion test (``noc``).
+(unproject -> move -> reproject); the per-pixel motion of a non-rigid surface (its points at t+1,
+reprojected); the 2x2 depth bound at t+1 and the occlusion test (``noc``).
 
 Pixels are integer pixel centres (OpenCV); depth is planar z, float32 metres, 0 = no surface.
 """
@@ -95,6 +96,31 @@ def window_flow(depth: np.ndarray, x0: int, y0: int, K0, K1, cam1_from_cam0, out
     return WindowFlow(x0, y0, du, dv, ok, z1)
 
 
+def points_flow(points: np.ndarray, mask: np.ndarray, x0: int, y0: int, K1, cam1_from_object1) -> WindowFlow:
+    """Flow of a non-rigid surface over a window (h, w) at (x0, y0): ``points`` (h, w, 3) float32
+    metres are the surface points rendered at each pixel, in the object's frame at t+1 (the
+    capture's ``next.*`` or ``prev.*``); ``cam1_from_object1`` = ``camera1_from_world @
+    world_from_object(t1)``. The moved point is ``cam1_from_object1 . points(p)``, its flow
+    ``pi(K1 X) - p``, ok where ``mask`` and z > 0. Only the mask's pixels are computed (float64):
+    ``K1 R`` and ``K1 t`` are folded once, so a pixel costs one 3x3 product and a division."""
+    h, w = mask.shape
+    du, dv, z1 = (np.zeros((h, w), np.float32) for _ in range(3))
+    ok = np.zeros((h, w), bool)
+    rows, cols = nonzero(mask)
+    if rows.size:
+        R, t = cam1_from_object1[:3, :3], cam1_from_object1[:3, 3]
+        A, b = K1 @ R, K1 @ t
+        q = points[rows, cols].astype(np.float64) @ A.T
+        q += b
+        good = q[:, 2] > 0
+        r, c, q = rows[good], cols[good], q[good]
+        ok[r, c] = True
+        z1[r, c] = q[:, 2]
+        du[r, c] = q[:, 0] / q[:, 2] - (c + x0)
+        dv[r, c] = q[:, 1] / q[:, 2] - (r + y0)
+    return WindowFlow(x0, y0, du, dv, ok, z1)
+
+
 def nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.nonzero`` of a 2-D mask, skipping the scan when nothing is set (the usual case)."""
     if not mask.any():
@@ -147,5 +173,5 @@ def noc_map(du: np.ndarray, dv: np.ndarray, z1: np.ndarray, ok: np.ndarray, dmax
 
 
 
-__all__ = ["WindowFlow", "folded_transform", "max_depth_2x2", "noc_map", "nonzero", "rigid_flow",
+__all__ = ["WindowFlow", "folded_transform", "max_depth_2x2", "noc_map", "nonzero", "points_flow", "rigid_flow",
            "window_flow"]

@@ -1,5 +1,13 @@
 """The layers of a sample from its surfaces' flows: background (M0), standard (``full``, the
-visible surface) and one occlusion level (M1..M7)."""
+visible surface) and one occlusion level (M1..M7).
+
+A rigid object moves with one folded transform (:func:`.kernels.window_flow`); a non-rigid one
+(its capture file carries ``next.*`` / ``prev.*``) with its own point per pixel
+(:func:`.kernels.points_flow`), over its whole amodal mask, for the level layers and for its
+visible pixels in ``full``. A visible pixel of a non-rigid object whose full-scene depth disagrees
+with the object's (or that lies outside its amodal mask) has no known motion: it is invalid in
+``full`` (a rigid object's is recomputed from the full-scene depth).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -11,7 +19,9 @@ from ..capture.records import CameraFrame, FramePoses
 from ..capture.rules import DEPTH_ABS_TOL, DEPTH_REL_TOL, depth_agrees
 from ..schema import LEVEL_FIELDS
 from .buffers import BLOCK_PIXELS, SampleBuffers
-from .kernels import WindowFlow, folded_transform, noc_map, nonzero, rigid_flow, window_flow
+from ..errors import InputError
+from ..geometry import invert_pose
+from .kernels import WindowFlow, folded_transform, noc_map, nonzero, points_flow, rigid_flow, window_flow
 
 if TYPE_CHECKING:
     from . import FlowOptions
@@ -26,6 +36,7 @@ class ObjectFlow:
     flow: WindowFlow
     depth: np.ndarray
     has_pose_t1: bool
+    per_pixel: bool = False       # moved by its per-pixel points (non-rigid), not the folded transform
 
     @property
     def x0(self):
@@ -36,23 +47,40 @@ class ObjectFlow:
         return self.flow.y0
 
 
-def object_flows(cf0: CameraFrame, poses0: FramePoses, poses1: FramePoses, world_from_cam1, K1):
-    """Amodal flow of every object, on its crop only, one folded transform per object."""
+def object_flows(cf0: CameraFrame, poses0: FramePoses, poses1: FramePoses, world_from_cam1, K1,
+                 motion: str | None = None, where: str = ""):
+    """Amodal flow of every object, on its crop only: one folded transform per rigid object, the
+    per-pixel points ``motion`` (``'next'`` for the next listed frame, ``'prev'`` for the previous
+    one, None for any other pair) of a non-rigid one. A non-rigid object with a pose at t+1 but
+    without those points is an :class:`InputError` (its flow is undefined); ``where`` names the
+    sample in that message."""
     out = []
     wc0 = poses0.world_from_camera[cf0.camera]
+    cam1_from_world = None
     for oid, od in cf0.objects.items():
         pose0, pose1 = poses0.objects[oid], poses1.objects.get(oid)
         h, w = od.depth.shape
         x0, y0 = od.x0, od.y0
         mask = od.mask
         visible = (cf0.instance[y0:y0 + h, x0:x0 + w] == oid) & mask
-        if pose1 is not None:
+        per_pixel = not od.rigid
+        if pose1 is not None and per_pixel:
+            points = od.motion(motion) if motion is not None else None
+            if points is None:
+                have = [k for k in ("next", "prev") if od.motion(k) is not None]
+                need = f"{motion}.X/Y/Z" if motion else "the motion between adjacent frames only"
+                raise InputError(f"{where}: object {oid} moves per pixel ({'/'.join(have)}.X/Y/Z) but this pair "
+                                 f"needs {need}")
+            if cam1_from_world is None:
+                cam1_from_world = invert_pose(world_from_cam1)
+            wf = points_flow(points, mask, x0, y0, K1, cam1_from_world @ pose1.world_from_object)
+        elif pose1 is not None:
             T = folded_transform(wc0, world_from_cam1, pose0.world_from_object, pose1.world_from_object)
             wf = window_flow(od.depth, x0, y0, cf0.intrinsics.K, K1, T)
         else:
             z = np.zeros((h, w), np.float32)
             wf = WindowFlow(x0, y0, z, z, np.zeros((h, w), bool), z)
-        out.append(ObjectFlow(oid, pose0.class_id, mask, visible, wf, od.depth, pose1 is not None))
+        out.append(ObjectFlow(oid, pose0.class_id, mask, visible, wf, od.depth, pose1 is not None, per_pixel))
     return out
 
 
@@ -128,12 +156,12 @@ def full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0,
             continue
         if o is None:
             T = folded_transform(wc0, world_from_cam1)
-        elif o.has_pose_t1:
+        elif o.has_pose_t1 and not o.per_pixel:
             T = folded_transform(wc0, world_from_cam1, poses0.objects[o.instance_id].world_from_object,
                                  poses1.objects[o.instance_id].world_from_object)
-        else:
+        else:                    # no pose at t+1, or a non-rigid object's point is unknown here
             ok[rows, cols] = False
-            u[rows, cols] = v[rows, cols] = 0
+            u[rows, cols] = v[rows, cols] = z1[rows, cols] = 0
             continue
         du, dv, okk, _, _, zz = rigid_flow(cols.astype(np.float64), rows.astype(np.float64),
                                            depth[rows, cols], cf0.intrinsics.K, K1, T)

@@ -53,6 +53,8 @@ def sample_meta(parts: SampleParts) -> dict:
                  "valid_pixels": int(o.flow.ok[o.mask].sum()), "has_pose_t1": o.has_pose_t1,
                  "bbox": [int(o.x0 + xs.min()), int(o.y0 + ys.min()), int(o.x0 + xs.max()) + 1,
                           int(o.y0 + ys.max()) + 1]}
+        if o.per_pixel:
+            entry["motion"] = "per-pixel"        # rigid objects' entries are as before (no key)
         if o.instance_id not in taken:
             entry["excluded"] = f"fewer than min_visible_pixels={options.min_visible_pixels} visible pixels"
         elif o.instance_id in dropped:
