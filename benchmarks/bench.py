@@ -1,11 +1,13 @@
 """``make bench``: speed and size of each stage against what the machine allows, measured side by
 side in one run. Writes ``benchmarks/results.json`` and the table in ``BENCHMARKS.md``.
 
-    python benchmarks/bench.py [--quick] [--only flow,encode,decode,render,end_to_end]
+    python benchmarks/bench.py [--quick] [--only flow,nonrigid,encode,decode,render,end_to_end]
 
 Stages (see BENCHMARKS.md for the goals):
 - flow: ms per sample at 1920x1080 with 20 objects, against the memory floor (copying the bytes the
   stage must read and write) and the obvious dense version (full-frame arrays per object).
+- nonrigid: the flow stage on the same street with every object non-rigid (per-pixel next.*):
+  extra ns per non-rigid amodal pixel, and the two kernels' ns per pixel.
 - encode: bytes and ms per sample (EXR, lossless) against raw float32 bytes and np.savez_compressed;
   every layout (boxed, single-part) and compression (ZIP, ZSTD) on the street and on a 1080p town
   sample, each against the flow stage's time on the same sample.
@@ -107,6 +109,51 @@ def bench_flow(quick: bool) -> dict:
             "new_arrays_ms": round(new_med * 1e3, 1), "new_arrays_ratio_to_floor": round(new_med / floor, 2),
             "fresh_copy_ms": round(fresh * 1e3, 1), "ratio_to_fresh_copy": round(med / fresh, 2),
             "dense_ms": round(dense_t * 1e3, 1), "speedup_vs_dense": round(dense_t / med, 1)}
+
+
+def bench_nonrigid(quick: bool) -> dict:
+    """Cost per non-rigid pixel: the flow stage's 1080p street with every object rigid, then with
+    every object carrying per-pixel motion (next.*; the same camera frames otherwise), arrays
+    reused as in the pipeline. The difference over the non-rigid objects' amodal pixels is what a
+    non-rigid pixel costs beyond a rigid one; the rigid path's own cost per object pixel is the
+    time of the objects' rigid window flows over their pixels."""
+    import dataclasses
+    from asdflow_gt.analytic import TwistUpperHalf
+    from asdflow_gt.flow import SampleBuffers, compute_sample
+    from asdflow_gt.flow.kernels import folded_transform, points_flow, window_flow
+    sc = street_1080p()
+    rigid = AnalyticCapture(sc)
+    moving = AnalyticCapture(dataclasses.replace(sc, objects=tuple(dataclasses.replace(o, motion=TwistUpperHalf(0.2))
+                                                                   for o in sc.objects)))
+    out = {}
+    for name, cap in (("rigid", rigid), ("nonrigid", moving)):
+        cf0, cf1 = cap.camera_frame("000000", "front"), cap.camera_frame("000001", "front")
+        buffers = SampleBuffers()
+        run = lambda: compute_sample(cap, "000000", "000001", "front", cf0=cf0, cf1=cf1, buffers=buffers)
+        run()
+        out[name] = (timed(run, 3 if quick else 9)[0], cf0, cap)
+    amodal = int(sum(o.mask.sum() for o in out["nonrigid"][1].objects.values()))
+    cf0, cap = out["nonrigid"][1], out["nonrigid"][2]
+    p0, p1 = cap.poses("000000"), cap.poses("000001")
+    wc0, wc1 = p0.world_from_camera["front"], p1.world_from_camera["front"]
+    K = cf0.intrinsics.K
+
+    def kernels(per_pixel: bool):
+        for oid, od in cf0.objects.items():
+            if per_pixel:
+                points_flow(od.next_points, od.mask, od.x0, od.y0, K, np.linalg.inv(wc1) @ p1.objects[oid].world_from_object)
+            else:
+                window_flow(od.depth, od.x0, od.y0, K, K, folded_transform(wc0, wc1, p0.objects[oid].world_from_object,
+                                                                            p1.objects[oid].world_from_object))
+    k_nr = timed(lambda: kernels(True), 3 if quick else 9)[0]
+    k_r = timed(lambda: kernels(False), 3 if quick else 9)[0]
+    extra = out["nonrigid"][0] - out["rigid"][0]
+    return {"resolution": [1920, 1080], "objects": len(cf0.objects), "nonrigid_amodal_pixels": amodal,
+            "rigid_ms_per_sample": round(out["rigid"][0] * 1e3, 1),
+            "nonrigid_ms_per_sample": round(out["nonrigid"][0] * 1e3, 1),
+            "extra_ns_per_nonrigid_pixel": round(extra / amodal * 1e9, 1),
+            "points_kernel_ns_per_pixel": round(k_nr / amodal * 1e9, 1),
+            "rigid_kernel_ns_per_pixel": round(k_r / amodal * 1e9, 1)}
 
 
 def town_sample_1080p(seed: int = 3):
@@ -277,7 +324,7 @@ def bench_end_to_end(quick: bool) -> dict:
     return out
 
 
-STAGES = {"flow": bench_flow, "encode": bench_encode, "decode": bench_decode, "render": bench_render,
+STAGES = {"flow": bench_flow, "nonrigid": bench_nonrigid, "encode": bench_encode, "decode": bench_decode, "render": bench_render,
           "end_to_end": bench_end_to_end}
 
 
@@ -305,6 +352,13 @@ def table(r: dict) -> str:
                     f"**{f['ratio_to_floor']}x** (copy into new memory {f['fresh_copy_ms']} ms: "
                     f"{f['ratio_to_fresh_copy']}x); dense version {f['dense_ms']:.0f} ms: **{f['speedup_vs_dense']}x faster** "
                     f"| <= 3x floor; >= 10x dense | {ok(f['ratio_to_floor'] <= 3)}; {ok(f['speedup_vs_dense'] >= 10)} |")
+    nr = r.get("nonrigid", {})
+    if nr:
+        rows.append(f"| non-rigid objects (per-pixel next.*), the same street, {nr['objects']} objects, "
+                    f"{nr['nonrigid_amodal_pixels']:,} amodal px | {nr['nonrigid_ms_per_sample']} ms/sample: "
+                    f"**{nr['extra_ns_per_nonrigid_pixel']} ns per non-rigid pixel** more than rigid (kernel "
+                    f"{nr['points_kernel_ns_per_pixel']} ns/px) | all rigid {nr['rigid_ms_per_sample']} ms/sample "
+                    f"(rigid kernel {nr['rigid_kernel_ns_per_pixel']} ns/px) | (measured) | - |")
     if rd:
         rows.append(f"| per-object rendering, 1920x1080, {rd['objects_per_camera_frame']:.0f} objects per camera-frame | "
                     f"{rd['objects_ms_per_camera_frame']} ms per camera-frame for all objects | full-frame render per "

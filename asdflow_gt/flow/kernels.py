@@ -101,23 +101,32 @@ def points_flow(points: np.ndarray, mask: np.ndarray, x0: int, y0: int, K1, cam1
     metres are the surface points rendered at each pixel, in the object's frame at t+1 (the
     capture's ``next.*`` or ``prev.*``); ``cam1_from_object1`` = ``camera1_from_world @
     world_from_object(t1)``. The moved point is ``cam1_from_object1 . points(p)``, its flow
-    ``pi(K1 X) - p``, ok where ``mask`` and z > 0. Only the mask's pixels are computed (float64):
-    ``K1 R`` and ``K1 t`` are folded once, so a pixel costs one 3x3 product and a division."""
+    ``pi(K1 X) - p``, ok where ``mask`` and z > 0 (du, dv, z1 are 0 elsewhere). ``K1 R`` and
+    ``K1 t`` are folded once, so a pixel costs nine multiply-adds and a division (float64), in
+    row blocks whose scratch stays in cache."""
     h, w = mask.shape
-    du, dv, z1 = (np.zeros((h, w), np.float32) for _ in range(3))
-    ok = np.zeros((h, w), bool)
-    rows, cols = nonzero(mask)
-    if rows.size:
-        R, t = cam1_from_object1[:3, :3], cam1_from_object1[:3, 3]
-        A, b = K1 @ R, K1 @ t
-        q = points[rows, cols].astype(np.float64) @ A.T
-        q += b
-        good = q[:, 2] > 0
-        r, c, q = rows[good], cols[good], q[good]
-        ok[r, c] = True
-        z1[r, c] = q[:, 2]
-        du[r, c] = q[:, 0] / q[:, 2] - (c + x0)
-        dv[r, c] = q[:, 1] / q[:, 2] - (r + y0)
+    R, t = cam1_from_object1[:3, :3], cam1_from_object1[:3, 3]
+    A, b = K1 @ R, K1 @ t
+    du, dv, z1 = (np.empty((h, w), np.float32) for _ in range(3))
+    ok = np.empty((h, w), bool)
+    us = np.arange(x0, x0 + w, dtype=np.float64)
+    step = max(1, BLOCK_PIXELS // max(w, 1))
+    for r0 in range(0, h, step):
+        r1 = min(r0 + step, h)
+        P = points[r0:r1].astype(np.float64)
+        q = [P[..., 0] * A[i, 0] + P[..., 1] * A[i, 1] + P[..., 2] * A[i, 2] + b[i] for i in range(3)]
+        o = ok[r0:r1]
+        np.greater(q[2], 0, out=o)
+        o &= mask[r0:r1]
+        inv = np.divide(1.0, q[2], out=np.zeros_like(q[2]), where=o)
+        q[0] *= inv
+        q[0] -= us[None, :]
+        q[1] *= inv
+        q[1] -= np.arange(y0 + r0, y0 + r1, dtype=np.float64)[:, None]
+        bad = ~o
+        for src, dst in ((q[0], du), (q[1], dv), (q[2], z1)):
+            src[bad] = 0
+            np.copyto(dst[r0:r1], src, casting="same_kind")
     return WindowFlow(x0, y0, du, dv, ok, z1)
 
 
