@@ -168,8 +168,14 @@ def test_town_scenes_are_those_of_the_seed_forever():
     """The town's random draws happen in a fixed order: splitting ``town_scene`` into steps (or
     any later change) must give the very same scenes. Update these hashes only for an intended
     change of the town, which changes every rendered split."""
-    assert scene_hash(town_scene(7, n_frames=7, width=100, height=60)) == "d36066369041cb5b"
-    assert scene_hash(town_scene(3466196061, n_frames=7, width=100, height=60, density=0.3)) == "6a4ee9678114f31c"
+    # issue 18 made participants articulated (motion: articulated); with every object set back
+    # to rigid the scenes hash as before it ("d36066369041cb5b", "6a4ee9678114f31c"): same draws
+    import dataclasses
+    rigid = lambda s: dataclasses.replace(s, objects=tuple(dataclasses.replace(o, motion="rigid") for o in s.objects))
+    a = town_scene(7, n_frames=7, width=100, height=60)
+    b = town_scene(3466196061, n_frames=7, width=100, height=60, density=0.3)
+    assert scene_hash(a) == "f0d238c5783c8def" and scene_hash(rigid(a)) == "d36066369041cb5b"
+    assert scene_hash(b) == "f8cbdf25ac55eb16" and scene_hash(rigid(b)) == "6a4ee9678114f31c"
 
 
 def test_scene_io_is_the_home_of_files_and_hash_and_scene_re_exports_it(tmp_path):

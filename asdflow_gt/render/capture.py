@@ -17,6 +17,14 @@ Per camera and frame, with MSAA off (see :mod:`.backend`):
 
 Objects whose box is empty (out of view) are hidden in every pass of that view.
 
+Articulated objects (``SceneObject.motion == 'articulated'``): each piece that turns relative to
+the object (:func:`.meshes.articulated_parts`: limbs, wheels) is a node of its own, posed at
+``world_from_object @ item_from_part(distance)``, and every piece has plane ids of its own. Their
+object pass is an id pass of the object alone (same shader, so the same depth), whose plane ids
+tell the piece at every pixel: the pixel's point, unprojected and taken into the object's frame, is
+moved with its piece's transform to the previous and next frame, which gives the capture's
+``prev.*`` / ``next.*`` exactly (the piece is rigid), with no separate attribute pass.
+
 Near plane: the depth-buffer error grows as z^2 / znear, so each view uses the largest znear that
 clips nothing in view: ``margin * D * cos(a)``, with D the distance from the camera centre to the
 nearest bounding box of any item and a the angle between the optical axis and the image corner
@@ -25,6 +33,7 @@ lies beyond the farthest bounding-box corner. All passes of one view share these
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections import defaultdict
@@ -37,16 +46,16 @@ from .. import __version__
 from ..capture.records import (CameraFrame, CaptureInfo, FramePoses, InMemoryCapture, ObjectDepth,
                                ObjectPose)
 from ..errors import InputError
-from ..geometry import invert_pose, project, transform_points
+from ..geometry import invert_pose, project, transform_points, unproject
 from .backend import NodeSpec, PrimitiveSpec, SceneRenderer, View, id_colors
-from .meshes import hull_points, part_material, shape_parts
+from .meshes import articulated_parts, hull_points, part_material, shape_parts
 from .scene import CLASS_IDS, PARTICIPANT_CLASSES, SKY_ID, Scene
 from .scene_io import scene_hash
 
 log = logging.getLogger(__name__)
 
 __all__ = ["MAX_PLANES", "CropComparison", "RenderOptions", "RenderedSequence", "SceneNodes", "capture_info",
-           "compare_crop", "near_far", "plane_groups", "projected_bbox", "render_capture", "scene_nodes"]
+           "compare_crop", "moved_points", "near_far", "plane_groups", "projected_bbox", "render_capture", "scene_nodes"]
 
 #: plane ids are 24-bit colours of the id pass
 MAX_PLANES = (1 << 24) - 1
@@ -187,12 +196,22 @@ class SceneNodes:
     groups of each item (1, 2, ...; background items first, then objects in scene order).
     ``instance_lut``/``semantic_lut``: plane id -> instance id (uint32, 0 = background) / semantic
     id (uint16, index 0 = sky). ``background_boxes`` (N, 2, 3): world bounding box of each
-    background item. ``hulls``: instance id -> (vertices, edges) of the object's mesh."""
+    background item. ``hulls``: instance id -> (vertices, edges) of the object's mesh (of its
+    static pieces, for an articulated object).
+
+    Articulated objects also have ``("obj", id, k)`` / ``("obj_ids", id, k)`` for their moving
+    piece k = 1, 2, ...: ``joints`` (id -> the pieces' :class:`~.meshes.Joint`), ``part_hulls``
+    (id -> (vertices, edges) per piece, relative to its pivot, as its nodes' vertices) and ``part_lut`` (plane id -> piece, 0 = a
+    static piece). ``object_keys``: id -> (visible node keys, id node keys) of every object."""
     nodes: tuple
     instance_lut: np.ndarray
     semantic_lut: np.ndarray
     background_boxes: np.ndarray
     hulls: dict
+    object_keys: dict = field(default_factory=dict)
+    joints: dict = field(default_factory=dict)
+    part_hulls: dict = field(default_factory=dict)
+    part_lut: np.ndarray | None = None
 
 
 class _PlaneIds:
@@ -200,17 +219,19 @@ class _PlaneIds:
     instance and semantic id of each (index 0: sky)."""
 
     def __init__(self):
-        self.instance, self.semantic = [0], [SKY_ID]
+        self.instance, self.semantic, self.part = [0], [SKY_ID], [0]
         self.next_id = 1
 
-    def colors(self, vertices: np.ndarray, instance_id: int, semantic_id: int) -> np.ndarray:
-        """Per-vertex id colours (3 M, 3) float32 of an item's flat-shaded ``vertices`` (3 M, 3)."""
+    def colors(self, vertices: np.ndarray, instance_id: int, semantic_id: int, part: int = 0) -> np.ndarray:
+        """Per-vertex id colours (3 M, 3) float32 of an item's flat-shaded ``vertices`` (3 M, 3);
+        ``part``: the moving piece of an articulated object they belong to (0 = none)."""
         groups = plane_groups(vertices)
         n = int(groups.max()) + 1
         if self.next_id + n > MAX_PLANES:
             raise InputError(f"the scene has more than {MAX_PLANES} planar faces; the id pass holds 24 bits")
         self.instance.extend([instance_id] * n)
         self.semantic.extend([semantic_id] * n)
+        self.part.extend([part] * n)
         colors = id_colors(np.repeat(self.next_id + groups, 3))
         self.next_id += n
         return colors
@@ -241,20 +262,50 @@ def _background_nodes(scene: Scene, planes: _PlaneIds) -> tuple[list, list]:
     return nodes, boxes
 
 
-def _object_nodes(ob, planes: _PlaneIds) -> tuple[NodeSpec, NodeSpec, tuple]:
-    """The ``("obj", id)`` and ``("obj_ids", id)`` nodes of one object, at its first pose, and its hull."""
-    parts = shape_parts(ob.shape, ob.material)
-    pose = ob.trajectory.pose(ob.trajectory.waypoints[0].t)
+def _piece_nodes(key: tuple, parts, ob, pose, planes: _PlaneIds, part: int = 0) -> tuple[NodeSpec, NodeSpec]:
+    """The visible and id nodes (keys ``("obj", *key)``, ``("obj_ids", *key)``) of mesh ``parts``."""
     prims = []
-    for part in parts:
-        mat = part_material(part.role, ob.material)
-        prims.append(PrimitiveSpec(part.vertices, part.normals, part.faces, part.uv,
-                                   (mat.texture, mat.seed), None, mat.color))
+    for p in parts:
+        mat = part_material(p.role, ob.material)
+        prims.append(PrimitiveSpec(p.vertices, p.normals, p.faces, p.uv, (mat.texture, mat.seed), None, mat.color))
     v = np.concatenate([p.vertices for p in parts])
     ids = _merged([(v, np.concatenate([p.normals for p in parts]), np.concatenate([p.uv for p in parts]),
-                    planes.colors(v, ob.instance_id, ob.class_id))])
-    return (NodeSpec(("obj", ob.instance_id), tuple(prims), pose), NodeSpec(("obj_ids", ob.instance_id), (ids,), pose),
-            hull_points(parts))
+                    planes.colors(v, ob.instance_id, ob.class_id, part))])
+    return NodeSpec(("obj",) + key, tuple(prims), pose), NodeSpec(("obj_ids",) + key, (ids,), pose)
+
+
+def _object_nodes(ob, planes: _PlaneIds) -> tuple[list, tuple, tuple]:
+    """The nodes of one object at its first pose (``("obj", id)``, ``("obj_ids", id)``, and those
+    of each moving piece of an articulated object), its hull and its moving pieces
+    ((Joint, hull) each; none for a rigid object)."""
+    pose = ob.trajectory.pose(ob.trajectory.waypoints[0].t)
+    static, moving = (articulated_parts(ob.shape, ob.material) if ob.motion == "articulated"
+                      else (shape_parts(ob.shape, ob.material), ()))
+    nodes = list(_piece_nodes((ob.instance_id,), static, ob, pose, planes))
+    pieces = []
+    for k, (joint, parts) in enumerate(moving, start=1):
+        # a piece's vertices relative to its pivot: its node then sits at the pivot, and the draw
+        # order (far to near by node position) never ties it with the object's other nodes, which
+        # would leave the winner of an exact depth tie (where pieces meet) to chance
+        pivot = np.asarray(joint.pivot, np.float32)
+        local = tuple(dataclasses.replace(p, vertices=p.vertices - pivot) for p in parts)
+        nodes += _piece_nodes((ob.instance_id, k), local, ob, pose, planes, part=k)
+        pieces.append((joint, hull_points(local)))
+    return nodes, hull_points(static), tuple(pieces)
+
+
+def moved_points(points_obj: np.ndarray, part: np.ndarray, joints: tuple, distance0: float,
+                 distance1: float) -> np.ndarray:
+    """Points (N, 3) float64 of an articulated object, in its frame, at distance0 (travelled) ->
+    where the same points of its pieces are at distance1: piece ``part[i]`` (0 = static, k = the
+    k-th of ``joints``) turns by ``item_from_part(distance1) @ part_from_item(distance0)``."""
+    out = np.array(points_obj, np.float64)
+    for k, joint in enumerate(joints, start=1):
+        sel = part == k
+        if sel.any():
+            move = joint.item_from_part(distance1) @ invert_pose(joint.item_from_part(distance0))
+            out[sel] = transform_points(move, out[sel])
+    return out
 
 
 def scene_nodes(scene: Scene) -> SceneNodes:
@@ -262,12 +313,17 @@ def scene_nodes(scene: Scene) -> SceneNodes:
     background items first, then the objects in scene order."""
     planes = _PlaneIds()
     nodes, boxes = _background_nodes(scene, planes)
-    hulls = {}
+    hulls, keys, joints, part_hulls = {}, {}, {}, {}
     for ob in scene.objects:
-        node, id_node, hulls[ob.instance_id] = _object_nodes(ob, planes)
-        nodes += [node, id_node]
+        obj_nodes, hulls[ob.instance_id], pieces = _object_nodes(ob, planes)
+        nodes += obj_nodes
+        keys[ob.instance_id] = (tuple(n.key for n in obj_nodes[0::2]), tuple(n.key for n in obj_nodes[1::2]))
+        if pieces:
+            joints[ob.instance_id] = tuple(j for j, _ in pieces)
+            part_hulls[ob.instance_id] = tuple(h for _, h in pieces)
     return SceneNodes(tuple(nodes), np.asarray(planes.instance, np.uint32), np.asarray(planes.semantic, np.uint16),
-                      np.stack(boxes) if boxes else np.zeros((0, 2, 3)), hulls)
+                      np.stack(boxes) if boxes else np.zeros((0, 2, 3)), hulls, keys, joints, part_hulls,
+                      np.asarray(planes.part, np.uint16))
 
 
 def capture_info(scene: Scene) -> CaptureInfo:
@@ -345,6 +401,25 @@ def _check_inside(od: ObjectDepth, box, W: int, H: int, where: str) -> None:
                            f"the projected bounding box is too small")
 
 
+def _item_from_piece(joint, distance: float) -> np.ndarray:
+    """(4, 4): a moving piece's node coordinates (relative to its pivot) -> the item's, after
+    ``distance`` metres travelled."""
+    m = joint.item_from_part(distance).copy()
+    m[:3, 3] += m[:3, :3] @ np.asarray(joint.pivot, np.float64)
+    return m
+
+
+def _swept(nodes: SceneNodes, oid: int) -> list:
+    """Corners of the box that each moving piece of an articulated object stays in, whatever its
+    angle (the ball about its pivot through its farthest vertex); none for a rigid object."""
+    out = []
+    for joint, (pts, _) in zip(nodes.joints.get(oid, ()), nodes.part_hulls.get(oid, ())):
+        c = np.asarray(joint.pivot)
+        r = float(np.linalg.norm(pts, axis=1).max())
+        out.append(_corners(np.stack([c - r, c + r])))
+    return out
+
+
 class _CaptureRun:
     """One :func:`render_capture`: the scene's renderer, the capture being filled and the
     statistics, with one method per step (scene setup, a frame's poses, a view's passes)."""
@@ -357,7 +432,9 @@ class _CaptureRun:
         light = scene.lighting
         self.renderer = SceneRenderer(sn.nodes, sky_color=light.sky_color, ambient=light.ambient,
                                       sun_direction=light.sun_direction, sun_intensity=light.sun_intensity)
-        self.obj_corners = {k: _corners(v[0]) for k, v in sn.hulls.items()}
+        self.obj_corners = {k: _corners(np.concatenate([v[0]] + _swept(sn, k))) for k, v in sn.hulls.items()}
+        self.objects = {ob.instance_id: ob for ob in scene.objects}
+        self.part_poses: dict = {}     # articulated id -> item_from_part of each piece at the current frame
         self.class_of = {ob.instance_id: ob.class_id for ob in scene.objects}
         self.bg_vis, self.bg_ids = (["bg"], ["bg_ids"]) if scene.background else ([], [])
         self.timer.seconds["build_scene"] = time.perf_counter() - t0
@@ -369,14 +446,24 @@ class _CaptureRun:
 
     # -- per frame -------------------------------------------------------------------------------
     def place_objects(self, t: float) -> dict:
-        """Move every object existing at time ``t`` (both its nodes); their ``world_from_object``."""
+        """Move every object existing at time ``t`` (all its nodes, each moving piece turned by
+        the distance travelled); their ``world_from_object``."""
         obj_poses = {}
+        self.part_poses = {}
         for ob in self.scene.objects:
             pose = ob.trajectory.pose(t)
             if pose is not None:
-                obj_poses[ob.instance_id] = pose
-                self.renderer.set_pose(("obj", ob.instance_id), pose)
-                self.renderer.set_pose(("obj_ids", ob.instance_id), pose)
+                oid = ob.instance_id
+                obj_poses[oid] = pose
+                self.renderer.set_pose(("obj", oid), pose)
+                self.renderer.set_pose(("obj_ids", oid), pose)
+                joints = self.nodes.joints.get(oid, ())
+                if joints:
+                    d = ob.trajectory.distance(t)
+                    self.part_poses[oid] = [_item_from_piece(j, d) for j in joints]
+                    for k, m in enumerate(self.part_poses[oid], start=1):
+                        self.renderer.set_pose(("obj", oid, k), pose @ m)
+                        self.renderer.set_pose(("obj_ids", oid, k), pose @ m)
         return obj_poses
 
     def world_boxes(self, obj_poses: dict) -> np.ndarray:
@@ -401,18 +488,22 @@ class _CaptureRun:
         cam_from_world = invert_pose(view.world_from_camera)
         boxes = {}
         for oid, pose in obj_poses.items():
-            pts, edges = self.nodes.hulls[oid]
-            box = projected_bbox(pts, edges, cam_from_world @ pose, view.K, view.znear, view.width, view.height)
-            if box is not None:
-                boxes[oid] = box
+            pieces = [(self.nodes.hulls[oid], pose)]
+            pieces += [(h, pose @ m) for h, m in zip(self.nodes.part_hulls.get(oid, ()), self.part_poses.get(oid, ()))]
+            found = [b for (pts, edges), p in pieces if (b := projected_bbox(pts, edges, cam_from_world @ p, view.K,
+                                                                               view.znear, view.width, view.height))]
+            if found:
+                boxes[oid] = (min(b[0] for b in found), min(b[1] for b in found), max(b[2] for b in found),
+                              max(b[3] for b in found))
         return boxes
 
     def scene_passes(self, view: View, in_view: dict) -> tuple:
         """Plane ids (H, W) uint32 and depth of the id pass, rgb, empty-scene depth (the objects
         out of view hidden in all)."""
         r, timer = self.renderer, self.timer
-        id_keys = self.bg_ids + [("obj_ids", k) for k in in_view]
-        vis_keys = self.bg_vis + [("obj", k) for k in in_view]
+        keys = self.nodes.object_keys
+        id_keys = self.bg_ids + [key for k in in_view for key in keys[k][1]]
+        vis_keys = self.bg_vis + [key for k in in_view for key in keys[k][0]]
         if self.warm:
             r.show(id_keys)
             timer("warm_up", r.ids, view)
@@ -427,17 +518,23 @@ class _CaptureRun:
         background = timer("background", r.depth, view)
         return sid, depth, rgb, background
 
-    def object_passes(self, view: View, in_view: dict, where: str, *, compare: bool) -> dict:
+    def object_passes(self, view: View, in_view: dict, where: str, *, compare: bool, frame: int = 0,
+                      obj_poses: dict | None = None) -> dict:
         """Instance id -> :class:`ObjectDepth` (tight) of each object in view drawn alone in its
-        box; ``compare``: also against a full-frame render of it (``stats``)."""
+        box (with ``next_points`` / ``prev_points`` for an articulated one, at ``frame`` with
+        ``obj_poses``); ``compare``: also against a full-frame render of it (``stats``)."""
         r, timer = self.renderer, self.timer
         objects = {}
         for oid, box in in_view.items():
-            r.show([("obj_ids", oid)])
-            crop = timer("objects", r.depth, view.crop(*box))
+            r.show(self.nodes.object_keys[oid][1])
+            if oid in self.nodes.joints:
+                sid, crop = timer("objects", r.ids, view.crop(*box))
+                motion = self.piece_motion(oid, frame, obj_poses[oid], view, box, sid, crop)
+            else:
+                crop, motion = timer("objects", r.depth, view.crop(*box)), {}
             self.stats["crops"] += 1
             self.stats["crop_pixels"] += crop.size
-            od = ObjectDepth(oid, box[0], box[1], crop).tight()
+            od = ObjectDepth(oid, box[0], box[1], crop, motion.get("next"), motion.get("prev")).tight()
             if od is None:
                 continue
             _check_inside(od, box, view.width, view.height, where)
@@ -445,6 +542,30 @@ class _CaptureRun:
             if compare:
                 self.comparison.append(compare_crop(timer("objects_full_frame", r.depth, view), od))
         return objects
+
+    def piece_motion(self, oid: int, frame: int, pose: np.ndarray, view: View, box, sid: np.ndarray,
+                     crop: np.ndarray) -> dict:
+        """``{'next': (h, w, 3) float32, 'prev': ...}`` of an articulated object's crop (0 outside
+        its mask) for the neighbouring frames at which it exists: each pixel's point in the
+        object's frame, moved with its piece (from the plane ids ``sid``) by
+        :func:`moved_points`."""
+        ob, scene = self.objects[oid], self.scene
+        h, w = crop.shape
+        rows, cols = np.nonzero(crop > 0)
+        points_cam = unproject((cols + box[0]).astype(np.float64), (rows + box[1]).astype(np.float64),
+                               crop[rows, cols], view.K)
+        points_obj = transform_points(invert_pose(pose) @ view.world_from_camera, points_cam)
+        part = self.nodes.part_lut[sid[rows, cols]]
+        d0 = ob.trajectory.distance(scene.time(frame))
+        out = {}
+        for which, other in (("next", frame + 1), ("prev", frame - 1)):
+            if 0 <= other < scene.n_frames and ob.trajectory.pose(scene.time(other)) is not None:
+                moved = moved_points(points_obj, part, self.nodes.joints[oid], d0,
+                                     ob.trajectory.distance(scene.time(other)))
+                a = np.zeros((h, w, 3), np.float32)
+                a[rows, cols] = moved
+                out[which] = a
+        return out
 
     def render_camera(self, i: int, cam, wc: np.ndarray, obj_poses: dict, boxes: np.ndarray) -> None:
         """Every pass of camera ``cam`` at frame ``i``, into the capture and ``surfaces``."""
@@ -454,7 +575,8 @@ class _CaptureRun:
         view = self.view(intr, wc, boxes)
         in_view = self.in_view(view, obj_poses)
         sid, depth, rgb, background = self.scene_passes(view, in_view)
-        objects = self.object_passes(view, in_view, where, compare=self.options.compare_full_frame and i == 0)
+        objects = self.object_passes(view, in_view, where, compare=self.options.compare_full_frame and i == 0,
+                                     frame=i, obj_poses=obj_poses)
         sn = self.nodes
         if sid.max() >= len(sn.instance_lut):
             raise RuntimeError(f"{where}: the id pass returned an unknown plane id")

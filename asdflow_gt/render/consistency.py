@@ -1,8 +1,9 @@
 """Proof that the flow matches the rendered frames, computed for every rendered sequence.
 
 Depth consistency (per forward sample t -> t+1; a backward sample t+1 -> t is checked the same
-way): take the pixels p with ``full.noc = 1``, move their 3-D point with its surface's rigid motion
-into camera t+1 (predicted depth z1) and land at q = p + flow. Where the four pixels around q at
+way): take the pixels p with ``full.noc = 1``, move their 3-D point with its surface's motion into
+camera t+1 (predicted depth z1: the rigid motion of its surface, or for a non-rigid object the
+pixel's own point from the capture's ``next.*`` / ``prev.*``) and land at q = p + flow. Where the four pixels around q at
 t+1 all show the same plane as p (the renderer's plane ids: one planar face group of one object or
 background item), the depth rendered at t+1 is interpolated bilinearly in *inverse* depth there
 (exact on a plane: 1/z is affine in the pixel coordinates) and compared with z1: relative error
@@ -26,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..flow import folded_transform, rigid_flow
+from ..geometry import invert_pose, transform_points
 from ..sample import Sample
 
 __all__ = ["DEPTH_REL_TOL", "MAX_PHOTOMETRIC_RATIO", "MIN_FRACTION_WITHIN", "sample_consistency",
@@ -42,8 +44,18 @@ def _predicted(sample: Sample, cf0, cf1, poses0, poses1, rows, cols):
     wc0, wc1 = poses0.world_from_camera[camera], poses1.world_from_camera[camera]
     inst = cf0.instance[rows, cols]
     z1 = np.full(rows.shape, np.nan)
+    which = "next" if int(sample.meta["frame_target"]) > int(sample.meta["frame"]) else "prev"
     for oid in np.unique(inst):
         sel = inst == oid
+        od = cf0.objects.get(int(oid))
+        points = None if od is None else od.motion(which)
+        if points is not None:        # non-rigid: the pixel's own point at t+1 (its flow is invalid off the crop)
+            r, c = rows[sel] - od.y0, cols[sel] - od.x0
+            inside = (r >= 0) & (c >= 0) & (r < points.shape[0]) & (c < points.shape[1])
+            p1 = transform_points(invert_pose(wc1) @ poses1.objects[int(oid)].world_from_object,
+                                  points[np.where(inside, r, 0), np.where(inside, c, 0)].astype(np.float64))
+            z1[sel] = np.where(inside, p1[:, 2], np.nan)
+            continue
         if oid == 0:
             T = folded_transform(wc0, wc1)
         else:
@@ -82,6 +94,11 @@ def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.nd
     z1 = _predicted(sample, cf0, cf1, poses0, poses1, rows[same], cols[same])
     z_interp = 1.0 / inv[same]
     rel = np.abs(z1 - z_interp) / z_interp
+    ids = cf0.instance[rows[same], cols[same]]
+    class_of = np.zeros(int(ids.max(initial=0)) + 1, np.int64)
+    for oid in np.unique(ids[ids > 0]):
+        class_of[oid] = poses0.objects[int(oid)].class_id
+    classes = class_of[ids]          # class id of each compared pixel, 0 = background
 
     # instance agreement at the nearest pixel
     xr, yr = np.rint(qx).astype(np.int64), np.rint(qy).astype(np.int64)
@@ -98,7 +115,7 @@ def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.nd
                   (1 - wx) * wy * img1[a + 1, b] + wx * wy * img1[a + 1, b + 1])
         photo = (float(np.abs(warped - img0[r, c]).sum()), float(np.abs(img1[r, c] - img0[r, c]).sum()),
                  3 * int(inside.sum()))
-    return {"noc": int(noc.sum()), "compared": int(same.sum()), "rel": rel,
+    return {"noc": int(noc.sum()), "compared": int(same.sum()), "rel": rel, "classes": classes,
             "landed": int(land.sum()), "agree": int(agree.sum()), "photo": photo}
 
 
@@ -118,6 +135,19 @@ def _summary(rel: np.ndarray, noc: int, landed: int, agree: int, photo) -> dict:
     return out
 
 
+def _per_class(rel: np.ndarray, classes: np.ndarray, names: dict) -> dict:
+    """Depth-consistency figures of the compared pixels of each class (by name; 'background' for
+    the static world): pixel count, median, p99 and max relative error, fraction within 1e-3."""
+    out = {}
+    for cid in np.unique(classes):
+        r = rel[classes == cid]
+        out["background" if cid == 0 else names.get(int(cid), str(int(cid)))] = {
+            "compared_pixels": int(r.size), "median_rel_error": float(np.median(r)),
+            "p99_rel_error": float(np.quantile(r, 0.99)), "max_rel_error": float(r.max()),
+            "fraction_within_1e-3": float(np.mean(r <= DEPTH_REL_TOL))}
+    return out
+
+
 def sequence_consistency(rendered, samples, *, direction: str = "forward") -> dict:
     """Figures of every sample of ``direction`` and of the whole sequence (pooled), with pass/fail
     flags. The check is the same both ways: from the sample's ``frame`` to its ``frame_target``.
@@ -125,7 +155,7 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
     ``rendered``: a :class:`~asdflow_gt.render.capture.RenderedSequence`; ``samples``:
     :class:`Sample` records of its capture (those of the other direction are skipped)."""
     cap = rendered.capture
-    per, rels = [], []
+    per, rels, classes = [], [], []
     tot = {"noc": 0, "landed": 0, "agree": 0}
     photo_tot = [0.0, 0.0, 0]
     for s in samples:
@@ -136,6 +166,7 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
                                  cap.poses(f0), cap.poses(f1), rendered.surfaces[(f0, s.camera)],
                                  rendered.surfaces[(f1, s.camera)])
         rels.append(raw["rel"])
+        classes.append(raw["classes"])
         for k in tot:
             tot[k] += raw[k]
         if raw["photo"]:
@@ -150,5 +181,7 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
     pooled["thresholds"] = {"depth_rel_tol": DEPTH_REL_TOL, "min_fraction_within": MIN_FRACTION_WITHIN,
                             "max_photometric_ratio": MAX_PHOTOMETRIC_RATIO}
     pooled["depth_ok"] = ok_depth
+    pooled["per_class"] = _per_class(rel, np.concatenate(classes) if classes else np.zeros(0, np.int64),
+                                     cap.info.classes)
     pooled["photometric_ok"] = ratio is not None and ratio <= MAX_PHOTOMETRIC_RATIO
     return {"direction": direction, "sequence": pooled, "samples": per}

@@ -20,7 +20,8 @@ import trimesh.transformations as tf
 from ..errors import InputError
 from .scene import Material, Shape
 
-__all__ = ["ROLE_MATERIALS", "MeshPart", "Tris", "hull_points", "part_material", "shape_parts"]
+__all__ = ["ROLE_MATERIALS", "Joint", "MeshPart", "Tris", "articulated_parts", "hull_points", "part_material",
+           "shape_parts"]
 
 ROLE_MATERIALS = {
     "glass": Material("glass", (1.0, 1.0, 1.0)),
@@ -243,6 +244,80 @@ def _finish(role: str, meshes: list, material: Material) -> MeshPart:
     return MeshPart(role, verts.astype(np.float32), np.repeat(n, 3, axis=0).astype(np.float32),
                     uv.reshape(-1, 2).astype(np.float32),
                     np.arange(len(verts), dtype=np.uint32).reshape(-1, 3))
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A piece of an articulated shape that turns relative to the item: about ``axis`` (unit
+    vector, item frame) through ``pivot`` (metres, item frame), by an angle that depends on the
+    distance the item has travelled along its trajectory (metres). ``kind='spin'``: a wheel
+    rolling without slipping, ``angle = distance / radius``; ``kind='swing'``: a limb,
+    ``angle = amplitude * sin(2 pi distance / cycle_m + phase)``. At distance 0 every piece is
+    where the shape's mesh has it (rest pose)."""
+    name: str
+    pivot: tuple
+    axis: tuple
+    kind: str
+    radius: float = 1.0
+    amplitude: float = 0.0
+    cycle_m: float = 1.0
+    phase: float = 0.0
+
+    def angle(self, distance: float) -> float:
+        if self.kind == "spin":
+            return float(distance) / self.radius
+        return self.amplitude * float(np.sin(2 * np.pi * float(distance) / self.cycle_m + self.phase))
+
+    def item_from_part(self, distance: float) -> np.ndarray:
+        """(4, 4) float64: the piece's rest-pose coordinates -> the item's, after ``distance`` metres."""
+        return tf.rotation_matrix(self.angle(distance), self.axis, point=self.pivot)
+
+
+def _joints(shape: Shape, parts: dict) -> dict:
+    """(role, index in that role's list) -> :class:`Joint` of the pieces of ``shape`` that move
+    relative to it: a person's legs and arms swing (opposite phases, one cycle = two steps), a
+    rider's shins pedal, every wheel (``tyre`` piece) of a vehicle spins."""
+    k = shape.kind
+    y_axis = (0.0, 1.0, 0.0)
+    if k == "person":
+        h = shape.size[0]
+        leg_h, torso_h, cycle = 0.47 * h, 0.31 * h, 0.8 * h
+        return {("pants", i): Joint(f"leg_{i}", (0.0, s * 0.09, leg_h), y_axis, "swing", amplitude=0.45,
+                                    cycle_m=cycle, phase=np.pi * i) for i, s in enumerate((-1, 1))} | \
+               {("body", i + 1): Joint(f"arm_{i}", (0.0, s * 0.24, leg_h + torso_h), y_axis, "swing",
+                                       amplitude=0.35, cycle_m=cycle, phase=np.pi * (1 - i))
+                for i, s in enumerate((-1, 1))}
+    if k == "rider":
+        seat = 0.95
+        return {("pants", i + 1): Joint(f"shin_{i}", (0.25, s * 0.14, seat + 0.05), y_axis, "swing",
+                                        amplitude=0.35, cycle_m=4.0, phase=np.pi * i)
+                for i, s in enumerate((-1, 1))}
+    if k in ("car", "truck", "bus", "bicycle", "motorcycle"):
+        out = {}
+        for i, m in enumerate(parts.get("tyre", [])):
+            v = np.asarray(m.vertices, np.float64)
+            lo, hi = v.min(axis=0), v.max(axis=0)
+            out[("tyre", i)] = Joint(f"wheel_{i}", tuple(float(c) for c in (lo + hi) / 2), y_axis, "spin",
+                                     radius=float(hi[2] - lo[2]) / 2)
+        return out
+    return {}
+
+
+@lru_cache(maxsize=512)
+def articulated_parts(shape: Shape, material: Material) -> tuple[tuple, tuple]:
+    """``(static, moving)`` of an articulated ``shape``: the mesh parts that move with the item
+    (per role, as :func:`shape_parts` but without the moving pieces), and ``(Joint, parts)`` for
+    each piece that turns relative to it (see :func:`_joints`). Shapes without joints: all static."""
+    parts = _parts(shape)
+    joints = _joints(shape, parts)
+    static = []
+    for role, meshes in parts.items():
+        rest = [m for i, m in enumerate(meshes) if (role, i) not in joints]
+        if rest:
+            static.append(_finish(role, rest, part_material(role, material)))
+    moving = tuple((j, (_finish(role, [parts[role][i]], part_material(role, material)),))
+                   for (role, i), j in joints.items())
+    return tuple(static), moving
 
 
 def part_material(role: str, material: Material) -> Material:

@@ -27,7 +27,7 @@ File layout (every key is listed; ``[]`` = list)::
                  width: 480, height: 270}, ...]                               # xyz, yaw in the ego frame
     background: [{class_name: building, shape: SHAPE, material: MATERIAL, xyz: [x, y, z], yaw_deg: 0}, ...]
     objects: [{instance_id: 1, class_name: car, shape: SHAPE, material: MATERIAL,
-               trajectory: {waypoints: [...]}}, ...]
+               trajectory: {waypoints: [...]}, motion: articulated}, ...]   # motion: see MOTIONS
 
     SHAPE:    {kind: car, size: [4.4, 1.8, 1.5], mesh: null}   # see SHAPE_SIZES; kind 'mesh' reads
               the file ``mesh`` (any format trimesh reads; relative to the scene file), in the object frame
@@ -41,6 +41,12 @@ material, ``xyz`` 0 and ``yaw_deg`` 0 for background items, cameras at (1.5, 0, 
 and 480x270). Numbers must be numbers (an integer where one is expected), names strings; an error
 names the file and the key path (``rig.cameras[0].width: expected an integer, got 'abc'``).
 A saved scene writes mesh paths relative to the file.
+
+An object's ``motion`` is ``rigid`` (the default; the key is then left out of written files, so
+files and hashes of scenes without articulation are as before) or ``articulated``: the pieces of
+its shape that move relative to it (a person's legs and arms, a rider's shins, every vehicle's
+wheels; :func:`.meshes.articulated_parts`) turn with the distance it has travelled, and the
+renderer writes their per-pixel motion (``next.*`` / ``prev.*``) into the capture.
 
 Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
 objects must be traffic participants, background items must not. An object exists from its first
@@ -93,6 +99,9 @@ SHAPE_SIZES = {
 }
 
 MAX_INSTANCE_ID = 65535      # instance.png is uint16
+
+#: how an object's shape moves: with its pose alone, or with its articulated pieces turning too
+MOTIONS = ("rigid", "articulated")
 
 
 def _vec(x, n: int, name: str) -> tuple:
@@ -196,6 +205,18 @@ class Trajectory:
     def exists(self, t: float) -> bool:
         return self.waypoints[0].t <= t <= self.waypoints[-1].t
 
+    def distance(self, t: float) -> float:
+        """Metres travelled along the waypoints from the first one to time ``t`` (clamped to the
+        trajectory's times): what an articulated object's wheels and limbs turn with."""
+        wps = self.waypoints
+        total = 0.0
+        for a, b in zip(wps[:-1], wps[1:]):
+            if t <= a.t:
+                break
+            f = min(1.0, (t - a.t) / (b.t - a.t))
+            total += f * float(np.linalg.norm(np.subtract(b.xyz, a.xyz)))
+        return total
+
     def pose(self, t: float) -> np.ndarray | None:
         """``world_from_object`` (4, 4) at time t, or None where the item does not exist."""
         if not self.exists(t):
@@ -248,12 +269,14 @@ class StaticItem:
 
 @dataclass(frozen=True)
 class SceneObject:
-    """A traffic participant: instance id (1..65535), class, shape, material and trajectory."""
+    """A traffic participant: instance id (1..65535), class, shape, material, trajectory and
+    motion (``MOTIONS``: 'rigid', or 'articulated' for pieces turning relative to it)."""
     instance_id: int
     class_name: str
     shape: Shape
     trajectory: Trajectory
     material: Material = Material()
+    motion: str = "rigid"
 
     def __post_init__(self):
         if not 1 <= int(self.instance_id) <= MAX_INSTANCE_ID:
@@ -265,6 +288,9 @@ class SceneObject:
         _coerce(self, "shape", Shape)
         _coerce(self, "material", Material)
         _coerce(self, "trajectory", Trajectory)
+        if self.motion not in MOTIONS:
+            raise ValueError(f"object {self.instance_id}: motion must be one of {', '.join(MOTIONS)}, "
+                             f"got {self.motion!r}")
 
     @property
     def class_id(self) -> int:
@@ -436,6 +462,6 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["CLASS_IDS", "MAX_INSTANCE_ID", "PARTICIPANT_CLASSES", "SCENE_FORMAT", "SHAPE_SIZES", "SKY_ID",
+__all__ = ["CLASS_IDS", "MAX_INSTANCE_ID", "MOTIONS", "PARTICIPANT_CLASSES", "SCENE_FORMAT", "SHAPE_SIZES", "SKY_ID",
            "CameraSpec", "Lighting", "Material", "Rig", "Scene", "SceneObject", "Shape", "StaticItem",
            "Trajectory", "Waypoint", "placement"]

@@ -25,8 +25,13 @@ __all__ = ["load_scene", "save_scene", "scene_from_dict", "scene_hash", "scene_t
 
 
 def scene_to_dict(scene: Scene) -> dict:
-    """Plain dict (lists, numbers, strings) of a scene: the file layout of :mod:`.scene`."""
-    return to_dict(scene)
+    """Plain dict (lists, numbers, strings) of a scene: the file layout of :mod:`.scene`. An
+    object's ``motion`` is left out where it is the default ('rigid'), so scenes written before
+    articulation existed keep their files and hashes."""
+    data = to_dict(scene)
+    data["objects"] = [{k: v for k, v in o.items() if not (k == "motion" and v == "rigid")}
+                       for o in data["objects"]]
+    return data
 
 
 def scene_from_dict(data: dict, where: str = "") -> Scene:

@@ -7,7 +7,9 @@ traffic light and trees on the sidewalks, grass around. Traffic: the ego car in 
 lane with a four-camera rig; moving cars, trucks and buses in both directions (one speed per lane,
 so vehicles of a lane never collide); rows of parked cars on both sides; pedestrians walking
 along both sidewalks and crossing at the zebra and elsewhere; cyclists and a motorcyclist (rider
-and vehicle are separate instances moving together). Parked rows, pedestrians behind them and
+and vehicle are separate instances moving together). Participants are articulated
+(``SceneObject.motion``): people swing their legs and arms as they walk, cyclists pedal, every
+vehicle's wheels roll with its speed (a motorcyclist's legs stay still). Parked rows, pedestrians behind them and
 traffic in several lanes make occlusion chains several levels deep in most frames.
 
 Everything is drawn from ``numpy.random.default_rng(seed)`` in a fixed order: the same seed and
@@ -31,7 +33,7 @@ LANES_BACKWARD = tuple(HALF_ROAD - PARKING_M - LANE_M * (k + 0.5) for k in range
 PARKING_Y = HALF_ROAD - PARKING_M / 2
 
 __all__ = ["HALF_ROAD", "LANES_BACKWARD", "LANES_FORWARD", "PARKING_Y", "SIDEWALK_M", "X_MAX", "X_MIN",
-           "default_rig", "town_scene"]
+           "crossing_scene", "default_rig", "town_scene"]
 
 PAINT = [(0.75, 0.1, 0.1), (0.1, 0.2, 0.6), (0.85, 0.85, 0.85), (0.1, 0.1, 0.1), (0.5, 0.5, 0.55),
          (0.2, 0.45, 0.25), (0.85, 0.6, 0.1), (0.45, 0.2, 0.5), (0.6, 0.75, 0.85), (0.35, 0.2, 0.1)]
@@ -61,10 +63,10 @@ def _r(x, nd: int = 3) -> float:
     return round(float(x), nd)
 
 
-def _mover(ids, cls, shape, material, xyz, yaw, speed, t1, t0=0.0) -> SceneObject:
+def _mover(ids, cls, shape, material, xyz, yaw, speed, t1, t0=0.0, motion="articulated") -> SceneObject:
     traj = Trajectory.constant(tuple(_r(v) for v in xyz), _r(yaw, 2), _r(speed, 2), t0, t1)
     traj = Trajectory(tuple(Waypoint(w.t, tuple(_r(v, 4) for v in w.xyz), w.yaw_deg) for w in traj.waypoints))
-    return SceneObject(ids(), cls, shape, traj, material)
+    return SceneObject(ids(), cls, shape, traj, material, motion)
 
 
 def _background(rng) -> list:
@@ -251,7 +253,8 @@ def _riders(rng, ids, t1: float) -> list:
         length = 1.75 if vehicle_kind == "bicycle" else 2.1
         vshape = Shape(vehicle_kind, (length, 1.05 if vehicle_kind == "bicycle" else 1.15))
         objects.append(_mover(ids, "rider", Shape("rider", (_r(rng.uniform(1.6, 1.9), 2),)),
-                              _person_material(rng), (x, y, 0.0), yaw, speed, t1))
+                              _person_material(rng), (x, y, 0.0), yaw, speed, t1,
+                              motion="articulated" if vehicle_kind == "bicycle" else "rigid"))
         objects.append(_mover(ids, vehicle_kind, vshape, _paint(rng), (x, y, 0.0), yaw, speed, t1))
     return objects
 
@@ -280,3 +283,23 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
     return Scene(name=f"town_{int(seed):04d}", rig=Rig(rig_traj, default_rig(width, height, hfov_deg)),
                  background=tuple(background), objects=tuple(objects), frame_rate_hz=frame_rate_hz,
                  n_frames=n_frames, lighting=Lighting(sun_direction=sun), seed=int(seed))
+
+
+def crossing_scene(*, width: int = 160, height: int = 90, n_frames: int = 3, frame_rate_hz: float = 10.0) -> Scene:
+    """A small hand-placed crossing seen by a slowly driving camera, to show and test articulation: a
+    person (id 1) walking across 6 m ahead, a cyclist (rider 2 on bicycle 3) and a car (4) crossing
+    behind, the person in front of the cyclist in front of the car (three levels), ground and a
+    wall. Deterministic, no seed."""
+    t1 = (n_frames - 1) / frame_rate_hz
+    rig = Rig(Trajectory((Waypoint(0.0, (0.0, 0.0, 0.0)), Waypoint(t1, (1.0 * t1, 0.0, 0.0), 1.0 * t1))),
+              (CameraSpec("front", (0.0, 0.0, 1.3), 0.0, -4.0, 60.0, width, height),))
+    background = (StaticItem("road", Shape("plane", (80.0, 40.0)), Material("asphalt", (0.5, 0.5, 0.5)), (20.0, 0.0, 0.0)),
+                  StaticItem("building", Shape("building", (1.0, 40.0, 8.0)), Material("brick", (0.7, 0.5, 0.4)),
+                             (30.0, 0.0, 0.0)))
+    shirt, paint = Material("cloth", (0.8, 0.2, 0.2), 1), Material("paint", (0.1, 0.2, 0.6), 2)
+    objects = (_mover(lambda: 1, "person", Shape("person", (1.8,)), shirt, (6.0, 0.45, 0.0), -90.0, 1.5, t1),
+               _mover(lambda: 2, "rider", Shape("rider", (1.75,)), shirt, (9.0, 1.2, 0.0), -90.0, 5.0, t1),
+               _mover(lambda: 3, "bicycle", Shape("bicycle", (1.75, 1.05)), paint, (9.0, 1.2, 0.0), -90.0, 5.0, t1),
+               _mover(lambda: 4, "car", Shape("car", (4.4, 1.8, 1.5)), paint, (13.0, 2.5, 0.0), -90.0, 8.0, t1))
+    return Scene(name="crossing_0000", rig=rig, background=background, objects=objects,
+                 frame_rate_hz=frame_rate_hz, n_frames=n_frames)
