@@ -130,3 +130,34 @@ def test_minimal_capture_example_runs_end_to_end(tmp_path):
     assert np.count_nonzero(car & (s.channels["M2.visible"] == 0)) == 140
     back = read_sample(tmp_path / "samples" / "minimal" / "front" / "000001.backward.flow.exr")
     assert np.all(back.channels["M2.u"][back.channels["M2.mask"] == 1] == -5.0)
+
+
+NONRIGID_EXAMPLE = DOCS / "examples" / "nonrigid_capture.py"
+
+
+def test_nonrigid_capture_example_runs_and_its_legs_move_alone(tmp_path):
+    """docs/examples/nonrigid_capture.py (linked from the README's capture section): the person's
+    legs step 0.2 m per frame at 3 m (f = 50 px: 3.33 px), its upper half stays, both directions."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+    made = subprocess.run([sys.executable, str(NONRIGID_EXAMPLE), str(tmp_path / "capture")], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert made.returncode == 0, made.stderr
+    checked = asdflow_gt("check-capture", str(tmp_path / "capture"), cwd=tmp_path)
+    assert checked.returncode == 0 and "nonrigid: OK: 3 frames" in checked.stdout, checked.stderr
+    run = asdflow_gt("from-capture", str(tmp_path / "capture"), "--out", str(tmp_path / "samples"),
+                     "--direction", "both", cwd=tmp_path)
+    assert run.returncode == 0 and "4 samples" in run.stdout, run.stderr
+    from asdflow_gt import read_sample
+    base = tmp_path / "samples" / "nonrigid" / "front"
+    for name, step in (("000000.flow.exr", 1), ("000001.flow.exr", 1), ("000001.backward.flow.exr", -1),
+                       ("000002.backward.flow.exr", -1)):
+        s = read_sample(base / name)
+        m = s.channels["M1.mask"] == 1
+        rows = np.arange(s.shape[0])[:, None]
+        legs = m & (rows >= 24)            # y >= 0 in the person's frame: rows from cy = 23.5 down
+        upper = m & (rows < 24)
+        assert legs.sum() > 100 and upper.sum() > 100
+        np.testing.assert_allclose(s.channels["M1.u"][legs], step * 50.0 * 0.2 / 3.0, atol=1e-4)
+        np.testing.assert_allclose(s.channels["M1.u"][upper], 0.0, atol=1e-6)
+        vis = s.channels["full.instance"] == 1
+        np.testing.assert_allclose(s.channels["full.u"][vis & legs], step * 50.0 * 0.2 / 3.0, atol=1e-4)
