@@ -3,9 +3,11 @@
     BLENDER_PYTHON tests/blender_scenes.py KIND OUT.blend
 
 KIND: ``street`` (examples/blender_scene.py as it is), ``shifted`` (the street seen by a camera with
-lens shift, vertical sensor fit, a portrait image and a rolled pose), or a scene the capture must
-refuse: ``shape-keys``, ``armature``, ``child-moves``, ``background-moves``, ``ortho``, ``pano``,
-``no-camera``, ``no-participant``, ``bad-class``.
+lens shift, vertical sensor fit, a portrait image and a rolled pose), non-rigid participants
+(``shape-keys``, ``armature``, ``child-moves``, ``nonrigid``: the person bends at an armature
+joint and all four wheels of the car spin), or a scene the capture must refuse: ``topology``
+(a Build modifier), ``subsurf`` (a deforming person subdivided after its armature),
+``background-moves``, ``ortho``, ``pano``, ``no-camera``, ``no-participant``, ``bad-class``.
 """
 import math
 import sys
@@ -37,7 +39,7 @@ def main(kind, out):
         k.keyframe_insert("value", frame=1)
         k.value = 1.0
         k.keyframe_insert("value", frame=5)
-    elif kind == "armature":
+    elif kind in ("armature", "nonrigid", "subsurf"):
         arm = bpy.data.objects.new("Skeleton", bpy.data.armatures.new("Skeleton"))
         scene.collection.objects.link(arm)
         bpy.context.view_layer.objects.active = arm
@@ -58,6 +60,18 @@ def main(kind, out):
         pb.keyframe_insert("rotation_euler", frame=1)
         pb.rotation_euler = (math.radians(20), 0, 0)
         pb.keyframe_insert("rotation_euler", frame=5)
+        if kind == "subsurf":
+            person.modifiers.new("Subdivision", "SUBSURF")
+        if kind == "nonrigid":
+            for w in ("FL", "FR", "RL", "RR"):
+                wheel = ob[f"Car.Wheel.{w}"]
+                wheel.rotation_euler = (0, 0, 0)
+                wheel.keyframe_insert("rotation_euler", frame=1)
+                wheel.rotation_euler = (0, -4.0, 0)       # rolling forward, about the axle
+                wheel.keyframe_insert("rotation_euler", frame=5)
+    elif kind == "topology":
+        build = ob["Person"].modifiers.new("Build", "BUILD")
+        build.frame_start, build.frame_duration = 1, 4
     elif kind == "child-moves":
         wheel = ob["Car.Wheel.FL"]
         wheel.rotation_euler = (0, 0, 0)

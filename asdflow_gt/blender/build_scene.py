@@ -95,6 +95,14 @@ def _keyframe(ob, matrix, frame):
     ob.keyframe_insert("rotation_quaternion", frame=frame)
 
 
+def _keyframe_local(ob, matrix, frame):
+    """Key a child's pose relative to its parent (``matrix_basis``; the parent inverse is identity)."""
+    from mathutils import Matrix
+    ob.matrix_basis = Matrix([list(r) for r in matrix])
+    ob.keyframe_insert("location", frame=frame)
+    ob.keyframe_insert("rotation_quaternion", frame=frame)
+
+
 def _camera(scene, cam, width, height):
     import bpy
     data = bpy.data.cameras.new(cam["name"])
@@ -147,6 +155,11 @@ def build(path):
                 root = ob
             else:
                 ob.parent = root
+        if item.get("parent"):
+            root.parent = bpy.data.objects[item["parent"]]
+            root.rotation_mode = "QUATERNION"
+            for f, local in zip(frames, item["local_poses"]):
+                _keyframe_local(root, local, f)
         if item.get("class"):
             root["asdflow_class"] = item["class"]
             root["asdflow_instance"] = int(item["instance"])

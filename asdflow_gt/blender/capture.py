@@ -101,13 +101,32 @@ def _instance(chans: dict, path: Path, ids) -> np.ndarray:
     return r.astype(np.uint32)
 
 
-def _object(path: Path, oid: int, box, shape) -> ObjectDepth | None:
+#: the worker's AOVs of per-pixel motion (see worker.MOTION_AOVS)
+MOTION_AOVS = {"next": "asdflow_next", "prev": "asdflow_prev"}
+
+
+def _aov_points(chans: dict, name: str, path: Path) -> np.ndarray:
+    """(H, W, 3) float32 of a colour AOV (channels R, G, B or X, Y, Z)."""
+    for axes in ("RGB", "XYZ"):
+        hits = [[k for k in chans if k.endswith(f".{name}.{a}")] for a in axes]
+        if all(len(h) == 1 for h in hits):
+            return np.dstack([chans[h[0]] for h in hits]).astype(np.float32)
+    raise RuntimeError(f"{path}: no AOV {name!r} (channels {sorted(chans)})")
+
+
+def _object(path: Path, oid: int, box, shape, motion=()) -> ObjectDepth | None:
     chans, _, _ = read_parts(path)
     x0, y0, x1, y1 = box
     raw = _channel(chans, ".Depth.Z", path)[y0:y1, x0:x1]
     if np.any(raw >= _OUTSIDE_BORDER):
         raise RuntimeError(f"{path}: the render border does not cover the object's box {box}")
-    od = ObjectDepth(oid, x0, y0, _depth(raw))
+    depth = _depth(raw)
+    points = {}
+    for d in motion:
+        pts = np.ascontiguousarray(_aov_points(chans, MOTION_AOVS[d], path)[y0:y1, x0:x1])
+        pts[depth <= 0] = 0
+        points[f"{d}_points"] = pts
+    od = ObjectDepth(oid, x0, y0, depth, **points)
     m = od.mask
     H, W = shape
     edges = [(m[:, 0].any() and x0 > 0), (m[:, -1].any() and x1 < W), (m[0].any() and y0 > 0),
@@ -135,6 +154,7 @@ class _Raw:
             "blender_frames": i["frames"],
             "objects": {k: p["object"] for k, p in i["participants"].items()},
             "members": {k: p["members"] for k, p in i["participants"].items()},
+            "nonrigid": i.get("nonrigid", {}),
             "passes": BLENDER_FILE}}
         name = re.sub(r"[^A-Za-z0-9._-]+", "_", self.blend.stem) or "blender"
         return CaptureInfo(sequence=name, cameras=cams, frames=tuple(f"{f:06d}" for f in i["frames"]),
@@ -157,7 +177,8 @@ class _Raw:
         objects = {}
         for oid, box in self.info["boxes"][f"{frame}/{camera}"].items():
             name = self.info["object_files"][f"{frame}/{camera}/{oid}"]
-            od = _object(folder / "objects" / name, int(oid), box, intr.shape)
+            motion = self.info.get("motion_files", {}).get(f"{frame}/{camera}/{oid}", ())
+            od = _object(folder / "objects" / name, int(oid), box, intr.shape, motion)
             if od is not None:
                 objects[int(oid)] = od
         rgb_path = folder / "rgb.png"

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..render.capture import RenderedSequence, capture_info, plane_groups, scene_nodes
+from ..render.capture import RenderedSequence, _item_from_piece, capture_info, plane_groups, scene_nodes
 from ..render.scene import Scene
 from ..render.textures import texture
 from .capture import _channel, _Raw, vector_pass_agreement
@@ -101,9 +101,18 @@ def write_description(scene: Scene, folder) -> Path:
         for p in poses:
             prev = p if p is not None else prev
             filled.append(prev.tolist())
-        items.append({"name": f"{ob.class_name}.{ob.instance_id:04d}", "class": ob.class_name,
+        name = f"{ob.class_name}.{ob.instance_id:04d}"
+        items.append({"name": name, "class": ob.class_name,
                       "instance": ob.instance_id, "absent": absent, "poses": filled,
                       "primitives": [d.primitive(f"o{ob.instance_id}_{j}", p) for j, p in enumerate(spec.primitives)]})
+        # an articulated object's moving pieces: children of the object, each keyframed at its
+        # joint's transform for the distance travelled (vertices relative to the pivot, as drawn)
+        for k, joint in enumerate(sn.joints.get(ob.instance_id, ()), start=1):
+            piece = by_key[("obj", ob.instance_id, k)]
+            local = [_item_from_piece(joint, ob.trajectory.distance(t)).tolist() for t in times]
+            items.append({"name": f"{name}.{joint.name}", "parent": name, "local_poses": local,
+                          "primitives": [d.primitive(f"o{ob.instance_id}_{k}_{j}", p)
+                                         for j, p in enumerate(piece.primitives)]})
     cams = [{"name": c.name, "K": c.intrinsics.K.tolist(),
              "poses": [scene.world_from_camera(c.name, i).tolist() for i in frames]} for c in scene.rig.cameras]
     light = scene.lighting

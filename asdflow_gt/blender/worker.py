@@ -233,25 +233,26 @@ def apply(M, pts):
 
 
 class Motion:
-    """Collects, frame by frame, what proves a participant rigid and a background still."""
+    """Collects, frame by frame, which participants move non-rigidly (their members' evaluated
+    vertices change in the participant's own frame) and proves the background still."""
 
     def __init__(self, scene, participants, background, where):
         self.scene, self.where = scene, where
         self.participants, self.background = participants, background
         self.first = {}
+        self.nonrigid = {}            # instance id -> the first member seen to deform or move
 
-    def _compare(self, key, pts, name, what, suffix="; non-rigid motion is not supported yet"):
+    def _moved(self, key, pts, what):
+        """Whether ``pts`` differ from the first frame's (1e-5 of the extent); a changed vertex
+        count is refused."""
         ref = self.first.setdefault(key, pts)
         if ref.shape != pts.shape:
             raise Refusal(f"{what} changes its number of vertices between frames ({len(ref)} -> {len(pts)}); "
-                          f"the capture cannot represent that yet", self.where)
+                          f"the same surface must exist at every frame", self.where)
         if ref.size == 0:
-            return
-        extent = float(np.ptp(ref, axis=0).max()) if len(ref) else 0.0
-        tol = 1e-5 * (1.0 + extent)
-        err = float(np.abs(pts - ref).max())
-        if err > tol:
-            raise Refusal(what + f" (moved by {err:.3g} m){suffix}", self.where)
+            return False
+        tol = 1e-5 * (1.0 + float(np.ptp(ref, axis=0).max()))
+        return float(np.abs(pts - ref).max()) > tol
 
     def observe(self, dg, objects, object_poses, present):
         for oid, p in present.items():
@@ -259,21 +260,75 @@ class Motion:
             for name in p["members"]:
                 ob = objects[name]
                 M = object_from_world @ np.array(ob.matrix_world)
-                pts = evaluated_points(ob, dg) if (may_deform(ob) or name != p["object"]) else None
-                if pts is None:
-                    # the root's own undeformed mesh: rigid by construction, but its scale may change
-                    pts = corners_local(ob, dg)
-                if name == p["object"]:
-                    what = f"participant {name!r} deforms (armature, shape keys, animated modifiers or scale)"
-                else:
-                    what = f"object {name!r} moves relative to participant {p['object']!r} (or deforms)"
-                self._compare(("p", oid, name), apply(M, pts), name, what)
+                deforms = may_deform(ob)
+                pts = evaluated_points(ob, dg) if deforms else corners_local(ob, dg)
+                if self._moved(("p", oid, name), apply(M, pts), f"object {name!r} (participant {p['object']!r})"):
+                    self.nonrigid.setdefault(oid, name)
         for name in self.background:
             ob = objects[name]
             pts = evaluated_points(ob, dg) if may_deform(ob) else corners_local(ob, dg)
-            self._compare(("b", name), apply(np.array(ob.matrix_world), pts), name,
-                          f"background object {name!r} moves or deforms", suffix="; give it an asdflow_class "
-                          "property if it is a traffic participant, or keep it still")
+            if self._moved(("b", name), apply(np.array(ob.matrix_world), pts), f"background object {name!r}"):
+                raise Refusal(f"background object {name!r} moves or deforms; give it an asdflow_class property if "
+                              f"it is a traffic participant, or keep it still", self.where)
+
+
+#: the AOVs of per-pixel motion (the surface point at the neighbouring frame, in the participant's
+#: frame there): attribute name = AOV name
+MOTION_AOVS = {"next": "asdflow_next", "prev": "asdflow_prev"}
+
+
+def prepare_nonrigid(scene, view_layer, participants, nonrigid, objects, where):
+    """Give every member mesh of a non-rigid participant the point attributes of :data:`MOTION_AOVS`
+    and every material they use an AOV output of each; the view layer gets the AOVs."""
+    import bpy
+    for aov_name in MOTION_AOVS.values():
+        if aov_name not in [a.name for a in view_layer.aovs]:
+            aov = view_layer.aovs.add()
+            aov.name, aov.type = aov_name, "COLOR"
+    done = set()
+    for oid in nonrigid:
+        for name in participants[oid]["members"]:
+            ob = objects[name]
+            if ob.type != "MESH":
+                raise Refusal(f"object {name!r} of non-rigid participant {participants[oid]['object']!r} is a "
+                              f"{ob.type.lower()}, not a mesh: per-pixel motion needs mesh vertices", where)
+            if ob.data.users > 1:
+                ob.data = ob.data.copy()          # its own attributes (the file is not saved)
+            for attr in MOTION_AOVS.values():
+                if attr not in ob.data.attributes:
+                    ob.data.attributes.new(attr, "FLOAT_VECTOR", "POINT")
+            if not ob.material_slots or all(s.material is None for s in ob.material_slots):
+                mat = bpy.data.materials.new(f"{name} (default)")
+                mat.use_nodes = True
+                ob.data.materials.append(mat)
+            for slot in ob.material_slots:
+                mat = slot.material
+                if mat is None or mat.name in done:
+                    continue
+                done.add(mat.name)
+                mat.use_nodes = True
+                nodes, links = mat.node_tree.nodes, mat.node_tree.links
+                for attr in MOTION_AOVS.values():
+                    node = nodes.new("ShaderNodeAttribute")
+                    node.attribute_type, node.attribute_name = "GEOMETRY", attr
+                    out = nodes.new("ShaderNodeOutputAOV")
+                    out.aov_name = attr
+                    links.new(node.outputs["Vector"], out.inputs["Color"])
+
+
+def member_positions(p, objects, dg, object_from_world, where):
+    """{member name: (n, 3) evaluated vertices in the participant's frame} (n = the mesh's own
+    vertex count, which a modifier must not change)."""
+    out = {}
+    for name in p["members"]:
+        ob = objects[name]
+        pts = evaluated_points(ob, dg)
+        if len(pts) != len(ob.data.vertices):
+            raise Refusal(f"object {name!r} of non-rigid participant {p['object']!r}: its modifiers change the "
+                          f"vertex count ({len(ob.data.vertices)} -> {len(pts)}, e.g. subdivision); apply them or "
+                          f"move them after the deformation", where)
+        out[name] = apply(object_from_world @ np.array(ob.matrix_world), pts).astype(np.float32)
+    return out
 
 
 def box_in_view(points_world, world_from_cam, K, width, height, clip_start):
@@ -454,19 +509,62 @@ def run(job, emit):
             "cameras": {}, "participants": {str(k): v for k, v in participants.items()},
             "background": background, "poses": {}, "boxes": {}, "object_files": {}, "seconds": {}}
     seconds = {"passes": 0.0, "background": 0.0, "objects": 0.0, "rgb": 0.0, "scene": 0.0}
+    def present_at(f):
+        return {oid: p for oid, p in participants.items() if f not in p["absent"]}
+
+    def object_poses(f):
+        return {oid: rigid(objects[p["object"]].matrix_world, f"participant {p['object']!r}", where)
+                for oid, p in present_at(f).items()}
+
+    # pass 1: which participants move non-rigidly (and is the background still)
+    t = time.perf_counter()
+    for f in frames:
+        scene.frame_set(f)
+        motion.observe(bpy.context.evaluated_depsgraph_get(), objects, object_poses(f), present_at(f))
+    nonrigid = sorted(motion.nonrigid)
+    prepare_nonrigid(scene, view_layer, participants, nonrigid, objects, where)
+    info["nonrigid"] = {str(oid): motion.nonrigid[oid] for oid in nonrigid}
+    info["motion_files"] = {}
+    cache = {}
+
+    def positions(f):
+        """{id: {member: vertices}} of the non-rigid participants present at frame f, in their
+        frames at f (evaluated once per frame)."""
+        if f not in cache:
+            scene.frame_set(f)
+            dg = bpy.context.evaluated_depsgraph_get()
+            poses_f = object_poses(f)
+            cache[f] = {oid: member_positions(participants[oid], objects, dg, np.linalg.inv(poses_f[oid]), where)
+                        for oid in nonrigid if oid in poses_f}
+        return cache[f]
+    seconds["scene"] += time.perf_counter() - t
+
     total, done = len(frames) * len(cams), 0
     emit("progress", done=0, total=total)
-    for f in frames:
+    for i, f in enumerate(frames):
         t = time.perf_counter()
+        neighbours = {"next": positions(frames[i + 1]) if i + 1 < len(frames) else {},
+                      "prev": positions(frames[i - 1]) if i > 0 else {}}
+        for old in [k for k in cache if k < f - 1]:
+            del cache[old]
         scene.frame_set(f)
         dg = bpy.context.evaluated_depsgraph_get()
-        poses = {"cameras": {}, "objects": {}}
-        present = {oid: p for oid, p in participants.items() if f not in p["absent"]}
+        present = present_at(f)
         present_members = {m for p in present.values() for m in p["members"]}
-        for oid, p in present.items():
-            poses["objects"][str(oid)] = rigid(objects[p["object"]].matrix_world,
-                                               f"participant {p['object']!r}", where)
-        motion.observe(dg, objects, {int(k): v for k, v in poses["objects"].items()}, present)
+        poses = {"cameras": {}, "objects": {str(k): v for k, v in object_poses(f).items()}}
+        moving = {}                          # id -> the directions whose AOV it carries at this frame
+        for oid in nonrigid:
+            if oid not in present:
+                continue
+            moving[oid] = [d for d in MOTION_AOVS if oid in neighbours[d]]
+            for name in participants[oid]["members"]:
+                attrs = objects[name].data.attributes
+                n = len(objects[name].data.vertices)
+                for d, attr in MOTION_AOVS.items():
+                    pts = neighbours[d][oid][name] if oid in neighbours[d] else np.zeros((n, 3), np.float32)
+                    attrs[attr].data.foreach_set("vector", np.ascontiguousarray(pts, np.float32).ravel())
+                objects[name].data.update()
+        dg = bpy.context.evaluated_depsgraph_get()
         world_pts = {}
         for oid, p in present.items():
             world_pts[oid] = np.concatenate([apply(np.array(objects[m].matrix_world), corners_local(objects[m], dg))
@@ -507,6 +605,8 @@ def run(job, emit):
                 renders.gt(folder / "objects" / f"{name}.exr", border=union_box([boxes[o] for o in group]))
                 for oid in group:
                     info["object_files"][f"{f:06d}/{cam.name}/{oid}"] = f"{name}.exr"
+                    if int(oid) in moving:
+                        info["motion_files"][f"{f:06d}/{cam.name}/{oid}"] = moving[int(oid)]
             seconds["objects"] += time.perf_counter() - t
             show_only(objects, present_members | set(background), renderable)
             if job["samples"] > 0:
