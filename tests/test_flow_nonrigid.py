@@ -174,7 +174,7 @@ def run_cli(cap, out, capsys, command="from-capture"):
 
 def test_good_nonrigid_capture_runs_and_checks(tmp_path, cap, capsys):
     rc, io = run_cli(cap, None, capsys, "check-capture")
-    assert rc == 0 and "OK" in io.out
+    assert rc == 0 and "OK: 3 frames, 1 camera, 3 objects (1 with per-pixel motion)," in io.out, io.out
     rc, io = run_cli(cap, tmp_path / "out", capsys)
     assert rc == 0 and "4 samples" in io.out
 

@@ -99,6 +99,19 @@ def test_moving_pieces_land_on_their_own_faces_only_with_their_own_motion(crossi
     assert rows.size > 50 and right > 0.8 and wrong < right - 0.2, (right, wrong)
 
 
+def test_per_class_consistency_shows_rigid_flow_on_limbs(crossing):
+    """The per-class figures: flow that moves the person rigidly lands fewer of its noc pixels on
+    their own face (they are not compared), so the person's compared fraction drops."""
+    _, rendered, _ = crossing
+    pairs = (("000000", "000001"), ("000001", "000002"))
+
+    def person(cap):
+        samples = [compute_sample(cap, f0, f1, "front") for f0, f1 in pairs]
+        return sequence_consistency(rendered, samples)["sequence"]["per_class"]["person"]
+    right, wrong = person(rendered.capture), person(rigid_copy(rendered.capture))
+    assert right["noc_pixels"] > 500 and right["compared_fraction_of_noc"] > wrong["compared_fraction_of_noc"] + 0.15
+
+
 def _pieces(scene, rendered, frame, oid):
     """Visible pixels of object ``oid`` at ``frame`` by piece (0 = static, k = k-th moving piece)."""
     cf = rendered.capture.camera_frame(frame, "front")

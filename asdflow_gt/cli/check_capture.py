@@ -32,7 +32,7 @@ def check_capture(capture, cameras, frames):
     idx = parse_frames(frames, len(info.frames))
     if len(idx) == 0:
         raise InputError(f"{frames!r} selects none of the capture's {len(info.frames)} frames", param="frames")
-    objects, pixels, visible = set(), 0, 0
+    objects, pixels, visible, non_rigid = set(), 0, 0, set()
     for i in idx:
         frame = info.frames[i]
         objects.update(source.poses(frame).objects)
@@ -40,9 +40,11 @@ def check_capture(capture, cameras, frames):
             cf = source.camera_frame(frame, cam)
             pixels += cf.depth.size
             visible += int(np.count_nonzero(cf.instance))
+            non_rigid.update(oid for oid, od in cf.objects.items() if not od.rigid)
+    moving = f" ({len(non_rigid)} with per-pixel motion)" if non_rigid else ""
     click.echo(f"{info.sequence}: OK: {_count(len(idx), 'frame')}, {_count(len(cams), 'camera')}, "
-               f"{_count(len(objects), 'object')}, {pixels} pixels checked ({visible} visible object pixels) "
-               f"in {capture}")
+               f"{_count(len(objects), 'object')}{moving}, {pixels} pixels checked ({visible} visible object "
+               f"pixels) in {capture}")
 
 
 def _count(n: int, noun: str) -> str:

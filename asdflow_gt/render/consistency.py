@@ -94,11 +94,12 @@ def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.nd
     z1 = _predicted(sample, cf0, cf1, poses0, poses1, rows[same], cols[same])
     z_interp = 1.0 / inv[same]
     rel = np.abs(z1 - z_interp) / z_interp
-    ids = cf0.instance[rows[same], cols[same]]
+    ids = cf0.instance[rows, cols]
     class_of = np.zeros(int(ids.max(initial=0)) + 1, np.int64)
     for oid in np.unique(ids[ids > 0]):
         class_of[oid] = poses0.objects[int(oid)].class_id
-    classes = class_of[ids]          # class id of each compared pixel, 0 = background
+    noc_classes = class_of[ids]      # class id of each noc pixel, 0 = background
+    classes = noc_classes[same]      # ... of each compared pixel
 
     # instance agreement at the nearest pixel
     xr, yr = np.rint(qx).astype(np.int64), np.rint(qy).astype(np.int64)
@@ -116,6 +117,7 @@ def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.nd
         photo = (float(np.abs(warped - img0[r, c]).sum()), float(np.abs(img1[r, c] - img0[r, c]).sum()),
                  3 * int(inside.sum()))
     return {"noc": int(noc.sum()), "compared": int(same.sum()), "rel": rel, "classes": classes,
+            "noc_classes": noc_classes,
             "landed": int(land.sum()), "agree": int(agree.sum()), "photo": photo}
 
 
@@ -135,13 +137,17 @@ def _summary(rel: np.ndarray, noc: int, landed: int, agree: int, photo) -> dict:
     return out
 
 
-def _per_class(rel: np.ndarray, classes: np.ndarray, names: dict) -> dict:
-    """Depth-consistency figures of the compared pixels of each class (by name; 'background' for
-    the static world): pixel count, median, p99 and max relative error, fraction within 1e-3."""
+def _per_class(rel: np.ndarray, classes: np.ndarray, noc_classes: np.ndarray, names: dict) -> dict:
+    """Depth-consistency figures of each class (by name; 'background' for the static world): noc
+    and compared pixels (a point that lands off its own face is not compared: a wrong motion of a
+    limb shows as a lower compared fraction), median, p99 and max relative error, fraction within
+    1e-3 (of the compared pixels)."""
     out = {}
     for cid in np.unique(classes):
         r = rel[classes == cid]
+        noc = int(np.count_nonzero(noc_classes == cid))
         out["background" if cid == 0 else names.get(int(cid), str(int(cid)))] = {
+            "noc_pixels": noc, "compared_fraction_of_noc": r.size / noc if noc else 0.0,
             "compared_pixels": int(r.size), "median_rel_error": float(np.median(r)),
             "p99_rel_error": float(np.quantile(r, 0.99)), "max_rel_error": float(r.max()),
             "fraction_within_1e-3": float(np.mean(r <= DEPTH_REL_TOL))}
@@ -155,7 +161,7 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
     ``rendered``: a :class:`~asdflow_gt.render.capture.RenderedSequence`; ``samples``:
     :class:`Sample` records of its capture (those of the other direction are skipped)."""
     cap = rendered.capture
-    per, rels, classes = [], [], []
+    per, rels, classes, noc_classes = [], [], [], []
     tot = {"noc": 0, "landed": 0, "agree": 0}
     photo_tot = [0.0, 0.0, 0]
     for s in samples:
@@ -167,6 +173,7 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
                                  rendered.surfaces[(f1, s.camera)])
         rels.append(raw["rel"])
         classes.append(raw["classes"])
+        noc_classes.append(raw["noc_classes"])
         for k in tot:
             tot[k] += raw[k]
         if raw["photo"]:
@@ -181,7 +188,8 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
     pooled["thresholds"] = {"depth_rel_tol": DEPTH_REL_TOL, "min_fraction_within": MIN_FRACTION_WITHIN,
                             "max_photometric_ratio": MAX_PHOTOMETRIC_RATIO}
     pooled["depth_ok"] = ok_depth
-    pooled["per_class"] = _per_class(rel, np.concatenate(classes) if classes else np.zeros(0, np.int64),
-                                     cap.info.classes)
+    empty = np.zeros(0, np.int64)
+    pooled["per_class"] = _per_class(rel, np.concatenate(classes) if classes else empty,
+                                     np.concatenate(noc_classes) if noc_classes else empty, cap.info.classes)
     pooled["photometric_ok"] = ratio is not None and ratio <= MAX_PHOTOMETRIC_RATIO
     return {"direction": direction, "sequence": pooled, "samples": per}
