@@ -190,3 +190,23 @@ def test_town_participants_are_articulated_except_motorcyclists():
     assert ("person", "articulated") in kinds and ("car", "articulated") in kinds
     assert ("rider", "rigid") in kinds and ("rider", "articulated") in kinds      # motorcyclist, cyclist
     assert all(o.motion == "articulated" for o in scene.objects if o.class_name != "rider")
+
+
+@pytest.fixture(scope="module")
+def town3():
+    return render_capture(town_scene(3, n_frames=2, width=160, height=90).with_overrides(cameras=["front"])).capture
+
+
+@pytest.mark.parametrize("direction", ["forward", "backward"])
+def test_town_samples_with_articulated_participants_equal_the_dense_reference(town3, direction):
+    cap = town3
+    f0, f1 = ("000000", "000001") if direction == "forward" else ("000001", "000000")
+    fast = compute_sample(cap, f0, f1, "front", direction=direction)
+    assert len(fast.levels) >= 4 and sum(o.get("motion") == "per-pixel" for o in fast.meta["objects"]) >= 5
+    dense = dense_layers(cap, f0, f1, "front")
+    assert sorted(fast.channels) == sorted(dense)
+    for k, a in fast.channels.items():
+        if k.endswith((".u", ".v")):
+            np.testing.assert_allclose(a, dense[k], atol=2e-4, err_msg=k)
+        else:
+            assert (a.astype(np.int64) != dense[k].astype(np.int64)).sum() == 0, k
