@@ -278,8 +278,12 @@ def _object_nodes(ob, planes: _PlaneIds) -> tuple[list, tuple, tuple]:
     """The nodes of one object at its first pose (``("obj", id)``, ``("obj_ids", id)``, and those
     of each moving piece of an articulated object), its hull and its moving pieces
     ((Joint, hull) each; none for a rigid object)."""
-    pose = ob.trajectory.pose(ob.trajectory.waypoints[0].t)
-    static, moving = (articulated_parts(ob.shape, ob.material) if ob.motion == "articulated"
+    traj = ob.trajectory
+    pose = traj.pose(traj.waypoints[0].t)
+    # an articulated object that never moves (a parked car, a person standing) keeps its rest
+    # pose throughout: it is drawn, and captured, exactly as a rigid one
+    moves = ob.motion == "articulated" and traj.distance(traj.waypoints[-1].t) > 0
+    static, moving = (articulated_parts(ob.shape, ob.material) if moves
                       else (shape_parts(ob.shape, ob.material), ()))
     nodes = list(_piece_nodes((ob.instance_id,), static, ob, pose, planes))
     pieces = []
