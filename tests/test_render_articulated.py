@@ -99,6 +99,19 @@ def test_moving_pieces_land_on_their_own_faces_only_with_their_own_motion(crossi
     assert rows.size > 50 and right > 0.8 and wrong < right - 0.2, (right, wrong)
 
 
+def test_per_class_consistency_shows_rigid_flow_on_limbs(crossing):
+    """The per-class figures: flow that moves the person rigidly lands fewer of its noc pixels on
+    their own face (they are not compared), so the person's compared fraction drops."""
+    _, rendered, _ = crossing
+    pairs = (("000000", "000001"), ("000001", "000002"))
+
+    def person(cap):
+        samples = [compute_sample(cap, f0, f1, "front") for f0, f1 in pairs]
+        return sequence_consistency(rendered, samples)["sequence"]["per_class"]["person"]
+    right, wrong = person(rendered.capture), person(rigid_copy(rendered.capture))
+    assert right["noc_pixels"] > 500 and right["compared_fraction_of_noc"] > wrong["compared_fraction_of_noc"] + 0.15
+
+
 def _pieces(scene, rendered, frame, oid):
     """Visible pixels of object ``oid`` at ``frame`` by piece (0 = static, k = k-th moving piece)."""
     cf = rendered.capture.camera_frame(frame, "front")
@@ -177,3 +190,23 @@ def test_town_participants_are_articulated_except_motorcyclists():
     assert ("person", "articulated") in kinds and ("car", "articulated") in kinds
     assert ("rider", "rigid") in kinds and ("rider", "articulated") in kinds      # motorcyclist, cyclist
     assert all(o.motion == "articulated" for o in scene.objects if o.class_name != "rider")
+
+
+@pytest.fixture(scope="module")
+def town3():
+    return render_capture(town_scene(3, n_frames=2, width=160, height=90).with_overrides(cameras=["front"])).capture
+
+
+@pytest.mark.parametrize("direction", ["forward", "backward"])
+def test_town_samples_with_articulated_participants_equal_the_dense_reference(town3, direction):
+    cap = town3
+    f0, f1 = ("000000", "000001") if direction == "forward" else ("000001", "000000")
+    fast = compute_sample(cap, f0, f1, "front", direction=direction)
+    assert len(fast.levels) >= 4 and sum(o.get("motion") == "per-pixel" for o in fast.meta["objects"]) >= 5
+    dense = dense_layers(cap, f0, f1, "front")
+    assert sorted(fast.channels) == sorted(dense)
+    for k, a in fast.channels.items():
+        if k.endswith((".u", ".v")):
+            np.testing.assert_allclose(a, dense[k], atol=2e-4, err_msg=k)
+        else:
+            assert (a.astype(np.int64) != dense[k].astype(np.int64)).sum() == 0, k
