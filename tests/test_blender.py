@@ -66,6 +66,23 @@ def _mover(wc0, wc1, wo0=None, wo1=None):
     return lambda p: p @ M[:3, :3].T + M[:3, 3]
 
 
+def _object_flow(od, direction, shape, K, wc0, wc1, wo0, wo1):
+    """(rows, cols, flow (n, 2)) over an object's whole amodal mask, from its own depth: rigid, or
+    from its next/prev points (X_{t+1} = camera_{t+1}_from_world . world_from_object(t+1) . next)."""
+    depth = np.zeros(shape, np.float32)
+    x0, y0, x1, y1 = od.window
+    depth[y0:y1, x0:x1] = od.depth
+    rows, cols = np.nonzero(depth > 0)
+    points = od.next_points if direction == "forward" else od.prev_points
+    if points is None:
+        return rows, cols, _flow_of(depth, rows, cols, K, _mover(wc0, wc1, wo0, wo1))
+    full = np.zeros(shape + (3,), np.float32)
+    full[y0:y1, x0:x1] = points
+    M = invert_pose(wc1) @ wo1
+    p1 = full[rows, cols].astype(np.float64) @ M[:3, :3].T + M[:3, 3]
+    return rows, cols, _project(K, p1) - np.stack([cols, rows], axis=1)
+
+
 def test_capture_layout_names_and_report(street):
     blend, cap, _ = street
     info = json.loads((cap / "capture.json").read_text())
@@ -120,8 +137,20 @@ def test_standard_flow_equals_blenders_vector_pass(street):
     assert seen_occluded, "the car should pass behind the van"
 
 
-def test_every_layer_equals_an_independent_ground_truth(street):
-    _, cap, samples = street
+@pytest.fixture(scope="module")
+def nonrigid(tmp_path_factory):
+    root = tmp_path_factory.mktemp("blender-nonrigid")
+    blend = build("nonrigid", root / "nonrigid.blend")
+    cap = root / "capture"
+    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0"]) == 0
+    samples = root / "samples"
+    assert main(["from-capture", str(cap), "--out", str(samples), "--direction", "both"]) == 0
+    return blend, cap, samples
+
+
+@pytest.mark.parametrize("which", ["street", "nonrigid"])
+def test_every_layer_equals_an_independent_ground_truth(request, which):
+    _, cap, samples = request.getfixturevalue(which)
     c = DirectoryCapture(cap)
     frames = c.info.frames
     K = c.info.cameras["Front"].K
@@ -132,28 +161,22 @@ def test_every_layer_equals_an_independent_ground_truth(street):
         cf = c.camera_frame(s.frame, "Front")
         P0, P1 = c.poses(s.frame), c.poses(frames[j])
         wc0, wc1 = P0.world_from_camera["Front"], P1.world_from_camera["Front"]
-        # standard flow: each visible pixel moves with its instance (background: static)
         full = s.flow("full")
-        for iid in np.unique(cf.instance):
-            rows, cols = np.nonzero((cf.instance == iid) & (cf.depth > 0))
-            mover = _mover(wc0, wc1) if iid == 0 else _mover(wc0, wc1, P0.objects[iid].world_from_object,
-                                                               P1.objects[iid].world_from_object)
-            np.testing.assert_allclose(full[rows, cols], _flow_of(cf.depth, rows, cols, K, mover), atol=2e-3)
-        # every amodal level: each object over its whole amodal mask, from its own depth
-        for o in s.meta["objects"]:
+        rows, cols = np.nonzero((cf.instance == 0) & (cf.depth > 0))       # background: static
+        np.testing.assert_allclose(full[rows, cols], _flow_of(cf.depth, rows, cols, K, _mover(wc0, wc1)), atol=2e-3)
+        for iid, od in cf.objects.items():
+            wo0, wo1 = P0.objects[iid].world_from_object, P1.objects[iid].world_from_object
+            rows, cols, flow = _object_flow(od, s.direction, cf.depth.shape, K, wc0, wc1, wo0, wo1)
+            # standard flow at the object's visible pixels
+            vis = cf.instance[rows, cols] == iid
+            np.testing.assert_allclose(full[rows, cols][vis], flow[vis], atol=2e-3)
+            # its amodal level over the whole amodal mask
+            o = next(o for o in s.meta["objects"] if o["instance_id"] == iid)
             if o["level"] is None:
                 continue
-            od = cf.objects[o["instance_id"]]
-            depth = np.zeros(cf.depth.shape, np.float32)
-            x0, y0, x1, y1 = od.window
-            depth[y0:y1, x0:x1] = od.depth
-            rows, cols = np.nonzero(depth > 0)
-            lv = s.flow(f"M{o['level']}")
-            mask = s.channels[f"M{o['level']}.instance"][rows, cols] == o["instance_id"]
+            mask = s.channels[f"M{o['level']}.instance"][rows, cols] == iid
             assert mask.mean() > 0.95
-            mover = _mover(wc0, wc1, P0.objects[o["instance_id"]].world_from_object,
-                           P1.objects[o["instance_id"]].world_from_object)
-            np.testing.assert_allclose(lv[rows, cols][mask], _flow_of(depth, rows, cols, K, mover)[mask], atol=2e-3)
+            np.testing.assert_allclose(s.flow(f"M{o['level']}")[rows, cols][mask], flow[mask], atol=2e-3)
 
 
 def test_camera_shift_vertical_fit_and_portrait(tmp_path):
@@ -174,9 +197,8 @@ def test_camera_shift_vertical_fit_and_portrait(tmp_path):
 
 
 @pytest.mark.parametrize("kind,needle", [
-    ("shape-keys", "participant 'Person' deforms"),
-    ("armature", "participant 'Person' deforms"),
-    ("child-moves", "object 'Car.Wheel.FL' moves relative to participant 'Car'"),
+    ("topology", "object 'Person' (participant 'Person') changes its number of vertices"),
+    ("subsurf", "its modifiers change the vertex count"),
     ("background-moves", "background object 'House.L' moves"),
     ("ortho", "camera 'Front' is orthographic"),
     ("pano", "camera 'Front' is panoramic"),
@@ -290,3 +312,55 @@ def test_render_sequence_with_blender_is_consistent(tmp_path):
     assert agreement["standard_flow_vs_vector_pass"] >= 0.99 and agreement["depth_vs_depth_pass"] >= 0.99
     assert (tmp_path / "cap" / "frames" / "000000" / "front" / "rgb.png").is_file()
     assert main(["check-capture", str(tmp_path / "cap")]) == 0
+
+
+def _participant_interior(cf):
+    inst = cf.instance
+    H, W = inst.shape
+    ok = np.zeros(inst.shape, bool)
+    c = inst[1:-1, 1:-1]
+    inner = np.ones_like(c, bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inner &= inst[1 + dy:H - 1 + dy, 1 + dx:W - 1 + dx] == c
+    ok[1:-1, 1:-1] = inner
+    return ok & (inst > 0)
+
+
+def test_bending_person_and_spinning_wheels_carry_next_and_prev(nonrigid):
+    """The person bends at an armature joint, the car's child wheels spin: both get next.*/prev.*,
+    and their flow equals Blender's Vector pass; moved rigidly instead, much of it would not."""
+    _, cap, samples = nonrigid
+    info = json.loads((cap / "capture.json").read_text())
+    objects = {v: int(k) for k, v in info["blender"]["objects"].items()}
+    assert sorted(info["blender"]["nonrigid"]) == sorted(str(objects[n]) for n in ("Car", "Person"))
+    c = DirectoryCapture(cap)
+    frames = c.info.frames
+    within, within_rigid, nonrigid_px = [], [], 0
+    for p in find_samples(samples, "forward") + find_samples(samples, "backward"):
+        s = read_sample(p)
+        cf = c.camera_frame(s.frame, "Front")
+        for name in ("Car", "Person"):
+            od = cf.objects[objects[name]]
+            assert (od.next_points is not None) == (s.frame != frames[-1])
+            assert (od.prev_points is not None) == (s.frame != frames[0])
+        chans, _, _ = read_channels(cap / "frames" / s.frame / "Front" / "blender.exr")
+        theirs = np.dstack([chans[f"{s.direction}.u"], chans[f"{s.direction}.v"]])
+        inside = _participant_interior(cf) & (s.channels["full.valid"] > 0)
+        err = np.linalg.norm(s.flow("full") - theirs, axis=2)
+        within.append(err[inside] <= 1e-3)
+        # the rigid motion of the pose alone, at the same pixels
+        i = frames.index(s.frame)
+        j = i + 1 if s.direction == "forward" else i - 1
+        P0, P1 = c.poses(s.frame), c.poses(frames[j])
+        K = c.info.cameras["Front"].K
+        for iid in (objects["Car"], objects["Person"]):
+            rows, cols = np.nonzero(inside & (cf.instance == iid))
+            rigid = _flow_of(cf.depth, rows, cols, K, _mover(P0.world_from_camera["Front"], P1.world_from_camera["Front"],
+                                                             P0.objects[iid].world_from_object,
+                                                             P1.objects[iid].world_from_object))
+            within_rigid.append(np.linalg.norm(rigid - theirs[rows, cols], axis=1) <= 1e-3)
+            nonrigid_px += rows.size
+    assert nonrigid_px > 1000
+    assert np.concatenate(within).mean() >= 0.99
+    assert np.concatenate(within_rigid).mean() < 0.95
