@@ -364,3 +364,21 @@ def test_bending_person_and_spinning_wheels_carry_next_and_prev(nonrigid):
     assert nonrigid_px > 1000
     assert np.concatenate(within).mean() >= 0.99
     assert np.concatenate(within_rigid).mean() < 0.95
+
+
+def test_a_forked_child_reads_exr_after_blender_and_gl(town_both, tmp_path):
+    """A process that rendered with both backends can still fork workers that decode EXRs (the
+    OpenEXR pool is stopped before a fork; dropping it in the child crashed here)."""
+    from asdflow_gt.io.exr import read_parts, write_channels
+    path = tmp_path / "x.exr"
+    write_channels(path, {"Z": np.ones((4, 4), np.float32)})
+    read_parts(path)
+    pid = os.fork()
+    if pid == 0:
+        try:
+            chans, _, _ = read_parts(path)
+            os._exit(0 if float(chans["Z"].sum()) == 16.0 else 3)
+        except BaseException:
+            os._exit(4)
+    _, status = os.waitpid(pid, 0)
+    assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, status

@@ -27,20 +27,49 @@ _ALLOWED = (np.dtype(np.float32), np.dtype(np.uint32))
 _pool_pid: int | None = None
 
 
+def _threads() -> int:
+    return max(int(os.environ.get("ASDFLOW_EXR_THREADS") or min(os.cpu_count() or 1, 8)), 0)
+
+
+def _quiesce_before_fork() -> None:
+    """Stop the pool's threads before this process forks (they are idle between calls): a child then
+    inherits no pool at all, and starts its own on first use (:func:`_use_threads`)."""
+    if _pool_pid == os.getpid():
+        OpenEXR.set_global_thread_count(0)
+
+
+def _restart_after_fork_in_parent() -> None:
+    if _pool_pid == os.getpid():
+        OpenEXR.set_global_thread_count(_threads())
+
+
+def _forget_pool_in_child() -> None:
+    global _pool_pid
+    _pool_pid = None
+
+
+os.register_at_fork(before=_quiesce_before_fork, after_in_parent=_restart_after_fork_in_parent,
+                    after_in_child=_forget_pool_in_child)
+
+
 def _use_threads() -> None:
     """Set up OpenEXR's global thread pool for this process, once: every core (the bytes do not
     depend on it), or ``ASDFLOW_EXR_THREADS`` threads (split workers run one each, so as not to
     oversubscribe). A process forked after its parent started the pool (a torch DataLoader worker,
     say) inherits a pool whose threads are gone, and waiting on it would hang for ever: the child
     first drops that pool (``set_global_thread_count(0)`` does not wait on its threads) and starts
-    its own. Every OpenEXR call then uses the global pool (its default)."""
+    its own. Every OpenEXR call then uses the global pool (its default).
+
+    Forks made with ``os.fork`` (torch's DataLoader, multiprocessing, subprocess with a
+    ``preexec_fn``) stop the pool first and restart it in the parent (``os.register_at_fork``):
+    dropping an inherited pool in the child crashed once the process had also made a GL context
+    (seen: the Blender town, then pyrender, then a DataLoader worker)."""
     global _pool_pid
     pid = os.getpid()
     if _pool_pid != pid:
         if _pool_pid is not None:
             OpenEXR.set_global_thread_count(0)
-        n = int(os.environ.get("ASDFLOW_EXR_THREADS") or min(os.cpu_count() or 1, 8))
-        OpenEXR.set_global_thread_count(max(n, 0))
+        OpenEXR.set_global_thread_count(_threads())
         _pool_pid = pid
 
 
