@@ -188,4 +188,7 @@ def build(path):
     bg.inputs["Strength"].default_value = 1.0
     scene.world = world
     scene.view_settings.view_transform = "Standard"
+    c = scene.cycles        # the town's matte world needs few bounces: sun, sky and one diffuse bounce
+    c.max_bounces, c.diffuse_bounces, c.glossy_bounces = 3, 2, 1
+    c.transmission_bounces, c.volume_bounces, c.transparent_max_bounces = 0, 0, 2
     return scene

@@ -114,8 +114,8 @@ def _aov_points(chans: dict, name: str, path: Path) -> np.ndarray:
     raise RuntimeError(f"{path}: no AOV {name!r} (channels {sorted(chans)})")
 
 
-def _object(path: Path, oid: int, box, shape, motion=()) -> ObjectDepth | None:
-    chans, _, _ = read_parts(path)
+def _object(chans: dict, path: Path, oid: int, box, shape, motion=()) -> ObjectDepth | None:
+    """One participant's record from its (group's) object-alone render ``chans``."""
     x0, y0, x1, y1 = box
     raw = _channel(chans, ".Depth.Z", path)[y0:y1, x0:x1]
     if np.any(raw >= _OUTSIDE_BORDER):
@@ -174,11 +174,14 @@ class _Raw:
         bg, _, _ = read_parts(folder / "background.exr")
         self.blender_passes[(frame, camera)] = {"depth": _depth(_channel(chans, ".Depth.Z", folder / "passes.exr")),
                                                 **vector_flow(chans, folder / "passes.exr")}
-        objects = {}
+        objects, files = {}, {}
         for oid, box in self.info["boxes"][f"{frame}/{camera}"].items():
             name = self.info["object_files"][f"{frame}/{camera}/{oid}"]
             motion = self.info.get("motion_files", {}).get(f"{frame}/{camera}/{oid}", ())
-            od = _object(folder / "objects" / name, int(oid), box, intr.shape, motion)
+            path = folder / "objects" / name
+            if path not in files:                   # participants rendered together share one file
+                files[path] = read_parts(path)[0]
+            od = _object(files[path], path, int(oid), box, intr.shape, motion)
             if od is not None:
                 objects[int(oid)] = od
         rgb_path = folder / "rgb.png"

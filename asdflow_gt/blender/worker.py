@@ -107,7 +107,7 @@ def renderable_objects(scene, view_layer):
     cols = render_visible_collections(view_layer)
     out = []
     for ob in scene.objects:
-        if ob.type not in GEOMETRY_TYPES or ob.hide_render:
+        if ob.type not in GEOMETRY_TYPES or ob.hide_render or not ob.visible_camera:
             continue
         if any(c.name in cols for c in ob.users_collection):
             out.append(ob)
@@ -410,7 +410,7 @@ class Renders:
         s.media_type = "MULTI_LAYER_IMAGE"
         s.file_format = "OPEN_EXR_MULTILAYER"
         s.color_depth = "32"
-        s.exr_codec = "ZIP"
+        s.exr_codec = "NONE"               # temporary files: no time spent compressing
 
     def gt(self, path, border=None):
         import bpy
@@ -454,10 +454,12 @@ def bpy_view_layer(scene):
 
 
 def show_only(objects, visible_names, renderable):
+    """Make exactly ``visible_names`` of the renderable objects visible to camera rays (ray
+    visibility, which Cycles updates without rebuilding the scene, unlike ``hide_render``)."""
     for ob in renderable:
         want = ob.name in visible_names
-        if ob.hide_render == want:
-            ob.hide_render = not want
+        if ob.visible_camera != want:
+            ob.visible_camera = want
 
 
 def run(job, emit):
@@ -551,6 +553,10 @@ def run(job, emit):
         dg = bpy.context.evaluated_depsgraph_get()
         present = present_at(f)
         present_members = {m for p in present.values() for m in p["members"]}
+        for oid, p in participants.items():          # absent: not even a shadow in the RGB frame
+            for m in p["members"]:
+                if objects[m].hide_render != (m not in present_members):
+                    objects[m].hide_render = m not in present_members
         poses = {"cameras": {}, "objects": {str(k): v for k, v in object_poses(f).items()}}
         moving = {}                          # id -> the directions whose AOV it carries at this frame
         for oid in nonrigid:
