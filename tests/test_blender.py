@@ -94,7 +94,12 @@ def test_capture_layout_names_and_report(street):
     assert sorted(info["blender"]["members"][car]) == ["Car"] + [f"Car.Wheel.{w}" for w in ("FL", "FR", "RL", "RR")]
     assert info["classes"] == {"24": "person", "26": "car", "27": "truck"}
     K = np.array(info["cameras"]["Front"]["K"])
-    np.testing.assert_allclose(K, [[24 / 36 * 320, 0, 159.5], [0, 24 / 36 * 320, 119.5], [0, 0, 1]], rtol=1e-6)
+    # the principal point moves by minus where Cycles takes each pixel's one sample (within the
+    # box filter's half width, 0.005 px)
+    du, dv = info["blender"]["sample_offset_px"]
+    assert 0 < max(abs(du), abs(dv)) < 0.005
+    np.testing.assert_allclose(K, [[24 / 36 * 320, 0, 159.5 - du], [0, 24 / 36 * 320, 119.5 - dv], [0, 0, 1]],
+                               rtol=1e-6)
     report = json.loads((cap / "blender_report.json").read_text())
     rows = report["standard_flow_vs_vector_pass"]["rows"]
     assert len(rows) == 8 and all(r["pixels"] > 40000 for r in rows)
@@ -190,7 +195,7 @@ def test_camera_shift_vertical_fit_and_portrait(tmp_path):
     K = np.array(cam["K"])
     f = 24 / 20 * 240                       # vertical fit: the sensor height spans the image height
     np.testing.assert_allclose(K[:2, :2], [[f, 0], [0, f]], rtol=1e-6)
-    np.testing.assert_allclose(K[:2, 2], [89.5 - 0.08 * 240, 119.5 - 0.05 * 240], atol=1e-3)
+    np.testing.assert_allclose(K[:2, 2], [89.5 - 0.08 * 240, 119.5 - 0.05 * 240], atol=6e-3)
     report = json.loads((cap / "blender_report.json").read_text())
     assert report["standard_flow_vs_vector_pass"]["worst_within_1e-3"] >= 0.99
     assert not (cap / "frames" / "000002" / "Front" / "rgb.png").exists()
@@ -348,7 +353,7 @@ def test_bending_person_and_spinning_wheels_carry_next_and_prev(nonrigid):
         theirs = np.dstack([chans[f"{s.direction}.u"], chans[f"{s.direction}.v"]])
         inside = _participant_interior(cf) & (s.channels["full.valid"] > 0)
         err = np.linalg.norm(s.flow("full") - theirs, axis=2)
-        within.append(err[inside] <= 1e-3)
+        within.append(err[inside])
         # the rigid motion of the pose alone, at the same pixels
         i = frames.index(s.frame)
         j = i + 1 if s.direction == "forward" else i - 1
@@ -362,7 +367,11 @@ def test_bending_person_and_spinning_wheels_carry_next_and_prev(nonrigid):
             within_rigid.append(np.linalg.norm(rigid - theirs[rows, cols], axis=1) <= 1e-3)
             nonrigid_px += rows.size
     assert nonrigid_px > 1000
-    assert np.concatenate(within).mean() >= 0.99
+    errors = np.concatenate(within)
+    assert np.mean(errors <= 1e-3) >= 0.99
+    # with the sample offset folded into K, the per-pixel points land within 1e-4 px (without it,
+    # ~7e-4 px everywhere)
+    assert np.quantile(errors, 0.99) < 2e-4, np.quantile(errors, 0.99)
     assert np.concatenate(within_rigid).mean() < 0.95
 
 

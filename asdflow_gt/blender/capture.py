@@ -136,6 +136,29 @@ def _object(chans: dict, path: Path, oid: int, box, shape, motion=()) -> ObjectD
     return od.tight()
 
 
+#: the largest standard deviation (px) of the measured sample offset over the image for it to count
+#: as one offset (the float32 hit points alone give about 3e-5 px)
+_OFFSET_SPREAD = 1e-4
+
+
+def sample_offset(path: Path, calibration: dict, width: int, height: int) -> tuple[float, float] | None:
+    """Where Cycles' one sample of each pixel lands relative to the pixel centre, (du, dv) in our
+    pixel axes, measured on the calibration render (``path``: each pixel's hit point on a plane,
+    camera at the origin looking down -Z). None when it is not one offset for every pixel."""
+    chans, _, _ = read_parts(path)
+    pos = _aov_points(chans, "asdflow_position", path).astype(np.float64)
+    f = calibration["lens_mm"] / calibration["sensor_mm"] * width
+    x, y, z = pos[..., 0], -pos[..., 1], -pos[..., 2]          # Blender camera -> OpenCV axes
+    rows, cols = np.mgrid[0:height, 0:width]
+    du = f * x / z + (width - 1) / 2 - cols
+    dv = f * y / z + (height - 1) / 2 - rows
+    spread = max(float(np.std(du)), float(np.std(dv)))        # float32 hit points alone: ~3e-5 px
+    if spread > _OFFSET_SPREAD:
+        log.warning("%s: Cycles' sample offset varies over the image (std %.2g px): not corrected", path, spread)
+        return None
+    return float(np.median(du)), float(np.median(dv))
+
+
 class _Raw:
     """What the worker wrote, read into capture records (plus Blender's own passes)."""
 
@@ -144,10 +167,21 @@ class _Raw:
         self.info = json.loads((raw / "info.json").read_text())
         self.ids = [int(k) for k in self.info["participants"]]
         self.blender_passes = {}
+        self.offset = sample_offset(raw / "calibration.exr", self.info["calibration"], self.info["width"],
+                                    self.info["height"])
+
+    def intrinsics(self, K) -> np.ndarray:
+        """Blender's K with the principal point moved by minus the sample offset, so that pixel
+        (u, v) of every pass is exactly where its sample was taken."""
+        K = np.array(K, dtype=np.float64)
+        if self.offset is not None:
+            K[0, 2] -= self.offset[0]
+            K[1, 2] -= self.offset[1]
+        return K
 
     def capture_info(self) -> CaptureInfo:
         i = self.info
-        cams = {n: Intrinsics(i["width"], i["height"], np.array(K)) for n, K in i["cameras"].items()}
+        cams = {n: Intrinsics(i["width"], i["height"], self.intrinsics(K)) for n, K in i["cameras"].items()}
         used = sorted({p["class"] for p in i["participants"].values()}, key=lambda c: CLASS_IDS[c])
         extra = {"blender": {
             "version": i["blender"], "file": self.blend.name, "scene": i["scene"],
@@ -155,6 +189,7 @@ class _Raw:
             "objects": {k: p["object"] for k, p in i["participants"].items()},
             "members": {k: p["members"] for k, p in i["participants"].items()},
             "nonrigid": i.get("nonrigid", {}),
+            "sample_offset_px": None if self.offset is None else [round(v, 9) for v in self.offset],
             "passes": BLENDER_FILE}}
         name = re.sub(r"[^A-Za-z0-9._-]+", "_", self.blend.stem) or "blender"
         return CaptureInfo(sequence=name, cameras=cams, frames=tuple(f"{f:06d}" for f in i["frames"]),

@@ -389,6 +389,7 @@ class Renders:
         r.film_transparent = False
         self.rgb_filter = (c.pixel_filter_type, c.filter_width)
         self.rgb_bounces = c.max_bounces
+        self.rgb_pattern = c.sampling_pattern
         self.samples = samples
         vl = scene.view_layers[0] if len(scene.view_layers) == 1 else bpy_view_layer(scene)
         self.view_layer = vl
@@ -400,12 +401,8 @@ class Renders:
         c.use_animated_seed = False
 
     def _gt_settings(self):
-        r, c = self.scene.render, self.scene.cycles
-        c.samples = 1
-        c.max_bounces = 0                   # the passes need the camera ray's first hit only
-        c.use_adaptive_sampling = False
-        c.pixel_filter_type, c.filter_width = "BOX", 0.01
-        c.use_denoising = False
+        r = self.scene.render
+        gt_sampling(self.scene.cycles)
         s = r.image_settings
         s.media_type = "MULTI_LAYER_IMAGE"
         s.file_format = "OPEN_EXR_MULTILAYER"
@@ -434,6 +431,7 @@ class Renders:
         r, c = self.scene.render, self.scene.cycles
         c.samples = self.samples
         c.max_bounces = self.rgb_bounces
+        c.sampling_pattern = self.rgb_pattern
         c.pixel_filter_type, c.filter_width = self.rgb_filter
         c.use_denoising = True
         c.denoiser = "OPENIMAGEDENOISE"
@@ -446,6 +444,67 @@ class Renders:
         s.compression = 15
         r.filepath = str(path)
         bpy.ops.render.render(write_still=True)
+
+
+#: the AOV of the calibration render: each pixel's hit point (world = camera coordinates there)
+CALIBRATION_AOV = "asdflow_position"
+CALIBRATION_LENS_MM = 50.0
+
+
+def gt_sampling(c):
+    """Cycles settings of every ground-truth pass: one sample per pixel, a box filter of width
+    0.01 (Blender's smallest), the tabulated Sobol pattern (its first sample sits at one offset
+    from the centre in every pixel, which :func:`render_calibration` measures), fixed seed."""
+    c.samples = 1
+    c.max_bounces = 0                   # the passes need the camera ray's first hit only
+    c.use_adaptive_sampling = False
+    c.pixel_filter_type, c.filter_width = "BOX", 0.01
+    c.use_denoising = False
+    c.sampling_pattern = "TABULATED_SOBOL"
+    c.seed, c.use_animated_seed = 0, False
+
+
+def render_calibration(scene, view_layer, renders, renderable, path):
+    """Render, in the scene itself and with the ground-truth settings, a plane 10 m in front of a
+    camera at the origin, with every other object invisible to camera rays and each pixel's hit
+    point in an AOV (``calibration.exr``): where Cycles puts the one sample of each pixel, which
+    the package side measures and folds into the principal point. (A scene of its own samples
+    differently.)"""
+    import bpy
+    cam = bpy.data.objects.new("asdflow calibration camera", bpy.data.cameras.new("asdflow calibration camera"))
+    cam.data.lens, cam.data.sensor_width, cam.data.sensor_fit = CALIBRATION_LENS_MM, 36.0, "HORIZONTAL"
+    cam.data.shift_x = cam.data.shift_y = 0.0
+    me = bpy.data.meshes.new("asdflow calibration plane")
+    # just larger than the view (10 m x 36/50 wide): small coordinates keep float32 hit points at
+    # ~1e-6 m, 2e-5 px (a plane 200 m wide measured 2e-3 px of rounding)
+    W, H = scene.render.resolution_x, scene.render.resolution_y
+    a = 10 * 18 / CALIBRATION_LENS_MM * max(1.0, H / W) + 0.5
+    me.from_pydata([(-a, -a, -10), (a, -a, -10), (a, a, -10), (-a, a, -10)], [], [(0, 1, 2, 3)])
+    mat = bpy.data.materials.new("asdflow calibration")
+    mat.use_nodes = True
+    geo = mat.node_tree.nodes.new("ShaderNodeNewGeometry")
+    out = mat.node_tree.nodes.new("ShaderNodeOutputAOV")
+    out.aov_name = CALIBRATION_AOV
+    mat.node_tree.links.new(geo.outputs["Position"], out.inputs["Color"])
+    me.materials.append(mat)
+    plane = bpy.data.objects.new("asdflow calibration plane", me)
+    aov = view_layer.aovs.add()
+    aov.name, aov.type = CALIBRATION_AOV, "COLOR"
+    previous = scene.camera
+    try:
+        scene.collection.objects.link(cam)
+        scene.collection.objects.link(plane)
+        scene.camera = cam
+        show_only(None, set(), renderable)
+        renders.gt(path)
+    finally:
+        scene.camera = previous
+        view_layer.aovs.remove(aov)
+        bpy.data.objects.remove(plane)
+        bpy.data.objects.remove(cam)
+        bpy.data.meshes.remove(me)
+        bpy.data.materials.remove(mat)
+    return {"lens_mm": CALIBRATION_LENS_MM, "sensor_mm": 36.0, "plane_z": -10.0}
 
 
 def bpy_view_layer(scene):
@@ -518,6 +577,7 @@ def run(job, emit):
         return {oid: rigid(objects[p["object"]].matrix_world, f"participant {p['object']!r}", where)
                 for oid, p in present_at(f).items()}
 
+    info["calibration"] = render_calibration(scene, view_layer, renders, renderable, raw / "calibration.exr")
     # pass 1: which participants move non-rigidly (and is the background still)
     t = time.perf_counter()
     for f in frames:
