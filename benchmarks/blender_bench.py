@@ -62,12 +62,14 @@ def main() -> int:
                 "blender_s_per_camera_frame": round(tb / n, 3), "pyrender_s_per_camera_frame": round(tp / n, 3),
                 "blender_ground_truth_passes_s": round(gt_b, 3),
                 "blender_rgb_16_samples_s": round(rb.seconds.get("blender.rgb", 0.0) / n, 3),
+                "pyrender_ground_truth_passes_s": round(sum(rp.seconds.get(k, 0.0) for k in ("full", "background",
+                                                                                          "objects")), 3),
                 "pyrender_pass_seconds": {k: round(v, 4) for k, v in rp.seconds.items()}}
             print(f"town {w}x{h}: {out['town'][f'{w}x{h}']}", flush=True)
     dest = ROOT / "out" / "bench"
     dest.mkdir(parents=True, exist_ok=True)
     (dest / "blender.json").write_text(json.dumps(out, indent=1))
-    print("\n| scene | size | Blender s / camera-frame (ground-truth passes, RGB 16 spp) | pyrender s / camera-frame |")
+    print("\n| scene | size | Blender s / camera-frame (ground-truth passes, RGB 16 spp) | pyrender s / camera-frame (ground-truth passes) |")
     print("|---|---|---|---|")
     for w, h in SIZES:
         s = out["street"][f"{w}x{h}"]
@@ -76,7 +78,8 @@ def main() -> int:
     for w, h in SIZES:
         s = out["town"][f"{w}x{h}"]
         print(f"| town seed 0, front (render-sequence --renderer) | {w}x{h} | {s['blender_s_per_camera_frame']} "
-              f"({s['blender_ground_truth_passes_s']}, {s['blender_rgb_16_samples_s']}) | {s['pyrender_s_per_camera_frame']} |")
+              f"({s['blender_ground_truth_passes_s']}, {s['blender_rgb_16_samples_s']}) | {s['pyrender_s_per_camera_frame']} "
+              f"({s['pyrender_ground_truth_passes_s']}) |")
     print(f"-> {dest / 'blender.json'}")
     return 0
 
