@@ -31,6 +31,9 @@ def _resolution(value: str | None):
 @click.option("--scene", "scene_file", type=click.Path(dir_okay=False), default=None,
               help="scene file (YAML or JSON, asdflow-scene/1) instead of a generated town")
 @click.option("--frames", type=click.IntRange(2), default=None, help="number of frames [default: 10, or the scene's]")
+@click.option("--rig", "rig", default=None, type=click.Choice(["paper", "kitti"]),
+              help="camera rig preset: paper (four cameras, the default) or kitti (KITTI's left colour camera, "
+                   "1242x375, 10 Hz, named front); with --scene it replaces the scene's cameras")
 @click.option("--cameras", default=None, help="comma-separated camera names [default: all of the rig]")
 @click.option("--resolution", default=None, help="WIDTHxHEIGHT of every camera [default: 480x270, or the scene's]")
 @click.option("--out", default="out/render", show_default=True, type=click.Path(file_okay=False),
@@ -51,7 +54,7 @@ def _resolution(value: str | None):
               help="lossless EXR compression of the samples (zstd: smaller and faster; zip: every OpenEXR reader)")
 @click.option("--layout", default=DEFAULT_LAYOUT, show_default=True, type=click.Choice(LAYOUTS),
               help="boxed: each level in its objects' box; single: one part, every channel full frame")
-def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_dir, save_scene, direction,
+def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, capture_dir, save_scene, direction,
                     levels, compare_full_frame, no_pictures, compression, layout, max_flow):
     """Render a driving sequence (procedural town or scene file) and write its ground-truth samples."""
     from ..render.capture import RenderOptions
@@ -71,9 +74,14 @@ def render_sequence(seed, scene_file, frames, cameras, resolution, out, capture_
     t = time.perf_counter()
     if scene_file is not None:
         scene = load_scene(scene_file)
+        if rig is not None:
+            import dataclasses
+            from ..render.rigs import preset_cameras
+            scene = dataclasses.replace(scene, rig=dataclasses.replace(
+                scene.rig, cameras=preset_cameras(rig), preset=None if rig == "paper" else rig))
     else:
         size = {"width": res[0], "height": res[1]} if res else {}
-        scene = town_scene(seed or 0, **({"n_frames": frames} if frames else {}), **size)
+        scene = town_scene(seed or 0, **({"n_frames": frames} if frames else {}), **size, rig=rig or "paper")
     try:
         scene = scene.with_overrides(n_frames=frames, cameras=cams, resolution=res)
     except ValueError as exc:

@@ -43,10 +43,16 @@ def read_json(path):
 
 
 def to_dict(record) -> dict:
-    """Plain-JSON dict of a record (numpy arrays become nested lists, int keys become strings)."""
+    """Plain-JSON dict of a record (numpy arrays become nested lists, int keys become strings).
+
+    A field with ``metadata={"omit_default": True}`` is left out while it holds its default: a key
+    added to a record later keeps the dicts (and hashes) of records that do not use it unchanged."""
+    def keep(x, f) -> bool:
+        return f.repr and not (f.metadata.get("omit_default") and getattr(x, f.name) == f.default)
+
     def conv(x):
         if dataclasses.is_dataclass(x):
-            return {f.name: conv(getattr(x, f.name)) for f in dataclasses.fields(x) if f.repr}
+            return {f.name: conv(getattr(x, f.name)) for f in dataclasses.fields(x) if keep(x, f)}
         if isinstance(x, np.ndarray):
             return x.tolist()
         if isinstance(x, dict):

@@ -25,6 +25,7 @@ File layout (every key is listed; ``[]`` = list)::
       trajectory: {waypoints: [{t: 0.0, xyz: [x, y, z], yaw_deg: 0.0}, ...]}   # the ego vehicle
       cameras: [{name: front, xyz: [1.5, 0, 1.6], yaw_deg: 0, pitch_deg: 0, hfov_deg: 90,
                  width: 480, height: 270}, ...]                               # xyz, yaw in the ego frame
+      preset: kitti                  # optional: the cameras of a rig preset where `cameras` is left out
     background: [{class_name: building, shape: SHAPE, material: MATERIAL, xyz: [x, y, z], yaw_deg: 0}, ...]
     objects: [{instance_id: 1, class_name: car, shape: SHAPE, material: MATERIAL,
                trajectory: {waypoints: [...]}}, ...]
@@ -41,6 +42,12 @@ material, ``xyz`` 0 and ``yaw_deg`` 0 for background items, cameras at (1.5, 0, 
 and 480x270). Numbers must be numbers (an integer where one is expected), names strings; an error
 names the file and the key path (``rig.cameras[0].width: expected an integer, got 'abc'``).
 A saved scene writes mesh paths relative to the file.
+
+Keys added later, left out of a file (and of :func:`.scene_io.scene_to_dict`) while at their
+defaults, so that files written before them read and hash as before: a waypoint's ``pitch_deg``
+and ``roll_deg`` (0), a camera's ``fx, fy, cx, cy`` (all four or none; pixels, OpenCV convention;
+they replace ``hfov_deg``), the rig's ``preset`` (null; ``paper`` or ``kitti``, see
+:mod:`.rigs`).
 
 Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
 objects must be traffic participants, background items must not. An object exists from its first
@@ -153,19 +160,31 @@ class Material:
         object.__setattr__(self, "uv_offset", _vec(self.uv_offset, 2, "material uv_offset"))
 
 
+#: metadata of a field added after a format's first files: left out of the dict while at its default
+#: (:func:`asdflow_gt.io.to_dict`), so older files and their hashes stay as they were
+_LATER = {"omit_default": True}
+
+
 @dataclass(frozen=True)
 class Waypoint:
-    """Position (metres, world) and heading (degrees about +z) at time ``t`` (seconds)."""
+    """Position (metres, world), heading (degrees about +z) and, optionally, pitch (degrees, > 0
+    nose up) and roll (degrees about the forward axis, > 0 left side up) at time ``t`` (seconds)."""
     t: float
     xyz: tuple
     yaw_deg: float = 0.0
+    pitch_deg: float = field(default=0.0, metadata=_LATER)
+    roll_deg: float = field(default=0.0, metadata=_LATER)
 
     def __post_init__(self):
         object.__setattr__(self, "t", float(self.t))
         object.__setattr__(self, "xyz", _vec(self.xyz, 3, "waypoint xyz"))
-        object.__setattr__(self, "yaw_deg", float(self.yaw_deg))
-        if not (np.isfinite(self.t) and np.isfinite(self.yaw_deg)):
-            raise ValueError("waypoint t and yaw_deg must be finite")
+        for k in ("yaw_deg", "pitch_deg", "roll_deg"):
+            object.__setattr__(self, k, float(getattr(self, k)))
+        if not all(np.isfinite(v) for v in (self.t, self.yaw_deg, self.pitch_deg, self.roll_deg)):
+            raise ValueError("waypoint t, yaw_deg, pitch_deg and roll_deg must be finite")
+        if abs(self.pitch_deg) >= 90 or abs(self.roll_deg) >= 90:
+            raise ValueError(f"waypoint pitch_deg and roll_deg must be within +-90, got "
+                             f"{self.pitch_deg}, {self.roll_deg}")
 
 
 @dataclass(frozen=True)
@@ -203,22 +222,28 @@ class Trajectory:
         wps = self.waypoints
         k = max(0, min(len(wps) - 2, int(np.searchsorted([w.t for w in wps], t, side="right")) - 1))
         if len(wps) == 1:
-            xyz, yaw = np.asarray(wps[0].xyz), wps[0].yaw_deg
+            w = wps[0]
+            xyz, yaw, pitch, roll = np.asarray(w.xyz), w.yaw_deg, w.pitch_deg, w.roll_deg
         else:
             a, b = wps[k], wps[k + 1]
             f = (t - a.t) / (b.t - a.t)
             xyz = (1 - f) * np.asarray(a.xyz) + f * np.asarray(b.xyz)
             turn = (b.yaw_deg - a.yaw_deg + 180.0) % 360.0 - 180.0     # the shorter way round
             yaw = a.yaw_deg + f * turn
-        return placement(xyz, yaw)
+            pitch = (1 - f) * a.pitch_deg + f * b.pitch_deg
+            roll = (1 - f) * a.roll_deg + f * b.roll_deg
+        return placement(xyz, yaw, pitch, roll)
 
 
-def placement(xyz, yaw_deg: float, pitch_deg: float = 0.0) -> np.ndarray:
-    """``translation(xyz) @ rot_z(yaw) @ rot_y(-pitch)`` (pitch > 0 turns +x towards +z)."""
+def placement(xyz, yaw_deg: float, pitch_deg: float = 0.0, roll_deg: float = 0.0) -> np.ndarray:
+    """``translation(xyz) @ rot_z(yaw) @ rot_y(-pitch) @ rot_x(roll)`` (pitch > 0 turns +x towards
+    +z, roll > 0 turns +y towards +z)."""
     m = np.eye(4)
     p = np.deg2rad(pitch_deg)
     rot_pitch = np.array([[np.cos(p), 0.0, -np.sin(p)], [0.0, 1.0, 0.0], [np.sin(p), 0.0, np.cos(p)]])
-    m[:3, :3] = rot_z(np.deg2rad(yaw_deg)) @ rot_pitch
+    r = np.deg2rad(roll_deg)
+    rot_roll = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(r), -np.sin(r)], [0.0, np.sin(r), np.cos(r)]])
+    m[:3, :3] = rot_z(np.deg2rad(yaw_deg)) @ rot_pitch @ rot_roll
     m[:3, 3] = xyz
     return m
 
@@ -275,7 +300,9 @@ class SceneObject:
 class CameraSpec:
     """One camera of the rig: pose in the ego frame, horizontal field of view, image size.
 
-    The principal point is the image centre ``((W - 1) / 2, (H - 1) / 2)``, square pixels."""
+    The principal point is the image centre ``((W - 1) / 2, (H - 1) / 2)``, square pixels, unless
+    ``fx, fy, cx, cy`` (pixels, OpenCV: the centre of pixel (u, v) is at (u, v)) are all given:
+    then they are the intrinsics and ``hfov_deg`` is not used (a calibrated camera, e.g. KITTI's)."""
     name: str
     xyz: tuple = (1.5, 0.0, 1.6)
     yaw_deg: float = 0.0
@@ -283,6 +310,10 @@ class CameraSpec:
     hfov_deg: float = 90.0
     width: int = 480
     height: int = 270
+    fx: float | None = field(default=None, metadata=_LATER)
+    fy: float | None = field(default=None, metadata=_LATER)
+    cx: float | None = field(default=None, metadata=_LATER)
+    cy: float | None = field(default=None, metadata=_LATER)
 
     def __post_init__(self):
         if not self.name or not str(self.name).replace("_", "").replace("-", "").isalnum():
@@ -296,12 +327,37 @@ class CameraSpec:
             raise ValueError(f"camera {self.name}: image size must be at least 2x2")
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
+        given = [getattr(self, k) is not None for k in ("fx", "fy", "cx", "cy")]
+        if any(given) and not all(given):
+            raise ValueError(f"camera {self.name}: give all of fx, fy, cx, cy or none")
+        if all(given):
+            for k in ("fx", "fy", "cx", "cy"):
+                object.__setattr__(self, k, float(getattr(self, k)))
+            if not (self.fx > 0 and self.fy > 0 and np.isfinite([self.fx, self.fy, self.cx, self.cy]).all()):
+                raise ValueError(f"camera {self.name}: fx and fy must be positive, all four finite")
+
+    @property
+    def calibrated(self) -> bool:
+        """True where the intrinsics are given as fx, fy, cx, cy (not by ``hfov_deg``)."""
+        return self.fx is not None
 
     @property
     def intrinsics(self) -> Intrinsics:
+        if self.calibrated:
+            K = np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+            return Intrinsics(self.width, self.height, K)
         f = (self.width / 2.0) / np.tan(np.deg2rad(self.hfov_deg) / 2.0)
         K = np.array([[f, 0.0, (self.width - 1) / 2.0], [0.0, f, (self.height - 1) / 2.0], [0.0, 0.0, 1.0]])
         return Intrinsics(self.width, self.height, K)
+
+    def resized(self, width: int, height: int) -> "CameraSpec":
+        """The camera with another image size and the same field of view: a calibrated camera's
+        fx, fy, cx, cy scale with the image (pixel-centre convention: ``(c + 0.5) * s - 0.5``)."""
+        if not self.calibrated:
+            return dataclasses.replace(self, width=width, height=height)
+        sx, sy = width / self.width, height / self.height
+        return dataclasses.replace(self, width=width, height=height, fx=self.fx * sx, fy=self.fy * sy,
+                                   cx=(self.cx + 0.5) * sx - 0.5, cy=(self.cy + 0.5) * sy - 0.5)
 
     @property
     def ego_from_camera(self) -> np.ndarray:
@@ -313,15 +369,24 @@ class CameraSpec:
 
 @dataclass(frozen=True)
 class Rig:
-    """The ego vehicle's trajectory and the cameras it carries."""
+    """The ego vehicle's trajectory and the cameras it carries: ``cameras`` as listed, or, where the
+    list is left out (empty), those of ``preset`` (a name of :data:`.rigs.RIG_PRESETS`: ``paper``,
+    ``kitti``). A rig made from a preset keeps its name; a listed camera set wins over the preset."""
     trajectory: Trajectory
-    cameras: tuple = field(metadata={"items": CameraSpec})
+    cameras: tuple = field(default=(), metadata={"items": CameraSpec})
+    preset: str | None = field(default=None, metadata=_LATER)
 
     def __post_init__(self):
         _coerce(self, "trajectory", Trajectory)
         cams = tuple(c if isinstance(c, CameraSpec) else CameraSpec(**c) for c in self.cameras)
+        if self.preset is not None:
+            from .rigs import preset_cameras
+            if not cams:
+                cams = preset_cameras(self.preset)
+            else:
+                preset_cameras(self.preset)      # the name is checked even where cameras are listed
         if not cams:
-            raise ValueError("the rig needs at least one camera")
+            raise ValueError("the rig needs at least one camera (or a preset)")
         names = [c.name for c in cams]
         if len(set(names)) != len(names):
             raise ValueError(f"camera names must be unique, got {names}")
@@ -409,8 +474,7 @@ class Scene:
             rig = dataclasses.replace(rig, cameras=tuple(rig.camera(c) for c in cameras))
         if resolution:
             w, h = resolution
-            rig = dataclasses.replace(rig, cameras=tuple(dataclasses.replace(c, width=w, height=h)
-                                                         for c in rig.cameras))
+            rig = dataclasses.replace(rig, cameras=tuple(c.resized(w, h) for c in rig.cameras))
         return dataclasses.replace(self, rig=rig, n_frames=self.n_frames if n_frames is None else n_frames)
 
 

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import (CameraSpec, Lighting, Material, Rig, Scene, SceneObject, Shape, StaticItem,
+from .scene import (Lighting, Material, Rig, Scene, SceneObject, Shape, StaticItem,
                     Trajectory, Waypoint)
+from .rigs import paper_cameras, preset_cameras
 from .textures import LANE_M, N_LANES, PARKING_M, ROAD_TILE_M, ROAD_WIDTH_M
 
 X_MIN, X_MAX = -60.0, 160.0
@@ -40,11 +41,16 @@ SHIRTS = [(0.8, 0.2, 0.2), (0.2, 0.3, 0.7), (0.9, 0.9, 0.85), (0.15, 0.15, 0.15)
 
 
 def default_rig(width: int = 480, height: int = 270, hfov_deg: float = 90.0) -> tuple:
-    """Front, back, left and right cameras at 1.6 m on the ego car (positions in its frame)."""
-    return (CameraSpec("front", (1.9, 0.0, 1.6), 0.0, -2.0, hfov_deg, width, height),
-            CameraSpec("back", (-0.9, 0.0, 1.6), 180.0, -2.0, hfov_deg, width, height),
-            CameraSpec("left", (0.6, 0.95, 1.6), 90.0, -4.0, hfov_deg, width, height),
-            CameraSpec("right", (0.6, -0.95, 1.6), -90.0, -4.0, hfov_deg, width, height))
+    """Front, back, left and right cameras at 1.6 m on the ego car (the ``paper`` rig preset)."""
+    return paper_cameras(width, height, hfov_deg)
+
+
+def _rig_cameras(rig: str, width: int | None, height: int | None, hfov_deg: float) -> tuple:
+    """The cameras of rig preset ``rig`` (:mod:`.rigs`) at ``width`` x ``height`` (None: the preset's own)."""
+    if rig == "paper":
+        return default_rig(width or 480, height or 270, hfov_deg)
+    size = (width, height) if width and height else None
+    return preset_cameras(rig, size)
 
 
 class _Ids:
@@ -256,9 +262,12 @@ def _riders(rng, ids, t1: float) -> list:
     return objects
 
 
-def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int = 480,
-               height: int = 270, hfov_deg: float = 90.0, density: float = 0.7) -> Scene:
+def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int | None = None,
+               height: int | None = None, hfov_deg: float = 90.0, density: float = 0.7,
+               rig: str = "paper") -> Scene:
     """The town street of ``seed`` (see the module docstring); ``density`` scales the traffic.
+    ``rig`` names a rig preset (:mod:`.rigs`); ``width`` x ``height`` resize its cameras (default:
+    480x270 for ``paper``, the preset's own size otherwise); ``hfov_deg`` is the ``paper`` rig's.
 
     The steps below draw from one generator in a fixed order; reordering them changes every scene."""
     rng = np.random.default_rng(int(seed))
@@ -277,6 +286,7 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
     objects += _crossing_pedestrians(rng, ids, x_cw, t1, density)
     objects += _riders(rng, ids, t1)
     sun = tuple(_r(v) for v in (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), 0.8))
-    return Scene(name=f"town_{int(seed):04d}", rig=Rig(rig_traj, default_rig(width, height, hfov_deg)),
+    cams = _rig_cameras(rig, width, height, hfov_deg)
+    return Scene(name=f"town_{int(seed):04d}", rig=Rig(rig_traj, cams, None if rig == "paper" else rig),
                  background=tuple(background), objects=tuple(objects), frame_rate_hz=frame_rate_hz,
                  n_frames=n_frames, lighting=Lighting(sun_direction=sun), seed=int(seed))

@@ -13,11 +13,14 @@ from ..io.exr import COMPRESSION
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, LAYOUTS
 from ..schema import check_direction
 
-__all__ = ["SOURCES", "SPLIT_FORMAT", "SplitConfig", "config_digest", "load_split"]
+__all__ = ["RIGS", "RIG_SIZES", "SOURCES", "SPLIT_FORMAT", "SplitConfig", "config_digest", "load_split"]
 
 SPLIT_FORMAT = "asdflow-split/1"
 #: where a split's captures come from: the procedural town (rendered) or analytic scenes
 SOURCES = ("town", "analytic")
+#: rig presets a split may name (see :mod:`asdflow_gt.render.rigs`) and their image sizes
+RIGS = ("paper", "kitti")
+RIG_SIZES = {"kitti": (1242, 375)}
 
 
 @dataclass(frozen=True)
@@ -27,8 +30,8 @@ class SplitConfig:
     seed: int
     sequences: int
     frames: int = 4
-    cameras: tuple = ("front", "back")
-    resolution: tuple = (480, 270)
+    cameras: tuple | None = None       # None: front and back (rig paper), front (rig kitti)
+    resolution: tuple | None = None    # None: 480x270 (rig paper), the preset's own size otherwise
     source: str = "town"
     direction: str = "forward"
     shard_size: str = "1GB"
@@ -36,6 +39,7 @@ class SplitConfig:
     layout: str = DEFAULT_LAYOUT
     flow: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)
+    rig: str = "paper"                 # a rig preset of asdflow_gt.render.rigs (town source only)
 
     def __post_init__(self):
         if not self.name or "/" in self.name:
@@ -49,13 +53,27 @@ class SplitConfig:
             raise ValueError(f"compression must be one of {', '.join(sorted(COMPRESSION))}, got {self.compression!r}")
         if self.layout not in LAYOUTS:
             raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
+        if self.rig not in RIGS:
+            raise ValueError(f"rig must be one of {', '.join(RIGS)}, got {self.rig!r}")
+        if self.rig != "paper" and self.source != "town":
+            raise ValueError(f"rig {self.rig!r} needs source 'town' (analytic scenes have their own cameras)")
+        if "rig" in self.scene:
+            raise ValueError("give the rig as the split's 'rig' key, not in 'scene'")
+        if self.cameras is None:
+            object.__setattr__(self, "cameras", ("front", "back") if self.rig == "paper" else ("front",))
+        if self.resolution is None:
+            object.__setattr__(self, "resolution", (480, 270) if self.rig == "paper" else RIG_SIZES[self.rig])
         object.__setattr__(self, "cameras", tuple(self.cameras))
         object.__setattr__(self, "resolution", tuple(int(x) for x in self.resolution))
         FlowOptions(**self.flow)
 
     def to_dict(self) -> dict:
+        """Plain dict (the config hash's input); ``rig`` is left out while it is ``paper``, so
+        splits written before the key existed keep their hash."""
         d = asdict(self)
         d["cameras"], d["resolution"] = list(self.cameras), list(self.resolution)
+        if d["rig"] == "paper":
+            del d["rig"]
         return d
 
 

@@ -33,7 +33,7 @@ def sequence_capture(cfg: SplitConfig, index: int):
         import dataclasses
         from ..render.capture import render_capture
         from ..render.town import town_scene
-        scene = town_scene(seed, n_frames=cfg.frames, width=w, height=h, **cfg.scene)
+        scene = town_scene(seed, n_frames=cfg.frames, width=w, height=h, rig=cfg.rig, **cfg.scene)
         scene = dataclasses.replace(scene, name=name).with_overrides(cameras=list(cfg.cameras))
         rendered = render_capture(scene)
         cap, seconds = rendered.capture, dict(rendered.seconds)
