@@ -15,10 +15,13 @@ arguments give the same :class:`Scene`.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from .scene import (Lighting, Material, Rig, Scene, SceneObject, Shape, StaticItem,
                     Trajectory, Waypoint)
+from .drive import body_angles, manoeuvre
 from .rigs import paper_cameras, preset_cameras
 from .textures import LANE_M, N_LANES, PARKING_M, ROAD_TILE_M, ROAD_WIDTH_M
 
@@ -73,79 +76,114 @@ def _mover(ids, cls, shape, material, xyz, yaw, speed, t1, t0=0.0) -> SceneObjec
     return SceneObject(ids(), cls, shape, traj, material)
 
 
-def _background(rng) -> list:
-    """The static street (see the module doc) without the crossing: ground, buildings and walls,
-    street furniture."""
-    return _ground(rng) + _buildings(rng) + _street_furniture(rng)
-
-
-def _ground(rng) -> list:
-    """Grass, the road and both sidewalks."""
+def _ground(rng, x0: float, x1: float, road_gaps=(), walk_gaps=()) -> list:
+    """The road from ``x0`` to ``x1`` (street frame) and both sidewalks, without ``road_gaps`` and
+    ``walk_gaps`` ``[(a, b), ...]`` (where a cross street meets this one)."""
     bg = []
-    length = X_MAX - X_MIN
-    xc = (X_MIN + X_MAX) / 2
-    bg.append(StaticItem("terrain", Shape("slab", (600.0, 600.0, 0.5)),
-                         Material("grass", (0.9, 0.95, 0.85), 0, (4.0, 4.0)), (xc, 0.0, -0.05)))
-    bg.append(StaticItem("road", Shape("slab", (length, ROAD_WIDTH_M, 0.3)),
-                         Material("road", (1.0, 1.0, 1.0), int(rng.integers(8)), (ROAD_TILE_M, ROAD_WIDTH_M),
-                                  (0.0, 0.5)), (xc, 0.0, 0.0)))
+    road_seed = int(rng.integers(8))
+    for a, b in _pieces(x0, x1, road_gaps):
+        bg.append(StaticItem("road", Shape("slab", (_r(b - a), ROAD_WIDTH_M, 0.3)),
+                             Material("road", (1.0, 1.0, 1.0), road_seed, (ROAD_TILE_M, ROAD_WIDTH_M),
+                                      (0.0, 0.5)), (_r((a + b) / 2), 0.0, 0.0)))
     for side in (-1, 1):
         y = side * (HALF_ROAD + SIDEWALK_M / 2)
-        bg.append(StaticItem("sidewalk", Shape("slab", (length, SIDEWALK_M, 0.3)),
-                             Material("sidewalk", (1.0, 1.0, 1.0), int(rng.integers(8))), (xc, y, CURB_M)))
+        walk_seed = int(rng.integers(8))
+        for a, b in _pieces(x0, x1, walk_gaps):
+            bg.append(StaticItem("sidewalk", Shape("slab", (_r(b - a), SIDEWALK_M, 0.3)),
+                                 Material("sidewalk", (1.0, 1.0, 1.0), walk_seed), (_r((a + b) / 2), y, CURB_M)))
     return bg
 
 
-def _buildings(rng) -> list:
-    """Rows of buildings along both sides, with gaps; walls in some gaps."""
+def _pieces(x0: float, x1: float, gaps) -> list:
+    """``[x0, x1]`` without the intervals ``gaps``, as ``[(a, b), ...]`` (pieces shorter than 0.5 m dropped)."""
+    out, a = [], x0
+    for g0, g1 in sorted(gaps):
+        if g0 > a:
+            out.append((a, min(g0, x1)))
+        a = max(a, g1)
+    if a < x1:
+        out.append((a, x1))
+    return [(p, q) for p, q in out if q - p > 0.5]
+
+
+def _free(x: float, length: float, gaps, margin: float = 0.0) -> bool:
+    return all(x + length + margin <= g0 or x - margin >= g1 for g0, g1 in gaps)
+
+
+def _buildings(rng, x0: float, x1: float, gaps, district: dict) -> list:
+    """Rows of buildings along both sides (set back by the district's front yards), with gaps;
+    walls in some gaps; none in ``gaps``."""
     bg = []
     for side in (-1, 1):
-        x = X_MIN
-        while x < X_MAX:
-            gap = _r(rng.choice([0.0, 0.0, 2.0, 4.0, 6.0]), 1)
+        x = x0
+        while x < x1:
+            gap = _r(rng.choice([0.0, 0.0, 2.0, 4.0, 6.0]) * district["spacing"], 1)
+            setback = _r(rng.uniform(*district["setback"]), 1)
             if gap > 0:
                 if rng.random() < 0.6:
                     h = _r(rng.uniform(1.2, 2.6), 2)
-                    bg.append(StaticItem("wall", Shape("box", (gap, 0.3, h + 0.2)),
-                                         Material(str(rng.choice(["brick", "concrete"])), (1.0, 1.0, 1.0),
-                                                  int(rng.integers(8))),
-                                         (_r(x + gap / 2), side * (HALF_ROAD + SIDEWALK_M + 0.4), _r(h / 2 - 0.1))))
+                    if _free(x, gap, gaps):
+                        bg.append(StaticItem("wall", Shape("box", (gap, 0.3, h + 0.2)),
+                                             Material(str(rng.choice(["brick", "concrete"])), (1.0, 1.0, 1.0),
+                                                      int(rng.integers(8))),
+                                             (_r(x + gap / 2), _r(side * (HALF_ROAD + SIDEWALK_M + 0.4 + setback)),
+                                              _r(h / 2 - 0.1))))
                 x += gap
             length_b = _r(rng.uniform(8.0, 24.0), 1)
             depth_b = _r(rng.uniform(8.0, 16.0), 1)
-            height_b = _r(rng.uniform(6.0, 24.0), 1)
+            height_b = _r(rng.uniform(*district["height"]), 1)
             tint = tuple(_r(v, 2) for v in rng.uniform(0.75, 1.0, 3))
-            bg.append(StaticItem("building", Shape("building", (length_b, depth_b, height_b)),
-                                 Material("facade", tint, int(rng.integers(8)), (4.0, 3.5)),
-                                 (_r(x + length_b / 2), _r(side * (HALF_ROAD + SIDEWALK_M + 0.2 + depth_b / 2)), -0.2)))
+            seed_b = int(rng.integers(8))
+            if _free(x, length_b, gaps):
+                bg.append(StaticItem("building", Shape("building", (length_b, depth_b, height_b)),
+                                     Material("facade", tint, seed_b, (4.0, 3.5)),
+                                     (_r(x + length_b / 2),
+                                      _r(side * (HALF_ROAD + SIDEWALK_M + 0.2 + setback + depth_b / 2)), -0.2)))
             x += length_b
     return bg
 
 
-def _street_furniture(rng) -> list:
-    """Street lights, trees and signs on both sidewalks, near the curb."""
+def _street_furniture(rng, x0: float, x1: float, gaps, district: dict) -> list:
+    """Street lights, trees and signs on both sidewalks, near the curb (none in ``gaps``), and
+    trees in the front yards of the district."""
     bg = []
     y_curb = HALF_ROAD + 0.6
     for side in (-1, 1):
-        for x in np.arange(X_MIN + 5, X_MAX, 25.0) + rng.uniform(-2, 2):
-            bg.append(StaticItem("pole", Shape("pole", (7.0,)), Material("metal", (0.7, 0.7, 0.72)),
-                                 (_r(x), side * y_curb, CURB_M)))
-            bg.append(StaticItem("pole", Shape("box", (0.5, 0.25, 0.12)), Material("plain", (0.95, 0.9, 0.7)),
-                                 (_r(x), side * (y_curb - 0.3), CURB_M + 6.9)))
-        x = X_MIN + rng.uniform(5, 15)
-        while x < X_MAX:
+        for x in np.arange(x0 + 5, x1, 25.0) + rng.uniform(-2, 2):
+            if _free(x, 0.0, gaps, 1.0):
+                bg.append(StaticItem("pole", Shape("pole", (7.0,)), Material("metal", (0.7, 0.7, 0.72)),
+                                     (_r(x), side * y_curb, CURB_M)))
+                bg.append(StaticItem("pole", Shape("box", (0.5, 0.25, 0.12)), Material("plain", (0.95, 0.9, 0.7)),
+                                     (_r(x), side * (y_curb - 0.3), CURB_M + 6.9)))
+        x = x0 + rng.uniform(5, 15)
+        while x < x1:
             trunk = _r(rng.uniform(1.8, 3.0), 2)
             crown = _r(rng.uniform(1.1, 2.0), 2)
-            bg.append(StaticItem("vegetation", Shape("tree", (trunk, crown)),
-                                 Material("foliage", (1.0, 1.0, 1.0), int(rng.integers(8))),
-                                 (_r(x), _r(side * (y_curb + 0.3)), CURB_M)))
-            x += rng.uniform(9.0, 22.0)
-        for x in np.arange(X_MIN + 17, X_MAX, 40.0) + rng.uniform(-3, 3):
-            bg.append(StaticItem("pole", Shape("pole", (2.9,)), Material("metal", (0.6, 0.6, 0.62)),
-                                 (_r(x), side * (y_curb + 1.2), CURB_M)))
-            bg.append(StaticItem("traffic sign", Shape("box", (0.05, 0.7, 0.7)), Material("sign", (1, 1, 1),
-                                 int(rng.integers(3)), (0.7, 0.7), (0.5, 0.5)),
-                                 (_r(x + 0.06 * side), side * (y_curb + 1.2), CURB_M + 2.5), 0.0))
+            seed_t = int(rng.integers(8))
+            if _free(x, 0.0, gaps, 2.0):
+                bg.append(StaticItem("vegetation", Shape("tree", (trunk, crown)),
+                                     Material("foliage", (1.0, 1.0, 1.0), seed_t),
+                                     (_r(x), _r(side * (y_curb + 0.3)), CURB_M)))
+            x += rng.uniform(9.0, 22.0) / district["trees"]
+        for x in np.arange(x0 + 17, x1, 40.0) + rng.uniform(-3, 3):
+            sign_seed = int(rng.integers(3))
+            if _free(x, 0.0, gaps, 1.0):
+                bg.append(StaticItem("pole", Shape("pole", (2.9,)), Material("metal", (0.6, 0.6, 0.62)),
+                                     (_r(x), side * (y_curb + 1.2), CURB_M)))
+                bg.append(StaticItem("traffic sign", Shape("box", (0.05, 0.7, 0.7)), Material("sign", (1, 1, 1),
+                                     sign_seed, (0.7, 0.7), (0.5, 0.5)),
+                                     (_r(x + 0.06 * side), side * (y_curb + 1.2), CURB_M + 2.5), 0.0))
+        if district["setback"][1] > 3.0:       # front yards: trees and bushes between sidewalk and houses
+            x = x0 + rng.uniform(0, 8)
+            while x < x1:
+                y = side * (HALF_ROAD + SIDEWALK_M + rng.uniform(1.0, district["setback"][0] + 1.5))
+                trunk = _r(rng.uniform(0.3, 3.5), 2)
+                crown = _r(rng.uniform(0.8, 2.6), 2)
+                seed_t = int(rng.integers(8))
+                if _free(x, 0.0, gaps, 3.0):
+                    bg.append(StaticItem("vegetation", Shape("tree", (trunk, crown)),
+                                         Material("foliage", (1.0, 1.0, 1.0), seed_t), (_r(x), _r(y), 0.0)))
+                x += rng.uniform(4.0, 14.0) / district["trees"]
     return bg
 
 
@@ -179,35 +217,32 @@ def _person_material(rng) -> Material:
     return Material("cloth", SHIRTS[int(rng.integers(len(SHIRTS)))], int(rng.integers(8)))
 
 
-def _moving_traffic(rng, ids, v_ego: float, t1: float, density: float) -> list:
-    """Cars, trucks and buses in every lane, one speed per lane (the ego's lane at the ego's
-    speed, leaving room around the ego car)."""
-    ego_lane = LANES_FORWARD[-1]
+def _moving_traffic(rng, ids, x0: float, x1: float, t1: float, density: float) -> list:
+    """Cars, trucks and buses in every lane of a street (street frame), one speed per lane, so
+    vehicles of a lane never collide."""
     objects = []
     for lanes, yaw in ((LANES_FORWARD, 0.0), (LANES_BACKWARD, 180.0)):
         for lane in lanes:
-            speed = v_ego if lane == ego_lane else _r(rng.uniform(5.0, 12.0), 2)
-            x = X_MIN + rng.uniform(0, 10)
-            while x < X_MAX - 10:
+            speed = _r(rng.uniform(5.0, 13.0), 2)
+            x = x0 + rng.uniform(0, 10)
+            while x < x1 - 10:
                 kind = str(rng.choice(["car"] * 6 + ["truck", "bus"]))
                 shape = _vehicle(rng, kind)
                 length = shape.size[0]
-                xc = x + length / 2
-                clear = lane != ego_lane or (xc - length / 2 > 6.0 + 2.0) or (xc + length / 2 < -4.0)
-                if clear and rng.random() < 0.75 * density:
-                    objects.append(_mover(ids, kind, shape, _paint(rng), (xc, lane, 0.0), yaw, speed, t1))
+                if rng.random() < 0.75 * density:
+                    objects.append(_mover(ids, kind, shape, _paint(rng), (x + length / 2, lane, 0.0), yaw, speed, t1))
                 x += length + rng.uniform(8.0, 30.0) / max(density, 0.1)
     return objects
 
 
-def _parked_cars(rng, ids, x_cw: float, t1: float, density: float) -> list:
-    """Rows of parked cars (a few trucks) on both sides, facing their side's traffic, none on the crossing."""
+def _parked_cars(rng, ids, x0: float, x1: float, gaps, t1: float, density: float) -> list:
+    """Rows of parked cars (a few trucks) on both sides, facing their side's traffic, none in ``gaps``."""
     objects = []
     for side, yaw in ((-1, 0.0), (1, 180.0)):
-        x = -40.0 + rng.uniform(0, 4)
-        while x < 120.0:
+        x = x0 + rng.uniform(0, 4)
+        while x < x1:
             shape = _vehicle(rng, "car" if rng.random() < 0.92 else "truck")
-            if abs(x + shape.size[0] / 2 - x_cw) > 6.0 and rng.random() < 0.8 * min(density, 1.0):
+            if _free(x, shape.size[0], gaps) and rng.random() < 0.8 * min(density, 1.0):
                 y = side * (PARKING_Y + rng.uniform(-0.15, 0.15))
                 objects.append(_mover(ids, "car" if shape.kind == "car" else "truck", shape, _paint(rng),
                                       (x + shape.size[0] / 2, y, 0.0), yaw + rng.uniform(-3, 3), 0.0, t1))
@@ -215,12 +250,26 @@ def _parked_cars(rng, ids, x_cw: float, t1: float, density: float) -> list:
     return objects
 
 
-def _sidewalk_pedestrians(rng, ids, t1: float, density: float) -> list:
+def _queue(rng, ids, x_stop: float, lanes, t1: float) -> list:
+    """Cars waiting at a red light: standing in ``lanes`` behind the stop line ``x_stop`` (street
+    frame, traffic heading +x)."""
+    objects = []
+    for lane in lanes:
+        x = x_stop
+        for _ in range(int(rng.integers(0, 4))):
+            shape = _vehicle(rng, "car")
+            x -= shape.size[0] + rng.uniform(1.5, 3.0)
+            objects.append(_mover(ids, "car", shape, _paint(rng), (x + shape.size[0] / 2, lane, 0.0), 0.0, 0.0, t1))
+    return objects
+
+
+def _sidewalk_pedestrians(rng, ids, x0: float, x1: float, t1: float, density: float) -> list:
     """People walking (or standing) along both sidewalks."""
     objects = []
+    n = int(round(14 * density * (x1 - x0) / 140.0))
     for side in (-1, 1):
-        for _ in range(int(round(14 * density))):
-            x = rng.uniform(-30.0, 110.0)
+        for _ in range(n):
+            x = rng.uniform(x0, x1)
             y = side * rng.uniform(HALF_ROAD + 1.2, HALF_ROAD + SIDEWALK_M - 0.4)
             yaw = float(rng.choice([0.0, 180.0])) + rng.uniform(-8, 8)
             speed = rng.uniform(0.0, 1.7) if rng.random() < 0.85 else 0.0
@@ -229,12 +278,12 @@ def _sidewalk_pedestrians(rng, ids, t1: float, density: float) -> list:
     return objects
 
 
-def _crossing_pedestrians(rng, ids, x_cw: float, t1: float, density: float) -> list:
-    """People crossing the road: at the zebra and jaywalking between parked cars."""
+def _crossing_pedestrians(rng, ids, x_cw: float | None, x0: float, x1: float, t1: float, density: float) -> list:
+    """People crossing the road: at the zebra ``x_cw`` (None: no one there) and jaywalking."""
     objects = []
     for k in range(int(round(5 * density))):
         at_zebra = k < 3
-        x = x_cw + rng.uniform(-1.5, 1.5) if at_zebra else rng.uniform(x_cw + 8.0, 90.0)
+        x = x_cw + rng.uniform(-1.5, 1.5) if at_zebra and x_cw is not None else rng.uniform(x0, x1)
         side = float(rng.choice([-1.0, 1.0]))
         y = side * rng.uniform(1.0, HALF_ROAD + 0.5)
         z = CURB_M if abs(y) > HALF_ROAD else 0.0
@@ -245,14 +294,14 @@ def _crossing_pedestrians(rng, ids, x_cw: float, t1: float, density: float) -> l
     return objects
 
 
-def _riders(rng, ids, t1: float) -> list:
+def _riders(rng, ids, x0: float, x1: float, t1: float) -> list:
     """Cyclists near the right edge of the outer lanes, a motorcyclist in the opposite lane (rider
     and vehicle are separate instances moving together)."""
     objects = []
     riders = [("bicycle", LANES_FORWARD[0] - 1.1, 0.0), ("bicycle", LANES_BACKWARD[0] + 1.1, 180.0),
               ("motorcycle", LANES_BACKWARD[-1], 180.0)]
     for vehicle_kind, y, yaw in riders:
-        x = rng.uniform(-10.0, 70.0)
+        x = rng.uniform(x0, x1)
         speed = rng.uniform(3.5, 6.0) if vehicle_kind == "bicycle" else rng.uniform(8.0, 12.0)
         length = 1.75 if vehicle_kind == "bicycle" else 2.1
         vshape = Shape(vehicle_kind, (length, 1.05 if vehicle_kind == "bicycle" else 1.15))
@@ -262,29 +311,172 @@ def _riders(rng, ids, t1: float) -> list:
     return objects
 
 
+# -- the street frame of the cross street, the ego's drive, conflicts ------------------------------
+
+def _to_world(origin_x: float, street_yaw: float):
+    """``(x, y, z, yaw) -> world`` for a street whose frame is turned by ``street_yaw`` (0 or 90
+    degrees) about (origin_x, 0): the main street (0) is the world frame, the cross street's +x is
+    world +y."""
+    c, s = np.cos(np.deg2rad(street_yaw)), np.sin(np.deg2rad(street_yaw))
+
+    def f(xyz, yaw):
+        x, y, z = xyz
+        return (_r(origin_x + c * x - s * y, 4), _r(s * x + c * y, 4), z), _r(yaw + street_yaw, 2)
+    return f
+
+
+def _place_item(item: StaticItem, f) -> StaticItem:
+    xyz, yaw = f(item.xyz, item.yaw_deg)
+    return dataclasses.replace(item, xyz=xyz, yaw_deg=yaw)
+
+
+def _place_object(ob: SceneObject, f) -> SceneObject:
+    wps = []
+    for w in ob.trajectory.waypoints:
+        xyz, yaw = f(w.xyz, w.yaw_deg)
+        wps.append(Waypoint(w.t, xyz, yaw))
+    return dataclasses.replace(ob, trajectory=Trajectory(tuple(wps)))
+
+
+def _inside(xy: np.ndarray, box) -> np.ndarray:
+    x0, y0, x1, y1 = box
+    return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+
+
+def _positions(ob: SceneObject, times) -> np.ndarray:
+    return np.array([ob.trajectory.pose(t)[:2, 3] for t in times])
+
+
+def _keep(ob: SceneObject, times, ego_xy: np.ndarray, boxes, clearance: float) -> bool:
+    """False where ``ob`` comes within ``clearance`` of the ego car or enters one of ``boxes`` at a frame."""
+    xy = _positions(ob, times)
+    if np.min(np.linalg.norm(xy - ego_xy, axis=1)) < clearance + ob.shape.size[0] / 2:
+        return False
+    return not any(_inside(xy, b).any() for b in boxes)
+
+
+def _ego_drive(rng, kind: str, x_int: float, t1: float, frame_rate_hz: float):
+    """The ego's drive (:func:`.drive.manoeuvre`) at the crossing ``x_int`` and the start of the
+    rendered window within it (``t_off``), chosen so that the window lies in the town."""
+    x_stop = x_int - HALF_ROAD - 5.5
+    if kind == "cruise":
+        start_x = float(rng.uniform(-25.0, 10.0))
+        drive = manoeuvre(rng, kind, start=(start_x, LANES_FORWARD[-1]), event_s=0.0)
+        s_max = x_int + 45.0 - start_x
+    elif kind == "stop":
+        event = float(rng.uniform(15.0, 45.0))
+        drive = manoeuvre(rng, kind, start=(x_stop - event, LANES_FORWARD[-1]), event_s=event)
+        s_max = event + 60.0
+    else:
+        left = kind == "left"
+        y0 = LANES_FORWARD[-1] if left else LANES_FORWARD[0]
+        x_end = x_int + (abs(LANES_FORWARD[-1]) if left else -abs(LANES_BACKWARD[0]))
+        radius = x_end - (x_int - HALF_ROAD)
+        event = float(rng.uniform(15.0, 45.0))
+        drive = manoeuvre(rng, kind, start=(x_int - HALF_ROAD - event, y0), event_s=event, radius_m=radius)
+        s_max = event + drive.path.arc_m + 55.0
+    total = drive.speed.duration + 1.0
+    offsets = np.arange(0.0, max(total - t1, 0.0) + 1e-9, 1.0 / frame_rate_hz)
+    s_end, _, _ = drive.speed.state(offsets + t1)
+    ok = offsets[s_end <= s_max]
+    t_off = float(ok[int(rng.integers(ok.size))]) if ok.size else 0.0
+    return drive, round(t_off, 6)
+
+
+def _ego_trajectory(rng, drive, t_off: float, n_frames: int, frame_rate_hz: float) -> Trajectory:
+    """Waypoints of the ego car at every frame time (exact there): position and heading on the
+    path, pitch and roll of its body (:func:`.drive.body_angles`)."""
+    t = np.arange(n_frames) / frame_rate_hz
+    s, _, _ = drive.speed.state(t_off + t)
+    x, y, yaw, _ = drive.path.pose(s)
+    pitch, roll = body_angles(drive, t_off + t, rng)
+    return Trajectory(tuple(Waypoint(_r(ti, 6), (_r(xi, 4), _r(yi, 4), 0.0), _r(h, 3), _r(p, 4), _r(q, 4))
+                            for ti, xi, yi, h, p, q in zip(t, x, y, yaw, pitch, roll)))
+
+
+def _lead_car(rng, ids, drive, t_off: float, n_frames: int, frame_rate_hz: float, gap: float) -> SceneObject:
+    """A car ``gap`` metres ahead of the ego on its path, driving as it does."""
+    t = np.arange(n_frames) / frame_rate_hz
+    s, _, _ = drive.speed.state(t_off + t)
+    x, y, yaw, _ = drive.path.pose(s + gap)
+    traj = Trajectory(tuple(Waypoint(_r(ti, 6), (_r(xi, 4), _r(yi, 4), 0.0), _r(h, 3))
+                            for ti, xi, yi, h in zip(t, x, y, yaw)))
+    return SceneObject(ids(), "car", _vehicle(rng, "car"), traj, _paint(rng))
+
+
+DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1.0, "trees": 1.0},
+             "suburb": {"setback": (4.0, 12.0), "height": (5.0, 10.0), "spacing": 1.6, "trees": 1.6}}
+
+
 def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int | None = None,
                height: int | None = None, hfov_deg: float = 90.0, density: float = 0.7,
-               rig: str = "paper") -> Scene:
-    """The town street of ``seed`` (see the module docstring); ``density`` scales the traffic.
+               rig: str = "paper", manoeuvre_kind: str | None = None) -> Scene:
+    """The town of ``seed`` (see the module docstring); ``density`` scales the traffic.
     ``rig`` names a rig preset (:mod:`.rigs`); ``width`` x ``height`` resize its cameras (default:
     480x270 for ``paper``, the preset's own size otherwise); ``hfov_deg`` is the ``paper`` rig's.
+    ``manoeuvre_kind`` forces the ego's manoeuvre (:data:`.drive.MANOEUVRES`; default: drawn).
 
     The steps below draw from one generator in a fixed order; reordering them changes every scene."""
     rng = np.random.default_rng(int(seed))
     t1 = (n_frames - 1) / frame_rate_hz
+    times = np.arange(n_frames) / frame_rate_hz
     ids = _Ids()
-    background = _background(rng)
-    # ego car: right inner lane (next to the centre line), heading +x
-    v_ego = _r(rng.uniform(6.0, 10.0), 2)
-    rig_traj = Trajectory.constant((0.0, LANES_FORWARD[-1], 0.0), 0.0, v_ego, 0.0, t1)
-    # crossing ahead of the ego car's reach, with a traffic light
-    x_cw = _r(max(24.0, v_ego * t1 + 16.0) + rng.uniform(0, 6), 1)
+    district = DISTRICTS[str(rng.choice(list(DISTRICTS)))]
+    x_int = _r(rng.uniform(45.0, 70.0), 1)
+    kind = str(rng.choice(["cruise", "cruise", "stop", "left", "right"])) if manoeuvre_kind is None \
+        else manoeuvre_kind
+    drive, t_off = _ego_drive(rng, kind, x_int, t1, frame_rate_hz)
+    rig_traj = _ego_trajectory(rng, drive, t_off, n_frames, frame_rate_hz)
+    ego_xy = np.array([w.xyz[:2] for w in rig_traj.waypoints])
+    main_green = kind != "stop"
+    box = (x_int - HALF_ROAD - 1.0, -HALF_ROAD - 1.0, x_int + HALF_ROAD + 1.0, HALF_ROAD + 1.0)
+    walk = HALF_ROAD + SIDEWALK_M
+    x_cw = _r(x_int - HALF_ROAD - 2.5, 2)
+    # the main street (world frame) and the cross street (its +x = world +y) at x_int
+    cross = _to_world(x_int, 90.0)
+    main_gap = [(x_int - walk - 1.0, x_int + walk + 1.0)]
+    cross_gap = [(-walk - 1.0, walk + 1.0)]
+    background = _ground(rng, X_MIN, X_MAX, (), [(x_int - HALF_ROAD, x_int + HALF_ROAD)])
+    background += [_place_item(b, cross) for b in _ground(rng, -120.0, 140.0, [(-HALF_ROAD, HALF_ROAD)],
+                                                           [(-walk, walk)])]
+    background += _buildings(rng, X_MIN, X_MAX, main_gap, district)
+    background += [_place_item(b, cross) for b in _buildings(rng, -120.0, 140.0, cross_gap, district)]
+    background += _street_furniture(rng, X_MIN, X_MAX, main_gap, district)
+    background += [_place_item(b, cross) for b in _street_furniture(rng, -120.0, 140.0, cross_gap, district)]
+    background.append(StaticItem("terrain", Shape("slab", (600.0, 600.0, 0.5)),
+                                 Material("grass", (0.9, 0.95, 0.85), 0, (4.0, 4.0)), (50.0, 0.0, -0.05)))
     background += _crossing(x_cw)
-    objects = _moving_traffic(rng, ids, v_ego, t1, density)
-    objects += _parked_cars(rng, ids, x_cw, t1, density)
-    objects += _sidewalk_pedestrians(rng, ids, t1, density)
-    objects += _crossing_pedestrians(rng, ids, x_cw, t1, density)
-    objects += _riders(rng, ids, t1)
+    # traffic: the red street's vehicles stay out of the crossing (a queue waits at its stop line)
+    main = _moving_traffic(rng, ids, X_MIN, X_MAX, t1, density)
+    side = [_place_object(o, cross) for o in _moving_traffic(rng, ids, -120.0, 140.0, t1, density)]
+    if main_green:
+        side = [o for o in side if _keep(o, times, ego_xy, [box], 6.0)]
+        main = [o for o in main if _keep(o, times, ego_xy, [box] if kind == "left" and o.trajectory.waypoints[0].yaw_deg
+                                        == 180.0 else [], 6.0)]
+        queue = [_place_object(o, cross) for o in _queue(rng, ids, -walk - 1.5, LANES_FORWARD, t1)]
+        queue += [_place_object(o, _to_world(x_int, -90.0)) for o in _queue(rng, ids, -walk - 1.5, LANES_FORWARD, t1)]
+    else:
+        main = [o for o in main if _keep(o, times, ego_xy, [box], 6.0)]
+        side = [o for o in side if _keep(o, times, ego_xy, [], 6.0)]
+        queue = [o for o in _queue(rng, ids, x_cw - 2.5, LANES_FORWARD[:1], t1)]
+        queue += [_place_object(o, _to_world(x_int, 180.0)) for o in _queue(rng, ids, -walk - 1.5, LANES_FORWARD, t1)]
+    queue = [o for o in queue if _keep(o, times, ego_xy, [], 4.0)]
+    standing = [_positions(q, times[:1]) for q in queue]
+    objects = [o for o in main + side if all(_keep(o, times, xy, [], 3.0) for xy in standing)] + queue
+    parked = _parked_cars(rng, ids, -40.0, 120.0, [(x_cw - 6.0, x_int + walk + 4.0)], t1, density)
+    parked += [_place_object(o, cross) for o in _parked_cars(rng, ids, -90.0, 110.0, [(-walk - 4.0, walk + 4.0)],
+                                                                 t1, density)]
+    objects += [o for o in parked if _keep(o, times, ego_xy, [], 2.5)]
+    people = _sidewalk_pedestrians(rng, ids, -30.0, 110.0, t1, density)
+    people += [_place_object(o, cross) for o in _sidewalk_pedestrians(rng, ids, -80.0, 100.0, t1, density)]
+    people += _crossing_pedestrians(rng, ids, None if main_green else x_cw, -20.0, x_int - walk, t1, density)
+    people += _riders(rng, ids, -10.0, 70.0, t1)
+    objects += [o for o in people if _keep(o, times, ego_xy, [], 3.0)]
+    if kind != "stop" and rng.random() < 0.5:       # a car ahead in the ego's lane, driving as it does
+        lead = _lead_car(rng, ids, drive, t_off, n_frames, frame_rate_hz, float(rng.uniform(9.0, 25.0)))
+        if all(_keep(lead, times, _positions(o, times), [], 1.0) for o in objects
+               if o.class_name in ("car", "truck", "bus")):
+            objects.append(lead)
     sun = tuple(_r(v) for v in (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), 0.8))
     cams = _rig_cameras(rig, width, height, hfov_deg)
     return Scene(name=f"town_{int(seed):04d}", rig=Rig(rig_traj, cams, None if rig == "paper" else rig),

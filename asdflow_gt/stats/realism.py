@@ -1,0 +1,181 @@
+"""The realism report (``make realism``, ``asdflow-gt realism``): the town's flow statistics against
+every KITTI ground-truth file, beside the distance of KITTI 2015 to KITTI 2012 (real against real).
+
+What is measured: the procedural town (:func:`asdflow_gt.render.town.town_scene`) with the ``kitti``
+rig preset (1242x375, 10 Hz), its ``front`` camera, ``sequences`` seeds (``seed0``, ``seed0 + 1``,
+...), ``frames`` frames each, every forward sample's standard flow (``full.u``, ``full.v`` where
+``full.valid``), counted on the bins of :mod:`.histograms` (the same as ``asdflow-gt stats``). The
+samples are made by the pipeline in memory (:func:`asdflow_gt.pipeline.compute_samples`), exactly
+as ``render-sequence`` makes them, but not encoded.
+
+KITTI ground truth (:func:`kitti_ground_truth`): every ``flow_occ`` PNG of a KITTI 2012 or 2015
+training folder under the external folder, plus the two single KITTI 2015 ground-truth files that
+come with devkits (``motion-rcnn_devkit/flow_gt.png``, ``OpticalFlowToolkit/flow_gt.png``).
+Estimated flow (``flow_est.png``, ``est_flow/``) and the 50x50 fixture are not ground truth and are
+left out. Distances: Jensen-Shannon divergence in nats (:func:`.compare.js_divergence`).
+
+Writes ``realism.json`` (``asdflow-realism/1``: the table, the counts, the sources and the
+settings), ``realism.md`` (the table) and ``fig4.png`` / ``histograms.png`` (log histograms of
+direction, du/dx, du/dy and magnitude: ours, KITTI 2015, KITTI 2012).
+"""
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io import write_json
+from .compare import js_divergence
+from .histograms import FLOW_BINS, FlowStats
+
+__all__ = ["HISTOGRAMS", "REALISM_FORMAT", "TARGETS", "kitti_ground_truth", "realism_report", "town_flow_stats"]
+
+log = logging.getLogger(__name__)
+
+REALISM_FORMAT = "asdflow-realism/1"
+HISTOGRAMS = ("direction", "dudx", "dudy", "magnitude")
+#: issue 19's bar: as close to KITTI as KITTI 2015 is to KITTI 2012 (JS, nats)
+TARGETS = {"direction": 0.04, "dudx": 0.09, "dudy": 0.04, "magnitude": 0.03}
+
+
+def kitti_ground_truth(external) -> dict[str, list[Path]]:
+    """``{'2012': [...], '2015': [...]}``: the KITTI ground-truth flow PNGs under ``external``
+    (see the module doc), sorted. Raises :class:`InputError` naming the folder if either is empty."""
+    root = Path(external)
+    kitti = root / "kitti" if (root / "kitti").is_dir() else root
+    found = {"2012": sorted(kitti.glob("*kitti2012*/training/flow_occ/*.png")),
+             "2015": sorted(kitti.glob("*kitti2015*/training/flow_occ/*.png"))
+             + sorted(p for p in (kitti / "motion-rcnn_devkit" / "flow_gt.png",
+                                  kitti / "OpticalFlowToolkit" / "flow_gt.png") if p.is_file())}
+    for year, files in found.items():
+        if not files:
+            raise InputError(f"no KITTI {year} ground truth (*kitti{year}*/training/flow_occ/*.png)", kitti)
+    return found
+
+
+def _kitti_stats(paths) -> FlowStats:
+    from ..dataset.kitti import read_kitti_flow
+    fs = FlowStats()
+    for p in paths:
+        flow, valid = read_kitti_flow(p)
+        fs.add(flow[..., 0], flow[..., 1], valid)
+    return fs
+
+
+def _sequence_stats(seed: int, frames: int, town: dict) -> tuple[FlowStats, dict]:
+    """Render one town sequence (kitti rig, front camera) and count its forward samples' standard flow."""
+    from ..pipeline import compute_samples, sample_pairs
+    from ..render.capture import render_capture
+    from ..render.town import town_scene
+    t = time.perf_counter()
+    scene = town_scene(seed, n_frames=frames, rig="kitti", **town).with_overrides(cameras=["front"])
+    rendered = render_capture(scene)
+    fs = FlowStats()
+    n = 0
+    for s in compute_samples(rendered.capture, sample_pairs(rendered.capture, ["front"], None, "forward")):
+        ch = s.channels
+        fs.add(ch["full.u"], ch["full.v"], ch["full.valid"])
+        n += 1
+    return fs, {"seed": seed, "samples": n, "seconds": round(time.perf_counter() - t, 2)}
+
+
+def town_flow_stats(seeds, frames: int, *, n_jobs: int = 1, town: dict | None = None) -> tuple[FlowStats, list]:
+    """Standard-flow statistics of the town sequences of ``seeds`` (see the module doc), counted in
+    ``n_jobs`` joblib workers (exact sums: the same counts for any ``n_jobs``); and one
+    ``{seed, samples, seconds}`` per sequence."""
+    town = dict(town or {})
+    if n_jobs == 1:
+        parts = [_sequence_stats(s, frames, town) for s in seeds]
+    else:
+        from joblib import Parallel, delayed
+        parts = Parallel(n_jobs=n_jobs)(delayed(_sequence_stats)(s, frames, town) for s in seeds)
+    total = FlowStats()
+    for fs, _ in parts:
+        total = total.merge(fs)
+    return total, [info for _, info in parts]
+
+
+def _js_row(a: FlowStats, b: FlowStats) -> dict:
+    return {h: round(js_divergence(a.hist[h].clipped(), b.hist[h].clipped()), 4) for h in HISTOGRAMS}
+
+
+def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0: int = 0, n_jobs: int = 1,
+                   town: dict | None = None) -> dict:
+    """Measure the town against KITTI and write the report into ``out`` (see the module doc);
+    returns the ``realism.json`` document."""
+    if sequences < 1 or frames < 2:
+        raise InputError(f"need at least 1 sequence of 2 frames, got {sequences} of {frames}")
+    gt = kitti_ground_truth(external)
+    t = time.perf_counter()
+    k12, k15 = _kitti_stats(gt["2012"]), _kitti_stats(gt["2015"])
+    kitti = k12.merge(k15)
+    ours, per_sequence = town_flow_stats(range(seed0, seed0 + sequences), frames, n_jobs=n_jobs, town=town)
+    seconds = time.perf_counter() - t
+    rows = {"real_2015_vs_2012": _js_row(k15, k12), "town_vs_kitti": _js_row(ours, kitti),
+            "town_vs_kitti_2015": _js_row(ours, k15), "town_vs_kitti_2012": _js_row(ours, k12)}
+    doc = {"format": REALISM_FORMAT,
+           "settings": {"rig": "kitti", "camera": "front", "sequences": sequences, "frames": frames,
+                        "seed0": seed0, "town": dict(town or {}), "source": "full (standard flow)"},
+           "kitti_files": {y: [str(Path(p).relative_to(Path(external))) for p in ps] for y, ps in gt.items()},
+           "samples": sum(s["samples"] for s in per_sequence),
+           "valid_pixels": {"town": ours.pixels, "kitti_2012": k12.pixels, "kitti_2015": k15.pixels},
+           "js_nats": rows, "targets": dict(TARGETS),
+           "meets_targets": {h: rows["town_vs_kitti"][h] <= TARGETS[h] for h in HISTOGRAMS},
+           "per_sequence": per_sequence, "seconds": round(seconds, 1),
+           "counts": {name: {h: fs.hist[h].cells.tolist() for h in HISTOGRAMS}
+                      for name, fs in (("town", ours), ("kitti_2012", k12), ("kitti_2015", k15))}}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "realism.json", doc, inline_number_lists=True)
+    (out / "realism.md").write_text(realism_table(doc))
+    _plots(out, {"town (kitti rig, front)": ours, "KITTI 2015": k15, "KITTI 2012": k12})
+    log.info("realism: %s -> %s", rows["town_vs_kitti"], out)
+    return doc
+
+
+def realism_table(doc: dict) -> str:
+    """The report's table (Markdown)."""
+    s, rows = doc["settings"], doc["js_nats"]
+    n12, n15 = len(doc["kitti_files"]["2012"]), len(doc["kitti_files"]["2015"])
+    head = "| source | direction | du/dx | du/dy | magnitude |\n|---|---|---|---|---|\n"
+
+    def line(label, r):
+        return f"| {label} | " + " | ".join(f"{r[h]:.3f}" for h in HISTOGRAMS) + " |\n"
+    return (head + line(f"KITTI 2015 ({n15} files) vs KITTI 2012 ({n12} files): real against real",
+                        rows["real_2015_vs_2012"])
+            + line(f"town, kitti rig, front camera, {s['sequences']} sequences ({doc['samples']} samples) "
+                   f"vs all {n12 + n15} KITTI files", rows["town_vs_kitti"])
+            + line("the same vs KITTI 2015 only", rows["town_vs_kitti_2015"])
+            + line("the same vs KITTI 2012 only", rows["town_vs_kitti_2012"])
+            + "| target (issue 19) | " + " | ".join(f"<= {doc['targets'][h]}" for h in HISTOGRAMS) + " |\n")
+
+
+def _plots(out: Path, sources: dict) -> None:
+    """``fig4.png`` (direction and du/dx, as the paper's Fig. 4) and ``histograms.png`` (all four)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    labels = {"direction": "flow direction (deg, v down)", "dudx": "du/dx (px/px)", "dudy": "du/dy (px/px)",
+              "magnitude": "|flow| (px)"}
+    for name, hists in (("fig4.png", ("direction", "dudx")), ("histograms.png", HISTOGRAMS)):
+        fig, axes = plt.subplots(1, len(hists), figsize=(5.2 * len(hists), 3.6))
+        for ax, h in zip(np.atleast_1d(axes), hists):
+            bins = FLOW_BINS[h]
+            x = np.degrees(bins.centres) if h == "direction" else bins.centres
+            for (label, fs), style in zip(sources.items(), ("-", "--", ":")):
+                c = fs.hist[h].clipped().astype(np.float64)
+                ax.semilogy(x, np.where(c > 0, c / max(c.sum(), 1), np.nan), style, label=label, lw=1.2)
+            if h in ("dudx", "dudy"):
+                ax.set_xlim(-1.5, 1.5)
+            if h == "magnitude":
+                ax.set_xlim(0, 150)
+            ax.set_xlabel(labels[h])
+            ax.set_ylabel("fraction of valid pixels")
+            ax.grid(alpha=0.3)
+        np.atleast_1d(axes)[0].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=90, metadata={"Software": None})
+        plt.close(fig)
