@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..geometry import opengl_from_opencv_pose, opengl_principal_point
-from .pyrender_patches import RendererPatches, import_pyrender, opengl_platform
+from .pyrender_patches import RendererPatches, flat_id_colours, import_pyrender, opengl_platform
 from .textures import texture
 
 if TYPE_CHECKING:
@@ -68,6 +68,7 @@ def offscreen_renderer() -> pyrender.OffscreenRenderer:
         log.debug("pyrender %s renderer: %s", platform(), gl_info(r))      # in report.json too
         patches = RendererPatches(r._renderer, r._platform)
         patches.install()
+        flat_id_colours(r._renderer._program_cache)
         _PROCESS["renderer"], _PROCESS["patches"] = r, patches
     return r
 

@@ -19,6 +19,14 @@ instance, the class stays stock. Each replacement keeps the stock signature:
 ``_sorted_mesh_nodes(scene)``
     the stock draw order over the visible nodes only.
 
+Besides, the renderer's shader cache (``_program_cache``, a ``ShaderProgramCache``) gets one
+instance patch (:func:`flat_id_colours`): the FLAT shaders (``flat.vert`` / ``flat.frag``, the id
+and depth passes) read their vertex colour as a ``flat`` varying, the provoking vertex's, instead
+of interpolating it. Every vertex of a triangle carries the same id colour, so this is what
+interpolation means to give, but interpolation over a triangle seen edge-on (a car roof at the
+camera's height, far away) came back off by an id step (seen: one pixel of a car decoded as
+another car's plane).
+
 ``tests/test_render_patches.py`` compares each replacement with the stock method: the same pixels
 (the framebuffer: the same GL calls with 0 samples instead of 4, and stock's pixels wherever MSAA
 cannot matter; the read-back: the same colour, depth to float32 rounding, as stock linearises in
@@ -53,7 +61,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-__all__ = ["DEFAULT_PLATFORM", "PATCHED_METHODS", "PYRENDER_VERSION", "PassState", "RendererPatches",
+__all__ = ["DEFAULT_PLATFORM", "FLAT_SHADER_EDITS", "PATCHED_METHODS", "flat_id_colours", "PYRENDER_VERSION", "PassState", "RendererPatches",
            "check_pyrender", "import_pyrender", "opengl_platform"]
 
 #: the pyrender these patches are written for (``pyrender==0.1.45`` in pyproject.toml)
@@ -119,6 +127,41 @@ def import_pyrender():
     import pyrender
     check_pyrender(pyrender)
     return pyrender
+
+
+#: shader file -> (stock text, replacement): the colour varying of the FLAT shaders made ``flat``
+FLAT_SHADER_EDITS = {"flat.vert": ("out vec4 color_multiplier;", "flat out vec4 color_multiplier;"),
+                     "flat.frag": ("in vec4 color_multiplier;", "flat in vec4 color_multiplier;")}
+
+
+def _flat_source(name: str, text: str) -> str:
+    old, new = FLAT_SHADER_EDITS[name]
+    if text.count(old) != 1:
+        raise RuntimeError(f"pyrender's shader {name} does not declare {old!r} once: it is not the "
+                           f"pyrender=={PYRENDER_VERSION} the patches are written for")
+    return text.replace(old, new)
+
+
+def flat_id_colours(program_cache) -> None:
+    """Patch pyrender's ``ShaderProgramCache`` instance (see the module doc): the programs it
+    returns for ``flat.vert`` + ``flat.frag`` load their sources with the colour varying ``flat``.
+    Idempotent; other programs are untouched."""
+    if getattr(program_cache.get_program, "_asdflow_flat", False):
+        return
+    stock = program_cache.get_program
+
+    def get_program(vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        program = stock(vertex_shader, fragment_shader, geometry_shader, defines)
+        names = (os.path.basename(vertex_shader), os.path.basename(fragment_shader))
+        if names == ("flat.vert", "flat.frag") and "_load" not in program.__dict__:
+            load = program._load
+
+            def flat_load(path):
+                return _flat_source(os.path.basename(path), load(path))
+            program._load = flat_load
+        return program
+    get_program._asdflow_flat = True
+    program_cache.get_program = get_program
 
 
 @dataclass(frozen=True)

@@ -134,7 +134,7 @@ def _buildings(rng, x0: float, x1: float, gaps, district: dict) -> list:
             height_b = _r(rng.uniform(*district["height"]), 1)
             tint = tuple(_r(v, 2) for v in rng.uniform(0.75, 1.0, 3))
             seed_b = int(rng.integers(8))
-            if _free(x, length_b, gaps):
+            if _free(x, length_b, gaps) and rng.random() < district["built"]:
                 bg.append(StaticItem("building", Shape("building", (length_b, depth_b, height_b)),
                                      Material("facade", tint, seed_b, (4.0, 3.5)),
                                      (_r(x + length_b / 2),
@@ -217,7 +217,7 @@ def _person_material(rng) -> Material:
     return Material("cloth", SHIRTS[int(rng.integers(len(SHIRTS)))], int(rng.integers(8)))
 
 
-def _moving_traffic(rng, ids, x0: float, x1: float, t1: float, density: float) -> list:
+def _moving_traffic(rng, ids, x0: float, x1: float, t1: float, density: float, heavy: float) -> list:
     """Cars, trucks and buses in every lane of a street (street frame), one speed per lane, so
     vehicles of a lane never collide."""
     objects = []
@@ -226,7 +226,7 @@ def _moving_traffic(rng, ids, x0: float, x1: float, t1: float, density: float) -
             speed = _r(rng.uniform(5.0, 13.0), 2)
             x = x0 + rng.uniform(0, 10)
             while x < x1 - 10:
-                kind = str(rng.choice(["car"] * 6 + ["truck", "bus"]))
+                kind = "car" if rng.random() >= heavy else str(rng.choice(["truck", "bus"]))
                 shape = _vehicle(rng, kind)
                 length = shape.size[0]
                 if rng.random() < 0.75 * density:
@@ -404,8 +404,15 @@ def _lead_car(rng, ids, drive, t_off: float, n_frames: int, frame_rate_hz: float
     return SceneObject(ids(), "car", _vehicle(rng, "car"), traj, _paint(rng))
 
 
-DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1.0, "trees": 1.0},
-             "suburb": {"setback": (4.0, 12.0), "height": (5.0, 10.0), "spacing": 1.6, "trees": 1.6}}
+#: the kinds of street (KITTI's own categories are city, residential and road): building setback
+#: (front yards, m), heights (m), gaps between buildings (x), the share of building plots built on,
+#: trees (x density), and the share of trucks and buses in moving traffic
+DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1.0, "built": 1.0, "trees": 1.0,
+                      "heavy": 0.25},
+             "residential": {"setback": (4.0, 12.0), "height": (5.0, 10.0), "spacing": 1.6, "built": 0.8,
+                             "trees": 1.6, "heavy": 0.1},
+             "road": {"setback": (6.0, 25.0), "height": (4.0, 8.0), "spacing": 3.0, "built": 0.25, "trees": 2.2,
+                      "heavy": 0.12}}
 
 
 def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int | None = None,
@@ -447,8 +454,8 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
                                  Material("grass", (0.9, 0.95, 0.85), 0, (4.0, 4.0)), (50.0, 0.0, -0.05)))
     background += _crossing(x_cw)
     # traffic: the red street's vehicles stay out of the crossing (a queue waits at its stop line)
-    main = _moving_traffic(rng, ids, X_MIN, X_MAX, t1, density)
-    side = [_place_object(o, cross) for o in _moving_traffic(rng, ids, -120.0, 140.0, t1, density)]
+    main = _moving_traffic(rng, ids, X_MIN, X_MAX, t1, density, district["heavy"])
+    side = [_place_object(o, cross) for o in _moving_traffic(rng, ids, -120.0, 140.0, t1, density, district["heavy"])]
     if main_green:
         side = [o for o in side if _keep(o, times, ego_xy, [box], 6.0)]
         main = [o for o in main if _keep(o, times, ego_xy, [box] if kind == "left" and o.trajectory.waypoints[0].yaw_deg
