@@ -58,6 +58,16 @@ stats: $(STAMP)
 	test -f $(DATA_ROOT)/$(SPLIT)/manifest.json || $(MAKE) split SPLIT=$(SPLIT)
 	$(PY) -m asdflow_gt.cli stats $(DATA_ROOT)/$(SPLIT) $(if $(wildcard $(KITTI)/flow_occ),--kitti $(KITTI)) --out $(DATA_ROOT)/$(SPLIT)-stats --jobs $(JOBS)
 
+# issue 19: the realism report: the town with the KITTI rig (front camera, 1242x375) against every KITTI
+# ground-truth file in ../shared/external, beside KITTI 2015 vs 2012; table and plots in out/realism
+EXTERNAL ?= ../shared/external
+REALISM_SEQUENCES ?= 20
+REALISM_FRAMES ?= 3
+.PHONY: realism
+realism: $(STAMP)
+	$(PY) -m asdflow_gt.cli realism --external $(EXTERNAL) --out out/realism --sequences $(REALISM_SEQUENCES) \
+		--frames $(REALISM_FRAMES) --jobs $(JOBS)
+
 # issue 6: KITTI-comparison statistics of the demo samples, against the shared KITTI 2015 flow_occ
 # files when they are there (beside the repository); the report goes to out/demo/stats.
 KITTI ?= ../shared/external/kitti/KittiSceneFlow_kitti2015/training

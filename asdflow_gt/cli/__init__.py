@@ -21,6 +21,7 @@ COMMANDS = {
     "from-capture": "asdflow_gt.cli.from_capture:from_capture",
     "check-capture": "asdflow_gt.cli.check_capture:check_capture",
     "stats": "asdflow_gt.cli.stats:stats",
+    "realism": "asdflow_gt.cli.realism:realism",
     "evaluate": "asdflow_gt.cli.evaluate:evaluate",
     "baseline": "asdflow_gt.cli.baseline:baseline",
     "build-split": "asdflow_gt.cli.build_split:build_split",

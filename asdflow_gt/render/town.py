@@ -173,12 +173,13 @@ def _street_furniture(rng, x0: float, x1: float, gaps, district: dict) -> list:
                 bg.append(StaticItem("traffic sign", Shape("box", (0.05, 0.7, 0.7)), Material("sign", (1, 1, 1),
                                      sign_seed, (0.7, 0.7), (0.5, 0.5)),
                                      (_r(x + 0.06 * side), side * (y_curb + 1.2), CURB_M + 2.5), 0.0))
-        if district["setback"][1] > 3.0:       # front yards: trees and bushes between sidewalk and houses
+        if district["setback"][1] > 3.0:       # front yards: bushes (mostly) and trees between sidewalk and houses
             x = x0 + rng.uniform(0, 8)
             while x < x1:
                 y = side * (HALF_ROAD + SIDEWALK_M + rng.uniform(1.0, district["setback"][0] + 1.5))
-                trunk = _r(rng.uniform(0.3, 3.5), 2)
-                crown = _r(rng.uniform(0.8, 2.6), 2)
+                bush = rng.random() < 0.75
+                trunk = _r(rng.uniform(0.05, 0.4) if bush else rng.uniform(1.8, 3.5), 2)
+                crown = _r(rng.uniform(0.5, 1.2) if bush else rng.uniform(1.2, 2.6), 2)
                 seed_t = int(rng.integers(8))
                 if _free(x, 0.0, gaps, 3.0):
                     bg.append(StaticItem("vegetation", Shape("tree", (trunk, crown)),
@@ -411,7 +412,7 @@ DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1
                       "heavy": 0.25},
              "residential": {"setback": (4.0, 12.0), "height": (5.0, 10.0), "spacing": 1.6, "built": 0.8,
                              "trees": 1.6, "heavy": 0.1},
-             "road": {"setback": (6.0, 25.0), "height": (4.0, 8.0), "spacing": 3.0, "built": 0.25, "trees": 2.2,
+             "road": {"setback": (6.0, 25.0), "height": (4.0, 8.0), "spacing": 3.0, "built": 0.25, "trees": 1.5,
                       "heavy": 0.12}}
 
 

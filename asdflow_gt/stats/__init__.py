@@ -10,6 +10,7 @@ few more, for our samples and for KITTI ground truth, on fixed bins shared by ev
 ``compare``     distances between histograms (Jensen-Shannon, Wasserstein)
 ``plots``       the PNG plots
 ``run``         :func:`run_stats` (``asdflow-gt stats``) and the stats.json document
+``realism``     :func:`realism_report` (``asdflow-gt realism``, ``make realism``): the town vs all KITTI GT
 
 Every public name of these modules is importable from here (``from asdflow_gt.stats import X``).
 """
@@ -18,11 +19,14 @@ from .histograms import (DIRECTION_BINS, DUDX_BINS, DUDY_BINS, FLOW_BINS, MAGNIT
                          OURS, SOURCES, Bins, FlowStats, Histogram, OcclusionStats, StatsAccumulator)
 from .kitti import accumulate_kitti, kitti_flow_files
 from .plots import plot_report
+from .realism import (HISTOGRAMS, REALISM_FORMAT, TARGETS, kitti_ground_truth, realism_report, realism_table,
+                      town_flow_stats)
 from .run import STATS_FORMAT, report, run_stats
 from .samples import accumulate_samples, sample_stats
 
-__all__ = ["Bins", "DIRECTION_BINS", "DUDX_BINS", "DUDY_BINS", "FLOW_BINS", "FlowStats", "Histogram",
-           "MAGNITUDE_BINS", "OCCLUDED_FRACTION_BINS", "OURS", "OcclusionStats", "SOURCES", "STATS_FORMAT",
-           "StatsAccumulator", "accumulate_kitti", "accumulate_samples", "distances", "js_divergence",
-           "kitti_distances", "kitti_flow_files", "plot_report", "report", "run_stats", "sample_stats",
+__all__ = ["Bins", "DIRECTION_BINS", "DUDX_BINS", "DUDY_BINS", "FLOW_BINS", "FlowStats", "HISTOGRAMS", "Histogram",
+           "MAGNITUDE_BINS", "OCCLUDED_FRACTION_BINS", "OURS", "OcclusionStats", "REALISM_FORMAT", "SOURCES",
+           "STATS_FORMAT", "StatsAccumulator", "TARGETS", "accumulate_kitti", "accumulate_samples", "distances",
+           "js_divergence", "kitti_distances", "kitti_flow_files", "kitti_ground_truth", "plot_report",
+           "realism_report", "realism_table", "report", "run_stats", "sample_stats", "town_flow_stats",
            "wasserstein"]

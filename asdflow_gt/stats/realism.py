@@ -27,11 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import write_json
+from ..io import staged_output, write_json
 from .compare import js_divergence
 from .histograms import FLOW_BINS, FlowStats
 
-__all__ = ["HISTOGRAMS", "REALISM_FORMAT", "TARGETS", "kitti_ground_truth", "realism_report", "town_flow_stats"]
+__all__ = ["HISTOGRAMS", "REALISM_FORMAT", "TARGETS", "kitti_ground_truth", "realism_report", "realism_table",
+           "town_flow_stats"]
 
 log = logging.getLogger(__name__)
 
@@ -127,11 +128,10 @@ def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0
            "per_sequence": per_sequence, "seconds": round(seconds, 1),
            "counts": {name: {h: fs.hist[h].cells.tolist() for h in HISTOGRAMS}
                       for name, fs in (("town", ours), ("kitti_2012", k12), ("kitti_2015", k15))}}
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "realism.json", doc, inline_number_lists=True)
-    (out / "realism.md").write_text(realism_table(doc))
-    _plots(out, {"town (kitti rig, front)": ours, "KITTI 2015": k15, "KITTI 2012": k12})
+    with staged_output(out, "report folder") as stage:        # nothing in ``out`` unless all is written
+        write_json(stage / "realism.json", doc, inline_number_lists=True)
+        (stage / "realism.md").write_text(realism_table(doc))
+        _plots(stage, {"town (kitti rig, front)": ours, "KITTI 2015": k15, "KITTI 2012": k12})
     log.info("realism: %s -> %s", rows["town_vs_kitti"], out)
     return doc
 
