@@ -158,7 +158,10 @@ class SceneRenderer:
     """All nodes of one sequence in one pyrender scene, drawn by the process's renderer."""
 
     def __init__(self, nodes, *, sky_color=(0.6, 0.75, 0.9), ambient: float = 0.35,
-                 sun_direction=(0.4, 0.3, 0.85), sun_intensity: float = 3.0):
+                 sun_direction=(0.4, 0.3, 0.85), sun_intensity: float = 3.0, sun_color=(1.0, 1.0, 1.0),
+                 shadows: bool = False, fog_density: float = 0.0, fog_color=(0.75, 0.78, 0.8)):
+        self.shadows, self.fog_density = bool(shadows), float(fog_density)
+        self.fog_color = np.asarray(fog_color, np.float64)
         self.renderer = offscreen_renderer()
         self._patches = renderer_patches()
         pyrender = import_pyrender()
@@ -174,7 +177,8 @@ class SceneRenderer:
         x /= np.linalg.norm(x)
         sun = np.eye(4)
         sun[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
-        self.scene.add(pyrender.DirectionalLight(color=np.ones(3), intensity=sun_intensity), pose=sun)
+        self.scene.add(pyrender.DirectionalLight(color=np.asarray(sun_color, np.float64), intensity=sun_intensity),
+                       pose=sun)
         self.camera = pyrender.IntrinsicsCamera(1.0, 1.0, 0.0, 0.0, znear=0.1, zfar=100.0)
         self.camera_node = self.scene.add(self.camera, pose=np.eye(4))
         self._visible = None
@@ -219,10 +223,10 @@ class SceneRenderer:
         self.scene.set_pose(self.camera_node, opengl_from_opencv_pose(view.world_from_camera))
         self.renderer.viewport_width, self.renderer.viewport_height = int(view.width), int(view.height)
 
-    def _render(self, view: View, flags, *, depth_only: bool = False):
+    def _render(self, view: View, flags, *, depth_only: bool = False, shadow_box=None):
         """One pass: (color, depth) of the view's window, or depth alone with ``depth_only``."""
         self._set_view(view)
-        with self._patches.pass_state(window=view.window, depth_only=depth_only):
+        with self._patches.pass_state(window=view.window, depth_only=depth_only, shadow_box=shadow_box):
             out = self.renderer.render(self.scene, flags=flags | import_pyrender().RenderFlags.SKIP_CULL_FACES)
         if view.window is not None and not self.renderer._platform.supports_framebuffers():
             # OSMesa draws into its default buffer, read back whole by pyrender: cut the window out
@@ -255,7 +259,62 @@ class SceneRenderer:
             self.scene.bg_color = sky
         return decode_ids(color), np.ascontiguousarray(depth, np.float32)
 
-    def rgb(self, view: View) -> np.ndarray:
-        """Lit, textured colour (h, w, 3) uint8 (no MSAA: each pixel shows its centre's surface)."""
-        color, _ = self._render(view, import_pyrender().RenderFlags.NONE)
-        return np.ascontiguousarray(color[..., :3], np.uint8)
+    def rgb(self, view: View, *, supersampling: int = 1) -> np.ndarray:
+        """Lit, textured colour (h, w, 3) uint8.
+
+        With ``supersampling`` 1, no shadows and no fog (the defaults): one sample per pixel, at its
+        centre (no MSAA), as every ground-truth pass. Otherwise (see :meth:`_look`) the picture is
+        drawn at ``supersampling`` times the size, with the sun's shadows and the fog, and each
+        pixel is the mean of its ``s x s`` samples in linear light (a box filter over the pixel's
+        area): anti-aliased. Ground-truth passes are never supersampled."""
+        k = int(supersampling)
+        if k < 1:
+            raise ValueError(f"supersampling must be >= 1, got {supersampling}")
+        if k == 1 and not self.shadows and self.fog_density == 0:
+            color, _ = self._render(view, import_pyrender().RenderFlags.NONE)
+            return np.ascontiguousarray(color[..., :3], np.uint8)
+        return self._look(view, k)
+
+    def _look(self, view: View, k: int) -> np.ndarray:
+        """The RGB of :meth:`rgb` with supersampling ``k``, shadows and fog: the view drawn at
+        ``k`` times its size (the same rays through each sample: ``K' = S K`` with the pixel-centre
+        shift ``(k - 1) / 2``); fog mixes each sample's colour with the fog colour by
+        ``exp(-density * depth)`` (z-depth; the sky is all fog); then ``k x k`` means in linear light."""
+        pyrender = import_pyrender()
+        K = np.array(view.K, np.float64)
+        big_K = K.copy()
+        big_K[0, 0], big_K[1, 1] = K[0, 0] * k, K[1, 1] * k
+        big_K[0, 2], big_K[1, 2] = (K[0, 2] + 0.5) * k - 0.5, (K[1, 2] + 0.5) * k - 0.5
+        window = None if view.window is None else tuple(int(v) * k for v in view.window)
+        big = View(big_K, view.world_from_camera, view.width * k, view.height * k, view.znear, view.zfar, window)
+        flags = pyrender.RenderFlags.NONE
+        box = None
+        if self.shadows:
+            flags |= pyrender.RenderFlags.SHADOWS_DIRECTIONAL
+            box = self._shadow_box(view)
+            self.renderer._platform.make_current()      # a crop pass may have left its scissor on
+            try:
+                from OpenGL import GL
+                GL.glDisable(GL.GL_SCISSOR_TEST)
+            finally:
+                self.renderer._platform.make_uncurrent()
+        color, depth = self._render(big, flags, shadow_box=box)
+        lin = (color[..., :3].astype(np.float64) / 255.0) ** 2.2
+        if self.fog_density > 0:
+            t = np.where(depth > 0, np.exp(-self.fog_density * depth.astype(np.float64)), 0.0)[..., None]
+            lin = lin * t + (self.fog_color ** 2.2) * (1.0 - t)
+        h, w = lin.shape[0] // k, lin.shape[1] // k
+        mean = lin.reshape(h, k, w, k, 3).mean(axis=(1, 3))
+        return np.ascontiguousarray(np.clip(np.rint(mean ** (1 / 2.2) * 255.0), 0, 255).astype(np.uint8))
+
+    @staticmethod
+    def _shadow_box(view: View) -> tuple:
+        """The region whose shadows are drawn: 60 m about a point on the ground 30 m ahead of the camera."""
+        wc = view.world_from_camera
+        ahead = wc[:3, 2].copy()
+        ahead[2] = 0.0
+        n = np.linalg.norm(ahead)
+        ahead = ahead / n if n > 1e-9 else ahead
+        centre = wc[:3, 3] + 30.0 * ahead
+        centre[2] = 0.0
+        return tuple(float(v) for v in centre), 60.0

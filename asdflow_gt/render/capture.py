@@ -356,7 +356,9 @@ class _CaptureRun:
         self.nodes = sn = scene_nodes(scene)
         light = scene.lighting
         self.renderer = SceneRenderer(sn.nodes, sky_color=light.sky_color, ambient=light.ambient,
-                                      sun_direction=light.sun_direction, sun_intensity=light.sun_intensity)
+                                      sun_direction=light.sun_direction, sun_intensity=light.sun_intensity,
+                                      sun_color=light.sun_color, shadows=bool(light.shadows),
+                                      fog_density=light.fog_density, fog_color=light.fog_color)
         self.obj_corners = {k: _corners(v[0]) for k, v in sn.hulls.items()}
         self.class_of = {ob.instance_id: ob.class_id for ob in scene.objects}
         self.bg_vis, self.bg_ids = (["bg"], ["bg_ids"]) if scene.background else ([], [])
@@ -407,7 +409,7 @@ class _CaptureRun:
                 boxes[oid] = box
         return boxes
 
-    def scene_passes(self, view: View, in_view: dict) -> tuple:
+    def scene_passes(self, view: View, in_view: dict, supersampling: int = 1) -> tuple:
         """Plane ids (H, W) uint32 and depth of the id pass, rgb, empty-scene depth (the objects
         out of view hidden in all)."""
         r, timer = self.renderer, self.timer
@@ -422,7 +424,7 @@ class _CaptureRun:
         r.show(id_keys)
         sid, depth = timer("full", r.ids, view)
         r.show(vis_keys)
-        rgb = timer("rgb", r.rgb, view)
+        rgb = timer("rgb", lambda v: r.rgb(v, supersampling=supersampling), view)
         r.show(self.bg_ids)
         background = timer("background", r.depth, view)
         return sid, depth, rgb, background
@@ -453,7 +455,7 @@ class _CaptureRun:
         intr = cam.intrinsics
         view = self.view(intr, wc, boxes)
         in_view = self.in_view(view, obj_poses)
-        sid, depth, rgb, background = self.scene_passes(view, in_view)
+        sid, depth, rgb, background = self.scene_passes(view, in_view, cam.rgb_supersampling)
         objects = self.object_passes(view, in_view, where, compare=self.options.compare_full_frame and i == 0)
         sn = self.nodes
         if sid.max() >= len(sn.instance_lut):

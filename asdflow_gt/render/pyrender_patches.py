@@ -1,7 +1,7 @@
 """Every change this project makes to pyrender, in one place, written for pyrender 0.1.45 only.
 
 pyrender's offscreen ``Renderer`` (``pyrender.renderer.Renderer``, the ``_renderer`` of an
-``OffscreenRenderer``) is patched per instance: five of its private methods are replaced on the
+``OffscreenRenderer``) is patched per instance: six of its private methods are replaced on the
 instance, the class stays stock. Each replacement keeps the stock signature:
 
 ``_configure_main_framebuffer()``
@@ -17,7 +17,12 @@ instance, the class stays stock. Each replacement keeps the stock signature:
     stock, skipped while its inputs (the scene's mesh and light sets, the shadow flags) equal those
     of its last run;
 ``_sorted_mesh_nodes(scene)``
-    the stock draw order over the visible nodes only.
+    the stock draw order over the visible nodes only;
+``_get_light_cam_matrices(scene, light_node, flags)``
+    stock, unless the pass names a ``shadow_box``: then a directional light's shadow map covers
+    that box (a square of ``half`` metres about ``centre``, seen along the light) instead of the
+    whole scene (stock: the scene's bounding-box diagonal, 2 km for the town: a metre per texel,
+    no car would cast a visible shadow).
 
 Besides, the renderer's shader cache (``_program_cache``, a ``ShaderProgramCache``) gets one
 instance patch (:func:`flat_id_colours`): the FLAT shaders (``flat.vert`` / ``flat.frag``, the id
@@ -76,6 +81,7 @@ PATCHED_METHODS = {
     "_read_main_framebuffer": ("self", "scene", "flags"),
     "_update_context": ("self", "scene", "flags"),
     "_sorted_mesh_nodes": ("self", "scene"),
+    "_get_light_cam_matrices": ("self", "scene", "light_node", "flags"),
 }
 #: ... and for the stock methods the replacements call
 _CALLED_METHODS = {"_delete_main_framebuffer": ("self",)}
@@ -170,9 +176,11 @@ class PassState:
 
     ``window``: (x0, y0, w, h) pixels of the full image to rasterise and read back, None = the
     whole image. ``depth_only``: read back depth only, whatever the flags (a FLAT pass drawn for
-    its depth: see :meth:`.backend.SceneRenderer.depth`)."""
+    its depth: see :meth:`.backend.SceneRenderer.depth`). ``shadow_box``: ``((x, y, z), half)``,
+    the world region a directional light's shadow map covers (None: stock, the whole scene)."""
     window: tuple[int, int, int, int] | None = None
     depth_only: bool = False
+    shadow_box: tuple | None = None       # ((x, y, z) centre, half size m): directional shadow map extent
 
 
 class RendererPatches:
@@ -202,6 +210,7 @@ class RendererPatches:
             "_read_main_framebuffer": self._read_window,
             "_update_context": self._update_context_when_changed,
             "_sorted_mesh_nodes": self._sorted_visible_mesh_nodes,
+            "_get_light_cam_matrices": self._light_matrices_in_box,
         }
 
     # -- installing -----------------------------------------------------------------------------
@@ -248,9 +257,10 @@ class RendererPatches:
                 self._platform.make_uncurrent()
 
     @contextmanager
-    def pass_state(self, *, window=None, depth_only: bool = False):
+    def pass_state(self, *, window=None, depth_only: bool = False, shadow_box=None):
         """Draw one pass (``renderer.render``) inside the block with this :class:`PassState`."""
-        self.current = PassState(None if window is None else tuple(int(v) for v in window), bool(depth_only))
+        self.current = PassState(None if window is None else tuple(int(v) for v in window), bool(depth_only),
+                                 shadow_box)
         try:
             yield self.current
         finally:
@@ -326,6 +336,22 @@ class RendererPatches:
         raw = GL.glReadPixels(x0, gl_y, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
         color = np.flip(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3), axis=0)
         return np.ascontiguousarray(color), depth
+
+    def _light_matrices_in_box(self, scene, light_node, flags):
+        """Stock ``_get_light_cam_matrices`` (view V, projection P of the light's shadow camera),
+        or, for a directional light while the pass has a ``shadow_box``, an orthographic camera of
+        half-width ``half`` looking along the light at the box centre from ``4 half`` away (depth
+        range 0.1 .. 8 half)."""
+        from pyrender import DirectionalLight, OrthographicCamera
+        box = self.current.shadow_box
+        if box is None or not isinstance(light_node.light, DirectionalLight):
+            return type(self.renderer)._get_light_cam_matrices(self.renderer, scene, light_node, flags)
+        centre, half = np.asarray(box[0], np.float64), float(box[1])
+        pose = scene.get_pose(light_node).copy()
+        direction = -pose[:3, 2]
+        pose[:3, 3] = centre - direction * 4.0 * half
+        camera = OrthographicCamera(xmag=half, ymag=half, znear=0.1, zfar=8.0 * half)
+        return np.linalg.inv(pose), camera.get_projection_matrix()
 
     @staticmethod
     def _context_key(scene, flags) -> tuple:

@@ -44,10 +44,13 @@ names the file and the key path (``rig.cameras[0].width: expected an integer, go
 A saved scene writes mesh paths relative to the file.
 
 Keys added later, left out of a file (and of :func:`.scene_io.scene_to_dict`) while at their
-defaults, so that files written before them read and hash as before: a waypoint's ``pitch_deg``
-and ``roll_deg`` (0), a camera's ``fx, fy, cx, cy`` (all four or none; pixels, OpenCV convention;
-they replace ``hfov_deg``), the rig's ``preset`` (null; ``paper`` or ``kitti``, see
-:mod:`.rigs`).
+defaults, so that files written before them read, hash and render as before: a waypoint's
+``pitch_deg`` and ``roll_deg`` (0), a camera's ``fx, fy, cx, cy`` (all four or none; pixels,
+OpenCV convention; they replace ``hfov_deg``) and ``rgb_supersampling`` (1: one sample per
+pixel; 2..4: the RGB picture anti-aliased from s x s samples per pixel), the rig's ``preset``
+(null; ``paper`` or ``kitti``, see :mod:`.rigs`), the lighting's ``sun_color`` ([1, 1, 1]),
+``shadows`` (0; 1: the sun casts shadows), ``fog_density`` (0 per metre) and ``fog_color``.
+Shadows, fog and supersampling change the RGB pictures only, never a ground-truth pass.
 
 Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
 objects must be traffic participants, background items must not. An object exists from its first
@@ -314,6 +317,7 @@ class CameraSpec:
     fy: float | None = field(default=None, metadata=_LATER)
     cx: float | None = field(default=None, metadata=_LATER)
     cy: float | None = field(default=None, metadata=_LATER)
+    rgb_supersampling: int = field(default=1, metadata=_LATER)
 
     def __post_init__(self):
         if not self.name or not str(self.name).replace("_", "").replace("-", "").isalnum():
@@ -327,6 +331,9 @@ class CameraSpec:
             raise ValueError(f"camera {self.name}: image size must be at least 2x2")
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
+        object.__setattr__(self, "rgb_supersampling", int(self.rgb_supersampling))
+        if not 1 <= self.rgb_supersampling <= 4:
+            raise ValueError(f"camera {self.name}: rgb_supersampling must be 1..4, got {self.rgb_supersampling}")
         given = [getattr(self, k) is not None for k in ("fx", "fy", "cx", "cy")]
         if any(given) and not all(given):
             raise ValueError(f"camera {self.name}: give all of fx, fy, cx, cy or none")
@@ -401,13 +408,29 @@ class Rig:
 
 @dataclass(frozen=True)
 class Lighting:
-    """A sun (directional light travelling along ``-sun_direction``), ambient light, sky colour."""
+    """A sun (directional light travelling along ``-sun_direction``, of ``sun_color``), ambient
+    light, sky colour; the sun's cast ``shadows`` (0 or 1) and fog (``fog_density`` per metre of
+    z-depth, 0 = none, towards ``fog_color``) in the RGB pictures only."""
     sun_direction: tuple = (0.4, 0.3, 0.85)
     sun_intensity: float = 3.0
     ambient: float = 0.35
     sky_color: tuple = (0.62, 0.75, 0.92)
+    sun_color: tuple = field(default=(1.0, 1.0, 1.0), metadata=_LATER)
+    shadows: int = field(default=0, metadata=_LATER)
+    fog_density: float = field(default=0.0, metadata=_LATER)
+    fog_color: tuple = field(default=(0.75, 0.78, 0.8), metadata=_LATER)
 
     def __post_init__(self):
+        object.__setattr__(self, "sun_color", _vec(self.sun_color, 3, "sun_color"))
+        object.__setattr__(self, "fog_color", _vec(self.fog_color, 3, "fog_color"))
+        if not (all(0 <= v <= 1 for v in self.sun_color) and all(0 <= v <= 1 for v in self.fog_color)):
+            raise ValueError("sun_color and fog_color must be in 0..1")
+        if self.shadows not in (0, 1):
+            raise ValueError(f"shadows must be 0 or 1, got {self.shadows!r}")
+        object.__setattr__(self, "shadows", int(self.shadows))
+        object.__setattr__(self, "fog_density", float(self.fog_density))
+        if not 0.0 <= self.fog_density < 1.0:
+            raise ValueError(f"fog_density must be 0 .. 1 per metre, got {self.fog_density}")
         d = np.asarray(_vec(self.sun_direction, 3, "sun_direction"))
         if np.linalg.norm(d) == 0:
             raise ValueError("sun_direction must be non-zero")

@@ -408,6 +408,31 @@ def _lead_car(rng, ids, drive, t_off: float, n_frames: int, frame_rate_hz: float
 #: the kinds of street (KITTI's own categories are city, residential and road): building setback
 #: (front yards, m), heights (m), gaps between buildings (x), the share of building plots built on,
 #: trees (x density), and the share of trucks and buses in moving traffic
+#: weather -> its share of sequences
+WEATHER = {"clear": 0.45, "dusk": 0.15, "overcast": 0.25, "fog": 0.15}
+
+
+def _weather(rng) -> Lighting:
+    """Time of day and weather: the sun's position (azimuth and elevation), colour and strength,
+    the sky, ambient light, shadows (clear and dusk) and fog from depth."""
+    kind = str(rng.choice(list(WEATHER), p=list(WEATHER.values())))
+    azimuth = np.deg2rad(rng.uniform(0.0, 360.0))
+    elevation = np.deg2rad(rng.uniform(4.0, 12.0) if kind == "dusk" else rng.uniform(20.0, 65.0))
+    sun = tuple(_r(v) for v in (np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                                np.sin(elevation)))
+    if kind == "clear":
+        return Lighting(sun, _r(rng.uniform(2.6, 3.4), 2), _r(rng.uniform(0.3, 0.4), 2), (0.62, 0.75, 0.92),
+                        shadows=1)
+    if kind == "dusk":
+        return Lighting(sun, _r(rng.uniform(2.0, 2.8), 2), 0.18, (0.85, 0.6, 0.45), (1.0, 0.62, 0.35), shadows=1,
+                        fog_density=0.004, fog_color=(0.8, 0.6, 0.5))
+    if kind == "overcast":
+        return Lighting(sun, _r(rng.uniform(0.6, 1.0), 2), _r(rng.uniform(0.6, 0.75), 2), (0.72, 0.74, 0.77),
+                        fog_density=_r(rng.uniform(0.0, 0.006), 4), fog_color=(0.72, 0.74, 0.77))
+    return Lighting(sun, _r(rng.uniform(0.5, 0.9), 2), 0.7, (0.78, 0.79, 0.8),
+                    fog_density=_r(rng.uniform(0.02, 0.05), 4), fog_color=(0.78, 0.79, 0.8))
+
+
 DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1.0, "built": 1.0, "trees": 1.0,
                       "heavy": 0.25},
              "residential": {"setback": (4.0, 12.0), "height": (5.0, 10.0), "spacing": 1.6, "built": 0.8,
@@ -485,8 +510,8 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
         if all(_keep(lead, times, _positions(o, times), [], 1.0) for o in objects
                if o.class_name in ("car", "truck", "bus")):
             objects.append(lead)
-    sun = tuple(_r(v) for v in (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), 0.8))
-    cams = _rig_cameras(rig, width, height, hfov_deg)
+    lighting = _weather(rng)
+    cams = tuple(dataclasses.replace(c, rgb_supersampling=2) for c in _rig_cameras(rig, width, height, hfov_deg))
     return Scene(name=f"town_{int(seed):04d}", rig=Rig(rig_traj, cams, None if rig == "paper" else rig),
                  background=tuple(background), objects=tuple(objects), frame_rate_hz=frame_rate_hz,
-                 n_frames=n_frames, lighting=Lighting(sun_direction=sun), seed=int(seed))
+                 n_frames=n_frames, lighting=lighting, seed=int(seed))
