@@ -167,9 +167,10 @@ def test_yaw_turns_the_shorter_way_between_waypoints():
 def test_town_scenes_are_those_of_the_seed_forever():
     """The town's random draws happen in a fixed order: splitting ``town_scene`` into steps (or
     any later change) must give the very same scenes. Update these hashes only for an intended
-    change of the town, which changes every rendered split."""
-    assert scene_hash(town_scene(7, n_frames=7, width=100, height=60)) == "d36066369041cb5b"
-    assert scene_hash(town_scene(3466196061, n_frames=7, width=100, height=60, density=0.3)) == "6a4ee9678114f31c"
+    change of the town, which changes every rendered split (issue 19: the cross street, the ego's
+    manoeuvres, districts and weather changed them; before: d36066369041cb5b, 6a4ee9678114f31c)."""
+    assert scene_hash(town_scene(7, n_frames=7, width=100, height=60)) == "adfb9a37cbbd7593"
+    assert scene_hash(town_scene(3466196061, n_frames=7, width=100, height=60, density=0.3)) == "f38e6aba7ea23697"
 
 
 def test_scene_io_is_the_home_of_files_and_hash_and_scene_re_exports_it(tmp_path):

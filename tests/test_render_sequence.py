@@ -83,7 +83,10 @@ def test_consistency_catches_a_wrong_flow(runs):
     from asdflow_gt.render.scene import load_scene
     from asdflow_gt.flow import compute_sample
     import dataclasses
+    # town 3 is foggy: fog flattens the frames' differences, and one camera's single small sample
+    # then misses the photometric ratio (docs/rendering.md); the check runs in the same street in clear weather
     scene = load_scene(runs / "scene.yaml").with_overrides(n_frames=2, cameras=["front"])
+    scene = dataclasses.replace(scene, lighting=dataclasses.replace(scene.lighting, fog_density=0.0, shadows=1))
     rendered = render_capture(scene)
     s = compute_sample(rendered.capture, "000000", "000001", "front")
     good = sequence_consistency(rendered, [s])["sequence"]
@@ -133,18 +136,19 @@ def test_cli_bad_input_exits_2(tmp_path, capsys, args, needle):
 
 def test_backward_only_run_checks_its_backward_samples(tmp_path):
     """--direction backward: levels, consistency figures and the flow picture come from the
-    backward samples (they were empty, and the check reported a failure, before)."""
-    assert main(["render-sequence", "--seed", "3", "--frames", "3", "--cameras", "front", "--resolution", "120x68",
+    backward samples (they were empty, and the check reported a failure, before). Town 7: clear
+    weather (town 3 is foggy, see test_consistency_catches_a_wrong_flow), 160x90."""
+    assert main(["render-sequence", "--seed", "7", "--frames", "3", "--cameras", "front", "--resolution", "160x90",
                  "--direction", "backward", "--out", str(tmp_path)]) == 0
-    rep = json.loads((tmp_path / "town_0003" / "report.json").read_text())
+    rep = json.loads((tmp_path / "town_0007" / "report.json").read_text())
     assert rep["consistency"]["direction"] == "backward"
-    assert [s["key"] for s in rep["consistency"]["samples"]] == ["town_0003/front/000001", "town_0003/front/000002"]
+    assert [s["key"] for s in rep["consistency"]["samples"]] == ["town_0007/front/000001", "town_0007/front/000002"]
     c = rep["consistency"]["sequence"]
     assert c["compared_pixels"] > 0.6 * c["noc_pixels"] > 1000
     assert c["fraction_within_1e-3"] >= MIN_FRACTION_WITHIN and c["depth_ok"] and c["photometric_ok"]
     assert rep["levels"]["objects_per_level"]["M1"] > 0
     assert sum(rep["levels"]["backward_samples_by_deepest_level"].values()) == 2
-    assert (tmp_path / "town_0003" / "pictures" / "front_000001_backward_flow.png").is_file()
+    assert (tmp_path / "town_0007" / "pictures" / "front_000001_backward_flow.png").is_file()
 
 
 def test_rerun_replaces_the_sequence_folder_and_a_failed_run_leaves_nothing(tmp_path, monkeypatch):
@@ -184,12 +188,17 @@ def test_frame_picture_does_not_draw_on_the_capture():
 
 
 def test_render_sequence_help_states_the_town_defaults():
-    """The defaults live in town_scene's signature; the option help that repeats them must agree."""
+    """The defaults live in town_scene's signature (the image size in the paper rig preset's); the
+    option help that repeats them must agree."""
     import inspect
 
     from asdflow_gt.cli.render_sequence import render_sequence
+    from asdflow_gt.render.rigs import paper_cameras
     from asdflow_gt.render.town import town_scene
     sig = inspect.signature(town_scene).parameters
+    size = inspect.signature(paper_cameras).parameters
     helps = {p.name: p.help for p in render_sequence.params}
     assert f"[default: {sig['n_frames'].default}," in helps["frames"]
-    assert f"[default: {sig['width'].default}x{sig['height'].default}," in helps["resolution"]
+    assert f"[default: {size['width'].default}x{size['height'].default}," in helps["resolution"]
+    assert (town_scene(0, n_frames=2).rig.cameras[0].width, town_scene(0, n_frames=2).rig.cameras[0].height) == \
+        (size["width"].default, size["height"].default)

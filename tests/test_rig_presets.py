@@ -28,7 +28,9 @@ def test_kitti_preset_is_kittis_left_colour_camera():
     scene = town_scene(2, n_frames=3, rig="kitti")
     assert scene.frame_rate_hz == 10.0 and [c.name for c in scene.rig.cameras] == ["front"]
     # 1.65 m above the road (the ego drives on z = 0), looking straight ahead: optical axis horizontal
-    wc = scene.world_from_camera("front", 0)
+    # (on a level body: the town's ego car pitches and rolls)
+    level = Rig(Trajectory.constant((0, 0, 0), 0.0, 5.0, 0.0, 1.0), preset_cameras("kitti"), "kitti")
+    wc = level.trajectory.pose(0.0) @ level.camera("front").ego_from_camera
     assert wc[2, 3] == pytest.approx(1.65)
     assert abs(wc[2, 2]) < 1e-12
     # a point 20 m ahead on the camera's axis lands on the principal point
@@ -40,7 +42,9 @@ def test_kitti_preset_is_kittis_left_colour_camera():
 
 
 def test_paper_preset_is_the_default_rig():
-    assert town_scene(1, n_frames=2).rig.cameras == preset_cameras("paper")
+    import dataclasses
+    assert tuple(dataclasses.replace(c, rgb_supersampling=1) for c in town_scene(1, n_frames=2).rig.cameras) == \
+        preset_cameras("paper")
     assert [c.name for c in preset_cameras("paper")] == ["front", "back", "left", "right"]
     assert set(RIG_PRESETS) == {"paper", "kitti"}
     with pytest.raises(ValueError, match="unknown; known: paper, kitti"):

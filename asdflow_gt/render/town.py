@@ -430,7 +430,7 @@ def _weather(rng) -> Lighting:
         return Lighting(sun, _r(rng.uniform(0.6, 1.0), 2), _r(rng.uniform(0.6, 0.75), 2), (0.72, 0.74, 0.77),
                         fog_density=_r(rng.uniform(0.0, 0.006), 4), fog_color=(0.72, 0.74, 0.77))
     return Lighting(sun, _r(rng.uniform(0.5, 0.9), 2), 0.7, (0.78, 0.79, 0.8),
-                    fog_density=_r(rng.uniform(0.02, 0.05), 4), fog_color=(0.78, 0.79, 0.8))
+                    fog_density=_r(rng.uniform(0.008, 0.02), 4), fog_color=(0.78, 0.79, 0.8))
 
 
 DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1.0, "built": 1.0, "trees": 1.0,

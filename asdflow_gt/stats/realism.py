@@ -14,6 +14,11 @@ come with devkits (``motion-rcnn_devkit/flow_gt.png``, ``OpticalFlowToolkit/flow
 Estimated flow (``flow_est.png``, ``est_flow/``) and the 50x50 fixture are not ground truth and are
 left out. Distances: Jensen-Shannon divergence in nats (:func:`.compare.js_divergence`).
 
+One more row, a diagnostic that is not the measure (no target applies to it): the town's pixels
+that KITTI's Velodyne (1.73 m above the road, -24.9 .. +2 degrees elevation) could see
+(:func:`lidar_field_of_view`). KITTI's ground truth comes from that lidar, so it has no flow above
+about 2 degrees; ours is dense. The row shows how much of the distance is that difference.
+
 Writes ``realism.json`` (``asdflow-realism/1``: the table, the counts, the sources and the
 settings), ``realism.md`` (the table) and ``fig4.png`` / ``histograms.png`` (log histograms of
 direction, du/dx, du/dy and magnitude: ours, KITTI 2015, KITTI 2012).
@@ -31,8 +36,8 @@ from ..io import staged_output, write_json
 from .compare import js_divergence
 from .histograms import FLOW_BINS, FlowStats
 
-__all__ = ["HISTOGRAMS", "REALISM_FORMAT", "TARGETS", "kitti_ground_truth", "realism_report", "realism_table",
-           "town_flow_stats"]
+__all__ = ["HISTOGRAMS", "LIDAR_ELEVATION_DEG", "LIDAR_HEIGHT_M", "REALISM_FORMAT", "TARGETS", "kitti_ground_truth",
+           "lidar_field_of_view", "realism_report", "realism_table", "town_flow_stats"]
 
 log = logging.getLogger(__name__)
 
@@ -66,37 +71,67 @@ def _kitti_stats(paths) -> FlowStats:
     return fs
 
 
+#: KITTI's Velodyne HDL-64E: 1.73 m above the road, sees from -24.9 to +2.0 degrees elevation
+LIDAR_HEIGHT_M, LIDAR_ELEVATION_DEG = 1.73, (-24.9, 2.0)
+
+
+def lidar_field_of_view(depth: np.ndarray, K: np.ndarray, world_from_camera: np.ndarray,
+                        road_z: float = 0.0) -> np.ndarray:
+    """(H, W) bool: the pixels whose surface point (z-``depth`` (H, W) metres, 0 = none) a Velodyne
+    HDL-64E on the camera's mast, :data:`LIDAR_HEIGHT_M` above the road, sees within its elevation
+    range :data:`LIDAR_ELEVATION_DEG` (KITTI's ground truth comes from it: it has no flow above
+    about 2 degrees). A diagnostic of the report only, never applied to its table's main rows."""
+    from ..geometry import transform_points, unproject
+    h, w = depth.shape
+    vs, us = np.mgrid[0:h, 0:w]
+    hit = depth > 0
+    pts = transform_points(world_from_camera, unproject(us[hit].astype(np.float64), vs[hit].astype(np.float64),
+                                                        depth[hit].astype(np.float64), K))
+    origin = world_from_camera[:3, 3]
+    dz = pts[:, 2] - (road_z + LIDAR_HEIGHT_M)
+    dist = np.hypot(pts[:, 0] - origin[0], pts[:, 1] - origin[1])
+    elev = np.degrees(np.arctan2(dz, dist))
+    out = np.zeros((h, w), bool)
+    out[hit] = (elev >= LIDAR_ELEVATION_DEG[0]) & (elev <= LIDAR_ELEVATION_DEG[1])
+    return out
+
+
 def _sequence_stats(seed: int, frames: int, town: dict) -> tuple[FlowStats, dict]:
-    """Render one town sequence (kitti rig, front camera) and count its forward samples' standard flow."""
+    """Render one town sequence (kitti rig, front camera) and count its forward samples' standard
+    flow (and, apart, the same within the lidar's field of view: :func:`lidar_field_of_view`)."""
     from ..pipeline import compute_samples, sample_pairs
     from ..render.capture import render_capture
     from ..render.town import town_scene
     t = time.perf_counter()
     scene = town_scene(seed, n_frames=frames, rig="kitti", **town).with_overrides(cameras=["front"])
     rendered = render_capture(scene)
-    fs = FlowStats()
+    fs, lidar = FlowStats(), FlowStats()
     n = 0
     for s in compute_samples(rendered.capture, sample_pairs(rendered.capture, ["front"], None, "forward")):
         ch = s.channels
         fs.add(ch["full.u"], ch["full.v"], ch["full.valid"])
+        cf = rendered.capture.camera_frame(s.frame, "front")
+        wc = scene.world_from_camera("front", int(s.frame))
+        seen = lidar_field_of_view(cf.depth, cf.intrinsics.K, wc)
+        lidar.add(ch["full.u"], ch["full.v"], ch["full.valid"].astype(bool) & seen)
         n += 1
-    return fs, {"seed": seed, "samples": n, "seconds": round(time.perf_counter() - t, 2)}
+    return (fs, lidar), {"seed": seed, "samples": n, "seconds": round(time.perf_counter() - t, 2)}
 
 
-def town_flow_stats(seeds, frames: int, *, n_jobs: int = 1, town: dict | None = None) -> tuple[FlowStats, list]:
+def town_flow_stats(seeds, frames: int, *, n_jobs: int = 1, town: dict | None = None) -> tuple:
     """Standard-flow statistics of the town sequences of ``seeds`` (see the module doc), counted in
-    ``n_jobs`` joblib workers (exact sums: the same counts for any ``n_jobs``); and one
-    ``{seed, samples, seconds}`` per sequence."""
+    ``n_jobs`` joblib workers (exact sums: the same counts for any ``n_jobs``): ``(all valid pixels,
+    those within the lidar's field of view, [{seed, samples, seconds} per sequence])``."""
     town = dict(town or {})
     if n_jobs == 1:
         parts = [_sequence_stats(s, frames, town) for s in seeds]
     else:
         from joblib import Parallel, delayed
         parts = Parallel(n_jobs=n_jobs)(delayed(_sequence_stats)(s, frames, town) for s in seeds)
-    total = FlowStats()
-    for fs, _ in parts:
-        total = total.merge(fs)
-    return total, [info for _, info in parts]
+    total, lidar = FlowStats(), FlowStats()
+    for (fs, ls), _ in parts:
+        total, lidar = total.merge(fs), lidar.merge(ls)
+    return total, lidar, [info for _, info in parts]
 
 
 def _js_row(a: FlowStats, b: FlowStats) -> dict:
@@ -113,16 +148,18 @@ def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0
     t = time.perf_counter()
     k12, k15 = _kitti_stats(gt["2012"]), _kitti_stats(gt["2015"])
     kitti = k12.merge(k15)
-    ours, per_sequence = town_flow_stats(range(seed0, seed0 + sequences), frames, n_jobs=n_jobs, town=town)
+    ours, ours_lidar, per_sequence = town_flow_stats(range(seed0, seed0 + sequences), frames, n_jobs=n_jobs, town=town)
     seconds = time.perf_counter() - t
     rows = {"real_2015_vs_2012": _js_row(k15, k12), "town_vs_kitti": _js_row(ours, kitti),
-            "town_vs_kitti_2015": _js_row(ours, k15), "town_vs_kitti_2012": _js_row(ours, k12)}
+            "town_vs_kitti_2015": _js_row(ours, k15), "town_vs_kitti_2012": _js_row(ours, k12),
+            "diagnostic_town_in_lidar_view_vs_kitti": _js_row(ours_lidar, kitti)}
     doc = {"format": REALISM_FORMAT,
            "settings": {"rig": "kitti", "camera": "front", "sequences": sequences, "frames": frames,
                         "seed0": seed0, "town": dict(town or {}), "source": "full (standard flow)"},
            "kitti_files": {y: [str(Path(p).relative_to(Path(external))) for p in ps] for y, ps in gt.items()},
            "samples": sum(s["samples"] for s in per_sequence),
-           "valid_pixels": {"town": ours.pixels, "kitti_2012": k12.pixels, "kitti_2015": k15.pixels},
+           "valid_pixels": {"town": ours.pixels, "town_in_lidar_view": ours_lidar.pixels,
+                            "kitti_2012": k12.pixels, "kitti_2015": k15.pixels},
            "js_nats": rows, "targets": dict(TARGETS),
            "meets_targets": {h: rows["town_vs_kitti"][h] <= TARGETS[h] for h in HISTOGRAMS},
            "per_sequence": per_sequence, "seconds": round(seconds, 1),
@@ -150,7 +187,9 @@ def realism_table(doc: dict) -> str:
                    f"vs all {n12 + n15} KITTI files", rows["town_vs_kitti"])
             + line("the same vs KITTI 2015 only", rows["town_vs_kitti_2015"])
             + line("the same vs KITTI 2012 only", rows["town_vs_kitti_2012"])
-            + "| target (issue 19) | " + " | ".join(f"<= {doc['targets'][h]}" for h in HISTOGRAMS) + " |\n")
+            + "| target (issue 19) | " + " | ".join(f"<= {doc['targets'][h]}" for h in HISTOGRAMS) + " |\n"
+            + line("diagnostic, not the measure: the town's pixels a Velodyne at 1.73 m could see "
+                   "(<= +2 deg elevation) vs all KITTI", rows["diagnostic_town_in_lidar_view_vs_kitti"]))
 
 
 def _plots(out: Path, sources: dict) -> None:
