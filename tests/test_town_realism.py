@@ -142,6 +142,9 @@ def test_realism_report(tmp_path):
     assert len(gt["2012"]) == 5 and len(gt["2015"]) == 5
     doc = realism_report(tmp_path / "r", external=EXTERNAL, sequences=1, frames=2, seed0=4)
     assert (tmp_path / "r" / "fig4.png").is_file() and (tmp_path / "r" / "histograms.png").is_file()
+    first = (tmp_path / "r" / "realism.json").read_bytes()
+    realism_report(tmp_path / "r2", external=EXTERNAL, sequences=1, frames=2, seed0=4, n_jobs=2)
+    assert (tmp_path / "r2" / "realism.json").read_bytes() == first          # deterministic, any --jobs
     assert "real against real" in (tmp_path / "r" / "realism.md").read_text()
     assert doc["samples"] == 1 and doc["valid_pixels"]["town"] > 100_000
     # the real-against-real direction JS, recomputed here with numpy alone on the documented bins

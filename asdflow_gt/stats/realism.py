@@ -20,7 +20,8 @@ that KITTI's Velodyne (1.73 m above the road, -24.9 .. +2 degrees elevation) cou
 about 2 degrees; ours is dense. The row shows how much of the distance is that difference.
 
 Writes ``realism.json`` (``asdflow-realism/1``: the table, the counts, the sources and the
-settings), ``realism.md`` (the table) and ``fig4.png`` / ``histograms.png`` (log histograms of
+settings; byte-identical on a rerun), ``timings.json`` (seconds in all and per sequence),
+``realism.md`` (the table) and ``fig4.png`` / ``histograms.png`` (log histograms of
 direction, du/dx, du/dy and magnitude: ours, KITTI 2015, KITTI 2012).
 """
 from __future__ import annotations
@@ -141,7 +142,7 @@ def _js_row(a: FlowStats, b: FlowStats) -> dict:
 def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0: int = 0, n_jobs: int = 1,
                    town: dict | None = None) -> dict:
     """Measure the town against KITTI and write the report into ``out`` (see the module doc);
-    returns the ``realism.json`` document."""
+    returns the ``realism.json`` document with ``seconds`` and ``per_sequence`` (timings.json) added."""
     if sequences < 1 or frames < 2:
         raise InputError(f"need at least 1 sequence of 2 frames, got {sequences} of {frames}")
     gt = kitti_ground_truth(external)
@@ -162,15 +163,16 @@ def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0
                             "kitti_2012": k12.pixels, "kitti_2015": k15.pixels},
            "js_nats": rows, "targets": dict(TARGETS),
            "meets_targets": {h: rows["town_vs_kitti"][h] <= TARGETS[h] for h in HISTOGRAMS},
-           "per_sequence": per_sequence, "seconds": round(seconds, 1),
+           "samples_per_sequence": {str(p["seed"]): p["samples"] for p in per_sequence},
            "counts": {name: {h: fs.hist[h].cells.tolist() for h in HISTOGRAMS}
                       for name, fs in (("town", ours), ("kitti_2012", k12), ("kitti_2015", k15))}}
     with staged_output(out, "report folder") as stage:        # nothing in ``out`` unless all is written
         write_json(stage / "realism.json", doc, inline_number_lists=True)
+        write_json(stage / "timings.json", {"seconds": round(seconds, 1), "per_sequence": per_sequence})
         (stage / "realism.md").write_text(realism_table(doc))
         _plots(stage, {"town (kitti rig, front)": ours, "KITTI 2015": k15, "KITTI 2012": k12})
     log.info("realism: %s -> %s", rows["town_vs_kitti"], out)
-    return doc
+    return {**doc, "seconds": round(seconds, 1), "per_sequence": per_sequence}
 
 
 def realism_table(doc: dict) -> str:
