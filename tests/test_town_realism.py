@@ -163,3 +163,30 @@ def test_realism_report(tmp_path):
     kl = lambda a: np.sum(a[a > 0] * np.log(a[a > 0] / m[a > 0]))
     assert doc["js_nats"]["real_2015_vs_2012"]["direction"] == pytest.approx(0.5 * kl(p) + 0.5 * kl(q), abs=1e-4)
     assert 0 < doc["js_nats"]["town_vs_kitti"]["direction"] < np.log(2)
+
+
+def test_rgb_looks_leave_every_ground_truth_pass_alone():
+    """Shadows, fog and 2x2 supersampling change the RGB only: depth, instance, semantic, the
+    empty-scene depth and every object pass are bit-identical to those of the plain look."""
+    import dataclasses
+    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.scene import Lighting
+    base = town_scene(1, n_frames=2, width=96, height=54).with_overrides(cameras=["front"])
+    plain = dataclasses.replace(base, lighting=Lighting(), rig=dataclasses.replace(
+        base.rig, cameras=tuple(dataclasses.replace(c, rgb_supersampling=1) for c in base.rig.cameras)))
+    looks = dataclasses.replace(plain, lighting=Lighting(shadows=1, fog_density=0.02, sun_color=(1.0, 0.7, 0.4)),
+                                rig=base.rig)
+    a, b = render_capture(plain).capture, render_capture(looks).capture
+    for frame in ("000000", "000001"):
+        fa, fb = a.camera_frame(frame, "front"), b.camera_frame(frame, "front")
+        for name in ("depth", "instance", "semantic", "background"):
+            assert np.array_equal(getattr(fa, name), getattr(fb, name)), name
+        assert fa.objects.keys() == fb.objects.keys()
+        for oid in fa.objects:
+            assert np.array_equal(fa.objects[oid].depth, fb.objects[oid].depth)
+        assert fa.rgb.shape == fb.rgb.shape and not np.array_equal(fa.rgb, fb.rgb)
+        # the sky is all fog: its colour is the fog colour's (but where a pixel's other samples see
+        # an edge: the picture is anti-aliased, the depth is not)
+        sky = fb.depth == 0
+        fog = np.all(np.abs(fb.rgb[sky].astype(int) - np.round(np.array((0.75, 0.78, 0.8)) * 255)) <= 1, axis=1)
+        assert sky.sum() > 100 and 0.8 < fog.mean() < 1.0
