@@ -120,3 +120,18 @@ def test_render_sequence_rig_kitti(tmp_path, capsys):
     assert main(["render-sequence", "--seed", "1", "--rig", "kitty", "--out", str(out)]) == 2
     assert "kitty" in capsys.readouterr().err
     assert KITTI_INTRINSICS == (721.5, 721.5, 609.6, 172.9)
+
+
+def test_a_kitti_split_builds_with_the_kitti_camera(tmp_path):
+    from asdflow_gt.dataset import iter_samples
+    from asdflow_gt.splits import build_split
+    text = (REPO / "pipelines" / "splits" / "mini.yaml").read_text()
+    p = tmp_path / "k.yaml"
+    p.write_text("\n".join(line for line in text.splitlines() if not line.startswith(("cameras:", "resolution:",
+                                                                                       "sequences:", "frames:")))
+                 + "\nrig: kitti\nsequences: 1\nframes: 2\nresolution: 124x38\n")
+    build_split(load_split(p), tmp_path / "d")
+    (s,) = list(iter_samples(tmp_path / "d"))
+    assert s.camera == "front" and s.channels["full.u"].shape == (38, 124)
+    K = np.asarray(s.meta["intrinsics"]["K"])
+    assert K[0, 0] == pytest.approx(721.5 * 124 / 1242) and K[1, 2] == pytest.approx((172.9 + 0.5) * 38 / 375 - 0.5)

@@ -1,14 +1,24 @@
-"""A procedural town street from a seed: the default scene of ``render-sequence``.
+"""A procedural town from a seed: the default scene of ``render-sequence``.
 
-One straight street along world +x (x = -60 .. 160 m): a road of :data:`textures.ROAD_WIDTH_M`
-(parking strips, two lanes each way, right-hand traffic: +x lanes at y < 0), raised sidewalks,
-a zebra crossing ahead of the ego car, buildings, walls between them, street lights, signs, a
-traffic light and trees on the sidewalks, grass around. Traffic: the ego car in the right inner
-lane with a four-camera rig; moving cars, trucks and buses in both directions (one speed per lane,
-so vehicles of a lane never collide); rows of parked cars on both sides; pedestrians walking
-along both sidewalks and crossing at the zebra and elsewhere; cyclists and a motorcyclist (rider
-and vehicle are separate instances moving together). Parked rows, pedestrians behind them and
-traffic in several lanes make occlusion chains several levels deep in most frames.
+A main street along world +x (x = -60 .. 160 m) and a cross street along +y (-120 .. 140 m)
+meeting at ``x_int`` (45 .. 70 m): roads of :data:`textures.ROAD_WIDTH_M` (parking strips, two lanes
+each way, right-hand traffic: +x lanes at y < 0), raised sidewalks cut at the crossing, a zebra and
+traffic lights before it, buildings (set back by the district's front yards), walls between them,
+street lights, signs, trees and bushes, grass around. A district (:data:`DISTRICTS`: ``city``,
+``residential``, ``road``) sets setbacks, heights, gaps, trees and the share of trucks and buses.
+
+The ego car (rig preset ``paper``'s four cameras, or ``kitti``'s one: :mod:`.rigs`) drives a
+manoeuvre of :mod:`.drive`: cruising with speed changes, stopping at the red light, or turning
+left or right at the crossing; the rendered window is drawn along the manoeuvre, and its
+waypoints (one per frame, exact there) carry the body's pitch and roll. Traffic: moving cars,
+trucks and buses in every lane of both streets (one speed per lane, so vehicles of a lane never
+collide); the street whose light is red keeps out of the crossing and queues at its stop line;
+a car ahead in the ego's lane half of the time; rows of parked cars; pedestrians on the
+sidewalks, at the zebra while the main street is red, and jaywalking; cyclists and a
+motorcyclist (rider and vehicle are separate instances moving together); nothing comes within
+2.5 m of the ego car. Light and weather (:data:`WEATHER`): clear with shadows, dusk, overcast,
+fog; the sun's azimuth and elevation; RGB supersampled 2x2. Parked rows, pedestrians behind them
+and traffic in several lanes make occlusion chains several levels deep in most frames.
 
 Everything is drawn from ``numpy.random.default_rng(seed)`` in a fixed order: the same seed and
 arguments give the same :class:`Scene`.
@@ -34,8 +44,8 @@ LANES_FORWARD = tuple(-HALF_ROAD + PARKING_M + LANE_M * (k + 0.5) for k in range
 LANES_BACKWARD = tuple(HALF_ROAD - PARKING_M - LANE_M * (k + 0.5) for k in range(N_LANES // 2))
 PARKING_Y = HALF_ROAD - PARKING_M / 2
 
-__all__ = ["HALF_ROAD", "LANES_BACKWARD", "LANES_FORWARD", "PARKING_Y", "SIDEWALK_M", "X_MAX", "X_MIN",
-           "default_rig", "town_scene"]
+__all__ = ["DISTRICTS", "HALF_ROAD", "LANES_BACKWARD", "LANES_FORWARD", "PARKING_Y", "SIDEWALK_M", "WEATHER", "X_MAX",
+           "X_MIN", "default_rig", "town_scene"]
 
 PAINT = [(0.75, 0.1, 0.1), (0.1, 0.2, 0.6), (0.85, 0.85, 0.85), (0.1, 0.1, 0.1), (0.5, 0.5, 0.55),
          (0.2, 0.45, 0.25), (0.85, 0.6, 0.1), (0.45, 0.2, 0.5), (0.6, 0.75, 0.85), (0.35, 0.2, 0.1)]
