@@ -115,6 +115,9 @@ def test_town_turns_somewhere_and_is_deterministic():
     assert scene_hash(town_scene(38, n_frames=3, rig="kitti")) != scene_hash(a)
     yaws = [town_scene(s, n_frames=3).rig.trajectory.waypoints for s in range(25)]
     assert any(abs(w[-1].yaw_deg - w[0].yaw_deg) > 1.0 for w in yaws)        # some sequences turn
+    for rate in (30.0, 12.5):           # the ego's waypoints sit exactly on the frame times
+        scene = town_scene(1, n_frames=31, frame_rate_hz=rate)
+        assert [w.t for w in scene.rig.trajectory.waypoints] == [scene.time(i) for i in range(31)]
 
 
 def test_flat_shader_edit_is_guarded():

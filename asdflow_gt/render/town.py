@@ -401,7 +401,7 @@ def _ego_trajectory(rng, drive, t_off: float, n_frames: int, frame_rate_hz: floa
     s, _, _ = drive.speed.state(t_off + t)
     x, y, yaw, _ = drive.path.pose(s)
     pitch, roll = body_angles(drive, t_off + t, rng)
-    return Trajectory(tuple(Waypoint(_r(ti, 6), (_r(xi, 4), _r(yi, 4), 0.0), _r(h, 3), _r(p, 4), _r(q, 4))
+    return Trajectory(tuple(Waypoint(float(ti), (_r(xi, 4), _r(yi, 4), 0.0), _r(h, 3), _r(p, 4), _r(q, 4))
                             for ti, xi, yi, h, p, q in zip(t, x, y, yaw, pitch, roll)))
 
 
@@ -410,7 +410,7 @@ def _lead_car(rng, ids, drive, t_off: float, n_frames: int, frame_rate_hz: float
     t = np.arange(n_frames) / frame_rate_hz
     s, _, _ = drive.speed.state(t_off + t)
     x, y, yaw, _ = drive.path.pose(s + gap)
-    traj = Trajectory(tuple(Waypoint(_r(ti, 6), (_r(xi, 4), _r(yi, 4), 0.0), _r(h, 3))
+    traj = Trajectory(tuple(Waypoint(float(ti), (_r(xi, 4), _r(yi, 4), 0.0), _r(h, 3))
                             for ti, xi, yi, h in zip(t, x, y, yaw)))
     return SceneObject(ids(), "car", _vehicle(rng, "car"), traj, _paint(rng))
 
