@@ -20,7 +20,7 @@ from asdflow_gt.render.town import town_scene
 from asdflow_gt.viz import flow_to_rgb
 
 #: picture -> (seed, caption): found by drawing seeds 0..59 and reading their lighting and drive
-PICTURES = {"shadows": (29, "clear, sun low behind the camera: cast shadows"),
+PICTURES = {"shadows": (29, "clear: the sun casts shadows"),
             "fog": (12, "fog from depth"),
             "dusk": (20, "dusk: low orange sun, long shadows"),
             "turn": (4, "a right turn at the crossing (frame t and its flow)")}

@@ -28,6 +28,19 @@ def test_path_arc_is_a_quarter_circle():
     assert (x[0], y[0], yaw[0], k[0]) == pytest.approx((5.0, -5.0, -90.0, 0.0))
 
 
+def test_lane_change_is_a_half_cosine():
+    p = dr.Path((0.0, 0.0), 0.0, 100.0, shift_m=-3.5, shift_start_m=10.0, shift_length_m=40.0)
+    x, y, yaw, k = p.pose(np.array([5.0, 30.0, 50.0, 60.0]))
+    assert np.allclose(x, [5.0, 30.0, 50.0, 60.0]) and np.allclose(y, [0.0, -1.75, -3.5, -3.5])
+    slope = -3.5 * np.pi / 80.0                     # the steepest point, half way
+    assert yaw[1] == pytest.approx(np.degrees(np.arctan(slope))) and k[1] == pytest.approx(0.0, abs=1e-12)
+    assert yaw[0] == yaw[3] == 0.0
+    _, _, _, k = p.pose(np.array([10.0 + 1e-9]))
+    assert k[0] == pytest.approx(-3.5 * (np.pi / 40.0) ** 2 / 2, rel=1e-6)   # turning right at first
+    with pytest.raises(ValueError, match="lane change"):
+        dr.Path((0.0, 0.0), 0.0, 20.0, shift_m=3.5, shift_start_m=10.0, shift_length_m=40.0)
+
+
 def test_speed_profile_braking_to_a_stop_is_exact():
     v0, b = 10.0, 2.5
     sp = dr.SpeedProfile(v0, ((1.0, 0.0), (v0 / b, -b), (2.0, 0.0), (4.0, 2.0)))
@@ -96,8 +109,8 @@ def test_town_manoeuvres(kind):
     step = np.linalg.norm(np.diff(xy, axis=0), axis=1) * scene.frame_rate_hz
     assert step.max() < 17.0                                             # m/s, town speeds
     assert any(abs(w.pitch_deg) > 0 or abs(w.roll_deg) > 0 for w in wps)
-    if kind == "cruise":
-        assert all(w.yaw_deg == 0 for w in wps)
+    if kind == "cruise":                 # straight on, or a lane change of a few degrees
+        assert all(abs(w.yaw_deg) < 10 for w in wps)
     # nobody stands in the ego car's way
     for o in scene.objects:
         pos = np.array([o.trajectory.pose(scene.time(i))[:2, 3] for i in range(scene.n_frames)])

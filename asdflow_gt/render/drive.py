@@ -3,7 +3,11 @@ roll that follow from its accelerations (the town's ego motion, :mod:`.town`).
 
 * **Path** (:class:`Path`): straight along the heading ``yaw0`` from ``start`` for ``straight_m``,
   then optionally a circular arc of ``radius_m`` turning by ``turn_deg`` (> 0 left), then straight
-  on. ``pose(s)`` gives position, heading and curvature at arc length ``s`` (metres).
+  on. On the straight part an optional lane change moves the car ``shift_m`` to the left (< 0:
+  right) between ``shift_start_m`` and ``shift_start_m + shift_length_m`` along a half cosine
+  (``shift (1 - cos(pi f)) / 2``; ``s`` counts along the straight there, which is 0.2 % shorter
+  than the curve for a 3.5 m change over 40 m). ``pose(s)`` gives position, heading and curvature at
+  arc length ``s`` (metres).
 * **Speed profile** (:class:`SpeedProfile`): phases of constant acceleration from ``v0``
   (``[(duration_s, accel_mps2), ...]``), evaluated exactly (``s = s_k + v_k t + a t^2 / 2``).
   :func:`manoeuvre` builds the four manoeuvres of the town: ``cruise`` (speeding up and slowing
@@ -46,6 +50,14 @@ class Path:
     straight_m: float
     radius_m: float = 0.0
     turn_deg: float = 0.0
+    shift_m: float = 0.0
+    shift_start_m: float = 0.0
+    shift_length_m: float = 0.0
+
+    def __post_init__(self):
+        if self.shift_m and not (self.shift_length_m > 0 and self.shift_start_m >= 0
+                                 and self.shift_start_m + self.shift_length_m <= self.straight_m):
+            raise ValueError("a lane change needs a positive length and must lie on the straight part")
 
     @property
     def arc_m(self) -> float:
@@ -61,6 +73,16 @@ class Path:
         x, y = x0 + s1 * d0[0], y0 + s1 * d0[1]
         yaw = np.full_like(s, h0)
         kappa = np.zeros_like(s)
+        if self.shift_m:
+            left = np.array([-d0[1], d0[0]])
+            f = np.clip((s - self.shift_start_m) / self.shift_length_m, 0.0, 1.0)
+            inside = (f > 0) & (f < 1)
+            k = np.pi / self.shift_length_m
+            off = self.shift_m * (1 - np.cos(np.pi * f)) / 2
+            slope = np.where(inside, self.shift_m * k / 2 * np.sin(np.pi * f), 0.0)
+            x, y = x + off * left[0], y + off * left[1]
+            yaw = yaw + np.arctan(slope)
+            kappa = np.where(inside, self.shift_m * k * k / 2 * np.cos(np.pi * f) / (1 + slope ** 2) ** 1.5, 0.0)
         if self.turn_deg != 0 and self.radius_m > 0:
             sign = np.sign(self.turn_deg)
             R = self.radius_m
@@ -137,12 +159,14 @@ class Drive:
 
 
 def manoeuvre(rng, kind: str, *, start=(0.0, 0.0), event_s: float, radius_m: float = 10.0,
-              turn_deg: float = 90.0) -> Drive:
+              turn_deg: float = 90.0, lane_change: tuple | None = None) -> Drive:
     """A drive of ``kind`` (:data:`MANOEUVRES`) from ``start`` heading +x whose notable point (stop
-    line, arc start) is ``event_s`` metres along the path; speeds and accelerations from ``rng``."""
+    line, arc start) is ``event_s`` metres along the path; speeds and accelerations from ``rng``.
+    ``lane_change`` ``(shift_m, start_m, length_m)``: a cruise changes lanes on the way (:class:`Path`)."""
     if kind not in MANOEUVRES:
         raise ValueError(f"manoeuvre {kind!r} is unknown; known: {', '.join(MANOEUVRES)}")
     if kind == "cruise":
+        shift = lane_change or (0.0, 0.0, 0.0)
         v = float(rng.uniform(2.0, 14.0))
         v0, phases = v, []
         for _ in range(8):
@@ -156,7 +180,8 @@ def manoeuvre(rng, kind: str, *, start=(0.0, 0.0), event_s: float, radius_m: flo
             d = max(d, 0.0)
             phases.append((d, acc))
             v += acc * d
-        return Drive(kind, Path(start, 0.0, 1e4), SpeedProfile(v0, tuple(phases)), None)
+        return Drive(kind, Path(start, 0.0, 1e4, shift_m=shift[0], shift_start_m=shift[1], shift_length_m=shift[2]),
+                     SpeedProfile(v0, tuple(phases)), None)
     v0 = float(rng.uniform(7.0, 13.0))
     brake = float(rng.uniform(1.8, 3.5))
     accel = float(rng.uniform(1.2, 2.5))

@@ -372,7 +372,10 @@ def _ego_drive(rng, kind: str, x_int: float, t1: float, frame_rate_hz: float):
     x_stop = x_int - HALF_ROAD - 5.5
     if kind == "cruise":
         start_x = float(rng.uniform(-25.0, 10.0))
-        drive = manoeuvre(rng, kind, start=(start_x, LANES_FORWARD[-1]), event_s=0.0)
+        change = None
+        if rng.random() < 0.5:      # a lane change to the outer lane on the way, over 30 .. 60 m
+            change = (LANES_FORWARD[0] - LANES_FORWARD[-1], float(rng.uniform(5.0, 60.0)), float(rng.uniform(30.0, 60.0)))
+        drive = manoeuvre(rng, kind, start=(start_x, LANES_FORWARD[-1]), event_s=0.0, lane_change=change)
         s_max = x_int + 45.0 - start_x
     elif kind == "stop":
         event = float(rng.uniform(15.0, 45.0))
