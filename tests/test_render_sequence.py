@@ -83,10 +83,15 @@ def test_consistency_catches_a_wrong_flow(runs):
     from asdflow_gt.render.scene import load_scene
     from asdflow_gt.flow import compute_sample
     import dataclasses
-    # town 3 is foggy: fog flattens the frames' differences, and one camera's single small sample
-    # then misses the photometric ratio (docs/rendering.md); the check runs in the same street in clear weather
+    # town 3 is foggy and its ego car creeps at 2.8 m/s: fog flattens the frames' differences, a
+    # slow ego makes them small, and one camera's single small sample then misses the photometric
+    # ratio (docs/rendering.md); the check runs in the same street in clear weather at 8 m/s
+    from asdflow_gt.render.scene import Trajectory
     scene = load_scene(runs / "scene.yaml").with_overrides(n_frames=2, cameras=["front"])
-    scene = dataclasses.replace(scene, lighting=dataclasses.replace(scene.lighting, fog_density=0.0, shadows=1))
+    w0 = scene.rig.trajectory.waypoints[0]
+    scene = dataclasses.replace(scene, lighting=dataclasses.replace(scene.lighting, fog_density=0.0, shadows=1),
+                                rig=dataclasses.replace(scene.rig, trajectory=Trajectory.constant(
+                                    w0.xyz, w0.yaw_deg, 8.0, 0.0, scene.time(1))))
     rendered = render_capture(scene)
     s = compute_sample(rendered.capture, "000000", "000001", "front")
     good = sequence_consistency(rendered, [s])["sequence"]
