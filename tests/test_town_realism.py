@@ -206,3 +206,11 @@ def test_rgb_looks_leave_every_ground_truth_pass_alone():
         sky = fb.depth == 0
         fog = np.all(np.abs(fb.rgb[sky].astype(int) - np.round(np.array((0.75, 0.78, 0.8)) * 255)) <= 1, axis=1)
         assert sky.sum() > 100 and 0.8 < fog.mean() < 1.0
+
+
+def test_realism_without_kitti_is_one_line_and_exit_2(tmp_path, capsys):
+    from asdflow_gt.cli import main
+    assert main(["realism", "--external", str(tmp_path), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(tmp_path) in err[0] and "KITTI 2012" in err[0]
+    assert not (tmp_path / "r").exists()
