@@ -1,7 +1,7 @@
 """Every change this project makes to pyrender, in one place, written for pyrender 0.1.45 only.
 
 pyrender's offscreen ``Renderer`` (``pyrender.renderer.Renderer``, the ``_renderer`` of an
-``OffscreenRenderer``) is patched per instance: five of its private methods are replaced on the
+``OffscreenRenderer``) is patched per instance: six of its private methods are replaced on the
 instance, the class stays stock. Each replacement keeps the stock signature:
 
 ``_configure_main_framebuffer()``
@@ -17,7 +17,20 @@ instance, the class stays stock. Each replacement keeps the stock signature:
     stock, skipped while its inputs (the scene's mesh and light sets, the shadow flags) equal those
     of its last run;
 ``_sorted_mesh_nodes(scene)``
-    the stock draw order over the visible nodes only.
+    the stock draw order over the visible nodes only;
+``_get_light_cam_matrices(scene, light_node, flags)``
+    stock, unless the pass names a ``shadow_box``: then a directional light's shadow map covers
+    that box (a square of ``half`` metres about ``centre``, seen along the light) instead of the
+    whole scene (stock: the scene's bounding-box diagonal, 2 km for the town: a metre per texel,
+    no car would cast a visible shadow).
+
+Besides, the renderer's shader cache (``_program_cache``, a ``ShaderProgramCache``) gets one
+instance patch (:func:`flat_id_colours`): the FLAT shaders (``flat.vert`` / ``flat.frag``, the id
+and depth passes) read their vertex colour as a ``flat`` varying, the provoking vertex's, instead
+of interpolating it. Every vertex of a triangle carries the same id colour, so this is what
+interpolation means to give, but interpolation over a triangle seen edge-on (a car roof at the
+camera's height, far away) came back off by an id step (seen: one pixel of a car decoded as
+another car's plane).
 
 ``tests/test_render_patches.py`` compares each replacement with the stock method: the same pixels
 (the framebuffer: the same GL calls with 0 samples instead of 4, and stock's pixels wherever MSAA
@@ -53,7 +66,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-__all__ = ["DEFAULT_PLATFORM", "PATCHED_METHODS", "PYRENDER_VERSION", "PassState", "RendererPatches",
+__all__ = ["DEFAULT_PLATFORM", "FLAT_SHADER_EDITS", "PATCHED_METHODS", "flat_id_colours", "PYRENDER_VERSION", "PassState", "RendererPatches",
            "check_pyrender", "import_pyrender", "opengl_platform"]
 
 #: the pyrender these patches are written for (``pyrender==0.1.45`` in pyproject.toml)
@@ -68,6 +81,7 @@ PATCHED_METHODS = {
     "_read_main_framebuffer": ("self", "scene", "flags"),
     "_update_context": ("self", "scene", "flags"),
     "_sorted_mesh_nodes": ("self", "scene"),
+    "_get_light_cam_matrices": ("self", "scene", "light_node", "flags"),
 }
 #: ... and for the stock methods the replacements call
 _CALLED_METHODS = {"_delete_main_framebuffer": ("self",)}
@@ -121,15 +135,52 @@ def import_pyrender():
     return pyrender
 
 
+#: shader file -> (stock text, replacement): the colour varying of the FLAT shaders made ``flat``
+FLAT_SHADER_EDITS = {"flat.vert": ("out vec4 color_multiplier;", "flat out vec4 color_multiplier;"),
+                     "flat.frag": ("in vec4 color_multiplier;", "flat in vec4 color_multiplier;")}
+
+
+def _flat_source(name: str, text: str) -> str:
+    old, new = FLAT_SHADER_EDITS[name]
+    if text.count(old) != 1:
+        raise RuntimeError(f"pyrender's shader {name} does not declare {old!r} once: it is not the "
+                           f"pyrender=={PYRENDER_VERSION} the patches are written for")
+    return text.replace(old, new)
+
+
+def flat_id_colours(program_cache) -> None:
+    """Patch pyrender's ``ShaderProgramCache`` instance (see the module doc): the programs it
+    returns for ``flat.vert`` + ``flat.frag`` load their sources with the colour varying ``flat``.
+    Idempotent; other programs are untouched."""
+    if getattr(program_cache.get_program, "_asdflow_flat", False):
+        return
+    stock = program_cache.get_program
+
+    def get_program(vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        program = stock(vertex_shader, fragment_shader, geometry_shader, defines)
+        names = (os.path.basename(vertex_shader), os.path.basename(fragment_shader))
+        if names == ("flat.vert", "flat.frag") and "_load" not in program.__dict__:
+            load = program._load
+
+            def flat_load(path):
+                return _flat_source(os.path.basename(path), load(path))
+            program._load = flat_load
+        return program
+    get_program._asdflow_flat = True
+    program_cache.get_program = get_program
+
+
 @dataclass(frozen=True)
 class PassState:
     """What the replacements need to know about the pass being drawn.
 
     ``window``: (x0, y0, w, h) pixels of the full image to rasterise and read back, None = the
     whole image. ``depth_only``: read back depth only, whatever the flags (a FLAT pass drawn for
-    its depth: see :meth:`.backend.SceneRenderer.depth`)."""
+    its depth: see :meth:`.backend.SceneRenderer.depth`). ``shadow_box``: ``((x, y, z), half)``,
+    the world region a directional light's shadow map covers (None: stock, the whole scene)."""
     window: tuple[int, int, int, int] | None = None
     depth_only: bool = False
+    shadow_box: tuple | None = None       # ((x, y, z) centre, half size m): directional shadow map extent
 
 
 class RendererPatches:
@@ -159,6 +210,7 @@ class RendererPatches:
             "_read_main_framebuffer": self._read_window,
             "_update_context": self._update_context_when_changed,
             "_sorted_mesh_nodes": self._sorted_visible_mesh_nodes,
+            "_get_light_cam_matrices": self._light_matrices_in_box,
         }
 
     # -- installing -----------------------------------------------------------------------------
@@ -205,9 +257,10 @@ class RendererPatches:
                 self._platform.make_uncurrent()
 
     @contextmanager
-    def pass_state(self, *, window=None, depth_only: bool = False):
+    def pass_state(self, *, window=None, depth_only: bool = False, shadow_box=None):
         """Draw one pass (``renderer.render``) inside the block with this :class:`PassState`."""
-        self.current = PassState(None if window is None else tuple(int(v) for v in window), bool(depth_only))
+        self.current = PassState(None if window is None else tuple(int(v) for v in window), bool(depth_only),
+                                 shadow_box)
         try:
             yield self.current
         finally:
@@ -283,6 +336,22 @@ class RendererPatches:
         raw = GL.glReadPixels(x0, gl_y, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
         color = np.flip(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3), axis=0)
         return np.ascontiguousarray(color), depth
+
+    def _light_matrices_in_box(self, scene, light_node, flags):
+        """Stock ``_get_light_cam_matrices`` (view V, projection P of the light's shadow camera),
+        or, for a directional light while the pass has a ``shadow_box``, an orthographic camera of
+        half-width ``half`` looking along the light at the box centre from ``4 half`` away (depth
+        range 0.1 .. 8 half)."""
+        from pyrender import DirectionalLight, OrthographicCamera
+        box = self.current.shadow_box
+        if box is None or not isinstance(light_node.light, DirectionalLight):
+            return type(self.renderer)._get_light_cam_matrices(self.renderer, scene, light_node, flags)
+        centre, half = np.asarray(box[0], np.float64), float(box[1])
+        pose = scene.get_pose(light_node).copy()
+        direction = -pose[:3, 2]
+        pose[:3, 3] = centre - direction * 4.0 * half
+        camera = OrthographicCamera(xmag=half, ymag=half, znear=0.1, zfar=8.0 * half)
+        return np.linalg.inv(pose), camera.get_projection_matrix()
 
     @staticmethod
     def _context_key(scene, flags) -> tuple:
