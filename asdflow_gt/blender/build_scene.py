@@ -179,6 +179,7 @@ def build(path):
     sun.rotation_mode = "QUATERNION"
     sun.rotation_quaternion = Vector(z).to_track_quat("Z", "Y")
     sun.data.energy = float(light["sun_intensity"])
+    sun.data.color = tuple(light.get("sun_color", (1.0, 1.0, 1.0)))
     sun.data.angle = math.radians(0.53)         # the sun's apparent diameter: slightly soft shadows
     scene.collection.objects.link(sun)
     world = bpy.data.worlds.new("sky")

@@ -27,7 +27,7 @@ from ..render.textures import texture
 from .capture import _channel, _Raw, vector_pass_agreement
 from .runner import run_worker
 
-__all__ = ["PLANE_AOV", "render_capture_blender", "write_description"]
+__all__ = ["PLANE_AOV", "foggy", "render_capture_blender", "write_description"]
 
 #: the AOV holding each triangle's plane id
 PLANE_AOV = "asdflow_plane"
@@ -119,11 +119,22 @@ def write_description(scene: Scene, folder) -> Path:
     desc = {"name": scene.name, "frames": frames, "frame_rate_hz": scene.frame_rate_hz, "width": width,
             "height": height, "cameras": cams, "items": items, "plane_aov": PLANE_AOV,
             "lighting": {"sun_direction": list(light.sun_direction), "sun_intensity": light.sun_intensity,
-                         "ambient": light.ambient, "sky_color": list(light.sky_color)}}
+                         "ambient": light.ambient, "sky_color": list(light.sky_color),
+                         "sun_color": list(light.sun_color)}}
     np.savez(folder / "meshes.npz", **d.arrays)
     path = folder / "scene.json"
     path.write_text(json.dumps(desc))
     return path
+
+
+def foggy(rgb: np.ndarray, depth: np.ndarray, lighting) -> np.ndarray:
+    """The scene's fog over a Cycles frame, the pyrender backend's model: in linear light, each
+    pixel's colour mixed with the fog colour by ``exp(-density * z)`` (its z-depth; the sky is all
+    fog). (H, W, 3) uint8 -> (H, W, 3) uint8."""
+    lin = (rgb.astype(np.float64) / 255.0) ** 2.2
+    t = np.where(depth > 0, np.exp(-lighting.fog_density * depth.astype(np.float64)), 0.0)[..., None]
+    lin = lin * t + (np.asarray(lighting.fog_color, np.float64) ** 2.2) * (1.0 - t)
+    return np.ascontiguousarray(np.clip(np.rint(lin ** (1 / 2.2) * 255.0), 0, 255).astype(np.uint8))
 
 
 def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None, save_blend=None) -> RenderedSequence:
@@ -143,6 +154,10 @@ def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None, sa
         run_worker(job, where=f"<{scene.name}>", progress=progress)
         raw = _Raw(raw_dir, Path(f"{scene.name}.blend"))
         cap = raw.capture()
+        if scene.lighting.fog_density > 0:
+            for key, cf in cap.frames_by_camera.items():
+                if cf.rgb is not None:
+                    cap.frames_by_camera[key] = dataclasses.replace(cf, rgb=foggy(cf.rgb, cf.depth, scene.lighting))
         info = capture_info(scene)
         cap.info = dataclasses.replace(info, cameras=cap.info.cameras, extra={
             **info.extra, "renderer": f"blender {raw.info['blender']} cycles", "rgb_samples": int(samples)})
