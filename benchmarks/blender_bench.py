@@ -39,7 +39,8 @@ def main() -> int:
         tmp = Path(tmp)
         blend = street(tmp, blender_python())
         for w, h in SIZES:
-            r = blender_capture(blend, tmp / f"cap{w}", resolution=(w, h), samples=16)
+            frames = (1, 5) if w < 1000 else (1, 3)          # 1280x720: 3 frames (RGB dominates)
+            r = blender_capture(blend, tmp / f"cap{w}", resolution=(w, h), samples=16, frames=frames)
             spf = r["seconds_per_camera_frame"]
             out["street"][f"{w}x{h}"] = {
                 "capture_s_per_camera_frame": round(spf["capture_total"], 3),
@@ -49,7 +50,7 @@ def main() -> int:
                 "flow_within_1e-3_worst_pair": r["standard_flow_vs_vector_pass"]["worst_within_1e-3"]}
             print(f"street {w}x{h}: {out['street'][f'{w}x{h}']}", flush=True)
         for w, h in SIZES:
-            n = 3
+            n = 3 if w < 1000 else 2
             scene = town_scene(0, n_frames=n, width=w, height=h).with_overrides(cameras=["front"])
             t = time.perf_counter()
             rb = render_capture_blender(scene, samples=16)
