@@ -5,7 +5,8 @@
 KIND: ``street`` (examples/blender_scene.py as it is), ``shifted`` (the street seen by a camera with
 lens shift, vertical sensor fit, a portrait image and a rolled pose), non-rigid participants
 (``shape-keys``, ``armature``, ``child-moves``, ``nonrigid``: the person bends at an armature
-joint and all four wheels of the car spin), or a scene the capture must refuse: ``topology``
+joint and all four wheels of the car spin), ``rig`` (the van's class on an animated empty, its
+mesh a mirrored child), or a scene the capture must refuse: ``topology``
 (a Build modifier), ``subsurf`` (a deforming person subdivided after its armature),
 ``background-moves``, ``ortho``, ``pano``, ``no-camera``, ``no-participant``, ``bad-class``.
 """
@@ -69,6 +70,22 @@ def main(kind, out):
                 wheel.keyframe_insert("rotation_euler", frame=1)
                 wheel.rotation_euler = (0, -4.0, 0)       # rolling forward, about the axle
                 wheel.keyframe_insert("rotation_euler", frame=5)
+    elif kind == "rig":
+        # the class on an animated empty whose child is the (mirrored) van mesh
+        van = ob["Van"]
+        del van["asdflow_class"]
+        rig = bpy.data.objects.new("VanRig", None)
+        scene.collection.objects.link(rig)
+        rig["asdflow_class"] = "truck"
+        rig.location = van.location
+        van.parent = rig
+        van.location = (0, 0, 0)
+        van.scale = (-1.0, 1.0, 1.0)
+        rig.keyframe_insert("location", frame=1)
+        rig.location.x -= 1.5
+        rig.rotation_euler = (0, 0, math.radians(10))
+        rig.keyframe_insert("location", frame=5)
+        rig.keyframe_insert("rotation_euler", frame=5)
     elif kind == "topology":
         build = ob["Person"].modifiers.new("Build", "BUILD")
         build.frame_start, build.frame_duration = 1, 4

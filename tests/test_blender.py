@@ -394,3 +394,18 @@ def test_a_forked_child_reads_exr_after_blender_and_gl(town_both, tmp_path):
             os._exit(4)
     _, status = os.waitpid(pid, 0)
     assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, status
+
+
+def test_class_on_an_animated_empty_with_a_mirrored_child_mesh(tmp_path):
+    blend = build("rig", tmp_path / "rig.blend")
+    cap = tmp_path / "capture"
+    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0", "--frames", "1:3"]) == 0
+    info = json.loads((cap / "capture.json").read_text())
+    names = info["blender"]["objects"]
+    rig = next(k for k, v in names.items() if v == "VanRig")
+    assert info["blender"]["members"][rig] == ["Van"] and info["blender"]["nonrigid"] == {}
+    report = json.loads((cap / "blender_report.json").read_text())
+    assert report["standard_flow_vs_vector_pass"]["worst_within_1e-3"] >= 0.99
+    c = DirectoryCapture(cap)
+    assert np.linalg.det(c.poses("000001").objects[int(rig)].world_from_object[:3, :3]) > 0
+    assert c.camera_frame("000002", "Front").objects[int(rig)].mask.sum() > 1000

@@ -177,8 +177,10 @@ def intrinsics(cam, scene, width, height):
     return [[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]
 
 
-def rigid(matrix, what, where):
-    """4x4 matrix_world without its scale (columns normalised); a mirror is refused."""
+def rigid(matrix, what, where, mirror_ok=False):
+    """4x4 matrix_world without its scale (columns normalised, the nearest rotation). A mirror
+    (negative scale) is refused, unless ``mirror_ok``: a participant's frame then has its z axis
+    flipped, the same way at every frame, so that it is a rotation (its mesh is mirrored in it)."""
     M = np.array(matrix, dtype=np.float64)
     R = M[:3, :3]
     norms = np.linalg.norm(R, axis=0)
@@ -186,7 +188,9 @@ def rigid(matrix, what, where):
         raise Refusal(f"{what} has zero scale", where)
     R = R / norms
     if np.linalg.det(R) < 0:
-        raise Refusal(f"{what} is mirrored (negative scale)", where)
+        if not mirror_ok:
+            raise Refusal(f"{what} is mirrored (negative scale)", where)
+        R = R @ np.diag([1.0, 1.0, -1.0])
     u, _, vt = np.linalg.svd(R)
     out = np.eye(4)
     out[:3, :3] = u @ vt
@@ -387,6 +391,8 @@ class Renders:
         r.use_persistent_data = True
         r.use_single_layer = True           # the active view layer only: one Depth, one Vector pass
         r.film_transparent = False
+        r.use_compositing = False           # the render itself is written: no compositor (its File
+        r.use_sequencer = False             # Output nodes would write files), no video strips
         self.rgb_filter = (c.pixel_filter_type, c.filter_width)
         self.rgb_bounces = c.max_bounces
         self.rgb_pattern = c.sampling_pattern
@@ -574,7 +580,7 @@ def run(job, emit):
         return {oid: p for oid, p in participants.items() if f not in p["absent"]}
 
     def object_poses(f):
-        return {oid: rigid(objects[p["object"]].matrix_world, f"participant {p['object']!r}", where)
+        return {oid: rigid(objects[p["object"]].matrix_world, f"participant {p['object']!r}", where, mirror_ok=True)
                 for oid, p in present_at(f).items()}
 
     info["calibration"] = render_calibration(scene, view_layer, renders, renderable, raw / "calibration.exr")
