@@ -11,6 +11,7 @@ visible mesh is static background. The camera moves forward and turns, a car dri
 passes behind a van, a person walks along the pavement. Frames 1-5, 320x240.
 """
 import math
+import os
 import sys
 
 import bpy
@@ -113,7 +114,8 @@ def build():
 
 if __name__ == "__main__":
     argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
-    path = argv[0] if argv else "street.blend"
+    path = os.path.abspath(argv[0] if argv else "street.blend")
+    os.makedirs(os.path.dirname(path), exist_ok=True)
     build()
     bpy.ops.wm.save_as_mainfile(filepath=path)
     print(f"wrote {path}")

@@ -409,3 +409,10 @@ def test_class_on_an_animated_empty_with_a_mirrored_child_mesh(tmp_path):
     c = DirectoryCapture(cap)
     assert np.linalg.det(c.poses("000001").objects[int(rig)].world_from_object[:3, :3]) > 0
     assert c.camera_frame("000002", "Front").objects[int(rig)].mask.sum() > 1000
+
+
+def test_the_example_script_writes_its_blend_into_a_new_folder(tmp_path):
+    out = tmp_path / "new" / "street.blend"
+    subprocess.run([str(BLENDER), str(ROOT / "examples" / "blender_scene.py"), str(out)], check=True,
+                   capture_output=True)
+    assert out.read_bytes()[:7] == b"BLENDER"
