@@ -415,4 +415,5 @@ def test_the_example_script_writes_its_blend_into_a_new_folder(tmp_path):
     out = tmp_path / "new" / "street.blend"
     subprocess.run([str(BLENDER), str(ROOT / "examples" / "blender_scene.py"), str(out)], check=True,
                    capture_output=True)
-    assert out.read_bytes()[:7] == b"BLENDER"
+    from asdflow_gt.blender import check_blend_file
+    assert check_blend_file(out) == out           # Blender 5 writes zstd-compressed .blend files
