@@ -598,6 +598,8 @@ def run(job, emit):
     def positions(f):
         """{id: {member: vertices}} of the non-rigid participants present at frame f, in their
         frames at f (evaluated once per frame)."""
+        if not nonrigid:
+            return {}
         if f not in cache:
             scene.frame_set(f)
             dg = bpy.context.evaluated_depsgraph_get()
