@@ -6,7 +6,6 @@ Writes ``out/bench/blender.json`` and prints a Markdown table. Needs Blender's e
 """
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import tempfile
@@ -30,6 +29,7 @@ def per_frame(seconds: dict, n: int, keys) -> dict:
 
 def main() -> int:
     from asdflow_gt.blender import blender_capture, blender_python
+    from asdflow_gt.io import write_json
     from asdflow_gt.blender.town import render_capture_blender
     from asdflow_gt.render.capture import render_capture
     from asdflow_gt.render.town import town_scene
@@ -69,7 +69,7 @@ def main() -> int:
             print(f"town {w}x{h}: {out['town'][f'{w}x{h}']}", flush=True)
     dest = ROOT / "out" / "bench"
     dest.mkdir(parents=True, exist_ok=True)
-    (dest / "blender.json").write_text(json.dumps(out, indent=1))
+    write_json(dest / "blender.json", out)          # atomic
     print("\n| scene | size | Blender s / camera-frame (ground-truth passes, RGB 16 spp) | pyrender s / camera-frame (ground-truth passes) |")
     print("|---|---|---|---|")
     for w, h in SIZES:

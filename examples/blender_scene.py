@@ -26,11 +26,9 @@ def material(name, rgb, roughness=0.5):
     return m
 
 
-def box(name, size, location, mat, parent=None):
-    """An axis-aligned box mesh (size = full extents) centred on ``location`` (parent's coordinates)."""
-    sx, sy, sz = (s / 2 for s in size)
-    verts = [(x, y, z) for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)]
-    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+def mesh_object(name, verts, faces, location, mat, parent=None):
+    """A mesh object of ``verts`` and ``faces`` with material ``mat``, linked to the scene at
+    ``location`` (its parent's coordinates)."""
     me = bpy.data.meshes.new(name)
     me.from_pydata(verts, [], faces)
     me.materials.append(mat)
@@ -39,6 +37,14 @@ def box(name, size, location, mat, parent=None):
     ob.location = location
     ob.parent = parent
     return ob
+
+
+def box(name, size, location, mat, parent=None):
+    """An axis-aligned box mesh (size = full extents) centred on ``location`` (parent's coordinates)."""
+    sx, sy, sz = (s / 2 for s in size)
+    verts = [(x, y, z) for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)]
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    return mesh_object(name, verts, faces, location, mat, parent)
 
 
 def cylinder(name, radius, depth, location, mat, parent=None, n=16):
@@ -47,14 +53,7 @@ def cylinder(name, radius, depth, location, mat, parent=None, n=16):
              for y in (-depth / 2, depth / 2) for i in range(n)]
     faces = [tuple(range(n)), tuple(range(2 * n - 1, n - 1, -1))]
     faces += [(i, (i + 1) % n, n + (i + 1) % n, n + i) for i in range(n)]
-    me = bpy.data.meshes.new(name)
-    me.from_pydata(verts, [], faces)
-    me.materials.append(mat)
-    ob = bpy.data.objects.new(name, me)
-    bpy.context.scene.collection.objects.link(ob)
-    ob.location = location
-    ob.parent = parent
-    return ob
+    return mesh_object(name, verts, faces, location, mat, parent)
 
 
 def keyframes(ob, frames_locations, rotations=None):

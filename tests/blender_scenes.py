@@ -6,7 +6,7 @@ KIND: ``street`` (examples/blender_scene.py as it is), ``shifted`` (the street s
 lens shift, vertical sensor fit, a portrait image and a rolled pose), non-rigid participants
 (``shape-keys``, ``armature``, ``child-moves``, ``nonrigid``: the person bends at an armature
 joint and all four wheels of the car spin), ``rig`` (the van's class on an animated empty, its
-mesh a mirrored child), or a scene the capture must refuse: ``topology``
+mesh a mirrored child), ``compositor`` (a File Output node in the compositor), or a scene the capture must refuse: ``topology``
 (a Build modifier), ``subsurf`` (a deforming person subdivided after its armature),
 ``background-moves``, ``ortho``, ``pano``, ``no-camera``, ``no-participant``, ``bad-class``.
 """
@@ -86,6 +86,14 @@ def main(kind, out):
         rig.rotation_euler = (0, 0, math.radians(10))
         rig.keyframe_insert("location", frame=5)
         rig.keyframe_insert("rotation_euler", frame=5)
+    elif kind == "compositor":
+        # a compositor whose File Output node writes next to the .blend (``{out}.compositor/``)
+        ng = bpy.data.node_groups.new("comp", "CompositorNodeTree")
+        scene.compositing_node_group = ng
+        rl, fo = ng.nodes.new("CompositorNodeRLayers"), ng.nodes.new("CompositorNodeOutputFile")
+        fo.directory = str(out) + ".compositor/"
+        fo.file_output_items.new("RGBA", "Image")
+        ng.links.new(rl.outputs["Image"], fo.inputs["Image"])
     elif kind == "topology":
         build = ob["Person"].modifiers.new("Build", "BUILD")
         build.frame_start, build.frame_duration = 1, 4

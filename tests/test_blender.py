@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -37,15 +38,35 @@ def build(kind: str, path: Path) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def street(tmp_path_factory):
-    root = tmp_path_factory.mktemp("blender")
-    blend = build("street", root / "street.blend")
+def captured(tmp_path_factory, kind: str, rgb_samples: int):
+    """(blend, capture, samples) of test scene ``kind``: blender-capture, then from-capture (both
+    directions)."""
+    root = tmp_path_factory.mktemp(f"blender-{kind}")
+    blend = build(kind, root / f"{kind}.blend")
     cap = root / "capture"
-    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "2"]) == 0
+    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", str(rgb_samples)]) == 0
     samples = root / "samples"
     assert main(["from-capture", str(cap), "--out", str(samples), "--direction", "both"]) == 0
     return blend, cap, samples
+
+
+def interior(instance: np.ndarray) -> np.ndarray:
+    """Pixels "inside one surface": the 3x3 neighbourhood inside the image and of one instance
+    (written here, apart from the library's own mask)."""
+    H, W = instance.shape
+    out = np.zeros(instance.shape, bool)
+    c = instance[1:-1, 1:-1]
+    same = np.ones_like(c, bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            same &= instance[1 + dy:H - 1 + dy, 1 + dx:W - 1 + dx] == c
+    out[1:-1, 1:-1] = same
+    return out
+
+
+@pytest.fixture(scope="module")
+def street(tmp_path_factory):
+    return captured(tmp_path_factory, "street", 2)
 
 
 def _project(K, pts):
@@ -119,17 +140,9 @@ def test_standard_flow_equals_blenders_vector_pass(street):
         s = read_sample(p)
         chans, _, _ = read_channels(cap / "frames" / s.frame / "Front" / "blender.exr")
         theirs = np.dstack([chans[f"{s.direction}.u"], chans[f"{s.direction}.v"]])
-        inst = s.channels["full.instance"] if "full.instance" in s.channels else None
         cf = DirectoryCapture(cap).camera_frame(s.frame, "Front")
         inst = cf.instance
-        inside = np.zeros(inst.shape, bool)
-        c = inst[1:-1, 1:-1]
-        ok = np.ones_like(c, bool)
-        for dy in (-1, 0, 1):
-            for dx in (-1, 0, 1):
-                ok &= inst[1 + dy:inst.shape[0] - 1 + dy, 1 + dx:inst.shape[1] - 1 + dx] == c
-        inside[1:-1, 1:-1] = ok
-        inside &= (cf.depth > 0) & (s.channels["full.valid"] > 0)
+        inside = interior(inst) & (cf.depth > 0) & (s.channels["full.valid"] > 0)
         err = np.linalg.norm(s.flow("full") - theirs, axis=2)[inside]
         assert inside.sum() > 40000
         assert np.mean(err <= 1e-3) >= 0.99, (p, np.quantile(err, 0.99))
@@ -144,13 +157,7 @@ def test_standard_flow_equals_blenders_vector_pass(street):
 
 @pytest.fixture(scope="module")
 def nonrigid(tmp_path_factory):
-    root = tmp_path_factory.mktemp("blender-nonrigid")
-    blend = build("nonrigid", root / "nonrigid.blend")
-    cap = root / "capture"
-    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0"]) == 0
-    samples = root / "samples"
-    assert main(["from-capture", str(cap), "--out", str(samples), "--direction", "both"]) == 0
-    return blend, cap, samples
+    return captured(tmp_path_factory, "nonrigid", 0)
 
 
 @pytest.mark.parametrize("which", ["street", "nonrigid"])
@@ -322,19 +329,6 @@ def test_render_sequence_with_blender_is_consistent(tmp_path):
     assert main(["check-capture", str(tmp_path / "cap")]) == 0
 
 
-def _participant_interior(cf):
-    inst = cf.instance
-    H, W = inst.shape
-    ok = np.zeros(inst.shape, bool)
-    c = inst[1:-1, 1:-1]
-    inner = np.ones_like(c, bool)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            inner &= inst[1 + dy:H - 1 + dy, 1 + dx:W - 1 + dx] == c
-    ok[1:-1, 1:-1] = inner
-    return ok & (inst > 0)
-
-
 def test_bending_person_and_spinning_wheels_carry_next_and_prev(nonrigid):
     """The person bends at an armature joint, the car's child wheels spin: both get next.*/prev.*,
     and their flow equals Blender's Vector pass; moved rigidly instead, much of it would not."""
@@ -354,7 +348,7 @@ def test_bending_person_and_spinning_wheels_carry_next_and_prev(nonrigid):
             assert (od.prev_points is not None) == (s.frame != frames[0])
         chans, _, _ = read_channels(cap / "frames" / s.frame / "Front" / "blender.exr")
         theirs = np.dstack([chans[f"{s.direction}.u"], chans[f"{s.direction}.v"]])
-        inside = _participant_interior(cf) & (s.channels["full.valid"] > 0)
+        inside = interior(cf.instance) & (cf.instance > 0) & (s.channels["full.valid"] > 0)
         err = np.linalg.norm(s.flow("full") - theirs, axis=2)
         within.append(err[inside])
         # the rigid motion of the pose alone, at the same pixels
@@ -417,3 +411,58 @@ def test_the_example_script_writes_its_blend_into_a_new_folder(tmp_path):
                    capture_output=True)
     from asdflow_gt.blender import check_blend_file
     assert check_blend_file(out) == out           # Blender 5 writes zstd-compressed .blend files
+
+
+def test_the_blender_worker_dies_with_its_parent(tmp_path):
+    """kill -9 of a process running blender-capture takes its Blender worker with it at once, and
+    leaves no capture."""
+    import psutil
+    import signal
+    import time
+    blend = build("street", tmp_path / "street.blend")
+    out = tmp_path / "capture"
+    parent = subprocess.Popen([sys.executable, "-m", "asdflow_gt.cli", "blender-capture", str(blend), "--out", str(out),
+                               "--samples", "4096"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        worker, t0 = None, time.monotonic()
+        while worker is None and time.monotonic() - t0 < 60:
+            time.sleep(0.2)
+            worker = next((c for c in psutil.Process(parent.pid).children()
+                           if any(a.endswith("worker.py") for a in c.cmdline())), None)
+        assert worker is not None, "the worker did not start"
+        time.sleep(4)        # into the first RGB render (4096 samples: minutes), far from its next progress line
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+        # at once, by the kernel (a write to the closed progress pipe would take minutes)
+        gone, alive = psutil.wait_procs([worker], timeout=3)
+        for p in alive:
+            p.kill()
+        assert gone, "the Blender worker outlived its parent"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+    assert not out.exists()
+
+
+def test_the_scenes_compositor_writes_nothing(tmp_path):
+    """Our renders switch the compositor off: its File Output node would write files of its own."""
+    blend = build("compositor", tmp_path / "comp.blend")
+    assert main(["blender-capture", str(blend), "--out", str(tmp_path / "capture"), "--samples", "1",
+                 "--frames", "1:2"]) == 0
+    assert not (tmp_path / "comp.blend.compositor").exists()
+    assert (tmp_path / "capture" / "frames" / "000001" / "Front" / "rgb.png").is_file()
+
+
+def test_fog_over_a_cycles_frame_follows_pyrenders_model():
+    from asdflow_gt.blender.town import foggy
+    from asdflow_gt.render.scene import Lighting
+    rgb = np.full((2, 3, 3), 200, np.uint8)
+    depth = np.array([[0.0, 1.0, 50.0], [10.0, 10.0, 1e4]], np.float32)
+    light = Lighting(fog_density=0.02, fog_color=(0.5, 0.5, 0.5))
+    out = foggy(rgb, depth, light).astype(np.float64)
+    fog = np.rint(0.5 * 255)
+    assert np.all(out[0, 0] == fog) and np.all(out[1, 2] == fog)          # sky and far away: all fog
+    t = np.exp(-0.02 * 10.0)
+    lin = (200 / 255) ** 2.2 * t + 0.5 ** 2.2 * (1 - t)
+    assert np.all(out[1, 0] == np.rint(lin ** (1 / 2.2) * 255))
+    assert out[0, 1, 0] > out[1, 0, 0] > out[0, 2, 0] > fog               # fades with depth

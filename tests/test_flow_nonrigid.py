@@ -19,9 +19,9 @@ from asdflow_gt.errors import InputError
 from asdflow_gt.flow import compute_sample
 from asdflow_gt.io.exr import read_channels, write_channels
 from asdflow_gt.pipeline import sample_pairs
-from asdflow_gt.reference import dense_layers
 
 from test_flow_analytic import check_against_closed_form
+from flow_helpers import assert_equals_dense_reference
 
 W, H, F = 96, 72, 80.0
 K = np.array([[F, 0, (W - 1) / 2], [0, F, (H - 1) / 2], [0, 0, 1.0]])
@@ -74,14 +74,7 @@ def test_nonrigid_sphere_equals_closed_form_on_every_layer(twist, f0, f1, direct
 @pytest.mark.parametrize("f0,f1,direction", PAIRS[1:3])
 def test_nonrigid_fast_path_equals_dense_reference(twist, f0, f1, direction):
     _, cap = twist
-    fast = compute_sample(cap, f0, f1, "cam", direction=direction)
-    dense = dense_layers(cap, f0, f1, "cam")
-    assert sorted(fast.channels) == sorted(dense)
-    for k, a in fast.channels.items():
-        if k.endswith((".u", ".v")):
-            np.testing.assert_allclose(a, dense[k], atol=2e-4, err_msg=k)
-        else:
-            assert (a.astype(np.int64) != dense[k].astype(np.int64)).sum() == 0, k
+    assert_equals_dense_reference(cap, f0, f1, "cam", direction=direction)
 
 
 def test_nonrigid_visible_pixels_with_disagreeing_depth_are_invalid(twist):

@@ -11,13 +11,13 @@ import pytest
 from asdflow_gt.errors import InputError
 from asdflow_gt.flow import compute_sample
 from asdflow_gt.pipeline import compute_samples, sample_pairs
-from asdflow_gt.reference import dense_layers
 from asdflow_gt.render.capture import render_capture, scene_nodes
 from asdflow_gt.render.consistency import MIN_FRACTION_WITHIN, sequence_consistency
 from asdflow_gt.render.meshes import Joint, articulated_parts
 from asdflow_gt.render.scene import Material, Shape
 from asdflow_gt.render.scene_io import load_scene, save_scene, scene_from_dict, scene_to_dict
 from asdflow_gt.render.town import crossing_scene, town_scene
+from flow_helpers import assert_equals_dense_reference
 
 
 @pytest.fixture(scope="module")
@@ -56,14 +56,8 @@ def test_articulated_objects_carry_motion_and_rigid_ones_do_not(crossing):
 def test_rendered_articulated_samples_equal_the_dense_reference(crossing, f0, f1, direction):
     _, rendered, _ = crossing
     cap = rendered.capture
-    fast = compute_sample(cap, f0, f1, "front", direction=direction)
-    dense = dense_layers(cap, f0, f1, "front")
-    assert sorted(fast.channels) == sorted(dense) and len(fast.levels) >= 4
-    for k, a in fast.channels.items():
-        if k.endswith((".u", ".v")):
-            np.testing.assert_allclose(a, dense[k], atol=2e-4, err_msg=k)
-        else:
-            assert (a.astype(np.int64) != dense[k].astype(np.int64)).sum() == 0, k
+    fast = assert_equals_dense_reference(cap, f0, f1, "front", direction=direction)
+    assert len(fast.levels) >= 4
 
 
 @pytest.mark.parametrize("direction", ["forward", "backward"])
@@ -201,12 +195,5 @@ def town3():
 def test_town_samples_with_articulated_participants_equal_the_dense_reference(town3, direction):
     cap = town3
     f0, f1 = ("000000", "000001") if direction == "forward" else ("000001", "000000")
-    fast = compute_sample(cap, f0, f1, "front", direction=direction)
+    fast = assert_equals_dense_reference(cap, f0, f1, "front", direction=direction)
     assert len(fast.levels) >= 4 and sum(o.get("motion") == "per-pixel" for o in fast.meta["objects"]) >= 5
-    dense = dense_layers(cap, f0, f1, "front")
-    assert sorted(fast.channels) == sorted(dense)
-    for k, a in fast.channels.items():
-        if k.endswith((".u", ".v")):
-            np.testing.assert_allclose(a, dense[k], atol=2e-4, err_msg=k)
-        else:
-            assert (a.astype(np.int64) != dense[k].astype(np.int64)).sum() == 0, k

@@ -12,6 +12,7 @@ from asdflow_gt.errors import InputError
 from asdflow_gt.flow import compute_sample
 
 from stick_scenes import capture_from_depths, stick_depth
+from flow_helpers import assert_equals_dense_reference
 
 F = 80.0
 
@@ -58,16 +59,8 @@ def test_more_stray_pixels_than_tolerated_is_an_error():
 
 
 def test_stray_pixels_equal_the_dense_reference():
-    from asdflow_gt.reference import dense_layers
     cap, _ = moved_capture([(2, 10), (35, 50)])
-    fast = compute_sample(cap, "000000", "000001", "cam")
-    dense = dense_layers(cap, "000000", "000001", "cam")
-    assert sorted(fast.channels) == sorted(dense)
-    for k, a in fast.channels.items():
-        if k.endswith((".u", ".v")):
-            np.testing.assert_allclose(a, dense[k], atol=2e-4, err_msg=k)
-        else:
-            assert np.array_equal(a.astype(np.int64), dense[k].astype(np.int64)), k
+    assert_equals_dense_reference(cap, "000000", "000001", "cam")
 
 
 def test_reused_buffers_clear_the_stray_bookkeeping():

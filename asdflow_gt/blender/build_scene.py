@@ -59,25 +59,23 @@ def _material(name, prim, folder, aov, has_colors):
     color = nodes.new("ShaderNodeRGB")
     color.outputs[0].default_value = (*prim["color"], 1.0)
     out = color.outputs[0]
+    def times(a, b):
+        """The product of colour sockets ``a`` and ``b`` (a Mix node in RGBA mode)."""
+        mix = nodes.new("ShaderNodeMix")
+        mix.data_type, mix.blend_type = "RGBA", "MULTIPLY"
+        mix.inputs["Factor"].default_value = 1.0
+        links.new(a, mix.inputs[6])
+        links.new(b, mix.inputs[7])
+        return mix.outputs[2]
     if prim["texture"]:
         tex = nodes.new("ShaderNodeTexImage")
         tex.image = bpy.data.images.load(str(Path(folder) / "textures" / prim["texture"]), check_existing=True)
         tex.interpolation = "Linear"
-        mix = nodes.new("ShaderNodeMix")
-        mix.data_type, mix.blend_type = "RGBA", "MULTIPLY"
-        mix.inputs["Factor"].default_value = 1.0
-        links.new(out, mix.inputs[6])
-        links.new(tex.outputs["Color"], mix.inputs[7])
-        out = mix.outputs[2]
+        out = times(out, tex.outputs["Color"])
     if has_colors:
         col = nodes.new("ShaderNodeAttribute")
         col.attribute_name = "Col"
-        mix = nodes.new("ShaderNodeMix")
-        mix.data_type, mix.blend_type = "RGBA", "MULTIPLY"
-        mix.inputs["Factor"].default_value = 1.0
-        links.new(out, mix.inputs[6])
-        links.new(col.outputs["Color"], mix.inputs[7])
-        out = mix.outputs[2]
+        out = times(out, col.outputs["Color"])
     links.new(out, bsdf.inputs["Base Color"])
     attr = nodes.new("ShaderNodeAttribute")
     attr.attribute_name = "asdflow_plane"

@@ -33,6 +33,7 @@ from ..io.exr import read_parts, write_channels
 from ..io.files import read_png
 from ..render.scene import CLASS_IDS, PARTICIPANT_CLASSES
 from .runner import run_worker
+from .worker import CALIBRATION_AOV, MOTION_AOVS, NO_SURFACE
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +44,6 @@ __all__ = ["BLENDER_FILE", "REPORT_FILE", "agreement", "blender_capture", "check
 BLENDER_FILE = "blender.exr"
 #: the agreement report, at the capture's root
 REPORT_FILE = "blender_report.json"
-NO_SURFACE = 1e9
 #: what marks a pixel outside a render border
 _OUTSIDE_BORDER = 5e10
 _MAGIC = (b"BLENDER", b"\x28\xb5\x2f\xfd", b"\x1f\x8b")      # plain, zstd-, gzip-compressed
@@ -101,10 +101,6 @@ def _instance(chans: dict, path: Path, ids) -> np.ndarray:
     return r.astype(np.uint32)
 
 
-#: the worker's AOVs of per-pixel motion (see worker.MOTION_AOVS)
-MOTION_AOVS = {"next": "asdflow_next", "prev": "asdflow_prev"}
-
-
 def _aov_points(chans: dict, name: str, path: Path) -> np.ndarray:
     """(H, W, 3) float32 of a colour AOV (channels R, G, B or X, Y, Z)."""
     for axes in ("RGB", "XYZ"):
@@ -146,7 +142,7 @@ def sample_offset(path: Path, calibration: dict, width: int, height: int) -> tup
     pixel axes, measured on the calibration render (``path``: each pixel's hit point on a plane,
     camera at the origin looking down -Z). None when it is not one offset for every pixel."""
     chans, _, _ = read_parts(path)
-    pos = _aov_points(chans, "asdflow_position", path).astype(np.float64)
+    pos = _aov_points(chans, CALIBRATION_AOV, path).astype(np.float64)
     f = calibration["lens_mm"] / calibration["sensor_mm"] * width
     x, y, z = pos[..., 0], -pos[..., 1], -pos[..., 2]          # Blender camera -> OpenCV axes
     rows, cols = np.mgrid[0:height, 0:width]
@@ -162,11 +158,12 @@ def sample_offset(path: Path, calibration: dict, width: int, height: int) -> tup
 class _Raw:
     """What the worker wrote, read into capture records (plus Blender's own passes)."""
 
-    def __init__(self, raw: Path, blend: Path):
-        self.raw, self.blend = raw, blend
+    def __init__(self, raw: Path, blend: Path, keep_aovs=()):
+        self.raw, self.blend, self.keep_aovs = raw, blend, tuple(keep_aovs)
         self.info = json.loads((raw / "info.json").read_text())
         self.ids = [int(k) for k in self.info["participants"]]
         self.blender_passes = {}
+        self.aovs = {}              # (frame, camera) -> {name: (H, W) float32} of ``keep_aovs``
         self.offset = sample_offset(raw / "calibration.exr", self.info["calibration"], self.info["width"],
                                     self.info["height"])
 
@@ -209,6 +206,7 @@ class _Raw:
         bg, _, _ = read_parts(folder / "background.exr")
         self.blender_passes[(frame, camera)] = {"depth": _depth(_channel(chans, ".Depth.Z", folder / "passes.exr")),
                                                 **vector_flow(chans, folder / "passes.exr")}
+        self.aovs[(frame, camera)] = {a: _channel(chans, f".{a}.X", folder / "passes.exr") for a in self.keep_aovs}
         objects, files = {}, {}
         for oid, box in self.info["boxes"][f"{frame}/{camera}"].items():
             name = self.info["object_files"][f"{frame}/{camera}/{oid}"]
@@ -221,17 +219,11 @@ class _Raw:
                 objects[int(oid)] = od
         rgb_path = folder / "rgb.png"
         rgb = read_png(rgb_path) if rgb_path.is_file() else None
-        if rgb is not None and rgb.ndim == 3 and rgb.shape[2] == 4:
-            rgb = np.ascontiguousarray(rgb[..., :3])
         return CameraFrame(camera=camera, frame=frame, intrinsics=intr,
                            depth=self.blender_passes[(frame, camera)]["depth"],
                            instance=_instance(chans, folder / "passes.exr", self.ids),
                            background=_depth(_channel(bg, ".Depth.Z", folder / "background.exr")),
                            objects=objects, rgb=rgb)
-
-    def passes_channels(self, frame: str, camera: str) -> dict:
-        """Every channel of the full-scene pass file of one view (AOVs included)."""
-        return read_parts(self.raw / frame / camera / "passes.exr")[0]
 
     def capture(self) -> InMemoryCapture:
         info = self.capture_info()
@@ -280,7 +272,7 @@ def vector_pass_agreement(cap, raw: _Raw) -> dict:
             theirs = raw.blender_passes[(frame, cam)]
             inside = interior_mask(cf.instance) & (cf.depth > 0)
             rel = np.abs(cf.depth - theirs["depth"]) / np.maximum(theirs["depth"], 1e-12)
-            depth_rows.append({"camera": cam, "frame": frame, **agreement(rel, 0 * rel, inside, 1e-4)})
+            depth_rows.append({"camera": cam, "frame": frame, **agreement(rel, np.zeros_like(rel), inside, 1e-4)})
             for direction, j in (("forward", i + 1), ("backward", i - 1)):
                 if not 0 <= j < len(frames):
                     continue
@@ -311,7 +303,7 @@ def _write_blender_passes(folder: Path, raw: _Raw, compression: str) -> None:
 
 
 def blender_capture(blend, out, *, cameras=None, frames=None, resolution=None, samples: int = 16,
-                    progress=None, report: bool = True, build=None, save_blend=None) -> dict:
+                    progress=None, report: bool = True) -> dict:
     """Render ``blend`` (an animated Blender scene) into the capture folder ``out``.
 
     Parameters
@@ -333,31 +325,25 @@ def blender_capture(blend, out, *, cameras=None, frames=None, resolution=None, s
         ``progress(done, total)`` per rendered camera-frame.
     report : bool
         Compute ``blender_report.json`` (samples against Blender's own Vector and Depth passes).
-    build, save_blend : optional
-        A scene description to build instead of opening ``blend`` (see :mod:`.town`), and where to
-        save the built scene.
 
     Returns
     -------
     dict
         The report (timings; with ``report``, the agreement figures).
     """
-    where = blend
-    if build is None:
-        where = check_blend_file(blend)
+    where = check_blend_file(blend)
     if samples < 0:
         raise InputError(f"samples must be 0 or more, got {samples}", param="samples")
     out = Path(out)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="asdflow-blender-raw-") as tmp:
-        job = {"blend": str(Path(where).resolve()) if build is None else str(where), "raw": tmp,
+        job = {"blend": str(where.resolve()), "raw": tmp,
                "cameras": list(cameras) if cameras else None, "frames": list(frames) if frames else None,
                "resolution": list(resolution) if resolution else None, "samples": int(samples),
-               "classes": list(PARTICIPANT_CLASSES), "build": str(build) if build else None,
-               "save_blend": str(save_blend) if save_blend else None}
+               "classes": list(PARTICIPANT_CLASSES)}
         run_worker(job, where=where, progress=progress)
         t_render = time.perf_counter() - t0
-        raw = _Raw(Path(tmp), Path(where))
+        raw = _Raw(Path(tmp), where)
         cap = raw.capture()
         seconds = {"render": t_render, **{f"render.{k}": v for k, v in raw.info["seconds"].items()}}
         result = {}

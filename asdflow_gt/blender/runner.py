@@ -46,11 +46,18 @@ def blender_python() -> Path:
     return path
 
 
-def _die_with_parent() -> None:          # runs in the child between fork and exec
-    if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)   # PR_SET_PDEATHSIG
+def _dies_with(parent: int):
+    """The ``preexec_fn`` that makes the worker die with ``parent`` (Linux: the kernel sends it
+    SIGKILL when the parent exits, however it exits). It runs in the child between fork and exec;
+    a parent already gone by then ends the child at once."""
+    def preexec() -> None:
+        if sys.platform.startswith("linux"):
+            import ctypes
+            import signal
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)   # PR_SET_PDEATHSIG
+        if os.getppid() != parent:
+            os._exit(1)
+    return preexec
 
 
 def run_worker(job: dict, *, where=None, progress=None) -> dict:
@@ -69,7 +76,7 @@ def run_worker(job: dict, *, where=None, progress=None) -> dict:
             try:
                 proc = subprocess.Popen([str(python), str(WORKER), str(job_path)], stdin=subprocess.DEVNULL,
                                         stdout=log_file, stderr=subprocess.STDOUT, pass_fds=(write_fd,),
-                                        preexec_fn=_die_with_parent, cwd=tmp)
+                                        preexec_fn=_dies_with(os.getpid()), cwd=tmp)
             except OSError as exc:
                 os.close(read_fd)
                 raise InputError(f"the Blender environment cannot run ({exc}); recreate it with "

@@ -24,7 +24,7 @@ from ..errors import InputError
 from ..render.capture import RenderedSequence, _item_from_piece, capture_info, plane_groups, scene_nodes
 from ..render.scene import Scene
 from ..render.textures import texture
-from .capture import _channel, _Raw, vector_pass_agreement
+from .capture import _Raw, vector_pass_agreement
 from .runner import run_worker
 
 __all__ = ["PLANE_AOV", "foggy", "render_capture_blender", "write_description"]
@@ -137,7 +137,7 @@ def foggy(rgb: np.ndarray, depth: np.ndarray, lighting) -> np.ndarray:
     return np.ascontiguousarray(np.clip(np.rint(lin ** (1 / 2.2) * 255.0), 0, 255).astype(np.uint8))
 
 
-def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None, save_blend=None) -> RenderedSequence:
+def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None) -> RenderedSequence:
     """Render ``scene`` with Cycles: the same records as :func:`asdflow_gt.render.capture.render_capture`
     (the capture in memory, the plane-id map of every view, seconds per pass)."""
     t0 = time.perf_counter()
@@ -149,10 +149,9 @@ def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None, sa
         raw_dir.mkdir()
         job = {"blend": f"<{scene.name}>", "build": str(desc), "raw": str(raw_dir), "cameras": None,
                "frames": [0, scene.n_frames - 1], "resolution": None, "samples": int(samples),
-               "classes": sorted({o.class_name for o in scene.objects}) or ["car"],
-               "save_blend": str(save_blend) if save_blend else None, "plane_aov": PLANE_AOV}
+               "classes": sorted({o.class_name for o in scene.objects}) or ["car"]}
         run_worker(job, where=f"<{scene.name}>", progress=progress)
-        raw = _Raw(raw_dir, Path(f"{scene.name}.blend"))
+        raw = _Raw(raw_dir, Path(f"{scene.name}.blend"), keep_aovs=(PLANE_AOV,))
         cap = raw.capture()
         if scene.lighting.fog_density > 0:
             for key, cf in cap.frames_by_camera.items():
@@ -164,11 +163,7 @@ def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None, sa
         agreement = vector_pass_agreement(cap, raw)
         summary = {k: agreement[k][w] for k, w in (("standard_flow_vs_vector_pass", "worst_within_1e-3"),
                                                    ("depth_vs_depth_pass", "worst_within_1e-4_relative"))}
-        surfaces = {}
-        for frame in cap.info.frames:
-            for cam in cap.info.cameras:
-                chans = raw.passes_channels(frame, cam)
-                surfaces[(frame, cam)] = np.rint(_channel(chans, f".{PLANE_AOV}.X", raw_dir)).astype(np.uint32)
+        surfaces = {key: np.rint(aovs[PLANE_AOV]).astype(np.uint32) for key, aovs in raw.aovs.items()}
     seconds = {"description": t_desc, **{f"blender.{k}": v for k, v in raw.info["seconds"].items()}}
     return RenderedSequence(capture=cap, surfaces=surfaces, seconds=seconds,
                             stats={"renderer": "blender", "blender": raw.info["blender"], "rgb_samples": int(samples),

@@ -84,8 +84,6 @@ def open_scene(job):
         except RuntimeError as exc:
             raise Refusal(f"Blender cannot open it: {str(exc).strip().splitlines()[-1]}", path) from None
     scene = bpy.context.scene
-    if job.get("save_blend"):
-        bpy.ops.wm.save_as_mainfile(filepath=job["save_blend"], compress=False)
     return scene
 
 
@@ -381,7 +379,7 @@ def union_box(boxes):
 class Renders:
     """Switches the scene between the ground-truth passes and the RGB render."""
 
-    def __init__(self, scene, width, height, samples):
+    def __init__(self, scene, view_layer, width, height, samples):
         self.scene = scene
         r, c = scene.render, scene.cycles
         r.engine = "CYCLES"
@@ -397,8 +395,7 @@ class Renders:
         self.rgb_bounces = c.max_bounces
         self.rgb_pattern = c.sampling_pattern
         self.samples = samples
-        vl = scene.view_layers[0] if len(scene.view_layers) == 1 else bpy_view_layer(scene)
-        self.view_layer = vl
+        vl = view_layer
         vl.use_pass_z = vl.use_pass_vector = vl.use_pass_object_index = True
         for cam in scene.objects:
             if cam.type == "CAMERA":
@@ -568,7 +565,7 @@ def run(job, emit):
     background = [o.name for o in renderable if o.name not in member_of]
     for ob in bpy.data.objects:
         ob.pass_index = member_of.get(ob.name, 0)
-    renders = Renders(scene, width, height, int(job["samples"]))
+    renders = Renders(scene, view_layer, width, height, int(job["samples"]))
     raw = Path(job["raw"])
     motion = Motion(scene, participants, background, where)
     info = {"blender": bpy.app.version_string, "scene": scene.name, "frames": frames,
@@ -698,8 +695,7 @@ def run(job, emit):
 # -- scenes built from a description (render-sequence --renderer blender) -----------------------------
 def from_description(path):
     """Build the Blender scene described by ``path`` (written by :mod:`asdflow_gt.blender.town`)."""
-    sys.path.insert(0, str(Path(__file__).parent))
-    import build_scene
+    import build_scene          # beside this script, which is on sys.path as the script's folder
     return build_scene.build(path)
 
 

@@ -55,20 +55,16 @@ os.register_at_fork(before=_quiesce_before_fork, after_in_parent=_restart_after_
 def _use_threads() -> None:
     """Set up OpenEXR's global thread pool for this process, once: every core (the bytes do not
     depend on it), or ``ASDFLOW_EXR_THREADS`` threads (split workers run one each, so as not to
-    oversubscribe). A process forked after its parent started the pool (a torch DataLoader worker,
-    say) inherits a pool whose threads are gone, and waiting on it would hang for ever: the child
-    first drops that pool (``set_global_thread_count(0)`` does not wait on its threads) and starts
-    its own. Every OpenEXR call then uses the global pool (its default).
+    oversubscribe). Every OpenEXR call then uses the global pool (its default).
 
-    Forks made with ``os.fork`` (torch's DataLoader, multiprocessing, subprocess with a
-    ``preexec_fn``) stop the pool first and restart it in the parent (``os.register_at_fork``):
-    dropping an inherited pool in the child crashed once the process had also made a GL context
-    (seen: the Blender town, then pyrender, then a DataLoader worker)."""
+    A forked child must not inherit a pool whose threads are gone (waiting on it hangs, and
+    dropping it crashed once the process had also made a GL context: the Blender town, then
+    pyrender, then a DataLoader worker). So every ``os.fork`` (torch's DataLoader, multiprocessing,
+    subprocess with a ``preexec_fn``) stops the pool first and restarts it in the parent
+    (``os.register_at_fork``), and the child starts a pool of its own on first use."""
     global _pool_pid
     pid = os.getpid()
     if _pool_pid != pid:
-        if _pool_pid is not None:
-            OpenEXR.set_global_thread_count(0)
         OpenEXR.set_global_thread_count(_threads())
         _pool_pid = pid
 
