@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
+from ..render.backend import fogged
 from ..render.capture import RenderedSequence, _item_from_piece, capture_info, plane_groups, scene_nodes
 from ..render.scene import Scene
 from ..render.textures import texture
@@ -131,9 +132,7 @@ def foggy(rgb: np.ndarray, depth: np.ndarray, lighting) -> np.ndarray:
     """The scene's fog over a Cycles frame, the pyrender backend's model: in linear light, each
     pixel's colour mixed with the fog colour by ``exp(-density * z)`` (its z-depth; the sky is all
     fog). (H, W, 3) uint8 -> (H, W, 3) uint8."""
-    lin = (rgb.astype(np.float64) / 255.0) ** 2.2
-    t = np.where(depth > 0, np.exp(-lighting.fog_density * depth.astype(np.float64)), 0.0)[..., None]
-    lin = lin * t + (np.asarray(lighting.fog_color, np.float64) ** 2.2) * (1.0 - t)
+    lin = fogged((rgb.astype(np.float64) / 255.0) ** 2.2, depth, lighting.fog_density, lighting.fog_color)
     return np.ascontiguousarray(np.clip(np.rint(lin ** (1 / 2.2) * 255.0), 0, 255).astype(np.uint8))
 
 

@@ -41,7 +41,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-__all__ = ["NodeSpec", "PrimitiveSpec", "SceneRenderer", "View", "decode_ids", "gl_info", "id_colors",
+__all__ = ["NodeSpec", "PrimitiveSpec", "SceneRenderer", "View", "decode_ids", "fogged", "gl_info", "id_colors",
            "offscreen_renderer", "platform", "renderer_patches"]
 
 #: the process's renderer and its patches (made once by :func:`offscreen_renderer`)
@@ -136,6 +136,14 @@ class NodeSpec:
     key: object
     primitives: tuple
     pose: np.ndarray
+
+
+def fogged(linear: np.ndarray, depth: np.ndarray, density: float, color) -> np.ndarray:
+    """Fog over a picture in linear light: (H, W, 3) float64 mixed with ``color`` (sRGB 0..1,
+    gamma 2.2) by ``exp(-density * depth)`` per pixel (z-depth in metres; where ``depth`` is 0,
+    the sky, all fog). Used by this backend and for Cycles frames (:mod:`asdflow_gt.blender.town`)."""
+    t = np.where(depth > 0, np.exp(-density * depth.astype(np.float64)), 0.0)[..., None]
+    return linear * t + (np.asarray(color, np.float64) ** 2.2) * (1.0 - t)
 
 
 def id_colors(ids) -> np.ndarray:
@@ -301,8 +309,7 @@ class SceneRenderer:
         color, depth = self._render(big, flags, shadow_box=box)
         lin = (color[..., :3].astype(np.float64) / 255.0) ** 2.2
         if self.fog_density > 0:
-            t = np.where(depth > 0, np.exp(-self.fog_density * depth.astype(np.float64)), 0.0)[..., None]
-            lin = lin * t + (self.fog_color ** 2.2) * (1.0 - t)
+            lin = fogged(lin, depth, self.fog_density, self.fog_color)
         h, w = lin.shape[0] // k, lin.shape[1] // k
         mean = lin.reshape(h, k, w, k, 3).mean(axis=(1, 3))
         return np.ascontiguousarray(np.clip(np.rint(mean ** (1 / 2.2) * 255.0), 0, 255).astype(np.uint8))
