@@ -127,12 +127,82 @@ def _wheels(length, width, r, x_front, x_back, thickness=0.22):
     return [_cyl(r, thickness, (x, s * y, r), "y") for x in (x_front, x_back) for s in (-1, 1)]
 
 
+#: a car's side profile: (x, z) as fractions of length (rear -0.5 .. front +0.5) and height, of
+#: the body's top (trunk, rear window, roof, windshield, hood) and bottom, its plan (half-width
+#: factor) rounding the corners, and the stations (cross-sections) of the loft
+CAR_TOP = ((-0.5, 0.55), (-0.46, 0.62), (-0.37, 0.66), (-0.22, 0.96), (-0.12, 1.0), (0.02, 0.99), (0.19, 0.66),
+           (0.45, 0.58), (0.5, 0.5))
+CAR_BOTTOM = ((-0.5, 0.26), (-0.46, 0.18), (0.45, 0.18), (0.5, 0.27))
+CAR_PLAN = ((-0.5, 0.88), (-0.485, 0.95), (-0.45, 0.99), (-0.4, 1.0), (0.4, 1.0), (0.45, 0.985), (0.485, 0.95),
+            (0.5, 0.87))
+CAR_STATIONS = (-0.5, -0.485, -0.46, -0.42, -0.37, -0.3, -0.22, -0.12, 0.02, 0.1, 0.19, 0.3, 0.4, 0.45, 0.485, 0.5)
+#: the belt line (fraction of height) and one half of a cross-section, bottom to top, as (t,
+#: half-width factor): the body from the bottom (t = 0) to the belt (t = 1) bulges out; the
+#: greenhouse from the belt to the top leans in (tumblehome) and rounds over into the roof
+CAR_BELT = 0.63
+CAR_LOWER = ((0.0, 0.90), (0.3, 0.985), (0.65, 1.0), (1.0, 0.965))
+CAR_UPPER = ((0.45, 0.86), (0.85, 0.76), (1.0, 0.66))
+
+
+def _car_sections(l, w, h) -> np.ndarray:
+    """(stations, 16, 3) closed cross-sections of a car body (item frame, x forward, metres), each
+    from the bottom centre up the +y side, over the roof's centre and down the -y side."""
+    def at(profile, x):
+        xs, vs = zip(*profile)
+        return float(np.interp(x, xs, vs))
+    rings = []
+    for xf in CAR_STATIONS:
+        top, bottom = at(CAR_TOP, xf) * h, at(CAR_BOTTOM, xf) * h
+        belt = min(CAR_BELT * h, top)
+        half = at(CAR_PLAN, xf) * w / 2
+        side = ([(half * f, bottom + t * (belt - bottom)) for t, f in CAR_LOWER]
+                + [(half * f, belt + t * (top - belt)) for t, f in CAR_UPPER])
+        ring = [(0.0, bottom)] + side + [(0.0, top)] + [(-y, z) for y, z in reversed(side)]
+        rings.append([(xf * l, y, z) for y, z in ring])
+    return np.array(rings, np.float64)
+
+
+def _loft(rings: np.ndarray, role_of) -> dict:
+    """A closed body through cross-sections ``rings`` (S, P, 3) (each a closed loop, all in the
+    same order and sense), capped by a fan at both ends, faces wound outwards; ``role_of(s, p)``
+    names the role of the quad between sections s, s + 1 and ring points p, p + 1 (caps: ``body``).
+    Returns role -> [Tris]."""
+    n_s, n_p, _ = rings.shape
+    v = np.vstack([rings.reshape(-1, 3), rings[0].mean(axis=0), rings[-1].mean(axis=0)])
+    faces: dict = {}
+    for s in range(n_s - 1):
+        for p in range(n_p):
+            a, b = s * n_p + p, s * n_p + (p + 1) % n_p
+            faces.setdefault(role_of(s, p), []).extend([[a, b, a + n_p], [b, b + n_p, a + n_p]])
+    ring = np.arange(n_p)
+    c0, c1, last = n_s * n_p, n_s * n_p + 1, (n_s - 1) * n_p
+    faces.setdefault("body", []).extend(np.stack([np.full(n_p, c0), (ring + 1) % n_p, ring], -1).tolist()
+                                        + np.stack([np.full(n_p, c1), last + ring, last + (ring + 1) % n_p], -1).tolist())
+    out = {}
+    for role, f in faces.items():
+        f = np.asarray(f, np.int64)
+        tri = v[f]
+        keep = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) > 1e-12
+        out[role] = [Tris(v, f[keep])]
+    return out
+
+
 def _car(l, w, h):
+    """A car: a lofted body (hood, windshield, roof, rear window and trunk; bulging sides, the
+    greenhouse leaning in, rounded corners) whose windows are glass, four wheels, two headlights."""
     r = 0.21 * h
-    body = _box((l, w, 0.42 * h), (0, 0, 0.17 * h + 0.21 * h))
-    cabin = _box((0.52 * l, 0.88 * w, 0.4 * h), (-0.05 * l, 0, 0.6 * h + 0.2 * h))
-    lights = [_box((0.04, 0.2 * w, 0.08 * h), (l / 2 + 0.01, s * 0.35 * w, 0.45 * h)) for s in (-1, 1)]
-    return {"body": [body], "glass": [cabin], "tyre": _wheels(l, w, r, 0.33 * l, -0.33 * l),
+    mid = [(a + b) / 2 for a, b in zip(CAR_STATIONS, CAR_STATIONS[1:])]
+    n_side = len(CAR_LOWER) + len(CAR_UPPER)
+    sides = {len(CAR_LOWER), len(CAR_LOWER) + 1, 2 * n_side - len(CAR_LOWER), 2 * n_side - len(CAR_LOWER) + 1}
+    tops = set(range(len(CAR_LOWER) + 2, 2 * n_side - len(CAR_LOWER)))
+
+    def role_of(s, p):
+        x = mid[s]
+        window = (p in sides and -0.33 < x < 0.16) or (p in tops and (0.02 < x < 0.19 or -0.37 < x < -0.22))
+        return "glass" if window else "body"
+    parts = _loft(_car_sections(l, w, h), role_of)
+    lights = [_box((0.04, 0.2 * w, 0.08 * h), (l / 2 - 0.005, s * 0.3 * w, 0.42 * h)) for s in (-1, 1)]
+    return {"body": parts["body"], "glass": parts["glass"], "tyre": _wheels(l, w, r, 0.33 * l, -0.33 * l),
             "light": lights}
 
 
@@ -195,9 +265,21 @@ def _motorcycle(l, h):
     return {"tyre": wheels, "body": body, "metal": [_box((0.5, 0.1, 0.1), (-0.4, 0.18, 0.35))]}
 
 
+def _crown(radius, centre):
+    """A tree's crown: an icosphere (3 subdivisions) whose surface is lumpy (the radius varies by
+    +-15 % with the direction, a fixed smooth pattern) and whose underside is flattened."""
+    t = _sphere(1.0, (0, 0, 0), subdivisions=3)
+    d = t.vertices
+    lump = (0.5 * np.sin(4.3 * d[:, 0] + 1.7 * d[:, 2] + 0.3) + 0.35 * np.sin(5.9 * d[:, 1] - 2.2 * d[:, 0] + 0.5)
+            + 0.25 * np.sin(7.7 * d[:, 2] + 3.1 * d[:, 1] + 1.9))
+    v = d * (radius * (1.0 + 0.15 * lump))[:, None]
+    v[:, 2] = np.where(v[:, 2] < 0, 0.7 * v[:, 2], v[:, 2])
+    return Tris(v + np.asarray(centre, np.float64), t.faces)
+
+
 def _tree(trunk_h, crown_r):
     trunk = _cyl(0.13, trunk_h + 0.3 * crown_r, (0, 0, (trunk_h + 0.3 * crown_r) / 2), sections=10)
-    crown = _sphere(crown_r, (0, 0, trunk_h + crown_r * 0.9), subdivisions=2)
+    crown = _crown(crown_r, (0, 0, trunk_h + crown_r * 0.9))
     return {"bark": [trunk], "body": [crown]}
 
 
