@@ -162,13 +162,15 @@ def _car_sections(l, w, h) -> np.ndarray:
     return np.array(rings, np.float64)
 
 
-def _loft(rings: np.ndarray, role_of) -> dict:
-    """A closed body through cross-sections ``rings`` (S, P, 3) (each a closed loop, all in the
-    same order and sense), capped by a fan at both ends, faces wound outwards; ``role_of(s, p)``
-    names the role of the quad between sections s, s + 1 and ring points p, p + 1 (caps: ``body``).
-    Returns role -> [Tris]."""
+def _loft(rings: np.ndarray, role_of, bulge: float = 0.0) -> dict:
+    """A closed body through cross-sections ``rings`` (S, P, 3) along +x (each a closed loop at
+    one x, all in the same order and sense), faces wound outwards, capped at both ends by a fan
+    around the ring's centre pushed ``bulge`` metres out along x (a shallow cone: no end is a
+    flat wall); ``role_of(s, p)`` names the role of the quad between sections s, s + 1 and ring
+    points p, p + 1 (caps: ``body``). Returns role -> [Tris]."""
     n_s, n_p, _ = rings.shape
-    v = np.vstack([rings.reshape(-1, 3), rings[0].mean(axis=0), rings[-1].mean(axis=0)])
+    ends = [rings[0].mean(axis=0) - (bulge, 0, 0), rings[-1].mean(axis=0) + (bulge, 0, 0)]
+    v = np.vstack([rings.reshape(-1, 3)] + ends)
     faces: dict = {}
     for s in range(n_s - 1):
         for p in range(n_p):
@@ -200,7 +202,8 @@ def _car(l, w, h):
         x = mid[s]
         window = (p in sides and -0.33 < x < 0.16) or (p in tops and (0.02 < x < 0.19 or -0.37 < x < -0.22))
         return "glass" if window else "body"
-    parts = _loft(_car_sections(l, w, h), role_of)
+    bulge = 0.015 * l
+    parts = _loft(_car_sections(l - 2 * bulge, w, h), role_of, bulge)
     lights = [_box((0.04, 0.2 * w, 0.08 * h), (l / 2 - 0.005, s * 0.3 * w, 0.42 * h)) for s in (-1, 1)]
     return {"body": parts["body"], "glass": parts["glass"], "tyre": _wheels(l, w, r, 0.33 * l, -0.33 * l),
             "light": lights}
