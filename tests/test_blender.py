@@ -312,15 +312,29 @@ def test_town_through_cycles_agrees_with_pyrender_except_at_silhouettes(town_bot
             np.testing.assert_allclose(o.world_from_object, pg.objects[oid].world_from_object, atol=2e-5)
 
 
-def test_render_sequence_with_blender_is_consistent(tmp_path):
+def test_render_sequence_with_blender_is_consistent(tmp_path, monkeypatch):
+    import asdflow_gt.blender.town as blender_town
+    from asdflow_gt.io import read_png
+    modelled = {}
+
+    def spy(rgb, K, cam, seed, frame_index):
+        modelled[frame_index] = out = apply_camera_model(rgb, K, cam, seed, frame_index)
+        assert not np.array_equal(out, rgb)
+        return out
+    apply_camera_model = blender_town.apply_camera_model
+    monkeypatch.setattr(blender_town, "apply_camera_model", spy)
     # town 7: clear weather and a moving ego (town 0 creeps, so frame differences are small and
     # Cycles' denoised noise weighs on the photometric ratio: 0.46 at 8 samples)
     assert main(["render-sequence", "--renderer", "blender", "--seed", "7", "--frames", "2", "--resolution",
                  "200x120", "--cameras", "front", "--samples", "4", "--out", str(tmp_path / "out"),
-                 "--capture-dir", str(tmp_path / "cap")]) == 0
+                 "--capture-dir", str(tmp_path / "cap"), "--noise", "0.02", "--vignetting", "0.4"]) == 0
     report = json.loads((tmp_path / "out" / "town_0007" / "report.json").read_text())
     c = report["consistency"]["sequence"]
     assert report["renderer"] == "blender" and c["depth_ok"] and c["photometric_ok"]
+    # the camera model is on the Cycles frames too; the photometric check warps them before it
+    assert report["camera_model"] == {"front": {"exposure_ev": 0.0, "vignetting": 0.4, "noise": 0.02}}
+    assert sorted(modelled) == [0, 1]
+    assert np.array_equal(read_png(tmp_path / "cap" / "frames" / "000001" / "front" / "rgb.png"), modelled[1])
     assert c["fraction_within_1e-3"] >= 0.99
     assert len(report["levels"]["objects_per_level"]) >= 3
     agreement = report["render"]["blender_passes_agreement"]

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..render.backend import fogged
+from ..render.camera_model import apply_camera_model, has_camera_model
 from ..render.capture import RenderedSequence, _item_from_piece, capture_info, plane_groups, scene_nodes
 from ..render.scene import Scene
 from ..render.textures import texture
@@ -152,10 +153,16 @@ def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None) ->
         run_worker(job, where=f"<{scene.name}>", progress=progress)
         raw = _Raw(raw_dir, Path(f"{scene.name}.blend"), keep_aovs=(PLANE_AOV,))
         cap = raw.capture()
-        if scene.lighting.fog_density > 0:
-            for key, cf in cap.frames_by_camera.items():
-                if cf.rgb is not None:
-                    cap.frames_by_camera[key] = dataclasses.replace(cf, rgb=foggy(cf.rgb, cf.depth, scene.lighting))
+        frame_index = {scene.frame_name(i): i for i in range(scene.n_frames)}
+        scene_rgb = {}
+        for (frame, name), cf in cap.frames_by_camera.items():
+            if cf.rgb is not None:      # the fog, then the camera model: the order of the GL renderer
+                rgb = foggy(cf.rgb, cf.depth, scene.lighting) if scene.lighting.fog_density > 0 else cf.rgb
+                cam = scene.rig.camera(name)
+                if has_camera_model(cam):
+                    scene_rgb[(frame, name)] = rgb
+                    rgb = apply_camera_model(rgb, cf.intrinsics.K, cam, scene.seed, frame_index[frame])
+                cap.frames_by_camera[(frame, name)] = dataclasses.replace(cf, rgb=rgb)
         info = capture_info(scene)
         cap.info = dataclasses.replace(info, cameras=cap.info.cameras, extra={
             **info.extra, "renderer": f"blender {raw.info['blender']} cycles", "rgb_samples": int(samples)})
@@ -166,4 +173,4 @@ def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None) ->
     seconds = {"description": t_desc, **{f"blender.{k}": v for k, v in raw.info["seconds"].items()}}
     return RenderedSequence(capture=cap, surfaces=surfaces, seconds=seconds,
                             stats={"renderer": "blender", "blender": raw.info["blender"], "rgb_samples": int(samples),
-                                   "blender_passes_agreement": summary})
+                                   "blender_passes_agreement": summary}, scene_rgb=scene_rgb)

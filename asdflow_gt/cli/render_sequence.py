@@ -59,8 +59,15 @@ def _resolution(value: str | None):
                    "(needs `make blender`)")
 @click.option("--samples", default=16, show_default=True, type=click.IntRange(1),
               help="--renderer blender: Cycles samples per RGB pixel (denoised)")
+@click.option("--exposure", type=click.FloatRange(-8, 8), default=None,
+              help="camera model, every camera: RGB exposure in stops (linear light x 2^EV)")
+@click.option("--vignetting", type=click.FloatRange(0, 1), default=None,
+              help="camera model, every camera: strength 0..1 of the cos^4 fall-off towards the corners")
+@click.option("--noise", type=click.FloatRange(0, 0.5), default=None,
+              help="camera model, every camera: sensor noise, std = NOISE * sqrt(I + 0.01) in linear light")
 def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, capture_dir, save_scene, direction,
-                    levels, compare_full_frame, no_pictures, compression, layout, max_flow, renderer, samples):
+                    levels, compare_full_frame, no_pictures, compression, layout, max_flow, renderer, samples,
+                    exposure, vignetting, noise):
     """Render a driving sequence (procedural town or scene file) and write its ground-truth samples."""
     from ..render.capture import RenderOptions
     from ..render.scene import load_scene, save_scene as write_scene
@@ -88,7 +95,9 @@ def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, cap
         size = {"width": res[0], "height": res[1]} if res else {}
         scene = town_scene(seed or 0, **({"n_frames": frames} if frames else {}), **size, rig=rig or "paper")
     try:
-        scene = scene.with_overrides(n_frames=frames, cameras=cams, resolution=res)
+        model = {k: v for k, v in (("exposure_ev", exposure), ("vignetting", vignetting), ("noise", noise))
+                 if v is not None}
+        scene = scene.with_overrides(n_frames=frames, cameras=cams, resolution=res, camera_model=model)
     except ValueError as exc:
         raise InputError(str(exc), scene_file) from None
     seconds = {"scene": time.perf_counter() - t}

@@ -48,6 +48,7 @@ from ..capture.records import (CameraFrame, CaptureInfo, FramePoses, InMemoryCap
 from ..errors import InputError
 from ..geometry import invert_pose, project, transform_points, unproject
 from .backend import NodeSpec, PrimitiveSpec, SceneRenderer, View, id_colors
+from .camera_model import apply_camera_model, has_camera_model
 from .meshes import articulated_parts, hull_points, part_material, shape_parts
 from .scene import CLASS_IDS, PARTICIPANT_CLASSES, SKY_ID, Scene
 from .scene_io import scene_hash
@@ -80,11 +81,14 @@ class RenderOptions:
 class RenderedSequence:
     """The renderer's output: the capture; the plane-id map (H, W) uint32 of every (frame, camera)
     (0 = sky; one id per planar face group of one item, see :func:`scene_nodes`); seconds per
-    pass; render statistics (crops, znear, optional crop vs full-frame comparison)."""
+    pass; render statistics (crops, znear, optional crop vs full-frame comparison); ``scene_rgb``:
+    the RGB (H, W, 3) uint8 of every (frame, camera) whose camera has a camera model
+    (:mod:`.camera_model`), as rendered, before the model (what the photometric check warps)."""
     capture: InMemoryCapture
     surfaces: dict
     seconds: dict
     stats: dict = field(default_factory=dict)
+    scene_rgb: dict = field(default_factory=dict)
 
 
 # -- geometry helpers ------------------------------------------------------------------------------
@@ -446,6 +450,7 @@ class _CaptureRun:
         self.timer.seconds["build_scene"] = time.perf_counter() - t0
         self.capture = InMemoryCapture(info=capture_info(scene))
         self.surfaces = {}
+        self.scene_rgb = {}
         self.stats = {"crops": 0, "crop_pixels": 0, "object_crops_kept": 0}
         self.znears, self.comparison = [], []
         self.warm = True     # the first passes build GL objects (shaders, buffers, textures): timed apart
@@ -581,6 +586,9 @@ class _CaptureRun:
         view = self.view(intr, wc, boxes)
         in_view = self.in_view(view, obj_poses)
         sid, depth, rgb, background = self.scene_passes(view, in_view, cam.rgb_supersampling)
+        if rgb is not None and has_camera_model(cam):
+            self.scene_rgb[(frame, cam.name)] = rgb
+            rgb = apply_camera_model(rgb, intr.K, cam, self.scene.seed, i)
         objects = self.object_passes(view, in_view, where, compare=self.options.compare_full_frame and i == 0,
                                      frame=i, obj_poses=obj_poses)
         sn = self.nodes
@@ -600,7 +608,7 @@ class _CaptureRun:
         stats["mean_ms"] = {k: round(1000 * timer.mean(k), 3) for k in timer.calls}
         stats["mean_crop_pixels"] = stats["crop_pixels"] / max(stats["crops"], 1)
         stats["full_frame_comparison"] = _comparison_summary(self.comparison, timer)
-        return RenderedSequence(self.capture, self.surfaces, dict(timer.seconds), stats)
+        return RenderedSequence(self.capture, self.surfaces, dict(timer.seconds), stats, self.scene_rgb)
 
 
 def render_capture(scene: Scene, *, options: RenderOptions = RenderOptions(), progress=None) -> RenderedSequence:

@@ -75,8 +75,9 @@ def _bilinear_setup(qx, qy, W, H):
 
 
 def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.ndarray,
-                       surface1: np.ndarray) -> dict:
-    """Raw figures of one forward sample: relative depth errors (1-D float64) and counts."""
+                       surface1: np.ndarray, rgb0: np.ndarray | None = None, rgb1: np.ndarray | None = None) -> dict:
+    """Raw figures of one forward sample: relative depth errors (1-D float64) and counts. The
+    photometric figures warp ``rgb1`` onto ``rgb0`` (default: the frames' own RGB)."""
     noc = sample.channels["full.noc"] > 0
     rows, cols = np.nonzero(noc)
     u, v = sample.channels["full.u"][rows, cols], sample.channels["full.v"][rows, cols]
@@ -108,8 +109,10 @@ def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.nd
 
     # photometric: warp t+1 back to t
     photo = None
-    if cf0.rgb is not None and cf1.rgb is not None and inside.any():
-        img0, img1 = cf0.rgb.astype(np.float64), cf1.rgb.astype(np.float64)
+    rgb0 = cf0.rgb if rgb0 is None else rgb0
+    rgb1 = cf1.rgb if rgb1 is None else rgb1
+    if rgb0 is not None and rgb1 is not None and inside.any():
+        img0, img1 = rgb0.astype(np.float64), rgb1.astype(np.float64)
         r, c = rows[inside], cols[inside]
         a, b, wx, wy = yi[inside], xi[inside], fx[inside][:, None], fy[inside][:, None]
         warped = ((1 - wx) * (1 - wy) * img1[a, b] + wx * (1 - wy) * img1[a, b + 1] +
@@ -159,7 +162,9 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
     flags. The check is the same both ways: from the sample's ``frame`` to its ``frame_target``.
 
     ``rendered``: a :class:`~asdflow_gt.render.capture.RenderedSequence`; ``samples``:
-    :class:`Sample` records of its capture (those of the other direction are skipped)."""
+    :class:`Sample` records of its capture (those of the other direction are skipped). The
+    photometric check warps the frames as rendered, before any camera model (its noise and
+    vignetting belong to no surface, so no flow could carry them: ``rendered.scene_rgb``)."""
     cap = rendered.capture
     per, rels, classes, noc_classes = [], [], [], []
     tot = {"noc": 0, "landed": 0, "agree": 0}
@@ -170,7 +175,8 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
         f0, f1 = s.meta["frame"], s.meta["frame_target"]
         raw = sample_consistency(s, cap.camera_frame(f0, s.camera), cap.camera_frame(f1, s.camera),
                                  cap.poses(f0), cap.poses(f1), rendered.surfaces[(f0, s.camera)],
-                                 rendered.surfaces[(f1, s.camera)])
+                                 rendered.surfaces[(f1, s.camera)], rendered.scene_rgb.get((f0, s.camera)),
+                                 rendered.scene_rgb.get((f1, s.camera)))
         rels.append(raw["rel"])
         classes.append(raw["classes"])
         noc_classes.append(raw["noc_classes"])

@@ -327,7 +327,9 @@ class SceneObject:
 
 @dataclass(frozen=True)
 class CameraSpec:
-    """One camera of the rig: pose in the ego frame, horizontal field of view, image size.
+    """One camera of the rig: pose in the ego frame, horizontal field of view, image size, and
+    optionally a camera model for its RGB frames (``exposure_ev``, ``vignetting``, ``noise``: see
+    :mod:`.camera_model`; all 0, the default, leave the frames as rendered).
 
     The principal point is the image centre ``((W - 1) / 2, (H - 1) / 2)``, square pixels, unless
     ``fx, fy, cx, cy`` (pixels, OpenCV: the centre of pixel (u, v) is at (u, v)) are all given:
@@ -344,6 +346,9 @@ class CameraSpec:
     cx: float | None = field(default=None, metadata=_LATER)
     cy: float | None = field(default=None, metadata=_LATER)
     rgb_supersampling: int = field(default=1, metadata=_LATER)
+    exposure_ev: float = field(default=0.0, metadata=_LATER)
+    vignetting: float = field(default=0.0, metadata=_LATER)
+    noise: float = field(default=0.0, metadata=_LATER)
 
     def __post_init__(self):
         if not self.name or not str(self.name).replace("_", "").replace("-", "").isalnum():
@@ -360,6 +365,11 @@ class CameraSpec:
         object.__setattr__(self, "rgb_supersampling", int(self.rgb_supersampling))
         if not 1 <= self.rgb_supersampling <= 4:
             raise ValueError(f"camera {self.name}: rgb_supersampling must be 1..4, got {self.rgb_supersampling}")
+        for k, lo, hi in (("exposure_ev", -8.0, 8.0), ("vignetting", 0.0, 1.0), ("noise", 0.0, 0.5)):
+            v = float(getattr(self, k))
+            if not lo <= v <= hi:      # also NaN
+                raise ValueError(f"camera {self.name}: {k} must be {lo:g}..{hi:g}, got {getattr(self, k)}")
+            object.__setattr__(self, k, v)
         given = [getattr(self, k) is not None for k in ("fx", "fy", "cx", "cy")]
         if any(given) and not all(given):
             raise ValueError(f"camera {self.name}: give all of fx, fy, cx, cy or none")
@@ -516,14 +526,21 @@ class Scene:
         return self.rig.trajectory.pose(self.time(frame)) @ self.rig.camera(camera).ego_from_camera
 
     def with_overrides(self, *, n_frames: int | None = None, cameras=None,
-                       resolution: tuple[int, int] | None = None) -> "Scene":
-        """The same scene with fewer/more frames, a subset of cameras, or every camera resized."""
+                       resolution: tuple[int, int] | None = None, camera_model: dict | None = None) -> "Scene":
+        """The same scene with fewer/more frames, a subset of cameras, every camera resized, or
+        every camera's model set (``camera_model``: some of ``exposure_ev``, ``vignetting``, ``noise``)."""
         rig = self.rig
         if cameras:
             rig = dataclasses.replace(rig, cameras=tuple(rig.camera(c) for c in cameras))
         if resolution:
             w, h = resolution
             rig = dataclasses.replace(rig, cameras=tuple(c.resized(w, h) for c in rig.cameras))
+        if camera_model:
+            from .camera_model import CAMERA_MODEL_KEYS
+            unknown = sorted(set(camera_model) - set(CAMERA_MODEL_KEYS))
+            if unknown:
+                raise ValueError(f"camera model: unknown keys {unknown}; known: {', '.join(CAMERA_MODEL_KEYS)}")
+            rig = dataclasses.replace(rig, cameras=tuple(dataclasses.replace(c, **camera_model) for c in rig.cameras))
         return dataclasses.replace(self, rig=rig, n_frames=self.n_frames if n_frames is None else n_frames)
 
 

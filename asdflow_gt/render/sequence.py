@@ -35,6 +35,7 @@ from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, read_sample
 from ..viz import frame_picture, write_picture
 from .backend import gl_info
 from .capture import RenderOptions, render_capture
+from .camera_model import CAMERA_MODEL_KEYS, has_camera_model
 from .consistency import sequence_consistency
 from .scene import CLASS_IDS, Scene
 from .scene_io import scene_hash
@@ -215,5 +216,7 @@ def _report(scene: Scene, job: _Job, rendered, summary, samples: _CheckedSamples
                    f"{job.checked}_samples_by_deepest_level": {f"M{k}": v for k, v in sorted(samples.deepest.items())},
                    "dropped_objects": summary.dropped, "broken_cycle_edges": summary.broken_edges},
         "consistency": consistency,
+        "camera_model": {c.name: {k: getattr(c, k) for k in CAMERA_MODEL_KEYS}
+                         for c in scene.rig.cameras if has_camera_model(c)},
         "class_ids": {k: v for k, v in CLASS_IDS.items()},
     }

@@ -459,11 +459,12 @@ DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1
 
 def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int | None = None,
                height: int | None = None, hfov_deg: float = 90.0, density: float = 0.7,
-               rig: str = "paper", manoeuvre_kind: str | None = None) -> Scene:
+               rig: str = "paper", manoeuvre_kind: str | None = None, camera_model: dict | None = None) -> Scene:
     """The town of ``seed`` (see the module docstring); ``density`` scales the traffic.
     ``rig`` names a rig preset (:mod:`.rigs`); ``width`` x ``height`` resize its cameras (default:
     480x270 for ``paper``, the preset's own size otherwise); ``hfov_deg`` is the ``paper`` rig's.
     ``manoeuvre_kind`` forces the ego's manoeuvre (:data:`.drive.MANOEUVRES`; default: drawn).
+    ``camera_model`` sets every camera's RGB camera model (:mod:`.camera_model`; default: none).
 
     The steps below draw from one generator in a fixed order; reordering them changes every scene."""
     rng = np.random.default_rng(int(seed))
@@ -528,9 +529,10 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
             objects.append(lead)
     lighting = _weather(rng)
     cams = tuple(dataclasses.replace(c, rgb_supersampling=2) for c in _rig_cameras(rig, width, height, hfov_deg))
-    return Scene(name=f"town_{int(seed):04d}", rig=Rig(rig_traj, cams, None if rig == "paper" else rig),
-                 background=tuple(background), objects=tuple(objects), frame_rate_hz=frame_rate_hz,
-                 n_frames=n_frames, lighting=lighting, seed=int(seed))
+    scene = Scene(name=f"town_{int(seed):04d}", rig=Rig(rig_traj, cams, None if rig == "paper" else rig),
+                  background=tuple(background), objects=tuple(objects), frame_rate_hz=frame_rate_hz,
+                  n_frames=n_frames, lighting=lighting, seed=int(seed))
+    return scene.with_overrides(camera_model=camera_model) if camera_model else scene
 
 
 def crossing_scene(*, width: int = 160, height: int = 90, n_frames: int = 3, frame_rate_hz: float = 10.0) -> Scene:
