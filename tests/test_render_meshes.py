@@ -43,7 +43,7 @@ def test_cylinder_is_trimesh_cylinder_bit_for_bit(sections, axis):
     assert np.array_equal(ours.faces, ref.faces) and np.array_equal(ours.vertices, ref.vertices)
 
 
-@pytest.mark.parametrize("subdivisions", [2, 4, 1])
+@pytest.mark.parametrize("subdivisions", [2, 3, 4, 1])
 @pytest.mark.parametrize("radius", [0.065 * 1.75, 2.3])
 def test_sphere_is_trimesh_icosphere_bit_for_bit(subdivisions, radius):
     import trimesh
@@ -88,10 +88,10 @@ def test_every_town_shape_gives_the_triangles_trimesh_gives():
         finally:
             meshes._box, meshes._cyl, meshes._sphere = saved
         assert sorted(ours) == sorted(ref), shape
-        for role in ours:
+        for role in ours:       # lofted bodies are ours on both sides; every primitive is trimesh's in ref
             a = np.concatenate([triangles(m) for m in ours[role]])
-            b = trimesh.util.concatenate(ref[role]) if len(ref[role]) > 1 else ref[role][0]
-            assert np.array_equal(a, triangles(b)), f"{shape.kind} {role}"
+            b = np.concatenate([triangles(m) for m in ref[role]])
+            assert np.array_equal(a, b), f"{shape.kind} {role}"
 
 
 def test_rendering_starts_without_trimesh_package_and_trimesh_still_works(tmp_path):
@@ -140,3 +140,46 @@ def test_cli_defers_trimesh_and_still_reads_mesh_files(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     report = json.loads(next((tmp_path / "out").glob("*/report.json")).read_text())
     assert report["samples"] > 0 and report["consistency"]["sequence"]["depth_ok"]
+
+
+@pytest.mark.parametrize("size", [(4.5, 1.8, 1.5), (4.0, 1.7, 1.38), (4.9, 1.95, 1.65)])
+def test_car_body_is_a_closed_outward_loft_of_the_shapes_size_with_slanted_faces(size):
+    """The car's body and glass together are one closed surface wound outwards, exactly as long,
+    wide and high as the shape (headlights 1.5 cm proud); most of its area is neither vertical nor
+    horizontal (a box car had none: under forward motion a vertical plane has du/dy = 0)."""
+    import trimesh
+    from asdflow_gt.render.scene import Shape
+    parts = meshes._parts(Shape("car", size))
+    body = [m for role in ("body", "glass") for m in parts[role]]
+    tri = np.concatenate([triangles(m) for m in body])
+    mesh = trimesh.Trimesh(tri.reshape(-1, 3), np.arange(len(tri) * 3).reshape(-1, 3), process=True)
+    assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0
+    lo, hi = tri.reshape(-1, 3).min(axis=0), tri.reshape(-1, 3).max(axis=0)
+    l, w, h = size
+    np.testing.assert_allclose(hi - lo, (l, w, 0.82 * h), atol=1e-9)       # the body from 0.18 h (wheels below)
+    np.testing.assert_allclose([lo[0], hi[0], lo[1], hi[1], hi[2]], [-l / 2, l / 2, -w / 2, w / 2, h], atol=1e-9)
+    n = mesh.face_normals
+    slanted = (np.abs(n[:, 2]) > 0.05) & (np.abs(n[:, 2]) < 0.95)
+    assert mesh.area_faces[slanted].sum() > 0.5 * mesh.area
+    assert 0.1 * mesh.area < sum(trimesh.Trimesh(*map(np.asarray, (m.vertices, m.faces))).area for m in parts["glass"])
+    every = np.concatenate([triangles(m) for role in parts for m in parts[role]]).reshape(-1, 3)
+    assert every[:, 0].max() == pytest.approx(l / 2 + 0.015) and every[:, 2].min() == 0.0     # lights, wheels
+
+
+def test_truck_cab_leans_back_and_crowns_are_lumpy():
+    import trimesh
+    from asdflow_gt.render.scene import Shape
+    l, w, h = 8.0, 2.45, 3.3
+    parts = meshes._parts(Shape("truck", (l, w, h)))
+    cab = trimesh.Trimesh(*map(np.asarray, (parts["body"][0].vertices, parts["body"][0].faces)))
+    glass = trimesh.Trimesh(*map(np.asarray, (parts["glass"][0].vertices, parts["glass"][0].faces)))
+    both = trimesh.util.concatenate([cab, glass])
+    both.merge_vertices()
+    assert both.is_watertight and both.volume > 0
+    front = glass.face_normals[:, 0] > 0.5                       # the windshield faces forward and up
+    assert front.any() and np.all(glass.face_normals[front, 2] > 0.2)
+    assert both.bounds[1][0] == pytest.approx(l / 2) and both.bounds[1][2] == pytest.approx(0.67 * h)
+    crown = meshes._parts(Shape("tree", (2.5, 1.8)))["body"][0]
+    r = np.linalg.norm(crown.vertices - (0, 0, 2.5 + 1.8 * 0.9), axis=1)
+    top = crown.vertices[:, 2] >= 2.5 + 1.8 * 0.9
+    assert r[top].min() < 0.9 * 1.8 < 1.1 * 1.8 < r[top].max() <= 1.15 * 1.8 + 1e-9

@@ -127,36 +127,61 @@ def _wheels(length, width, r, x_front, x_back, thickness=0.22):
     return [_cyl(r, thickness, (x, s * y, r), "y") for x in (x_front, x_back) for s in (-1, 1)]
 
 
-#: a car's side profile: (x, z) as fractions of length (rear -0.5 .. front +0.5) and height, of
-#: the body's top (trunk, rear window, roof, windshield, hood) and bottom, its plan (half-width
-#: factor) rounding the corners, and the stations (cross-sections) of the loft
-CAR_TOP = ((-0.5, 0.55), (-0.46, 0.62), (-0.37, 0.66), (-0.22, 0.96), (-0.12, 1.0), (0.02, 0.99), (0.19, 0.66),
-           (0.45, 0.58), (0.5, 0.5))
-CAR_BOTTOM = ((-0.5, 0.26), (-0.46, 0.18), (0.45, 0.18), (0.5, 0.27))
-CAR_PLAN = ((-0.5, 0.88), (-0.485, 0.95), (-0.45, 0.99), (-0.4, 1.0), (0.4, 1.0), (0.45, 0.985), (0.485, 0.95),
-            (0.5, 0.87))
-CAR_STATIONS = (-0.5, -0.485, -0.46, -0.42, -0.37, -0.3, -0.22, -0.12, 0.02, 0.1, 0.19, 0.3, 0.4, 0.45, 0.485, 0.5)
-#: the belt line (fraction of height) and one half of a cross-section, bottom to top, as (t,
-#: half-width factor): the body from the bottom (t = 0) to the belt (t = 1) bulges out; the
-#: greenhouse from the belt to the top leans in (tumblehome) and rounds over into the roof
-CAR_BELT = 0.63
-CAR_LOWER = ((0.0, 0.90), (0.3, 0.985), (0.65, 1.0), (1.0, 0.965))
-CAR_UPPER = ((0.45, 0.86), (0.85, 0.76), (1.0, 0.66))
+class Body(NamedTuple):
+    """A lofted vehicle body, all as fractions (x of the length, rear -0.5 .. front +0.5; z of the
+    height; half-widths of half the width): the side profile's ``top`` and ``bottom`` (x, z)
+    polylines, the ``plan`` (x, half-width factor) rounding the corners, the ``stations`` (x of
+    each cross-section), the ``belt`` line (z), one half of a cross-section as (t, half-width
+    factor) pairs, ``lower`` from the bottom (t = 0) to the belt (t = 1) and ``upper`` from the belt
+    to the top, and the windows: x ranges of glass on the sides above the belt (``side_glass``) and
+    on the top (``top_glass``: windshield, rear window)."""
+    top: tuple
+    bottom: tuple
+    plan: tuple
+    stations: tuple
+    belt: float
+    lower: tuple
+    upper: tuple
+    side_glass: tuple
+    top_glass: tuple
 
 
-def _car_sections(l, w, h) -> np.ndarray:
-    """(stations, 16, 3) closed cross-sections of a car body (item frame, x forward, metres), each
-    from the bottom centre up the +y side, over the roof's centre and down the -y side."""
+#: a car: trunk, rear window, roof, windshield and hood, bumpers rounded under and over; sides
+#: bulging out below the belt line, the greenhouse leaning in (tumblehome) and rounding over
+CAR = Body(top=((-0.5, 0.55), (-0.46, 0.62), (-0.37, 0.66), (-0.22, 0.96), (-0.12, 1.0), (0.02, 0.99),
+                (0.19, 0.66), (0.45, 0.58), (0.5, 0.5)),
+           bottom=((-0.5, 0.26), (-0.46, 0.18), (0.45, 0.18), (0.5, 0.27)),
+           plan=((-0.5, 0.88), (-0.485, 0.95), (-0.45, 0.99), (-0.4, 1.0), (0.4, 1.0), (0.45, 0.985), (0.485, 0.95),
+                 (0.5, 0.87)),
+           stations=(-0.5, -0.485, -0.46, -0.42, -0.37, -0.3, -0.22, -0.12, 0.02, 0.1, 0.19, 0.3, 0.4, 0.45, 0.485,
+                     0.5),
+           belt=0.63, lower=((0.0, 0.90), (0.3, 0.985), (0.65, 1.0), (1.0, 0.965)),
+           upper=((0.45, 0.86), (0.85, 0.76), (1.0, 0.66)),
+           side_glass=((-0.33, 0.16),), top_glass=((0.02, 0.19), (-0.37, -0.22)))
+#: a truck's cab (cab-over): a flat back, a roof rounded at its edges, a windshield leaning back
+#: (16 .. 22 degrees for the town's trucks) over a vertical grille, the front corners rounded
+CAB = Body(top=((-0.5, 1.0), (0.3, 1.0), (0.36, 0.985), (0.5, 0.6)),
+           bottom=((-0.5, 0.0), (0.46, 0.0), (0.5, 0.06)),
+           plan=((-0.5, 1.0), (0.42, 1.0), (0.47, 0.98), (0.5, 0.92)),
+           stations=(-0.5, 0.0, 0.3, 0.36, 0.42, 0.47, 0.5),
+           belt=0.55, lower=((0.0, 0.99), (0.5, 1.0), (1.0, 1.0)), upper=((0.5, 0.99), (0.85, 0.97), (1.0, 0.9)),
+           side_glass=((-0.1, 0.3),), top_glass=((0.36, 0.5),))
+
+
+def _body_sections(body: Body, l, w, h) -> np.ndarray:
+    """(stations, 2 (lower + upper) + 2, 3) closed cross-sections of ``body`` (item frame, x
+    forward, metres), each from the bottom centre up the +y side, over the top's centre and down
+    the -y side."""
     def at(profile, x):
         xs, vs = zip(*profile)
         return float(np.interp(x, xs, vs))
     rings = []
-    for xf in CAR_STATIONS:
-        top, bottom = at(CAR_TOP, xf) * h, at(CAR_BOTTOM, xf) * h
-        belt = min(CAR_BELT * h, top)
-        half = at(CAR_PLAN, xf) * w / 2
-        side = ([(half * f, bottom + t * (belt - bottom)) for t, f in CAR_LOWER]
-                + [(half * f, belt + t * (top - belt)) for t, f in CAR_UPPER])
+    for xf in body.stations:
+        top, bottom = at(body.top, xf) * h, at(body.bottom, xf) * h
+        belt = min(body.belt * h, top)
+        half = at(body.plan, xf) * w / 2
+        side = ([(half * f, bottom + t * (belt - bottom)) for t, f in body.lower]
+                + [(half * f, belt + t * (top - belt)) for t, f in body.upper])
         ring = [(0.0, bottom)] + side + [(0.0, top)] + [(-y, z) for y, z in reversed(side)]
         rings.append([(xf * l, y, z) for y, z in ring])
     return np.array(rings, np.float64)
@@ -189,33 +214,43 @@ def _loft(rings: np.ndarray, role_of, bulge: float = 0.0) -> dict:
     return out
 
 
-def _car(l, w, h):
-    """A car: a lofted body (hood, windshield, roof, rear window and trunk; bulging sides, the
-    greenhouse leaning in, rounded corners) whose windows are glass, four wheels, two headlights."""
-    r = 0.21 * h
-    mid = [(a + b) / 2 for a, b in zip(CAR_STATIONS, CAR_STATIONS[1:])]
-    n_side = len(CAR_LOWER) + len(CAR_UPPER)
-    sides = {len(CAR_LOWER), len(CAR_LOWER) + 1, 2 * n_side - len(CAR_LOWER), 2 * n_side - len(CAR_LOWER) + 1}
-    tops = set(range(len(CAR_LOWER) + 2, 2 * n_side - len(CAR_LOWER)))
+def _lofted(body: Body, l, w, h, bulge: float, origin=(0.0, 0.0, 0.0)) -> dict:
+    """``body`` as {'body': [Tris], 'glass': [Tris]}, ``l`` long overall (its ends domes of
+    ``bulge`` metres: see :func:`_loft`), moved by ``origin``."""
+    mid = [(a + b) / 2 for a, b in zip(body.stations, body.stations[1:])]
+    n_low, n_side = len(body.lower), len(body.lower) + len(body.upper)
+    sides = {n_low, n_low + 1, 2 * n_side - n_low, 2 * n_side - n_low + 1}     # belt .. second upper point
+    tops = set(range(n_low + 2, 2 * n_side - n_low))
+
+    def inside(x, ranges):
+        return any(lo < x < hi for lo, hi in ranges)
 
     def role_of(s, p):
         x = mid[s]
-        window = (p in sides and -0.33 < x < 0.16) or (p in tops and (0.02 < x < 0.19 or -0.37 < x < -0.22))
+        window = (p in sides and inside(x, body.side_glass)) or (p in tops and inside(x, body.top_glass))
         return "glass" if window else "body"
-    bulge = 0.015 * l
-    parts = _loft(_car_sections(l - 2 * bulge, w, h), role_of, bulge)
+    parts = _loft(_body_sections(body, l - 2 * bulge, w, h), role_of, bulge)
+    return {role: [Tris(t.vertices + np.asarray(origin, np.float64), t.faces) for t in tris]
+            for role, tris in parts.items()}
+
+
+def _car(l, w, h):
+    """A car: the lofted :data:`CAR` body (windows of glass), four wheels, two headlights."""
+    r = 0.21 * h
+    body = _lofted(CAR, l, w, h, 0.015 * l, (0.0, 0.0, 0.0))
     lights = [_box((0.04, 0.2 * w, 0.08 * h), (l / 2 - 0.005, s * 0.3 * w, 0.42 * h)) for s in (-1, 1)]
-    return {"body": parts["body"], "glass": parts["glass"], "tyre": _wheels(l, w, r, 0.33 * l, -0.33 * l),
+    return {"body": body["body"], "glass": body["glass"], "tyre": _wheels(l, w, r, 0.33 * l, -0.33 * l),
             "light": lights}
 
 
 def _truck(l, w, h):
+    """A truck: the lofted :data:`CAB` in front (its windshield and side windows of glass), a box
+    cargo body, six wheels."""
     r = 0.16 * h
     cab_l = 0.22 * l
-    cab = _box((cab_l, w, 0.55 * h), (l / 2 - cab_l / 2, 0, 0.12 * h + 0.275 * h))
-    window = _box((0.05, 0.9 * w, 0.2 * h), (l / 2 + 0.02, 0, 0.55 * h))
+    cab = _lofted(CAB, cab_l, w, 0.55 * h, 0.01 * l, (l / 2 - cab_l / 2, 0, 0.12 * h))
     cargo = _box((0.74 * l, w, 0.82 * h), (-l / 2 + 0.37 * l, 0, 0.15 * h + 0.41 * h))
-    return {"body": [cab, cargo], "glass": [window],
+    return {"body": cab["body"] + [cargo], "glass": cab["glass"],
             "tyre": _wheels(l, w, r, 0.36 * l, -0.3 * l) + _wheels(l, w, r, 0.36 * l, -0.15 * l)[2:]}
 
 
@@ -275,7 +310,7 @@ def _crown(radius, centre):
     d = t.vertices
     lump = (0.5 * np.sin(4.3 * d[:, 0] + 1.7 * d[:, 2] + 0.3) + 0.35 * np.sin(5.9 * d[:, 1] - 2.2 * d[:, 0] + 0.5)
             + 0.25 * np.sin(7.7 * d[:, 2] + 3.1 * d[:, 1] + 1.9))
-    v = d * (radius * (1.0 + 0.15 * lump))[:, None]
+    v = d * (radius * (1.0 + 0.15 / 1.1 * lump))[:, None]        # |lump| <= 1.1
     v[:, 2] = np.where(v[:, 2] < 0, 0.7 * v[:, 2], v[:, 2])
     return Tris(v + np.asarray(centre, np.float64), t.faces)
 
