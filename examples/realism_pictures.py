@@ -1,5 +1,6 @@
-"""Pictures of the town's looks for the README (issue 19): sun shadows, fog, dusk, and a turn at an
-intersection with its flow, each through the ``kitti`` rig's front camera (1242x375).
+"""Pictures of the town's looks for the README (issue 19): sun shadows, fog, dusk, a turn at an
+intersection with its flow, and the optional camera model, each through the ``kitti`` rig's front
+camera (1242x375).
 
     python examples/realism_pictures.py docs/images      # about a minute on 2 cores
 
@@ -23,7 +24,10 @@ from asdflow_gt.viz import flow_to_rgb
 PICTURES = {"shadows": (29, "clear: the sun casts shadows"),
             "fog": (12, "fog from depth"),
             "dusk": (20, "dusk: low orange sun, long shadows"),
-            "turn": (4, "a right turn at the crossing (frame t and its flow)")}
+            "turn": (4, "a right turn at the crossing (frame t and its flow)"),
+            "camera": (29, "the same, through a camera model (exposure, vignetting, noise)")}
+#: the camera model of the picture ``camera`` (render-sequence --exposure 0.5 --vignetting 0.6 --noise 0.03)
+CAMERA_MODEL = {"exposure_ev": 0.5, "vignetting": 0.6, "noise": 0.03}
 
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
@@ -36,7 +40,7 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
 def picture(name: str) -> np.ndarray:
     """(H, W, 3) uint8 RGB: the picture ``name`` of :data:`PICTURES`."""
     seed, caption = PICTURES[name]
-    scene = town_scene(seed, n_frames=2, rig="kitti")
+    scene = town_scene(seed, n_frames=2, rig="kitti", camera_model=CAMERA_MODEL if name == "camera" else None)
     rendered = render_capture(scene)
     rgb = rendered.capture.camera_frame("000000", "front").rgb
     img = _label(rgb, f"town {seed}: {caption}")
