@@ -128,3 +128,28 @@ def test_render_sequence_options_set_every_camera(tmp_path):
     (tmp_path / "bad.json").write_text(json.dumps(saved))
     assert main(["render-sequence", "--scene", str(tmp_path / "bad.json"), "--out", str(tmp_path / "x")]) == 2
     assert not (tmp_path / "x").exists()
+
+
+def test_a_split_file_sets_the_camera_model_of_its_town(tmp_path):
+    """``scene: {camera_model: ...}`` of a split file reaches every camera: the samples' RGB
+    changes, their flow does not; the config hash says which."""
+    import yaml
+    from asdflow_gt.dataset import iter_samples
+    from asdflow_gt.splits import build_split, load_split
+    from asdflow_gt.splits.config import config_digest
+
+    def split(name, scene):
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(yaml.safe_dump({"format": "asdflow-split/1", "name": name, "seed": 3, "sequences": 1,
+                                        "frames": 2, "cameras": ["front"], "resolution": "64x40", "source": "town",
+                                        "scene": scene}))
+        cfg = load_split(path)
+        build_split(cfg, tmp_path / name)
+        return cfg, {s.key: s for s in iter_samples(tmp_path / name)}
+    cfg_a, a = split("plain", {"density": 0.3})
+    cfg_b, b = split("noisy", {"density": 0.3, "camera_model": {"noise": 0.05, "vignetting": 0.5}})
+    assert config_digest(cfg_a) != config_digest(cfg_b) and len(a) == len(b) == 1
+    (sa,), (sb,) = a.values(), b.values()
+    assert sa.rgb is not None and sa.rgb.shape == sb.rgb.shape and not np.array_equal(sa.rgb, sb.rgb)
+    for k in sa.channels:
+        assert np.array_equal(sa.channels[k], sb.channels[k]), k
