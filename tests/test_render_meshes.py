@@ -43,7 +43,7 @@ def test_cylinder_is_trimesh_cylinder_bit_for_bit(sections, axis):
     assert np.array_equal(ours.faces, ref.faces) and np.array_equal(ours.vertices, ref.vertices)
 
 
-@pytest.mark.parametrize("subdivisions", [2, 3, 4, 1])
+@pytest.mark.parametrize("subdivisions", [2, 4, 1])
 @pytest.mark.parametrize("radius", [0.065 * 1.75, 2.3])
 def test_sphere_is_trimesh_icosphere_bit_for_bit(subdivisions, radius):
     import trimesh

@@ -16,7 +16,7 @@ import numpy as np
 import trimesh
 
 CYLINDER_SECTIONS = (10, 16, 20, 48)
-ICOSPHERE_SUBDIVISIONS = (2, 3, 4)
+ICOSPHERE_SUBDIVISIONS = (2, 4)
 OUT = Path(__file__).resolve().parents[1] / "asdflow_gt" / "render" / "mesh_templates.npz"
 
 

@@ -304,9 +304,9 @@ def _motorcycle(l, h):
 
 
 def _crown(radius, centre):
-    """A tree's crown: an icosphere (3 subdivisions) whose surface is lumpy (the radius varies by
+    """A tree's crown: an icosphere (2 subdivisions, 320 faces) whose surface is lumpy (the radius varies by
     +-15 % with the direction, a fixed smooth pattern) and whose underside is flattened."""
-    t = _sphere(1.0, (0, 0, 0), subdivisions=3)
+    t = _sphere(1.0, (0, 0, 0), subdivisions=2)
     d = t.vertices
     lump = (0.5 * np.sin(4.3 * d[:, 0] + 1.7 * d[:, 2] + 0.3) + 0.35 * np.sin(5.9 * d[:, 1] - 2.2 * d[:, 0] + 0.5)
             + 0.25 * np.sin(7.7 * d[:, 2] + 3.1 * d[:, 1] + 1.9))
