@@ -169,9 +169,9 @@ CAB = Body(top=((-0.5, 1.0), (0.3, 1.0), (0.36, 0.985), (0.5, 0.6)),
 
 
 def _body_sections(body: Body, l, w, h) -> np.ndarray:
-    """(stations, 2 (lower + upper) + 2, 3) closed cross-sections of ``body`` (item frame, x
-    forward, metres), each from the bottom centre up the +y side, over the top's centre and down
-    the -y side."""
+    """(len(stations), 2 * (len(lower) + len(upper)) + 2, 3) closed cross-sections of ``body``
+    (item frame, x forward, metres), each from the bottom centre up the +y side, over the top's
+    centre and down the -y side."""
     def at(profile, x):
         xs, vs = zip(*profile)
         return float(np.interp(x, xs, vs))
@@ -304,8 +304,8 @@ def _motorcycle(l, h):
 
 
 def _crown(radius, centre):
-    """A tree's crown: an icosphere (2 subdivisions, 320 faces) whose surface is lumpy (the radius varies by
-    +-15 % with the direction, a fixed smooth pattern) and whose underside is flattened."""
+    """A tree's crown: an icosphere (2 subdivisions, 320 faces) whose surface is lumpy (the radius
+    varies by +-15 % with the direction, a fixed smooth pattern) and whose underside is flattened."""
     t = _sphere(1.0, (0, 0, 0), subdivisions=2)
     d = t.vertices
     lump = (0.5 * np.sin(4.3 * d[:, 0] + 1.7 * d[:, 2] + 0.3) + 0.35 * np.sin(5.9 * d[:, 1] - 2.2 * d[:, 0] + 0.5)
