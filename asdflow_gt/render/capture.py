@@ -48,8 +48,9 @@ from ..capture.records import (CameraFrame, CaptureInfo, FramePoses, InMemoryCap
 from ..errors import InputError
 from ..geometry import invert_pose, project, transform_points, unproject
 from .backend import NodeSpec, PrimitiveSpec, SceneRenderer, View, id_colors
+from .bend import Bend
 from .camera_model import apply_camera_model, has_camera_model
-from .meshes import articulated_parts, hull_points, part_material, shape_parts
+from .meshes import articulated_parts, bent_parts, hull_points, part_material, shape_parts
 from .scene import CLASS_IDS, PARTICIPANT_CLASSES, SKY_ID, Scene
 from .scene_io import scene_hash
 
@@ -248,9 +249,13 @@ def _background_nodes(scene: Scene, planes: _PlaneIds) -> tuple[list, list]:
     id_pieces, boxes = [], []
     for item in scene.background:
         item_pts, verts, norms, uvs = [], [], [], []
-        for part in shape_parts(item.shape, item.material):
+        if item.bend is None:
+            parts = [(p, *_transformed(p, item.world_from_item)) for p in shape_parts(item.shape, item.material)]
+        else:       # a bent slab: world coordinates already
+            parts = [(p, p.vertices, p.normals) for p in bent_parts(item.shape, item.material, item.world_from_item,
+                                                                    Bend(*item.bend))]
+        for part, v, n in parts:
             mat = part_material(part.role, item.material)
-            v, n = _transformed(part, item.world_from_item)
             item_pts.append(v)
             col = np.broadcast_to(np.asarray(mat.color, np.float32), (len(v), 3))
             by_texture[(mat.texture, mat.seed)].append((v, n, part.uv, col))

@@ -20,8 +20,8 @@ import trimesh.transformations as tf
 from ..errors import InputError
 from .scene import Material, Shape
 
-__all__ = ["ROLE_MATERIALS", "Joint", "MeshPart", "Tris", "articulated_parts", "hull_points", "part_material",
-           "shape_parts"]
+__all__ = ["ROLE_MATERIALS", "Joint", "MeshPart", "Tris", "articulated_parts", "bent_parts", "hull_points",
+           "part_material", "shape_parts"]
 
 ROLE_MATERIALS = {
     "glass": Material("glass", (1.0, 1.0, 1.0)),
@@ -364,6 +364,57 @@ def _finish(role: str, meshes: list, material: Material) -> MeshPart:
     return MeshPart(role, verts.astype(np.float32), np.repeat(n, 3, axis=0).astype(np.float32),
                     uv.reshape(-1, 2).astype(np.float32),
                     np.arange(len(verts), dtype=np.uint32).reshape(-1, 3))
+
+
+def _strip_box(extent, centre, stations) -> Tris:
+    """A box of ``extent`` about ``centre`` whose four long faces are cut at ``stations`` (item-frame
+    x, increasing, from ``centre[0] - extent[0] / 2`` to ``centre[0] + extent[0] / 2``): quads of
+    the cross-section's corners at consecutive stations, both ends capped, wound outwards."""
+    cx, cy, cz = (float(c) for c in centre)
+    hy, hz = extent[1] / 2, extent[2] / 2
+    ring = np.array([[cy - hy, cz - hz], [cy + hy, cz - hz], [cy + hy, cz + hz], [cy - hy, cz + hz]])
+    xs = np.asarray(stations, np.float64)
+    v = np.concatenate([np.column_stack([np.full(4, x), ring]) for x in xs])
+    faces = []
+    for k in range(len(xs) - 1):
+        for p in range(4):
+            a, b = 4 * k + p, 4 * k + (p + 1) % 4
+            faces += [[a, b, a + 4], [b, b + 4, a + 4]]
+    last = 4 * (len(xs) - 1)
+    faces += [[0, 2, 1], [0, 3, 2], [last, last + 1, last + 2], [last, last + 2, last + 3]]
+    return Tris(v, np.asarray(faces, np.int64))
+
+
+def bent_parts(shape: Shape, material: Material, world_from_item: np.ndarray, bend) -> tuple:
+    """The mesh parts of a ``slab`` or ``box`` item bent by ``bend`` (:class:`.bend.Bend`), in
+    world coordinates: the box cut along its x into pieces of at most :data:`.bend.SEGMENT_M` (at
+    street-frame multiples of it when the item lies along the street, so that slabs side by side
+    share their stations), texture coordinates from the unbent box (as :func:`shape_parts` has
+    them), then every vertex moved by the item's pose and the bend; flat normals of the bent faces."""
+    from .bend import SEGMENT_M
+    if shape.kind not in ("slab", "box"):
+        raise ValueError(f"only slab and box items can be bent, not {shape.kind!r}")
+    lx = shape.size[0]
+    centre = (0.0, 0.0, -shape.size[2] / 2) if shape.kind == "slab" else (0.0, 0.0, 0.0)
+    T = np.asarray(world_from_item, np.float64)
+    along = abs(T[1, 0]) < 1e-9                         # the item's x is the street's x (or -x)
+    if along:
+        x0 = T[0, 3] + T[0, 0] * -lx / 2
+        x1 = T[0, 3] + T[0, 0] * lx / 2
+        lo, hi = min(x0, x1), max(x0, x1)
+        grid = np.arange(np.floor(lo / SEGMENT_M) + 1, np.ceil(hi / SEGMENT_M)) * SEGMENT_M
+        street = np.concatenate([[lo], grid[(grid > lo + 1e-6) & (grid < hi - 1e-6)], [hi]])
+        local = np.sort((street - T[0, 3]) / T[0, 0])
+        local[0], local[-1] = -lx / 2, lx / 2
+    else:
+        local = np.linspace(-lx / 2, lx / 2, int(np.ceil(lx / SEGMENT_M)) + 1)
+    flat = _finish("body", [_strip_box(shape.size, centre, local)], material)
+    world = bend.points(flat.vertices.astype(np.float64) @ T[:3, :3].T + T[:3, 3])
+    tri = world.reshape(-1, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    return (MeshPart("body", world.astype(np.float32), np.repeat(n, 3, axis=0).astype(np.float32), flat.uv,
+                     flat.faces),)
 
 
 @dataclass(frozen=True)

@@ -274,12 +274,16 @@ def placement(xyz, yaw_deg: float, pitch_deg: float = 0.0, roll_deg: float = 0.0
 
 @dataclass(frozen=True)
 class StaticItem:
-    """A piece of the static world (background): its semantic class, shape, material and pose."""
+    """A piece of the static world (background): its semantic class, shape, material and pose;
+    optionally ``bend`` ``(x_end, radius, side)``: the item (a ``slab`` or ``box``), placed by its
+    pose in a straight street frame, is bent with that street into an arc
+    (:class:`~asdflow_gt.render.bend.Bend`: a curved road or sidewalk)."""
     class_name: str
     shape: Shape
     material: Material = Material()
     xyz: tuple = (0.0, 0.0, 0.0)
     yaw_deg: float = 0.0
+    bend: tuple | None = field(default=None, metadata=_LATER)
 
     def __post_init__(self):
         if self.class_name not in CLASS_IDS or self.class_name in PARTICIPANT_CLASSES + ("sky",):
@@ -289,6 +293,12 @@ class StaticItem:
         _coerce(self, "material", Material)
         object.__setattr__(self, "xyz", _vec(self.xyz, 3, "background xyz"))
         object.__setattr__(self, "yaw_deg", float(self.yaw_deg))
+        if self.bend is not None:
+            from .bend import Bend
+            b = Bend(*_vec(self.bend, 3, "background bend (x_end, radius, side)"))
+            if self.shape.kind not in ("slab", "box"):
+                raise ValueError(f"background bend: only slab and box items bend, not {self.shape.kind!r}")
+            object.__setattr__(self, "bend", b.to_tuple())
 
     @property
     def world_from_item(self) -> np.ndarray:

@@ -33,6 +33,7 @@ import numpy as np
 
 from .scene import (CameraSpec, Lighting, Material, Rig, Scene, SceneObject, Shape, StaticItem,
                     Trajectory, Waypoint)
+from .bend import Bend, BentPath
 from .drive import body_angles, manoeuvre
 from .rigs import paper_cameras, preset_cameras
 from .textures import LANE_M, N_LANES, PARKING_M, ROAD_TILE_M, ROAD_WIDTH_M
@@ -352,6 +353,51 @@ def _place_object(ob: SceneObject, f) -> SceneObject:
     return dataclasses.replace(ob, trajectory=Trajectory(tuple(wps)))
 
 
+#: the main street's approach to the crossing curves in this share of towns, with a radius
+#: drawn from this range (m), ending this far before the crossing's sidewalks (m)
+CURVE_SHARE, CURVE_RADIUS_M, CURVE_END_M = 0.5, (80.0, 300.0), 15.0
+
+
+def _curve(seed: int, x_int: float, curve: bool | None) -> Bend | None:
+    """The bend of the main street's approach (:class:`.bend.Bend`; None: straight), drawn from its
+    own generator ``default_rng((seed, 19))`` (the town's other draws are those of a town without
+    it): in :data:`CURVE_SHARE` of towns (``curve`` True / False: always / never) the street before
+    ``x_int - (HALF_ROAD + SIDEWALK_M) - CURVE_END_M`` is an arc curving left or right."""
+    r = np.random.default_rng((int(seed), 19))
+    drawn, radius, side = r.random() < CURVE_SHARE, _r(r.uniform(*CURVE_RADIUS_M), 1), float(r.choice([-1.0, 1.0]))
+    if not (drawn if curve is None else curve):
+        return None
+    return Bend(_r(x_int - HALF_ROAD - SIDEWALK_M - CURVE_END_M, 2), radius, side)
+
+
+def _bent(thing, bend: Bend, times):
+    """A thing of the main street (a static item or an object, laid out in its straight frame)
+    on the bent street: roads and sidewalks bend (``StaticItem.bend``), other items move to the
+    warped place and heading, objects too at every frame time (their waypoints, one per frame).
+    Things wholly at or after ``bend.x_end`` are returned as they are."""
+    if isinstance(thing, StaticItem):
+        if thing.class_name in ("road", "sidewalk") and thing.shape.kind in ("slab", "box"):
+            reach = abs(thing.shape.size[0] * np.cos(np.deg2rad(thing.yaw_deg))) / 2 + \
+                abs(thing.shape.size[1] * np.sin(np.deg2rad(thing.yaw_deg))) / 2
+            return dataclasses.replace(thing, bend=bend.to_tuple()) if thing.xyz[0] - reach < bend.x_end else thing
+        if thing.xyz[0] >= bend.x_end:
+            return thing
+        xyz, yaw = bend.place(thing.xyz, thing.yaw_deg)
+        return dataclasses.replace(thing, xyz=tuple(_r(v, 4) for v in xyz), yaw_deg=_r(yaw, 3))
+    traj = thing.trajectory
+    t0, t1 = traj.waypoints[0].t, traj.waypoints[-1].t
+    ts = sorted({float(t) for t in times if t0 <= t <= t1} | {t0, t1})
+    if all(traj.pose(t)[0, 3] >= bend.x_end for t in ts) and all(w.xyz[0] >= bend.x_end for w in traj.waypoints):
+        return thing
+    wps = []
+    for t in ts:
+        pose = traj.pose(t)
+        yaw = float(np.degrees(np.arctan2(pose[1, 0], pose[0, 0])))
+        xyz, yaw = bend.place(pose[:3, 3], yaw)
+        wps.append(Waypoint(t, tuple(_r(v, 4) for v in xyz), _r(yaw, 3)))
+    return dataclasses.replace(thing, trajectory=Trajectory(tuple(wps)))
+
+
 def _inside(xy: np.ndarray, box) -> np.ndarray:
     x0, y0, x1, y1 = box
     return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
@@ -459,14 +505,19 @@ DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1
 
 def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int | None = None,
                height: int | None = None, hfov_deg: float = 90.0, density: float = 0.7,
-               rig: str = "paper", manoeuvre_kind: str | None = None, camera_model: dict | None = None) -> Scene:
+               rig: str = "paper", manoeuvre_kind: str | None = None, camera_model: dict | None = None,
+               curve: bool | None = None) -> Scene:
     """The town of ``seed`` (see the module docstring); ``density`` scales the traffic.
     ``rig`` names a rig preset (:mod:`.rigs`); ``width`` x ``height`` resize its cameras (default:
     480x270 for ``paper``, the preset's own size otherwise); ``hfov_deg`` is the ``paper`` rig's.
     ``manoeuvre_kind`` forces the ego's manoeuvre (:data:`.drive.MANOEUVRES`; default: drawn).
     ``camera_model`` sets every camera's RGB camera model (:mod:`.camera_model`; default: none).
+    ``curve`` forces (True) or forbids (False) the curve of the main street's approach (default:
+    drawn, :func:`_curve`).
 
-    The steps below draw from one generator in a fixed order; reordering them changes every scene."""
+    The steps below draw from one generator in a fixed order; reordering them changes every scene.
+    The curve draws from a second one, so a town without it is the town of the same seed before
+    curves existed."""
     rng = np.random.default_rng(int(seed))
     t1 = (n_frames - 1) / frame_rate_hz
     times = np.arange(n_frames) / frame_rate_hz
@@ -475,7 +526,10 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
     x_int = _r(rng.uniform(45.0, 70.0), 1)
     kind = str(rng.choice(["cruise", "cruise", "stop", "left", "right"])) if manoeuvre_kind is None \
         else manoeuvre_kind
+    bend = _curve(seed, x_int, curve)
     drive, t_off = _ego_drive(rng, kind, x_int, t1, frame_rate_hz)
+    if bend is not None:
+        drive = dataclasses.replace(drive, path=BentPath(drive.path, bend))
     rig_traj = _ego_trajectory(rng, drive, t_off, n_frames, frame_rate_hz)
     ego_xy = np.array([w.xyz[:2] for w in rig_traj.waypoints])
     main_green = kind != "stop"
@@ -486,41 +540,45 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
     cross = _to_world(x_int, 90.0)
     main_gap = [(x_int - walk - 1.0, x_int + walk + 1.0)]
     cross_gap = [(-walk - 1.0, walk + 1.0)]
-    background = _ground(rng, X_MIN, X_MAX, (), [(x_int - HALF_ROAD, x_int + HALF_ROAD)])
+    # the main street's things are laid out straight, then bent with its approach (``curved``)
+    curved = (lambda things: things) if bend is None else (lambda things: [_bent(t, bend, times) for t in things])
+    background = curved(_ground(rng, X_MIN, X_MAX, (), [(x_int - HALF_ROAD, x_int + HALF_ROAD)]))
     background += [_place_item(b, cross) for b in _ground(rng, -120.0, 140.0, [(-HALF_ROAD, HALF_ROAD)],
                                                            [(-walk, walk)])]
-    background += _buildings(rng, X_MIN, X_MAX, main_gap, district)
+    background += curved(_buildings(rng, X_MIN, X_MAX, main_gap, district))
     background += [_place_item(b, cross) for b in _buildings(rng, -120.0, 140.0, cross_gap, district)]
-    background += _street_furniture(rng, X_MIN, X_MAX, main_gap, district)
+    background += curved(_street_furniture(rng, X_MIN, X_MAX, main_gap, district))
     background += [_place_item(b, cross) for b in _street_furniture(rng, -120.0, 140.0, cross_gap, district)]
     background.append(StaticItem("terrain", Shape("slab", (600.0, 600.0, 0.5)),
                                  Material("grass", (0.9, 0.95, 0.85), 0, (4.0, 4.0)), (50.0, 0.0, -0.05)))
-    background += _crossing(x_cw)
+    background += curved(_crossing(x_cw))
     # traffic: the red street's vehicles stay out of the crossing (a queue waits at its stop line)
     main = _moving_traffic(rng, ids, X_MIN, X_MAX, t1, density, district["heavy"])
+    oncoming = {o.instance_id for o in main if o.trajectory.waypoints[0].yaw_deg == 180.0}
+    main = curved(main)
     side = [_place_object(o, cross) for o in _moving_traffic(rng, ids, -120.0, 140.0, t1, density, district["heavy"])]
     if main_green:
         side = [o for o in side if _keep(o, times, ego_xy, [box], 6.0)]
-        main = [o for o in main if _keep(o, times, ego_xy, [box] if kind == "left" and o.trajectory.waypoints[0].yaw_deg
-                                        == 180.0 else [], 6.0)]
+        main = [o for o in main if _keep(o, times, ego_xy, [box] if kind == "left" and o.instance_id in oncoming
+                                         else [], 6.0)]
         queue = [_place_object(o, cross) for o in _queue(rng, ids, -walk - 1.5, LANES_FORWARD, t1)]
         queue += [_place_object(o, _to_world(x_int, -90.0)) for o in _queue(rng, ids, -walk - 1.5, LANES_FORWARD, t1)]
     else:
         main = [o for o in main if _keep(o, times, ego_xy, [box], 6.0)]
         side = [o for o in side if _keep(o, times, ego_xy, [], 6.0)]
-        queue = [o for o in _queue(rng, ids, x_cw - 2.5, LANES_FORWARD[:1], t1)]
+        queue = curved(_queue(rng, ids, x_cw - 2.5, LANES_FORWARD[:1], t1))
         queue += [_place_object(o, _to_world(x_int, 180.0)) for o in _queue(rng, ids, -walk - 1.5, LANES_FORWARD, t1)]
     queue = [o for o in queue if _keep(o, times, ego_xy, [], 4.0)]
     standing = [_positions(q, times[:1]) for q in queue]
     objects = [o for o in main + side if all(_keep(o, times, xy, [], 3.0) for xy in standing)] + queue
-    parked = _parked_cars(rng, ids, -40.0, 120.0, [(x_cw - 6.0, x_int + walk + 4.0)], t1, density)
+    parked = curved(_parked_cars(rng, ids, -40.0, 120.0, [(x_cw - 6.0, x_int + walk + 4.0)], t1, density))
     parked += [_place_object(o, cross) for o in _parked_cars(rng, ids, -90.0, 110.0, [(-walk - 4.0, walk + 4.0)],
                                                                  t1, density)]
     objects += [o for o in parked if _keep(o, times, ego_xy, [], 2.5)]
-    people = _sidewalk_pedestrians(rng, ids, -30.0, 110.0, t1, density)
+    people = curved(_sidewalk_pedestrians(rng, ids, -30.0, 110.0, t1, density))
     people += [_place_object(o, cross) for o in _sidewalk_pedestrians(rng, ids, -80.0, 100.0, t1, density)]
-    people += _crossing_pedestrians(rng, ids, None if main_green else x_cw, -20.0, x_int - walk, t1, density)
-    people += _riders(rng, ids, -10.0, 70.0, t1)
+    people += curved(_crossing_pedestrians(rng, ids, None if main_green else x_cw, -20.0, x_int - walk, t1, density))
+    people += curved(_riders(rng, ids, -10.0, 70.0, t1))
     objects += [o for o in people if _keep(o, times, ego_xy, [], 3.0)]
     if kind != "stop" and rng.random() < 0.5:       # a car ahead in the ego's lane, driving as it does
         lead = _lead_car(rng, ids, drive, t_off, n_frames, frame_rate_hz, float(rng.uniform(9.0, 25.0)))
