@@ -55,8 +55,11 @@ defaults, so that files written before them read, hash and render as before: a w
 OpenCV convention; they replace ``hfov_deg``) and ``rgb_supersampling`` (1: one sample per
 pixel; 2..4: the RGB picture anti-aliased from s x s samples per pixel), the rig's ``preset``
 (null; ``paper`` or ``kitti``, see :mod:`.rigs`), the lighting's ``sun_color`` ([1, 1, 1]),
-``shadows`` (0; 1: the sun casts shadows), ``fog_density`` (0 per metre) and ``fog_color``.
-Shadows, fog and supersampling change the RGB pictures only, never a ground-truth pass.
+``shadows`` (0; 1: the sun casts shadows), ``fog_density`` (0 per metre) and ``fog_color``, a
+camera's ``exposure_ev``, ``vignetting`` and ``noise`` (0: no camera model, :mod:`.camera_model`),
+a background item's ``bend`` (null; ``[x_end, radius, side]``: a slab or box bent with a curved
+street, :mod:`.bend`). Shadows, fog, supersampling and the camera model change the RGB pictures
+only, never a ground-truth pass.
 
 Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
 objects must be traffic participants, background items must not. An object exists from its first
