@@ -1,6 +1,6 @@
 """Pictures of the town's looks for the README (issue 19): sun shadows, fog, dusk, a turn at an
-intersection with its flow, and the optional camera model, each through the ``kitti`` rig's front
-camera (1242x375).
+intersection with its flow, the optional camera model and a curved street, each through the
+``kitti`` rig's front camera (1242x375).
 
     python examples/realism_pictures.py docs/images      # about a minute on 2 cores
 
@@ -25,7 +25,8 @@ PICTURES = {"shadows": (29, "clear: the sun casts shadows"),
             "fog": (12, "fog from depth"),
             "dusk": (20, "dusk: low orange sun, long shadows"),
             "turn": (4, "a right turn at the crossing (frame t and its flow)"),
-            "camera": (29, "the same, through a camera model (exposure, vignetting, noise)")}
+            "camera": (29, "the same, through a camera model (exposure, vignetting, noise)"),
+            "curve": (233, "a curved street (radius 115 m, to the right)")}
 #: the camera model of the picture ``camera`` (render-sequence --exposure 0.5 --vignetting 0.6 --noise 0.03)
 CAMERA_MODEL = {"exposure_ev": 0.5, "vignetting": 0.6, "noise": 0.03}
 
