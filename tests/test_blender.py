@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from asdflow_gt.blender.capture import interior_mask
 from asdflow_gt.blender.runner import blender_python
 from asdflow_gt.capture import DirectoryCapture
 from asdflow_gt.cli import main
@@ -50,18 +51,16 @@ def captured(tmp_path_factory, kind: str, rgb_samples: int):
     return blend, cap, samples
 
 
-def interior(instance: np.ndarray) -> np.ndarray:
-    """Pixels "inside one surface": the 3x3 neighbourhood inside the image and of one instance
-    (written here, apart from the library's own mask)."""
-    H, W = instance.shape
-    out = np.zeros(instance.shape, bool)
-    c = instance[1:-1, 1:-1]
-    same = np.ones_like(c, bool)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            same &= instance[1 + dy:H - 1 + dy, 1 + dx:W - 1 + dx] == c
-    out[1:-1, 1:-1] = same
-    return out
+def test_interior_mask_keeps_pixels_whose_3x3_neighbourhood_is_one_instance():
+    inst = np.zeros((6, 7), np.uint32)
+    inst[2:5, 3:6] = 4                       # a 3x3 object: of it only its centre is inside
+    expected = np.array([[0, 0, 0, 0, 0, 0, 0],
+                         [0, 1, 0, 0, 0, 0, 0],  # background: away from the border and the object
+                         [0, 1, 0, 0, 0, 0, 0],
+                         [0, 1, 0, 0, 1, 0, 0],
+                         [0, 1, 0, 0, 0, 0, 0],
+                         [0, 0, 0, 0, 0, 0, 0]], bool)
+    assert np.array_equal(interior_mask(inst), expected)
 
 
 @pytest.fixture(scope="module")
@@ -142,7 +141,7 @@ def test_standard_flow_equals_blenders_vector_pass(street):
         theirs = np.dstack([chans[f"{s.direction}.u"], chans[f"{s.direction}.v"]])
         cf = DirectoryCapture(cap).camera_frame(s.frame, "Front")
         inst = cf.instance
-        inside = interior(inst) & (cf.depth > 0) & (s.channels["full.valid"] > 0)
+        inside = interior_mask(inst) & (cf.depth > 0) & (s.channels["full.valid"] > 0)
         err = np.linalg.norm(s.flow("full") - theirs, axis=2)[inside]
         assert inside.sum() > 40000
         assert np.mean(err <= 1e-3) >= 0.99, (p, np.quantile(err, 0.99))
@@ -362,7 +361,7 @@ def test_bending_person_and_spinning_wheels_carry_next_and_prev(nonrigid):
             assert (od.prev_points is not None) == (s.frame != frames[0])
         chans, _, _ = read_channels(cap / "frames" / s.frame / "Front" / "blender.exr")
         theirs = np.dstack([chans[f"{s.direction}.u"], chans[f"{s.direction}.v"]])
-        inside = interior(cf.instance) & (cf.instance > 0) & (s.channels["full.valid"] > 0)
+        inside = interior_mask(cf.instance) & (cf.instance > 0) & (s.channels["full.valid"] > 0)
         err = np.linalg.norm(s.flow("full") - theirs, axis=2)
         within.append(err[inside])
         # the rigid motion of the pose alone, at the same pixels

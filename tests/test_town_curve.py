@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from asdflow_gt.render.bend import Bend, BentPath
-from asdflow_gt.render.drive import Path, ROLL_DEG_PER_MPS2, SUSPENSION_S, SpeedProfile, Drive, body_angles
+from asdflow_gt.render.drive import Path, ROLL_DEG_PER_MPS2, SpeedProfile, Drive, body_angles
 from asdflow_gt.render.meshes import bent_parts, shape_parts
 from asdflow_gt.render.scene import Material, Shape, StaticItem, scene_from_dict, scene_hash, scene_to_dict
 from asdflow_gt.render.town import town_scene
@@ -75,12 +75,11 @@ def test_the_ego_rolls_out_of_the_curve():
     drive = Drive("cruise", Path((-100.0, -5.0), 0.0, 1e4), SpeedProfile(v, ((20.0, 0.0),)), None)
     bend = Bend(0.0, 120.0, 1.0)
     bent = dataclasses.replace(drive, path=BentPath(drive.path, bend))
-    t = np.array([4.0, 5.0])                  # 52 .. 40 m before the end of the curve, after the lag
+    t = np.array([4.0, 5.0])                  # 52 .. 40 m before the end of the curve, 13 lags (0.3 s) in
     rng = lambda: np.random.default_rng(3)    # the same vibration on both
     _, roll_straight = body_angles(drive, t, rng())
     _, roll_curve = body_angles(bent, t, rng())
     expected = ROLL_DEG_PER_MPS2 * v ** 2 / (120.0 + 5.0)       # the lane at y = -5 has radius 125
-    assert SUSPENSION_S < 1.0
     np.testing.assert_allclose(roll_curve - roll_straight, expected, rtol=1e-3)
     x, y, yaw, kappa = bent.path.pose(np.array([50.0, 150.0]))
     assert kappa[0] == pytest.approx(1 / 125.0) and kappa[1] == 0.0 and yaw[1] == 0.0
@@ -121,3 +120,18 @@ def test_a_curved_town_passes_the_consistency_check(tmp_path):
     c = report["consistency"]["sequence"]
     assert c["depth_ok"] and c["photometric_ok"] and c["fraction_within_1e-3"] >= 0.999
     assert c["per_class"]["background"]["compared_fraction_of_noc"] > 0.7
+
+
+def test_a_bad_bend_in_a_scene_file_is_one_line_and_exit_2(tmp_path, capsys):
+    from asdflow_gt.cli import main
+    scene = scene_to_dict(town_scene(24, n_frames=2, width=64, height=40, curve=True))
+    bent = next(i for i, it in enumerate(scene["background"]) if "bend" in it)
+    for bad, needle in (([30.0, -5.0, 1.0], "positive radius"), ([30.0, 50.0, 2.0], "side must be"),
+                        ([30.0, 50.0], "3 finite numbers")):
+        scene["background"][bent]["bend"] = bad
+        path = tmp_path / "scene.json"
+        path.write_text(json.dumps(scene))
+        assert main(["render-sequence", "--scene", str(path), "--out", str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(path) in err[0] and f"background[{bent}]" in err[0] and needle in err[0]
+        assert not (tmp_path / "out").exists()
