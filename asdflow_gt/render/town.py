@@ -373,7 +373,8 @@ def _curve(seed: int, x_int: float, curve: bool | None) -> Bend | None:
 def _bent(thing, bend: Bend, times):
     """A thing of the main street (a static item or an object, laid out in its straight frame)
     on the bent street: roads and sidewalks bend (``StaticItem.bend``), other items move to the
-    warped place and heading, objects too at every frame time (their waypoints, one per frame).
+    warped place and heading, moving objects too at every frame time (their waypoints, one per
+    frame; an object that keeps still keeps its waypoints).
     Things wholly at or after ``bend.x_end`` are returned as they are."""
     if isinstance(thing, StaticItem):
         if thing.class_name in ("road", "sidewalk") and thing.shape.kind in ("slab", "box"):
@@ -386,7 +387,8 @@ def _bent(thing, bend: Bend, times):
         return dataclasses.replace(thing, xyz=tuple(_r(v, 4) for v in xyz), yaw_deg=_r(yaw, 3))
     traj = thing.trajectory
     t0, t1 = traj.waypoints[0].t, traj.waypoints[-1].t
-    ts = sorted({float(t) for t in times if t0 <= t <= t1} | {t0, t1})
+    still = len({(w.xyz, w.yaw_deg) for w in traj.waypoints}) == 1      # parked, standing: its own waypoints
+    ts = [w.t for w in traj.waypoints] if still else sorted({float(t) for t in times if t0 <= t <= t1} | {t0, t1})
     if all(traj.pose(t)[0, 3] >= bend.x_end for t in ts) and all(w.xyz[0] >= bend.x_end for w in traj.waypoints):
         return thing
     wps = []
