@@ -179,6 +179,39 @@ def test_realism_report(tmp_path):
     kl = lambda a: np.sum(a[a > 0] * np.log(a[a > 0] / m[a > 0]))
     assert doc["js_nats"]["real_2015_vs_2012"]["direction"] == pytest.approx(0.5 * kl(p) + 0.5 * kl(q), abs=1e-4)
     assert 0 < doc["js_nats"]["town_vs_kitti"]["direction"] < np.log(2)
+    # above the lidar's view: KITTI's share of valid pixels there, recomputed from the files
+    ab = doc["above_view"]
+    assert ab["rows"] == 136 and len(ab["kitti_images"]) == 6
+    for year in ("2012", "2015"):
+        valid = [read_kitti_flow(p)[1] for p in gt[year]]
+        share = sum(int(v[:136].sum()) for v in valid) / sum(int(v.sum()) for v in valid)
+        assert ab["valid_share"][f"kitti_{year}"] == pytest.approx(share, abs=1e-4) and share < 0.02
+    assert 0 < ab["valid_share"]["town"] < 1 and 0 < ab["surface_share"]["town"] < 1
+    assert ab["surface_share"]["kitti_images_at_least"] > 0.5      # KITTI's pictures: mostly facades and trees there
+    assert "Above the lidar's view" in (tmp_path / "r" / "realism.md").read_text()
+
+
+def test_above_view_rows_are_those_more_than_3_degrees_up():
+    from asdflow_gt.stats.realism import KITTI_K, above_view_rows
+    elevation = np.degrees(np.arctan((KITTI_K[1, 2] - np.arange(375)) / KITTI_K[1, 1]))
+    assert above_view_rows(KITTI_K) == int(np.count_nonzero(elevation > 3.0)) == 136
+    assert above_view_rows(KITTI_K, 0.0) == 173 and above_view_rows(KITTI_K, 89.0) == 0
+
+
+def test_sky_mask_finds_smooth_bright_sky_from_the_top_only():
+    from asdflow_gt.stats.realism import sky_mask
+    rng = np.random.default_rng(3)
+    img = np.zeros((120, 160, 3), np.uint8)
+    img[:50] = (110, 150, 225)                                   # blue sky
+    img[:50, :, 2] -= np.linspace(0, 20, 50).astype(np.uint8)[:, None]     # a smooth gradient
+    img[50:] = rng.integers(40, 200, (70, 160, 3))               # texture: a facade, trees
+    img[70:110, 40:100] = 240                                    # smooth and white, not touching the top
+    sky = sky_mask(img)
+    assert sky[:40].all() and not sky[50:].any()
+    img[:50, :, 2] = 100                                         # grey, not blue, under 200: not sky
+    assert not sky_mask(img).any()
+    with pytest.raises(ValueError, match="RGB"):
+        sky_mask(img[..., 0])
 
 
 def test_rgb_looks_leave_every_ground_truth_pass_alone():

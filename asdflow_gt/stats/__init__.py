@@ -19,14 +19,16 @@ from .histograms import (DIRECTION_BINS, DUDX_BINS, DUDY_BINS, FLOW_BINS, MAGNIT
                          OURS, SOURCES, Bins, FlowStats, Histogram, OcclusionStats, StatsAccumulator)
 from .kitti import accumulate_kitti, kitti_flow_files
 from .plots import plot_report
-from .realism import (HISTOGRAMS, REALISM_FORMAT, TARGETS, kitti_ground_truth, realism_report, realism_table,
-                      town_flow_stats)
+from .realism import (ABOVE_VIEW_DEG, HISTOGRAMS, KITTI_K, LIDAR_ELEVATION_DEG, LIDAR_HEIGHT_M, REALISM_FORMAT,
+                      TARGETS, above_view_rows, kitti_ground_truth, kitti_images, lidar_field_of_view, realism_report,
+                      realism_table, sky_mask, town_flow_stats)
 from .run import STATS_FORMAT, report, run_stats
 from .samples import accumulate_samples, sample_stats
 
-__all__ = ["Bins", "DIRECTION_BINS", "DUDX_BINS", "DUDY_BINS", "FLOW_BINS", "FlowStats", "HISTOGRAMS", "Histogram",
-           "MAGNITUDE_BINS", "OCCLUDED_FRACTION_BINS", "OURS", "OcclusionStats", "REALISM_FORMAT", "SOURCES",
-           "STATS_FORMAT", "StatsAccumulator", "TARGETS", "accumulate_kitti", "accumulate_samples", "distances",
-           "js_divergence", "kitti_distances", "kitti_flow_files", "kitti_ground_truth", "plot_report",
-           "realism_report", "realism_table", "report", "run_stats", "sample_stats", "town_flow_stats",
+__all__ = ["ABOVE_VIEW_DEG", "Bins", "DIRECTION_BINS", "DUDX_BINS", "DUDY_BINS", "FLOW_BINS", "FlowStats", "HISTOGRAMS", "Histogram",
+           "KITTI_K", "LIDAR_ELEVATION_DEG", "LIDAR_HEIGHT_M", "MAGNITUDE_BINS", "OCCLUDED_FRACTION_BINS", "OURS", "OcclusionStats", "REALISM_FORMAT", "SOURCES",
+           "STATS_FORMAT", "StatsAccumulator", "TARGETS", "above_view_rows", "accumulate_kitti", "accumulate_samples", "distances",
+           "js_divergence", "kitti_distances", "kitti_flow_files", "kitti_ground_truth", "kitti_images", "lidar_field_of_view",
+           "plot_report",
+           "realism_report", "realism_table", "report", "run_stats", "sample_stats", "sky_mask", "town_flow_stats",
            "wasserstein"]

@@ -19,6 +19,14 @@ that KITTI's Velodyne (1.73 m above the road, -24.9 .. +2 degrees elevation) cou
 (:func:`lidar_field_of_view`). KITTI's ground truth comes from that lidar, so it has no flow above
 about 2 degrees; ours is dense. The row shows how much of the distance is that difference.
 
+And what is above the lidar's view (``above_view`` in ``realism.json``; :func:`above_view_rows`): the
+image rows more than :data:`ABOVE_VIEW_DEG` above the optical axis (KITTI's K: rows 0 .. 135 of
+375). For each source, the share of its valid flow pixels that lie there (ours and both KITTI
+years); for the world itself, the share of those rows' pixels that show a surface rather than sky:
+ours from the depth, KITTI's from its left colour images under the external folder
+(:func:`kitti_images`) with a crude sky detector (:func:`sky_mask`), which also takes smooth white
+facades for sky, so its figure for KITTI is a lower bound.
+
 Writes ``realism.json`` (``asdflow-realism/1``: the table, the counts, the sources and the
 settings; byte-identical on a rerun), ``timings.json`` (seconds in all and per sequence),
 ``realism.md`` (the table) and ``fig4.png`` / ``histograms.png`` (log histograms of
@@ -37,8 +45,9 @@ from ..io import staged_output, write_json
 from .compare import js_divergence
 from .histograms import FLOW_BINS, FlowStats
 
-__all__ = ["HISTOGRAMS", "LIDAR_ELEVATION_DEG", "LIDAR_HEIGHT_M", "REALISM_FORMAT", "TARGETS", "kitti_ground_truth",
-           "lidar_field_of_view", "realism_report", "realism_table", "town_flow_stats"]
+__all__ = ["ABOVE_VIEW_DEG", "HISTOGRAMS", "KITTI_K", "LIDAR_ELEVATION_DEG", "LIDAR_HEIGHT_M", "REALISM_FORMAT",
+           "TARGETS", "above_view_rows", "kitti_ground_truth", "kitti_images", "lidar_field_of_view", "realism_report",
+           "realism_table", "sky_mask", "town_flow_stats"]
 
 log = logging.getLogger(__name__)
 
@@ -63,13 +72,74 @@ def kitti_ground_truth(external) -> dict[str, list[Path]]:
     return found
 
 
-def _kitti_stats(paths) -> FlowStats:
+def kitti_images(external) -> list[Path]:
+    """The KITTI left colour images (first frames, 375 rows) under ``external``: ``image_2/*_10.png``
+    of any folder, and the devkits' ``OpticalFlowToolkit/frame1.png`` and ``motion-rcnn_devkit/image.png``;
+    sorted, possibly none."""
+    root = Path(external)
+    kitti = root / "kitti" if (root / "kitti").is_dir() else root
+    found = sorted(kitti.glob("**/image_2/*_10.png")) + sorted(
+        p for p in (kitti / "OpticalFlowToolkit" / "frame1.png", kitti / "motion-rcnn_devkit" / "image.png")
+        if p.is_file())
+    return found
+
+
+#: KITTI 2015's left colour camera (the ``kitti`` rig preset): fx = fy = 721.5, principal point (609.6, 172.9)
+KITTI_K = np.array([[721.5, 0.0, 609.6], [0.0, 721.5, 172.9], [0.0, 0.0, 1.0]])
+#: "above the lidar's view": more than this many degrees above the optical axis (the Velodyne's
+#: +2 degrees, plus what KITTI gains by accumulating scans while it drives: its ground truth has
+#: under 2 % of its valid pixels above this line)
+ABOVE_VIEW_DEG = 3.0
+
+
+def above_view_rows(K: np.ndarray, deg: float = ABOVE_VIEW_DEG) -> int:
+    """How many top image rows (row v's centre at v, the optical axis horizontal) look more than
+    ``deg`` degrees above the optical axis: the rows v < cy - fy tan(deg). 136 for :data:`KITTI_K`."""
+    return max(0, int(np.ceil(K[1, 2] - K[1, 1] * np.tan(np.radians(deg)))))
+
+
+def sky_mask(rgb: np.ndarray) -> np.ndarray:
+    """(H, W) bool: a crude sky detector for daylight RGB (H, W, 3) uint8 images: bright (blue, or
+    grey above 200) and smooth (standard deviation of grey under 5 over 15x15 pixels), opened by
+    5x5, and connected to the top three rows. It also takes smooth white facades for sky (never
+    the reverse, in the KITTI images we have), so ``1 - mean`` is a lower bound of what is not sky."""
+    import cv2
+    img = np.asarray(rgb)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"expected (H, W, 3) RGB, got {img.shape}")
+    r, g, b = (img[..., k].astype(np.int32) for k in range(3))
+    grey = (0.299 * r + 0.587 * g + 0.114 * b).astype(np.float32)
+    mean = cv2.blur(grey, (15, 15))
+    std = np.sqrt(np.maximum(cv2.blur(grey * grey, (15, 15)) - mean * mean, 0.0))
+    bright = ((b > r + 25) & (b > g + 5) & (b > 120)) | (grey > 200)
+    cand = cv2.morphologyEx(((std < 5) & bright).astype(np.uint8), cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
+    _, labels = cv2.connectedComponents(cand)
+    top = np.unique(labels[:3][cand[:3] > 0])
+    return np.isin(labels, top[top > 0])
+
+
+def _kitti_stats(paths) -> tuple[FlowStats, int]:
+    """The flow statistics of KITTI ground-truth files, and how many of their valid pixels are
+    above the lidar's view (:func:`above_view_rows`)."""
     from ..dataset.kitti import read_kitti_flow
-    fs = FlowStats()
+    fs, above = FlowStats(), 0
+    rows = above_view_rows(KITTI_K)
     for p in paths:
         flow, valid = read_kitti_flow(p)
         fs.add(flow[..., 0], flow[..., 1], valid)
-    return fs
+        above += int(np.count_nonzero(valid[:rows]))
+    return fs, above
+
+
+def _kitti_surface_above_view(paths) -> tuple[int, int]:
+    """(pixels of the KITTI images ``paths`` above the lidar's view, those of them not sky by :func:`sky_mask`)."""
+    from ..io.files import read_png
+    rows = above_view_rows(KITTI_K)
+    n = surface = 0
+    for p in paths:
+        top = ~sky_mask(read_png(p))[:rows]
+        n, surface = n + top.size, surface + int(np.count_nonzero(top))
+    return n, surface
 
 
 #: KITTI's Velodyne HDL-64E: 1.73 m above the road, sees from -24.9 to +2.0 degrees elevation
@@ -108,6 +178,7 @@ def _sequence_stats(seed: int, frames: int, town: dict) -> tuple[FlowStats, dict
     rendered = render_capture(scene)
     fs, lidar = FlowStats(), FlowStats()
     n = 0
+    above = {"pixels": 0, "surface": 0, "valid": 0}
     for s in compute_samples(rendered.capture, sample_pairs(rendered.capture, ["front"], None, "forward")):
         ch = s.channels
         fs.add(ch["full.u"], ch["full.v"], ch["full.valid"])
@@ -115,14 +186,20 @@ def _sequence_stats(seed: int, frames: int, town: dict) -> tuple[FlowStats, dict
         wc = scene.world_from_camera("front", int(s.frame))
         seen = lidar_field_of_view(cf.depth, cf.intrinsics.K, wc)
         lidar.add(ch["full.u"], ch["full.v"], ch["full.valid"].astype(bool) & seen)
+        rows = above_view_rows(cf.intrinsics.K)
+        above["pixels"] += int(cf.depth[:rows].size)
+        above["surface"] += int(np.count_nonzero(cf.depth[:rows] > 0))
+        above["valid"] += int(np.count_nonzero(ch["full.valid"][:rows]))
         n += 1
-    return (fs, lidar), {"seed": seed, "samples": n, "seconds": round(time.perf_counter() - t, 2)}
+    return (fs, lidar, above), {"seed": seed, "samples": n, "seconds": round(time.perf_counter() - t, 2)}
 
 
 def town_flow_stats(seeds, frames: int, *, n_jobs: int = 1, town: dict | None = None) -> tuple:
     """Standard-flow statistics of the town sequences of ``seeds`` (see the module doc), counted in
     ``n_jobs`` joblib workers (exact sums: the same counts for any ``n_jobs``): ``(all valid pixels,
-    those within the lidar's field of view, [{seed, samples, seconds} per sequence])``."""
+    those within the lidar's field of view, {pixels, surface, valid}: counts of the first frames'
+    pixels above the lidar's view (:func:`above_view_rows`), of those with a surface and of those
+    with valid flow, [{seed, samples, seconds} per sequence])``."""
     town = dict(town or {})
     if n_jobs == 1:
         parts = [_sequence_stats(s, frames, town) for s in seeds]
@@ -130,9 +207,11 @@ def town_flow_stats(seeds, frames: int, *, n_jobs: int = 1, town: dict | None = 
         from joblib import Parallel, delayed
         parts = Parallel(n_jobs=n_jobs)(delayed(_sequence_stats)(s, frames, town) for s in seeds)
     total, lidar = FlowStats(), FlowStats()
-    for (fs, ls), _ in parts:
+    above = {"pixels": 0, "surface": 0, "valid": 0}
+    for (fs, ls, ab), _ in parts:
         total, lidar = total.merge(fs), lidar.merge(ls)
-    return total, lidar, [info for _, info in parts]
+        above = {k: above[k] + ab[k] for k in above}
+    return total, lidar, above, [info for _, info in parts]
 
 
 def _js_row(a: FlowStats, b: FlowStats) -> dict:
@@ -147,9 +226,12 @@ def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0
         raise InputError(f"need at least 1 sequence of 2 frames, got {sequences} of {frames}")
     gt = kitti_ground_truth(external)
     t = time.perf_counter()
-    k12, k15 = _kitti_stats(gt["2012"]), _kitti_stats(gt["2015"])
+    (k12, k12_above), (k15, k15_above) = _kitti_stats(gt["2012"]), _kitti_stats(gt["2015"])
     kitti = k12.merge(k15)
-    ours, ours_lidar, per_sequence = town_flow_stats(range(seed0, seed0 + sequences), frames, n_jobs=n_jobs, town=town)
+    images = kitti_images(external)
+    image_pixels, image_surface = _kitti_surface_above_view(images)
+    ours, ours_lidar, above, per_sequence = town_flow_stats(range(seed0, seed0 + sequences), frames, n_jobs=n_jobs,
+                                                            town=town)
     seconds = time.perf_counter() - t
     rows = {"real_2015_vs_2012": _js_row(k15, k12), "town_vs_kitti": _js_row(ours, kitti),
             "town_vs_kitti_2015": _js_row(ours, k15), "town_vs_kitti_2012": _js_row(ours, k12),
@@ -163,6 +245,13 @@ def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0
                             "kitti_2012": k12.pixels, "kitti_2015": k15.pixels},
            "js_nats": rows, "targets": dict(TARGETS),
            "meets_targets": {h: rows["town_vs_kitti"][h] <= TARGETS[h] for h in HISTOGRAMS},
+           "above_view": {"elevation_deg": ABOVE_VIEW_DEG, "rows": above_view_rows(KITTI_K),
+                          "valid_share": {"town": _share(above["valid"], ours.pixels),
+                                          "kitti_2012": _share(k12_above, k12.pixels),
+                                          "kitti_2015": _share(k15_above, k15.pixels)},
+                          "surface_share": {"town": _share(above["surface"], above["pixels"]),
+                                            "kitti_images_at_least": _share(image_surface, image_pixels)},
+                          "kitti_images": [str(Path(p).relative_to(Path(external))) for p in images]},
            "samples_per_sequence": {str(p["seed"]): p["samples"] for p in per_sequence},
            "counts": {name: {h: fs.hist[h].cells.tolist() for h in HISTOGRAMS}
                       for name, fs in (("town", ours), ("kitti_2012", k12), ("kitti_2015", k15))}}
@@ -173,6 +262,10 @@ def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0
         _plots(stage, {"town (kitti rig, front)": ours, "KITTI 2015": k15, "KITTI 2012": k12})
     log.info("realism: %s -> %s", rows["town_vs_kitti"], out)
     return {**doc, "seconds": round(seconds, 1), "per_sequence": per_sequence}
+
+
+def _share(part: int, whole: int) -> float | None:
+    return round(part / whole, 4) if whole else None
 
 
 def realism_table(doc: dict) -> str:
@@ -191,7 +284,20 @@ def realism_table(doc: dict) -> str:
             + line("the same vs KITTI 2012 only", rows["town_vs_kitti_2012"])
             + "| target (issue 19) | " + " | ".join(f"<= {doc['targets'][h]}" for h in HISTOGRAMS) + " |\n"
             + line("diagnostic, not the measure: the town's pixels a Velodyne at 1.73 m could see "
-                   "(<= +2 deg elevation) vs all KITTI", rows["diagnostic_town_in_lidar_view_vs_kitti"]))
+                   "(<= +2 deg elevation) vs all KITTI", rows["diagnostic_town_in_lidar_view_vs_kitti"])
+            + _above_view_table(doc["above_view"]))
+
+
+def _above_view_table(ab: dict) -> str:
+    """The second table: what is above the lidar's view, in the flow and in the pictures."""
+    pct = lambda x: "n/a" if x is None else f"{100 * x:.1f} %"
+    n = len(ab["kitti_images"])
+    return (f"\nAbove the lidar's view (image rows 0 .. {ab['rows'] - 1}: more than {ab['elevation_deg']:g} deg "
+            "above the optical axis)\n\n| | town | KITTI 2012 | KITTI 2015 |\n|---|---|---|---|\n"
+            f"| share of the valid flow pixels there | {pct(ab['valid_share']['town'])} | "
+            f"{pct(ab['valid_share']['kitti_2012'])} | {pct(ab['valid_share']['kitti_2015'])} |\n"
+            f"| share of the pixels there that show a surface, not sky | {pct(ab['surface_share']['town'])} | | "
+            + (f"at least {pct(ab['surface_share']['kitti_images_at_least'])} ({n} images) |\n" if n else "no images |\n"))
 
 
 def _plots(out: Path, sources: dict) -> None:
