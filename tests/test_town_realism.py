@@ -207,7 +207,8 @@ def test_sky_mask_finds_smooth_bright_sky_from_the_top_only():
     img[50:] = rng.integers(40, 200, (70, 160, 3))               # texture: a facade, trees
     img[70:110, 40:100] = 240                                    # smooth and white, not touching the top
     sky = sky_mask(img)
-    assert sky[:40].all() and not sky[50:].any()
+    assert sky[:50].all()                                        # to its edge (the window's fringe grown back)
+    assert not sky[58:].any() and sky[50:58].mean() < 0.2        # at most 8 px into bright texture pixels
     img[:50, :, 2] = 100                                         # grey, not blue, under 200: not sky
     assert not sky_mask(img).any()
     with pytest.raises(ValueError, match="RGB"):

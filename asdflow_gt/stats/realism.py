@@ -24,8 +24,8 @@ image rows more than :data:`ABOVE_VIEW_DEG` above the optical axis (KITTI's K: r
 375). For each source, the share of its valid flow pixels that lie there (ours and both KITTI
 years); for the world itself, the share of those rows' pixels that show a surface rather than sky:
 ours from the depth, KITTI's from its left colour images under the external folder
-(:func:`kitti_images`) with a crude sky detector (:func:`sky_mask`), which also takes smooth white
-facades for sky, so its figure for KITTI is a lower bound.
+(:func:`kitti_images`) with a crude sky detector (:func:`sky_mask`), which takes large smooth white
+facades for sky and misses only small holes of sky in crowns, so its figure for KITTI errs low.
 
 Writes ``realism.json`` (``asdflow-realism/1``: the table, the counts, the sources and the
 settings; byte-identical on a rerun), ``timings.json`` (seconds in all and per sequence),
@@ -101,8 +101,10 @@ def above_view_rows(K: np.ndarray, deg: float = ABOVE_VIEW_DEG) -> int:
 def sky_mask(rgb: np.ndarray) -> np.ndarray:
     """(H, W) bool: a crude sky detector for daylight RGB (H, W, 3) uint8 images: bright (blue, or
     grey above 200) and smooth (standard deviation of grey under 5 over 15x15 pixels), opened by
-    5x5, and connected to the top three rows. It also takes smooth white facades for sky (never
-    the reverse, in the KITTI images we have), so ``1 - mean`` is a lower bound of what is not sky."""
+    5x5, connected to the top three rows, then grown by 8 pixels into bright pixels (the fringe the
+    window misses at edges). In the KITTI pictures we have (checked by eye) it takes large smooth
+    white facades for sky and misses only small holes of sky in tree crowns, so ``1 - mean`` errs
+    low as a measure of what is not sky."""
     import cv2
     img = np.asarray(rgb)
     if img.ndim != 3 or img.shape[2] != 3:
@@ -115,7 +117,10 @@ def sky_mask(rgb: np.ndarray) -> np.ndarray:
     cand = cv2.morphologyEx(((std < 5) & bright).astype(np.uint8), cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
     _, labels = cv2.connectedComponents(cand)
     top = np.unique(labels[:3][cand[:3] > 0])
-    return np.isin(labels, top[top > 0])
+    sky = np.isin(labels, top[top > 0])
+    # the window's own reach: grow into bright pixels next to it (the sky's fringe at edges)
+    near = cv2.dilate(sky.astype(np.uint8), np.ones((17, 17), np.uint8)) > 0
+    return sky | (near & bright)
 
 
 def _kitti_stats(paths) -> tuple[FlowStats, int]:
