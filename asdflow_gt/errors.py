@@ -45,6 +45,17 @@ class InputError(ValueError):
         return f"{self.path}: {text}" if self.path else text
 
 
+def require_dir(path, what: str):
+    """``Path(path)`` if it is a directory; else :class:`InputError` naming it: "``what`` directory
+    is missing", or "is a file, not a ``what`` directory"."""
+    from pathlib import Path
+    path = Path(path)
+    if not path.is_dir():
+        raise InputError(f"is a file, not a {what} directory" if path.exists() else f"{what} directory is missing",
+                         path)
+    return path
+
+
 class LevelOverflowError(InputError):
     """More occlusion levels than the sample format holds, with the overflow policy 'error'."""
 
@@ -54,4 +65,4 @@ class WorkerError(RuntimeError):
     rerun resumes it. The CLI prints the message and exits with code 1."""
 
 
-__all__ = ["InputError", "LevelOverflowError", "Suggestion", "WorkerError"]
+__all__ = ["InputError", "LevelOverflowError", "Suggestion", "WorkerError", "require_dir"]

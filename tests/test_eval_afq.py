@@ -223,8 +223,25 @@ def test_bad_arrays_are_errors():
         frame_sums({0: flow(), 1: flow()}, {1: np.ones((2, 2))}, {0: flow()}, {})
     with pytest.raises(ValueError, match="differ in shape"):
         frame_sums({1: flow()}, {1: block(0, 1, 0, 1)}, {1: np.zeros((2, 2, 2), np.float32)}, {})
-    with pytest.raises(ValueError, match="beyond M7"):
+    with pytest.raises(ValueError, match="beyond M0 .. M7"):
         frame_sums({8: flow()}, {8: block(0, 1, 0, 1)}, {}, {})
+    one = ({1: flow()}, {1: block(0, 1, 0, 1)})
+    for pred_flows, pred_masks in (({8: flow()}, {}), ({}, {9: block(0, 1, 0, 1)}),
+                                   (np.zeros((9, H, W, 2), np.float32), None), ({-1: flow()}, {})):
+        with pytest.raises(ValueError, match="predicted .* beyond M0 .. M7"):    # the prediction's levels too
+            frame_sums(*one, pred_flows, pred_masks)
+    with pytest.raises(ValueError, match="float32 or float64"):               # float16 cannot hold 0.05 px
+        frame_sums(*one, {1: flow().astype(np.float16)}, {1: block(0, 1, 0, 1)})
+    bad = flow().astype(np.float32)
+    bad[0, 0, 1] = np.nan
+    with pytest.raises(ValueError, match="predicted flow of level 1: 1 non-finite"):
+        frame_sums(*one, {1: bad}, {1: block(0, 1, 0, 1)})
+    with pytest.raises(ValueError, match="ground-truth standard flow: 1 non-finite"):
+        frame_sums(*one, {}, {}, gt_full=bad, pred_full=flow())
+    mask = block(0, 1, 0, 1).astype(np.float32)
+    mask[1, 1] = np.inf
+    with pytest.raises(ValueError, match="predicted mask of level 1: 1 non-finite"):
+        frame_sums(*one, {1: flow()}, {1: mask})
 
 
 def test_level_sums_of_full_arrays_equal_frame_sums():

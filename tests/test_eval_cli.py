@@ -178,6 +178,11 @@ def test_bad_arguments(data, tmp_path, capsys):
     assert main(["baseline", "mean", "--data", str(data), "--out", str(tmp_path / "x"),
                  "--masks", str(tmp_path / "nomasks")]) == 2
     assert "mask directory is missing" in capsys.readouterr().err
+    a_file = tmp_path / "pred.flow.exr"
+    a_file.write_bytes(b"")
+    assert main(["evaluate", "--gt", str(data), "--pred", str(a_file)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith(f"{a_file}: is a file, not a prediction directory")
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, require_dir
 from ..io.exr import read_channels
 from ..geometry import pixel_grid, range_to_z
 from ..io.jsonio import read_json
@@ -66,9 +66,7 @@ class DirectoryCapture:
     """A capture on disk, read lazily frame by frame (``CaptureSource``)."""
 
     def __init__(self, root):
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise InputError("capture directory is missing", self.root)
+        self.root = require_dir(root, "capture")
         path = self.root / "capture.json"
         raw = read_json(path)
         if not isinstance(raw, dict):
@@ -146,8 +144,7 @@ class DirectoryCapture:
                              self.root / "capture.json")
         cam = self.info.cameras[camera]
         d = self.frame_dir(frame) / camera
-        if not d.is_dir():
-            raise InputError("camera directory is missing", d)
+        require_dir(d, "camera")
         depth, _, _ = self._depth(d / "depth.exr", cam, crop_ok=False)
         background, _, _ = self._depth(d / "background.exr", cam, crop_ok=False)
         instance = _read_png(d / "instance.png", cam.shape, kinds=("uint16",))

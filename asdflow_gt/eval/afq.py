@@ -90,9 +90,13 @@ class LevelSums:
 
 
 def _check_flow(name: str, a) -> np.ndarray:
+    """``a`` as an (H, W, 2) float32 or float64 flow, every value finite (float16 cannot hold a flow
+    to the metric's 0.05 px: at 64 px its step is 0.06 px)."""
     a = np.asarray(a)
-    if a.ndim != 3 or a.shape[2] != 2 or not np.issubdtype(a.dtype, np.floating):
-        raise ValueError(f"{name}: expected (H, W, 2) float flow, got {a.shape} {a.dtype}")
+    if a.ndim != 3 or a.shape[2] != 2 or a.dtype not in (np.float32, np.float64):
+        raise ValueError(f"{name}: expected (H, W, 2) float32 or float64 flow, got {a.shape} {a.dtype}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: {int(np.count_nonzero(~np.isfinite(a)))} non-finite values")
     return a
 
 
@@ -100,6 +104,8 @@ def _check_mask(name: str, a, shape) -> np.ndarray:
     a = np.asarray(a)
     if a.shape != shape:
         raise ValueError(f"{name}: expected an {shape} mask, got {a.shape} {a.dtype}")
+    if np.issubdtype(a.dtype, np.floating) and not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: {int(np.count_nonzero(~np.isfinite(a)))} non-finite values")
     return a
 
 
@@ -155,13 +161,16 @@ def level_sums(errors: np.ndarray, region: np.ndarray, *, protocol: str = "refer
     return _pixel_sums(np.asarray(errors, np.float64)[region], protocol=protocol, tp=tp, fp=fp, fn=fn)
 
 
-def _as_levels(x) -> dict:
-    """``{level: array}`` of a dict, or of a stacked array whose first axis is the level."""
+def _as_levels(x, what: str) -> dict:
+    """``{level: array}`` of a dict, or of a stacked array whose first axis is the level; every
+    level in 0 .. M7 (``what`` names the argument in the error)."""
     if x is None:
         return {}
-    if isinstance(x, dict):
-        return {int(k): v for k, v in x.items()}
-    return {n: a for n, a in enumerate(np.asarray(x))}
+    levels = {int(k): v for k, v in x.items()} if isinstance(x, dict) else dict(enumerate(np.asarray(x)))
+    beyond = sorted(n for n in levels if not 0 <= n < NUM_LEVELS)
+    if beyond:
+        raise ValueError(f"{what}: levels {beyond} are beyond M0 .. M{NUM_LEVELS - 1}")
+    return levels
 
 
 def _level_flows(n: int, gf: dict, pf: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -240,12 +249,13 @@ def frame_sums(gt_flows, gt_masks, pred_flows, pred_masks=None, *, gt_full=None,
     Raises
     ------
     ValueError
-        A flow that is not (H, W, 2) float, a mask of another shape, a level beyond M7, a ground-truth
-        mask without a ground-truth flow, an unknown protocol.
+        A flow that is not (H, W, 2) float32 or float64, a mask of another shape, a non-finite flow
+        or float mask value, a level beyond M7 in any argument, a ground-truth mask without a
+        ground-truth flow, an unknown protocol.
     """
     check_protocol(protocol)
-    gf, gm = _as_levels(gt_flows), _as_levels(gt_masks)
-    pf, pm = _as_levels(pred_flows), _as_levels(pred_masks)
+    gf, gm = _as_levels(gt_flows, "ground-truth flows"), _as_levels(gt_masks, "ground-truth masks")
+    pf, pm = _as_levels(pred_flows, "predicted flows"), _as_levels(pred_masks, "predicted masks")
     out = {}
     for n in sorted(set(gf) | set(gm)):
         g, p = _level_flows(n, gf, pf)

@@ -28,7 +28,7 @@ from typing import Iterable
 import numpy as np
 from scipy import ndimage
 
-from ..errors import InputError
+from ..errors import InputError, require_dir
 from ..sample import Sample
 from .report import write_report
 from .predictions import Prediction, prediction_path, read_prediction, write_prediction
@@ -180,8 +180,8 @@ def run_baseline(samples: Iterable[Sample], out, method: str, *, masks_root=None
     error nothing changes). ``data`` only names the data set in errors."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
-    if masks_root is not None and not Path(masks_root).is_dir():
-        raise InputError("mask directory is missing", masks_root)
+    if masks_root is not None:
+        require_dir(masks_root, "mask")
     out = Path(out)
     _check_out(out)
     with staged_replacement(out, "prediction folder") as tmp:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, require_dir
 from ..io.exr import read_channels, write_channels
 from ..io import atomic_path
 from ..schema import DIRECTION_INFIX, DIRECTIONS, NUM_LEVELS, check_direction
@@ -62,9 +62,7 @@ def prediction_path(root, key: str, direction: str = "forward") -> Path:
 def find_predictions(root, direction: str = "forward") -> dict:
     """``{key: path}`` of every ``direction`` prediction under ``root``, sorted by key."""
     suffix = _suffix(direction)
-    root = Path(root)
-    if not root.is_dir():
-        raise InputError("prediction directory is missing", root)
+    root = require_dir(root, "prediction")
     found = {}
     for p in root.rglob(f"*{suffix}"):
         backward = p.name.endswith(FILE_ENDS["backward"])
