@@ -47,7 +47,7 @@ def sample_pairs(source: CaptureSource, cameras=None, frames: str | None = None,
     cams = list(info.cameras) if not cameras else list(cameras)
     for c in cams:
         if c not in info.cameras:
-            raise InputError(f"unknown camera {c!r}; the capture has {', '.join(info.cameras)}")
+            raise InputError(f"names unknown camera {c!r}; the capture has {', '.join(info.cameras)}", param="cameras")
     idx = list(parse_frames(frames, len(info.frames)))
     if len(idx) < 2:
         raise InputError(f"{frames!r} selects {len(idx)} of the capture's {len(info.frames)} frames; a sample "

@@ -12,6 +12,7 @@ import pytest
 
 from asdflow_gt.cli import main
 from asdflow_gt.io.exr import read_channels, write_channels
+from asdflow_gt.errors import InputError
 
 
 @pytest.fixture
@@ -86,7 +87,8 @@ def test_reflection_is_rejected(tmp_path, cap, capsys):
     m[:3, 0] *= -1
     poses["world_from_camera"]["front"] = m.tolist()
     p.write_text(json.dumps(poses))
-    expect_error(capsys, run(cap, tmp_path / "out"), "world_from_camera.front", "determinant")
+    err = expect_error(capsys, run(cap, tmp_path / "out"), "world_from_camera.front: rotation determinant")
+    assert err.count("world_from_camera") == 1, err
 
 
 def test_shape_mismatch(tmp_path, cap, capsys):
@@ -105,11 +107,27 @@ def test_missing_capture(tmp_path, capsys):
     expect_error(capsys, run(tmp_path / "nope", tmp_path / "out"), "nope", "missing")
 
 
-def test_truncated_exr(tmp_path, cap, capsys):
-    p = cap / "frames/000000/front/depth.exr"
-    data = p.read_bytes()
-    p.write_bytes(data[: len(data) // 2])
-    expect_error(capsys, run(cap, tmp_path / "out"), str(p), "truncated")
+@pytest.mark.parametrize("cut", [0.02, 0.1, 0.5, 0.98])
+def test_truncated_exr(tmp_path, cap, capsys, cut):
+    for p in (cap / "frames/000000/front/depth.exr", next((cap / "frames/000000/front/objects").glob("*.exr"))):
+        data = p.read_bytes()
+        p.write_bytes(data[: int(len(data) * cut)])
+        err = expect_error(capsys, run(cap, tmp_path / "out"), str(p), "cannot read EXR", "truncated or not an EXR?")
+        assert len(err.strip().splitlines()) == 1 and err.count(str(p)) == 1, err
+        assert not (tmp_path / "out").exists()
+        p.write_bytes(data)
+
+
+@pytest.mark.parametrize("cut", [0.05, 0.5, 0.999])
+def test_a_truncated_exr_is_never_read_as_empty(tmp_path, cut):
+    """OpenEXR gives a file cut after its header no parts at all (no error): both readers say so."""
+    from asdflow_gt.io.exr import read_parts
+    p = tmp_path / "a.exr"
+    write_channels(p, {"Z": np.ones((12, 16), np.float32), "id": np.ones((12, 16), np.uint32)})
+    p.write_bytes(p.read_bytes()[: int(p.stat().st_size * cut)])
+    for read in (read_channels, read_parts):
+        with pytest.raises(InputError, match="cannot read EXR .*truncated or not an EXR"):
+            read(p)
 
 
 def test_instance_pixel_outside_amodal_mask(tmp_path, cap, capsys):
@@ -137,7 +155,7 @@ def test_bad_capture_json(tmp_path, cap, capsys):
 
 
 def test_unknown_camera_and_bad_frames(tmp_path, cap, capsys):
-    expect_error(capsys, main(["from-capture", str(cap), "--out", str(tmp_path), "--cameras", "left"]), "unknown camera 'left'")
+    expect_error(capsys, main(["from-capture", str(cap), "--out", str(tmp_path), "--cameras", "left"]), "--cameras names unknown camera 'left'")
     expect_error(capsys, main(["from-capture", str(cap), "--out", str(tmp_path), "--frames", "x:y"]), "--frames")
 
 
@@ -147,6 +165,14 @@ def test_overflow_policy_from_the_cli(tmp_path, cap, capsys):
     assert meta["levels"] == [0, 1, 2]
     assert sorted(d["instance_id"] for d in meta["dropped_objects"]) == [12, 13]
     assert "2 dropped" in capsys.readouterr().out
+    # verify judges the drops against the levels the samples were made with, not M7
+    assert main(["verify", str(tmp_path / "drop")]) == 0
+    capsys.readouterr()
+    mp = tmp_path / "drop/analytic_0000/front/000000.meta.json"
+    meta["generator"]["options"]["levels"] = 8                  # as if M3 .. M7 had been there to keep them
+    mp.write_text(json.dumps(meta))
+    assert main(["verify", str(tmp_path / "drop")]) == 1
+    assert "object 12 dropped at level 3, which the sample has (levels: M0 .. M7)" in capsys.readouterr().out
     rc = run(cap, tmp_path / "err", "--levels", "3", "--overflow", "error")
     err = expect_error(capsys, rc, "object 12 lands at occlusion level 3",
                        "sequence analytic_0000, camera front, frame 000000 -> 000001 (forward)")

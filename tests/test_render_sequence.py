@@ -122,7 +122,7 @@ def test_hand_written_scene_renders(tmp_path):
     (["--scene", "BAD"], "not valid YAML"),
     (["--seed", "1", "--scene", "BAD"], "not both"),
     (["--resolution", "640by480"], "WIDTHxHEIGHT"),
-    (["--cameras", "front,roof", "--frames", "2"], "unknown camera 'roof'"),
+    (["--cameras", "front,roof", "--frames", "2"], "--cameras names unknown camera 'roof'"),
     (["--cameras", ",", "--frames", "2"], "--cameras needs comma-separated camera names"),
     (["--seed", "-1", "--frames", "2"], "--seed"),
 ])

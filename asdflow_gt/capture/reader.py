@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import InputError, require_dir
 from ..io.exr import read_channels
-from ..geometry import pixel_grid, range_to_z
+from ..geometry import check_pose, pixel_grid, range_to_z
 from ..io.jsonio import read_json
 from ..io.files import read_png
 from .records import CAPTURE_FORMAT, MOTION_CHANNELS, CameraFrame, CaptureInfo, FramePoses, Intrinsics, ObjectDepth, ObjectPose
@@ -105,11 +105,11 @@ class DirectoryCapture:
         try:
             cams = {}
             for name, m in _mapping(raw["world_from_camera"], "key 'world_from_camera'").items():
+                where = f"world_from_camera.{name}"
                 try:
-                    cams[name] = np.asarray(m, dtype=np.float64)
-                    FramePoses({name: cams[name]}, {})
-                except (TypeError, ValueError) as exc:
-                    raise ValueError(f"key world_from_camera.{name}: {exc}") from None
+                    cams[name] = check_pose(np.asarray(m, dtype=np.float64), where)
+                except (TypeError, ValueError) as exc:       # check_pose's own errors name ``where``
+                    raise ValueError(str(exc) if str(exc).startswith(where) else f"{where}: {exc}") from None
             objs = {}
             for oid, o in _mapping(raw.get("objects", {}), "key 'objects'").items():
                 try:

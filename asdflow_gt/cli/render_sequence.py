@@ -94,6 +94,10 @@ def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, cap
     else:
         size = {"width": res[0], "height": res[1]} if res else {}
         scene = town_scene(seed or 0, **({"n_frames": frames} if frames else {}), **size, rig=rig or "paper")
+    rig_names = [c.name for c in scene.rig.cameras]
+    for c in cams or ():
+        if c not in rig_names:
+            raise InputError(f"--cameras names unknown camera {c!r}; the rig has {', '.join(rig_names)}")
     try:
         model = {k: v for k, v in (("exposure_ev", exposure), ("vignetting", vignetting), ("noise", noise))
                  if v is not None}

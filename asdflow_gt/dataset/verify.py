@@ -296,8 +296,9 @@ def _check_levels(meta: dict) -> list[str]:
     """The stratification rule of the spec from meta's graph: with the edges ``occlusion_edges``
     minus ``broken_cycle_edges`` (plus ``implied_edges``, in samples written before the greedy
     cycle rule; without that key the broken edges must be the greedy rule's), an object's level is 1 without occluders,
-    else 1 + the highest level of its occluders; objects beyond the last level are listed in
-    ``dropped_objects`` (with that level) and have no level; broken edges are edges found."""
+    else 1 + the highest level of its occluders; objects beyond the last level kept (M7, or the
+    ``levels`` of the generator's options: ``--levels``) are listed in ``dropped_objects`` (with
+    that level) and have no level; broken edges are edges found."""
     out = []
     objects = [o for o in meta.get("objects", []) if "instance_id" in o]
     if "occlusion_edges" not in meta:
@@ -316,6 +317,8 @@ def _check_levels(meta: dict) -> list[str]:
             out.append(f"broken_cycle_edges {sorted(broken)[:5]} differ from the greedy cycle rule's "
                        f"{sorted(want)[:5]}")
     dropped = {int(d["instance_id"]): int(d["level"]) for d in meta.get("dropped_objects", [])}
+    # the levels kept when it was made (``--levels``, in the generator's options), M7 if not said
+    limit = int(((meta.get("generator") or {}).get("options") or {}).get("levels") or NUM_LEVELS)
     level = {}
     for o in objects:
         oid = int(o["instance_id"])
@@ -341,8 +344,10 @@ def _check_levels(meta: dict) -> list[str]:
         if lv != want:
             what = "dropped at level" if oid in dropped else "at level"
             out.append(f"object {oid} {what} {lv}, but its occluders {sorted(occ)} put it at level {want}")
-        if oid in dropped and lv < NUM_LEVELS:
-            out.append(f"object {oid} dropped at level {lv}, which the format has")
+        if oid in dropped and lv < limit:
+            out.append(f"object {oid} dropped at level {lv}, which the sample has (levels: M0 .. M{limit - 1})")
+        if oid not in dropped and lv >= limit:
+            out.append(f"object {oid} at level {lv}, beyond the sample's M{limit - 1}")
     return out
 
 

@@ -156,11 +156,15 @@ def _open(path: Path, stream):
             f = OpenEXR.File(str(path) if stream is None else stream, separate_channels=True)
             parts = [(p.name() if len(f.parts) > 1 else None, p.header,
                       {n: np.asarray(c.pixels) for n, c in p.channels.items()}) for p in f.parts]
-            return parts
+            if parts:
+                return parts
+            # a file cut after its magic number: OpenEXR gives no parts at all rather than an error
+            error, library = None, _first_line(native(), path)
         except Exception as exc:  # OpenEXR raises plain Exceptions for truncated/corrupt files
             error = exc
             library = _first_line(native(), path)
-    detail = library or f"{error.__class__.__name__}: {error}"
+    detail = library or ("no readable part" if error is None else f"{error.__class__.__name__}: {error}")
+    detail = detail.replace(f"'{path}'", "the file").replace(str(path), "the file")
     raise InputError(f"cannot read EXR ({detail}); truncated or not an EXR?", path) from None
 
 
