@@ -135,6 +135,7 @@ demo-data: $(STAMP)
 	$(VENV)/bin/asdflow-gt pack out/demo/samples --out out/demo/data --shard-size 1MB
 	$(VENV)/bin/asdflow-gt verify out/demo/data
 	$(VENV)/bin/asdflow-gt export out/demo/data --format kitti --out out/demo/export/kitti
+	$(VENV)/bin/asdflow-gt export out/demo/data --format sintel --out out/demo/export/sintel
 	$(VENV)/bin/asdflow-gt export out/demo/data --format flo --out out/demo/export/flo
 	$(VENV)/bin/asdflow-gt export out/demo/data --format asd --out out/demo/export/asd
 	$(VENV)/bin/asdflow-gt show out/demo/data town_0000/front/000000 --out out/demo/pictures/show_front_000000.png

@@ -214,3 +214,27 @@ def test_nothing_to_verify_or_pack_is_an_error(tmp_path, capsys):
     assert "no samples" in capsys.readouterr().out
     assert main(["pack", str(tmp_path / "empty"), "--out", str(tmp_path / "data")]) == 2
     assert not (tmp_path / "data").exists()
+
+
+def test_frames_must_be_8_bit_rgb_and_none_missing(tmp_path):
+    """A camera whose frames have images needs every one (rgb.png, or the rgb1.png before it at a
+    sequence end), and each an 8-bit RGB PNG: readers would convert others silently."""
+    import cv2
+    from dataset_helpers import add_rgb
+    data = add_rgb(make_samples(tmp_path / "s"))
+    pack(data, tmp_path / "shards")
+    assert verify(data).ok and verify(tmp_path / "shards").ok
+    cam = data / "analytic_0000" / "front"
+    frames = sorted(p.name.split(".")[0] for p in cam.glob("*.rgb.png"))
+    assert len(frames) >= 2 and list(cam.glob("*.rgb1.png"))       # the last frame's image is an rgb1.png
+    grey = cam / f"{frames[0]}.rgb.png"
+    cv2.imwrite(str(grey), cv2.imread(str(grey), cv2.IMREAD_GRAYSCALE).astype(np.uint16) * 257)
+    (cam / f"{frames[1]}.rgb.png").unlink()
+    for d in (data, tmp_path / "shards2"):
+        if d != data:
+            pack(data, d)
+        r = verify(d)
+        msgs = [p.line() for p in r.problems]
+        assert len(msgs) == 2, msgs
+        assert any(f"{frames[0]}" in m and "rgb.png is 16-bit grey, the format's frames are 8-bit RGB" in m for m in msgs)
+        assert any(f"analytic_0000/front: frames ['{frames[1]}'] have no image" in m for m in msgs)

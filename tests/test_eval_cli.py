@@ -274,3 +274,27 @@ def test_baseline_output_is_complete_or_absent(data, tmp_path, capsys):
     assert main(["baseline", "near-boundary", "--data", str(data), "--out", str(out)]) == 0
     assert list(find_predictions(out)) == keys
     assert json.loads((out / "baseline.json").read_text())["method"] == "near-boundary"
+
+
+def test_commands_on_backward_only_data_say_so_in_one_line(both, tmp_path, capsys):
+    """Every command that reads forward samples, given backward ones only: one stderr line that
+    says what the data holds (and the option that reads it, where the command has one); the
+    reader's own warning of it is not a second line."""
+    import shutil
+    data = tmp_path / "bw"
+    shutil.copytree(both, data)
+    for p in list(data.rglob("*")):
+        if p.is_file() and (p.name.endswith(".flow.exr") or p.name.endswith(".meta.json")) and "backward" not in p.name:
+            p.unlink()
+    n = sum(1 for _ in data.rglob("*.backward.flow.exr"))
+    cases = [(["export", str(data), "--format", "flo", "--out", str(tmp_path / "e")], "export reads forward samples only"),
+             (["stats", str(data), "--out", str(tmp_path / "s")], "(--direction backward reads them)"),
+             (["baseline", "mean", "--data", str(data), "--out", str(tmp_path / "b")], "(--direction backward reads them)"),
+             (["track", str(data), "--out", str(tmp_path / "t")], "track reads forward samples only"),
+             (["evaluate", "--gt", str(data), "--pred", str(data)], "evaluate them with --direction backward")]
+    for argv, hint in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1, err
+        assert f"{data}: no forward" in err[0] and f"it holds {n} backward sample(s)" in err[0] and hint in err[0], err
+    assert not any((tmp_path / d).exists() for d in "esbt")

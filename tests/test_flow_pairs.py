@@ -139,3 +139,19 @@ def test_render_sequence_max_flow_reaches_its_pictures(tmp_path):
                         "--resolution", "64x48", "--out", str(tmp_path / "x"), "--max-flow", "-3"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--max-flow" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_show_draws_a_forward_sample_mid_sequence_with_frame_t_plus_1(rendered, tmp_path, monkeypatch):
+    """Frame t+1 of a forward sample that is not the last is the next key's rgb.png, as FlowPairs
+    and the exports pair them."""
+    import asdflow_gt.cli.show as show_cli
+    from asdflow_gt.cli import main
+    from asdflow_gt.viz import write_picture
+    pairs = FlowPairs(rendered / "data", "forward")
+    key = pairs.keys[0]
+    assert DataSet(rendered / "data").get(key, "forward")[0].rgb1 is None      # not stored with the sample
+    drawn = []
+    monkeypatch.setattr(show_cli, "write_picture", lambda s, out, **kw: (drawn.append(s), write_picture(s, out, **kw))[1])
+    assert main(["show", str(rendered / "data"), key, "--out", str(tmp_path / "f.png")]) == 0
+    item = pairs[0]
+    assert np.array_equal(drawn[0].rgb, item["img1"]) and np.array_equal(drawn[0].rgb1, item["img2"])

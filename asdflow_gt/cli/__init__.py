@@ -63,7 +63,19 @@ def _flag_namer(argv):
     return flags.get
 
 
+def _drop_no_samples_hint(record) -> bool:
+    """A logging filter: a command that finds no samples of a direction stops with one line that
+    says what the data holds (:func:`asdflow_gt.dataset.reader.no_samples_error`); the reader's
+    own warning of it would be a second line."""
+    from ..dataset.reader import NO_SAMPLES_HINT
+    return not getattr(record, NO_SAMPLES_HINT, False)
+
+
 def main(argv=None) -> int:
+    import logging
+    reader_log = logging.getLogger("asdflow_gt.dataset.reader")
+    if _drop_no_samples_hint not in reader_log.filters:
+        reader_log.addFilter(_drop_no_samples_hint)
     try:
         rv = cli.main(args=argv, prog_name="asdflow-gt", standalone_mode=False)
         if isinstance(rv, int) and not isinstance(rv, bool):   # ctx.exit(n) comes back as n

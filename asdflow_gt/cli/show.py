@@ -35,14 +35,16 @@ def show(target, out, direction, max_flow):
         if not samples:
             raise InputError(f"key {target[1]!r} has no {direction} sample", target[0])
         sample = samples[0]
-        if sample.direction == "backward":          # its frames: t+1 (its pixels) and t
+        if sample.direction == "backward" or sample.rgb1 is None:
+            # both frames, as FlowPairs pairs them: a forward sample's t+1 is the next key's
+            # rgb.png; a backward one's are t+1 (its pixels) and t
             from ..dataset.pairs import FlowPairs
             try:
-                pairs = FlowPairs(target[0], "backward")
+                pairs = FlowPairs(target[0], sample.direction)
                 item = pairs[pairs.keys.index(target[1])]
                 sample = dataclasses.replace(sample, rgb=item["img1"], rgb1=item["img2"])
             except InputError:
-                pass                                  # no RGB: the picture has no frame panels
+                pass                                  # no RGB: the picture has only what the sample has
     else:
         raise click.UsageError("give SAMPLE_FILE or DATA KEY")
     path = write_picture(sample, Path(out), max_flow=max_flow)

@@ -8,7 +8,7 @@ import click
 from ..dataset import iter_samples
 from ..dataset.reader import count_samples
 from ..tracking.degrade import DegradeOptions
-from ..tracking.run import TrackOptions, track_samples, write_report
+from ..tracking.run import NoSamplesToTrack, TrackOptions, track_samples, write_report
 from .progress import progress_bar
 
 __all__ = ["track"]
@@ -51,6 +51,10 @@ def track(data, out, degrade, seed, p_drop, spurious_rate, max_radius, min_iou, 
     try:
         report = track_samples(iter_samples(data), options=opts, pictures=pictures,
                                progress=(lambda n: update(n, total)) if total else None)
+    except NoSamplesToTrack:
+        from ..dataset.reader import no_samples_error
+        raise no_samples_error(data, "forward", "no forward samples to track", param=None,
+                               reads="track reads forward samples only") from None
     finally:
         close()
     write_report(report, out)

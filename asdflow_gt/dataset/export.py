@@ -281,7 +281,9 @@ def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "err
         else:
             counts = _asd(samples, tmp, progress, split, missing_rgb)
         if counts["samples"] == 0:
-            raise InputError("no forward samples to export", data)
+            from .reader import no_samples_error
+            raise no_samples_error(data, "forward", "no forward samples to export", param=None,
+                                   reads="export reads forward samples only")
         report = ExportReport(fmt, str(out), counts)
         write_json(tmp / REPORT, {"format": fmt, "counts": counts})
     return report

@@ -51,9 +51,36 @@ def iter_samples(data, direction: str = "forward") -> Iterator[Sample]:
     if n == 0 and len(dirs) == 1:
         other = "backward" if dirs[0] == "forward" else "forward"
         have = layout.count((other,))
-        if have:
+        if have:      # a command that stops on "no samples" says this itself (no_samples_error)
             log.warning("%s: no %s samples; it holds %d %s sample(s) (direction=%r reads them)",
-                        layout.path, dirs[0], have, other, other)
+                        layout.path, dirs[0], have, other, other, extra={NO_SAMPLES_HINT: True})
+
+
+#: the attribute of :func:`iter_samples`' "no samples of this direction" warning record
+NO_SAMPLES_HINT = "asdflow_no_samples_hint"
+
+
+def no_samples_error(data, direction: str, problem: str, *, param: str | None = "direction",
+                     reads: str = "") -> InputError:
+    """The :class:`InputError` (naming ``data``) of a command that found no ``direction`` samples:
+    ``problem``, and where ``data`` holds samples of the other direction how many, with a
+    suggestion of ``param`` (the caller's direction parameter) = the other direction, or, for a
+    caller without one (``param=None``), ``reads`` (what it reads instead: "export reads forward
+    samples only")."""
+    from ..errors import Suggestion
+    other = {"forward": "backward", "backward": "forward"}.get(direction)
+    n_other = 0
+    if other is not None:
+        try:
+            n_other = count_samples(data, other)
+        except (InputError, OSError):
+            n_other = 0
+    if not n_other:
+        return InputError(problem, data)
+    text = f"{problem}; it holds {n_other} {other} sample(s)"
+    if param is None:
+        return InputError(f"{text}{'; ' + reads if reads else ''}", data)
+    return InputError(text, data, suggestion=Suggestion(param, other, "reads them"))
 
 
 def count_samples(data, direction: str = "forward") -> int:
@@ -175,4 +202,5 @@ class DataSet:
         return self.get(self.keys[i])
 
 
-__all__ = ["DataSet", "count_samples", "decode_entry", "iter_records", "iter_samples", "to_record"]
+__all__ = ["DataSet", "NO_SAMPLES_HINT", "count_samples", "decode_entry", "iter_records", "iter_samples",
+           "no_samples_error", "to_record"]

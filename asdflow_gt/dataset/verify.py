@@ -351,8 +351,52 @@ def _check_levels(meta: dict) -> list[str]:
     return out
 
 
+_PNG_COLOUR = {0: "grey", 2: "RGB", 3: "palette", 4: "grey + alpha", 6: "RGBA"}
+
+
+def png_kind(data: bytes) -> str | None:
+    """What a PNG's header says it holds ("8-bit RGB", "16-bit grey", ...), or None for bytes that
+    are not a PNG (the decoder says more about those)."""
+    if len(data) < 26 or data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR":
+        return None
+    return f"{data[24]}-bit {_PNG_COLOUR.get(data[25], f'colour type {data[25]}')}"
+
+
+def _check_rgb_members(members: dict) -> list[str]:
+    """The format's frames are 8-bit RGB PNGs; readers would convert others silently."""
+    out = []
+    for ext in ("rgb.png", "rgb1.png"):
+        kind = png_kind(members[ext]) if ext in members else None
+        if kind is not None and kind != "8-bit RGB":
+            out.append(f"{ext} is {kind}, the format's frames are 8-bit RGB")
+    return out
+
+
+def _check_rgb_runs(report: VerifyReport, with_rgb: dict) -> None:
+    """Where some frames of a sequence's camera have an image, every frame needs one (it is frame t
+    of its sample and frame t+1 of the one before): its rgb.png, or the rgb1.png of the key before."""
+    for (seq, cam), frames in sorted(with_rgb.items()):
+        order = sorted(frames)
+        if not any(rgb for rgb, _ in frames.values()):
+            continue
+        # a frame's image is its rgb.png, or the rgb1.png of the frame before (a sequence end)
+        lacking = [f for i, f in enumerate(order)
+                   if not frames[f][0] and not (i > 0 and frames[order[i - 1]][1])]
+        if lacking:
+            report.problems.append(Problem(f"{seq}/{cam}", f"frames {lacking[:5]}{' ...' if len(lacking) > 5 else ''} "
+                                                            f"have no image (rgb.png, or the frame before's rgb1.png) while the camera's other frames do"))
+
+
+def _note_rgb(with_rgb: dict, key: str, members: dict) -> None:
+    parts = key.split("/")
+    if len(parts) == 3:
+        with_rgb.setdefault((parts[0], parts[1]), {})[parts[2]] = ("rgb.png" in members, "rgb1.png" in members)
+
+
 def _check_entry(report: VerifyReport, layout: Layout, where: str, key: str, members: dict) -> None:
     label = f"{where}:{key}"
+    for msg in _check_rgb_members(members):
+        report.problems.append(Problem(label, msg))
     try:
         check_key(key)
     except ValueError as exc:
@@ -381,11 +425,14 @@ def verify(data, *, progress=None) -> VerifyReport:
     if layout.kind == "samples":
         report = VerifyReport(str(data), "samples")
         keys = layout.keys()
+        with_rgb: dict = {}
         for i, (where, key, members) in enumerate(layout.entries(keys=keys)):
             report.keys += 1
             _check_entry(report, layout, where, key, members)
+            _note_rgb(with_rgb, key, members)
             if progress:
                 progress(i + 1, len(keys))
+        _check_rgb_runs(report, with_rgb)
         done = sorted(p.parent.name for p in (data / "sequences").glob(f"*/{MANIFEST}")) \
             if (data / "sequences").is_dir() else []
         if (data / "sequences").is_dir() and not keys:
@@ -415,6 +462,7 @@ def verify(data, *, progress=None) -> VerifyReport:
     total = sum(len(s.get("keys", [])) for s in shards)
     done = 0
     first_shard: dict[str, Path] = {}
+    with_rgb: dict = {}
     for s in shards:
         path = data if layout.kind == "tar" else root / s["name"]
         report.shards += 1
@@ -438,6 +486,7 @@ def verify(data, *, progress=None) -> VerifyReport:
                 first_shard.setdefault(key, path)
                 report.keys += 1
                 _check_entry(report, layout, str(path), key, members)
+                _note_rgb(with_rgb, key, members)
                 done += 1
                 if progress:
                     progress(done, max(total, done))
@@ -456,6 +505,7 @@ def verify(data, *, progress=None) -> VerifyReport:
         if wrong:
             detail = ", ".join(f"{k} {m!r} (holds {v})" for k, (m, v) in wrong.items())
             report.problems.append(Problem(str(path), f"manifest counts disagree with the shard: {detail}"))
+    _check_rgb_runs(report, with_rgb)
     if report.keys == 0 and not report.problems:
         report.problems.append(Problem(str(data), "the data set holds no samples"))
     report.seconds = time.perf_counter() - t0

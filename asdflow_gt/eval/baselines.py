@@ -213,7 +213,8 @@ def _write_baseline(samples, out: Path, method: str, *, masks_root, direction: s
         write_prediction(out, sample.key, full=full, flows=flows, masks=masks, direction=direction)
         n += 1
     if n == 0:
-        raise InputError(f"no {direction} ground-truth samples found", data)
+        from ..dataset.reader import no_samples_error
+        raise no_samples_error(data, direction, f"no {direction} ground-truth samples found")
     summary = BaselineSummary(method=method, masks="gt" if masks_root is None else str(masks_root),
                               samples=n, objects=n_obj, unfilled=tuple(unfilled), direction=direction)
     write_report(summary.to_dict(), out / SUMMARY)

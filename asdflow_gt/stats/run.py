@@ -6,7 +6,6 @@ import logging
 from pathlib import Path
 from typing import Callable, Iterable
 
-from ..errors import InputError
 from ..io import write_json
 from ..schema import directions_of
 from .compare import kitti_distances
@@ -85,7 +84,8 @@ def run_stats(data, out, *, kitti=None, direction: str = "forward", n_jobs: int 
     for d in dirs:
         acc = accumulate_samples(wrap(f"{d} samples", iter_samples(data, d)), n_jobs=n_jobs, acc=acc)
     if acc.occlusion.samples == 0:
-        raise InputError(f"no {' or '.join(dirs)} samples found", data)
+        from ..dataset.reader import no_samples_error
+        raise no_samples_error(data, direction, f"no {' or '.join(dirs)} samples found")
     if kitti_files:
         acc = accumulate_kitti(wrap("KITTI", kitti_files), acc=acc)
     doc = report(acc, data=str(data), kitti=None if kitti is None else str(kitti),

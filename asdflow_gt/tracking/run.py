@@ -39,13 +39,17 @@ from .metrics import PanopticTrackingEval
 from .pictures import IdTile, picture_scale, row_band, write_picture
 from .propagate import BoxMask, shift_mask, warp_mask
 
-__all__ = ["METHODS", "MaskPropTracker", "REPORT_FORMAT", "TrackOptions", "amodal_layer", "propagate",
-           "track_samples", "write_report"]
+__all__ = ["METHODS", "MaskPropTracker", "NoSamplesToTrack", "REPORT_FORMAT", "TrackOptions", "amodal_layer",
+           "propagate", "track_samples", "write_report"]
 
 log = logging.getLogger(__name__)
 METHODS = ("modal", "amodal")
 REPORT_FORMAT = "asdflow-track-report/1"
 
+
+
+class NoSamplesToTrack(InputError):
+    """:func:`track_samples` was given no samples (the command line says where and why)."""
 
 @dataclass(frozen=True)
 class TrackOptions:
@@ -364,7 +368,7 @@ def _track_samples(samples, *, options: TrackOptions, progress, pictures) -> dic
     if scene is not None and pictures is not None:
         _write_scene_picture(pictures, scene, evals)
     if not frames:
-        raise InputError("no samples to track")
+        raise NoSamplesToTrack("no samples to track")
     return _report(evals, scenes, frames, options)
 
 
