@@ -200,3 +200,39 @@ def test_records_take_mappings_for_nested_records_and_name_the_field():
         StaticItem("building", {"kind": "box", "size": [1, 2]})
     with pytest.raises(ValueError, match="shape: expected a mapping"):
         StaticItem("building", 7)
+
+
+def test_mesh_errors_name_the_scene_file_and_key(tmp_path):
+    """A missing or unreadable mesh is found when the scene file is read, and the error names the
+    file and the key (objects[i].shape.mesh), not only the mesh."""
+    from asdflow_gt.errors import InputError
+    shutil.copy(EXAMPLES / "box.obj", tmp_path / "box.obj")
+    (tmp_path / "s.yaml").write_text(HAND_WRITTEN)
+    load_scene(tmp_path / "s.yaml")
+    (tmp_path / "box.obj").unlink()
+    with pytest.raises(InputError) as e:
+        load_scene(tmp_path / "s.yaml")
+    assert e.value.path == str(tmp_path / "s.yaml") and "shape.mesh: mesh file 'box.obj' is missing" in e.value.message
+    (tmp_path / "box.obj").write_text("v 0 0 0\nv 1 0 0\n")             # points, no face
+    with pytest.raises(InputError) as e:
+        load_scene(tmp_path / "s.yaml")
+    assert e.value.path == str(tmp_path / "s.yaml") and "shape.mesh: mesh has no triangles" in e.value.message
+    assert "objects[" in e.value.message or "background[" in e.value.message
+
+
+def test_an_edited_mesh_file_is_read_again():
+    """shape_parts caches a mesh by its path, size and modification time: an edited file is new."""
+    import os
+    import tempfile
+    from asdflow_gt.render.meshes import shape_parts
+    from asdflow_gt.render.scene import Material, Shape
+    with tempfile.TemporaryDirectory() as d:
+        p = os.path.join(d, "m.obj")
+        shutil.copy(EXAMPLES / "box.obj", p)
+        shape = Shape("mesh", mesh=p)
+        a = shape_parts(shape, Material())[0].vertices.copy()
+        with open(p, "w") as f:
+            f.write((EXAMPLES / "box.obj").read_text().replace("v 1 -1 -1", "v 1.5 -1 -1", 1))
+        os.utime(p, ns=(os.stat(p).st_atime_ns, os.stat(p).st_mtime_ns + 10**9))
+        b = shape_parts(shape, Material())[0].vertices
+        assert a.shape == b.shape and not np.array_equal(a, b)

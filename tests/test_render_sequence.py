@@ -207,3 +207,22 @@ def test_render_sequence_help_states_the_town_defaults():
     assert f"[default: {size['width'].default}x{size['height'].default}," in helps["resolution"]
     assert (town_scene(0, n_frames=2).rig.cameras[0].width, town_scene(0, n_frames=2).rig.cameras[0].height) == \
         (size["width"].default, size["height"].default)
+
+
+def test_capture_dir_and_save_scene_that_cannot_work_are_bad_input(tmp_path, capsys):
+    """A --capture-dir inside the sequence folder (replaced as a whole when the run ends) or one
+    that holds --out, and a --save-scene path under a file: one line each, exit 2, nothing written."""
+    (tmp_path / "afile").write_text("x")
+    out = tmp_path / "o"
+    cases = [(["--capture-dir", str(out / "town_0003" / "cap")], "--capture-dir lies in the sequence folder"),
+             (["--capture-dir", str(out)], "--capture-dir holds the sample folder"),
+             (["--capture-dir", str(tmp_path)], "--capture-dir holds the sample folder"),
+             (["--save-scene", str(tmp_path / "afile" / "s.yaml")],
+              f"--save-scene cannot write the scene file ({tmp_path / 'afile'} is a file, not a folder)")]
+    for extra, needle in cases:
+        rc = main(["render-sequence", "--seed", "3", "--frames", "2", "--resolution", "32x18", "--cameras", "front",
+                   "--no-pictures", "--out", str(out), *extra])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and needle in err[0], err
+        assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

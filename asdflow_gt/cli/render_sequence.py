@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 import time
+from pathlib import Path
 
 import click
 
@@ -106,7 +107,12 @@ def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, cap
         raise InputError(str(exc), scene_file) from None
     seconds = {"scene": time.perf_counter() - t}
     if save_scene:
-        write_scene(scene, save_scene)
+        try:
+            write_scene(scene, save_scene)
+        except OSError as exc:               # a folder that cannot be made, a file in the way, no permission
+            blocker = next((q for q in Path(save_scene).parents if q.exists() and not q.is_dir()), None)
+            why = f"{blocker} is a file, not a folder" if blocker is not None else (exc.strerror or str(exc))
+            raise InputError(f"cannot write the scene file ({why})", save_scene, param="save_scene") from None
     render_update, render_close = progress_bar(f"render {scene.name}")
     sample_update, sample_close = progress_bar("samples")
     open_bars = {"render": render_close, "samples": sample_close}

@@ -8,6 +8,7 @@ whose normal is mostly along z uses (x, y), along x uses (y, z), along y uses (x
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -499,9 +500,22 @@ def part_material(role: str, material: Material) -> Material:
     return Material(m.texture, m.color, material.seed, m.uv_scale, m.uv_offset)
 
 
-@lru_cache(maxsize=512)
 def shape_parts(shape: Shape, material: Material) -> tuple:
-    """The mesh parts of ``shape`` (cached: shapes and materials are frozen, hashable records)."""
+    """The mesh parts of ``shape`` (cached: shapes and materials are frozen, hashable records; a
+    mesh file's cache entry is keyed by its size and modification time too, so an edited file is
+    read again)."""
+    stamp = None
+    if shape.kind == "mesh":
+        try:
+            st = os.stat(shape.mesh)
+            stamp = (st.st_size, st.st_mtime_ns)
+        except OSError:
+            stamp = None                      # reading it says what is wrong
+    return _shape_parts(shape, material, stamp)
+
+
+@lru_cache(maxsize=512)
+def _shape_parts(shape: Shape, material: Material, stamp) -> tuple:
     return tuple(_finish(role, meshes, part_material(role, material))
                  for role, meshes in _parts(shape).items())
 

@@ -291,7 +291,8 @@ class StaticItem:
     def __post_init__(self):
         if self.class_name not in CLASS_IDS or self.class_name in PARTICIPANT_CLASSES + ("sky",):
             raise ValueError(f"background class {self.class_name!r} must be a static class of the table "
-                             f"({', '.join(c for c in CLASS_IDS if c not in PARTICIPANT_CLASSES)})")
+                             f"({', '.join(c for c in CLASS_IDS if c not in PARTICIPANT_CLASSES + ('sky',))}; "
+                             f"sky is where no item is)")
         _coerce(self, "shape", Shape)
         _coerce(self, "material", Material)
         object.__setattr__(self, "xyz", _vec(self.xyz, 3, "background xyz"))

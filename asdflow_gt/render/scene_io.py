@@ -79,20 +79,30 @@ def load_scene(path) -> Scene:
         scene = scene_from_dict(data)
     except ValueError as exc:
         raise InputError(str(exc), path) from None
-    return _resolve_meshes(scene, path.parent)
+    return _resolve_meshes(scene, path)
 
 
-def _resolve_meshes(scene: Scene, base: Path) -> Scene:
-    def fix(x):
+def _resolve_meshes(scene: Scene, path: Path) -> Scene:
+    """Mesh paths made absolute (relative to the scene file ``path``) and each mesh read once (its
+    parts are cached for the render): a missing or unreadable mesh names the scene file and key."""
+    from .meshes import shape_parts
+
+    def fix(x, key):
         if x.shape.kind != "mesh":
             return x
         p = Path(x.shape.mesh)
-        p = p if p.is_absolute() else (base / p).resolve()
+        p = p if p.is_absolute() else (path.parent / p).resolve()
         if not p.is_file():
-            raise InputError(f"mesh file {x.shape.mesh!r} is missing", p)
-        return dataclasses.replace(x, shape=dataclasses.replace(x.shape, mesh=str(p)))
-    return dataclasses.replace(scene, background=tuple(fix(b) for b in scene.background),
-                               objects=tuple(fix(o) for o in scene.objects))
+            raise InputError(f"{key}: mesh file {x.shape.mesh!r} is missing (looked for {p})", path)
+        x = dataclasses.replace(x, shape=dataclasses.replace(x.shape, mesh=str(p)))
+        try:
+            shape_parts(x.shape, x.material)
+        except InputError as exc:
+            raise InputError(f"{key}: {exc.message} ({p})", path) from None
+        return x
+    return dataclasses.replace(
+        scene, background=tuple(fix(b, f"background[{i}].shape.mesh") for i, b in enumerate(scene.background)),
+        objects=tuple(fix(o, f"objects[{i}].shape.mesh") for i, o in enumerate(scene.objects)))
 
 
 def save_scene(scene: Scene, path) -> Path:

@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from ..capture import write_capture
+from ..errors import InputError
 from ..flow import FlowOptions
 from ..io import check_output_dir, first_missing, swap_folder
 from ..io.jsonio import write_json
@@ -92,8 +93,10 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
     job = _Job(capture_dir, direction, flow_options, render_options, pictures, render_progress,
                sample_progress, extra_seconds, compression, layout, max_flow, renderer, samples)
     out = check_output_dir(out, "sample folder")
-    created = first_missing(out)             # removed again if the run fails
     final, stage = out / scene.name, out / f".{scene.name}.partial"
+    if capture_dir is not None:
+        _check_apart(Path(capture_dir), out, final, stage)
+    created = first_missing(out)             # removed again if the run fails
     if stage.exists():
         shutil.rmtree(stage)
     try:
@@ -106,6 +109,20 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
             shutil.rmtree(created, ignore_errors=True)
         raise
     return report
+
+
+def _check_apart(capture_dir: Path, out: Path, final: Path, stage: Path) -> None:
+    """The capture folder must not hold the sample folder, nor lie in the sequence folder (or its
+    staging folder): each is replaced as a whole when written, and the other with it."""
+    cap = capture_dir.resolve()
+    inside = lambda a, b: a == b or b in a.parents          # a within b
+    if inside(out.resolve(), cap):
+        raise InputError(f"holds the sample folder {out}; the capture is written as a whole folder, "
+                         f"which would replace it: give them separate folders", capture_dir, param="capture_dir")
+    for folder in (final, stage):
+        if inside(cap, folder.resolve()):
+            raise InputError(f"lies in the sequence folder {final}, which the run replaces as a whole: "
+                             f"give a folder outside it", capture_dir, param="capture_dir")
 
 
 def _render_sequence(scene: Scene, out: Path, job: _Job) -> dict:
