@@ -74,8 +74,14 @@ def _drop_no_samples_hint(record) -> bool:
 def main(argv=None) -> int:
     import logging
     reader_log = logging.getLogger("asdflow_gt.dataset.reader")
-    if _drop_no_samples_hint not in reader_log.filters:
-        reader_log.addFilter(_drop_no_samples_hint)
+    reader_log.addFilter(_drop_no_samples_hint)          # for this command only
+    try:
+        return _main(argv)
+    finally:
+        reader_log.removeFilter(_drop_no_samples_hint)
+
+
+def _main(argv) -> int:
     try:
         rv = cli.main(args=argv, prog_name="asdflow-gt", standalone_mode=False)
         if isinstance(rv, int) and not isinstance(rv, bool):   # ctx.exit(n) comes back as n
