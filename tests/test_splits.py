@@ -70,7 +70,20 @@ def test_shipped_split_files_load():
                                          ("name: x\nseed: 1\nsequences: 0\n", "sequences must be >= 1"),
                                          ("name: [x\n", "not valid YAML"),
                                          ("name: x\nseed: 1\nsequences: 1\nresolution: big\n", "key 'resolution'"),
-                                         ("name: x\nseed: 1\nsequences: 1\nsource: unreal\n", "source must be one of")])
+                                         ("name: x\nseed: 1\nsequences: 1\nsource: unreal\n", "source must be one of"),
+                                         ("name: x\nseed: 1.5\nsequences: 1\n", "key 'seed': expected an integer"),
+                                         ("name: x\nseed: 1\nsequences: 1\ncameras: front\n", "key 'cameras'"),
+                                         ("name: x\nname: y\nseed: 1\nsequences: 1\n", "key 'name' is given twice"),
+                                         ("seed: 1\nsequences: 1\n", "missing key(s) ['name']"),
+                                         ("name: x\nseed: 1\nsequences: 1\nscene: {densty: 2}\n",
+                                          "key 'scene': unknown key(s) ['densty']"),
+                                         ("name: x\nseed: 1\nsequences: 1\nscene: {camera_model: {vignetting: 2}}\n",
+                                          "key 'scene': camera front: vignetting must be 0..1"),
+                                         ("name: x\nseed: 1\nsequences: 1\nsource: analytic\nscene: {density: 1}\n",
+                                          "unknown key(s) ['density'] for source 'analytic'"),
+                                         ("name: x\nseed: 1\nsequences: 1\nflow: {levels: many}\n",
+                                          "key 'flow': levels must be an integer"),
+                                         ("name: x\nseed: 1\nsequences: 1\nresolution: 64x0\n", "key 'resolution'")])
 def test_bad_split_files_name_the_file(tmp_path, text, needle, capsys):
     p = tmp_path / "bad.yaml"
     p.write_text(text)
@@ -78,7 +91,40 @@ def test_bad_split_files_name_the_file(tmp_path, text, needle, capsys):
         load_split(p)
     assert str(p) in str(e.value) and needle in str(e.value)
     assert main(["build-split", str(p), "--out", str(tmp_path / "o")]) == 2
-    assert needle in capsys.readouterr().err
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and str(p) in err[0], err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_finished_split_survives_another_definition_and_bad_files(tmp_path, capsys):
+    """A rerun into a finished split's folder with a changed definition, another split's file or a
+    file that fails late is refused in one line, and every byte of the data set stays."""
+    out = tmp_path / "data"
+    assert main(["build-split", str(write_split(tmp_path / "s.yaml")), "--out", str(out)]) == 0
+    before = data_digest(out)
+    cases = [(write_split(tmp_path / "seed.yaml", seed=6), "holds split 'tiny' built from another definition "
+                                                             "(it differs in seed)"),
+             (write_split(tmp_path / "n.yaml", sequences=2), "(it differs in sequences)"),
+             (write_split(tmp_path / "other.yaml", name="other"), "holds split 'tiny', not 'other'"),
+             (write_split(tmp_path / "bad.yaml", scene={"n_objects": 6, "colour": 1}), "key 'scene': unknown key(s)")]
+    capsys.readouterr()
+    for split, needle in cases:
+        assert main(["build-split", str(split), "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], err
+        assert data_digest(out) == before
+    assert main(["build-split", str(tmp_path / "s.yaml"), "--out", str(out), "--sequences", "0"]) == 0
+    assert data_digest(out) == before                              # nothing to do: the manifest stays
+
+
+def test_runs_of_some_sequences_end_with_the_manifest_of_the_whole(tmp_path):
+    cfg = load_split(write_split(tmp_path / "s.yaml"))
+    build_split(cfg, tmp_path / "all")
+    for i in (2, 0):
+        build_split(cfg, tmp_path / "parts", only=[i])
+        assert not (tmp_path / "parts" / "manifest.json").exists()
+    build_split(cfg, tmp_path / "parts", only=[1])                  # the last one: now the data set is whole
+    assert data_digest(tmp_path / "parts") == data_digest(tmp_path / "all")
 
 
 def test_split_builds_a_data_set_that_every_reader_accepts(tmp_path):
@@ -242,7 +288,7 @@ def test_an_error_in_one_worker_stops_the_others_and_leaves_no_partial_output(tm
     with pytest.raises(InputError, match="sequence 0: bad input"):
         build_split(load_split(split), out, jobs=2, start_method="fork")
     assert time.time() - t < 30, "the other worker was waited for, not stopped"
-    assert not list((out / "sequences").iterdir()) and not (out / "manifest.json").exists()
+    assert not out.exists()                  # no sequence was done: the folder the run made is gone too
 
 
 def test_workers_get_one_thread_each_unless_the_user_chose(monkeypatch):

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..capture.records import CameraFrame, CaptureSource
 from ..errors import InputError, LevelOverflowError
 from ..sample import Sample
@@ -39,6 +41,14 @@ class FlowOptions:
     noc_abs_tol: float = 1e-3          # metres
 
     def __post_init__(self):
+        for name in ("levels", "min_visible_pixels"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise ValueError(f"{name} must be an integer, got {v!r}")
+        for name in ("noc_rel_tol", "noc_abs_tol"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not v >= 0:
+                raise ValueError(f"{name} must be a number >= 0, got {v!r}")
         if not 2 <= self.levels <= NUM_LEVELS:
             raise ValueError(f"levels must be 2..{NUM_LEVELS}, got {self.levels}")
         check_overflow(self.overflow)

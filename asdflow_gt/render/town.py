@@ -505,6 +505,31 @@ DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1
                       "heavy": 0.12}}
 
 
+def _check_town_args(*, density, curve, manoeuvre_kind, hfov_deg, frame_rate_hz, camera_model) -> None:
+    """ValueError naming the argument for a value :func:`town_scene` cannot use."""
+    from .drive import MANOEUVRES
+
+    def number(name, v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ValueError(f"{name}: expected a number, got {v!r}")
+    number("density", density)
+    if density < 0:
+        raise ValueError(f"density: must be >= 0, got {density!r}")
+    number("hfov_deg", hfov_deg)
+    if not 0 < hfov_deg < 180:
+        raise ValueError(f"hfov_deg: must be in (0, 180), got {hfov_deg!r}")
+    number("frame_rate_hz", frame_rate_hz)
+    if frame_rate_hz <= 0:
+        raise ValueError(f"frame_rate_hz: must be > 0, got {frame_rate_hz!r}")
+    if curve not in (None, True, False):
+        raise ValueError(f"curve: expected true, false or null (drawn), got {curve!r}")
+    if manoeuvre_kind is not None and manoeuvre_kind not in MANOEUVRES:
+        raise ValueError(f"manoeuvre_kind: expected one of {', '.join(MANOEUVRES)} or null (drawn), "
+                         f"got {manoeuvre_kind!r}")
+    if camera_model is not None and not isinstance(camera_model, dict):
+        raise ValueError(f"camera_model: expected a mapping of exposure_ev, vignetting, noise, got {camera_model!r}")
+
+
 def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int | None = None,
                height: int | None = None, hfov_deg: float = 90.0, density: float = 0.7,
                rig: str = "paper", manoeuvre_kind: str | None = None, camera_model: dict | None = None,
@@ -520,6 +545,8 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
     The steps below draw from one generator in a fixed order; reordering them changes every scene.
     The curve draws from a second one, so a town without it is the town of the same seed before
     curves existed."""
+    _check_town_args(density=density, curve=curve, manoeuvre_kind=manoeuvre_kind, hfov_deg=hfov_deg,
+                     frame_rate_hz=frame_rate_hz, camera_model=camera_model)
     rng = np.random.default_rng(int(seed))
     t1 = (n_frames - 1) / frame_rate_hz
     times = np.arange(n_frames) / frame_rate_hz

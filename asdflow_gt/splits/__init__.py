@@ -27,13 +27,14 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..errors import InputError
-from ..io import read_json, write_bytes, write_json
-from .config import SOURCES, SPLIT_FORMAT, SplitConfig, config_digest, load_split
+from ..io import first_missing, read_json, write_bytes, write_json
+from .config import SOURCES, SPLIT_FORMAT, SplitConfig, check_scene, config_digest, load_split
 from .resume import clean_leftovers, sequence_done
 from .schedule import WORKER_THREAD_ENV, sequence_tasks, worker_environment, worker_start_method
 from .seeding import sequence_name, sequence_seed
@@ -78,6 +79,42 @@ def _check_split_out(out: Path) -> Path:
             raise InputError(f"output folder is not empty and not a split's (holds {other[:3]}); choose "
                              f"a new or empty folder", out)
     return out
+
+
+def _built_from(path: Path) -> dict | None:
+    """The split config a manifest (a data set's or a sequence's) records, None if it has none."""
+    try:
+        return read_json(path).get("config")
+    except (InputError, OSError, AttributeError, ValueError):
+        return None
+
+
+def _check_same_split(cfg: SplitConfig, out: Path) -> None:
+    """A rerun into a split's folder resumes that split: a folder built from another definition (its
+    manifests record another config) or holding sequences this split does not have is refused,
+    rather than mixed with this one or described by a manifest of the other."""
+    if not out.is_dir():
+        return
+    want = json.loads(json.dumps(cfg.to_dict()))
+    names = {sequence_name(cfg, i) for i in range(cfg.sequences)}
+    found = [out / "manifest.json"] + sorted((out / "sequences").glob(f"*/{'manifest.json'}"))
+    for m in found:
+        had = _built_from(m)
+        if had is None:
+            continue
+        had = {k: v for k, v in had.items() if k not in ("split_format", "config_hash")}
+        if had.get("name") != cfg.name:
+            raise InputError(f"holds split {had.get('name')!r}, not {cfg.name!r}; build into a new folder", out)
+        if had != want:
+            keys = sorted(k for k in set(had) | set(want) if had.get(k) != want.get(k))
+            raise InputError(f"holds split {cfg.name!r} built from another definition (it differs in "
+                             f"{', '.join(keys)}); build into a new folder, or remove this one to rebuild it", out)
+    seq = out / "sequences"
+    other = sorted(p.name for p in seq.iterdir() if not p.name.startswith(".") and p.name not in names) \
+        if seq.is_dir() else []
+    if other:
+        raise InputError(f"holds sequences this split does not have ({', '.join(other[:3])}"
+                         f"{', ...' if len(other) > 3 else ''}); build into a new folder, or remove them", out)
 
 
 @dataclass
@@ -160,8 +197,10 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
     ----------
     cfg : SplitConfig
     out : path
-        The data set folder (created). Its ``manifest.json`` is removed at the start and written
-        last, once every sequence is done.
+        The data set folder (created). Its ``manifest.json`` is removed when a sequence is to be
+        built and written last, once every sequence is done (also by the ``only`` run that
+        finishes the last one). A folder of another split, or of this one built from another
+        definition, is refused (:class:`InputError`).
     jobs : int
         Local worker processes (see :func:`worker_start_method`), or the workers of a local dask cluster.
     scheduler : str, optional
@@ -171,7 +210,8 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
     progress : callable ``(done, total)``, optional
         Called as sequences finish.
     only : list of int, optional
-        Build only these sequence indices; the data set manifest is then not written.
+        Build only these sequence indices; the data set manifest is written only when that leaves
+        every sequence done.
     start_method : {'fork', 'forkserver', 'spawn'}, optional
         Force how local workers start.
 
@@ -180,20 +220,38 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
     SplitSummary
     """
     out = _check_split_out(Path(out))
+    try:
+        check_scene(cfg)                      # a scene its source cannot make: before anything is touched
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    _check_same_split(cfg, out)
     t0 = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "manifest.json").unlink(missing_ok=True)      # complete only once every sequence is
-    clean_leftovers(out, cfg)
     indices = list(range(cfg.sequences)) if only is None else sorted(set(only))
+    if out.is_dir():
+        clean_leftovers(out, cfg)
     todo = [i for i in indices if not sequence_done(out, sequence_name(cfg, i))]
     summary = SplitSummary(sequences=len(indices), skipped=len(indices) - len(todo))
     facts = []
     if todo:
-        facts = _run_tasks(cfg, out, todo, jobs=jobs, scheduler=scheduler, cluster=cluster,
-                           start_method=start_method, progress=progress)
-    if only is None:
+        created = first_missing(out)          # removed again if the run fails before any sequence is done
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "manifest.json").unlink(missing_ok=True)      # complete only once every sequence is
+        try:
+            facts = _run_tasks(cfg, out, todo, jobs=jobs, scheduler=scheduler, cluster=cluster,
+                               start_method=start_method, progress=progress)
+        except BaseException:
+            if created is not None and not any(sequence_done(out, sequence_name(cfg, i))
+                                               for i in range(cfg.sequences)):
+                shutil.rmtree(created, ignore_errors=True)
+            raise
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = None
+    # the data set manifest, once every sequence is done (also after the last of several --sequences runs)
+    if all(sequence_done(out, sequence_name(cfg, i)) for i in range(cfg.sequences)):
         manifest = split_manifest(cfg, out)
         write_json(out / "manifest.json", manifest)
+    if only is None:
+        assert manifest is not None, "every sequence was built, yet one is not done"
         summary.samples = manifest["counts"]["forward"] + manifest["counts"]["backward"]
         summary.bytes = manifest["counts"]["bytes"]
     else:

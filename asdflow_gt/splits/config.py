@@ -13,7 +13,8 @@ from ..io.exr import COMPRESSION
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, LAYOUTS
 from ..schema import check_direction
 
-__all__ = ["RIGS", "RIG_SIZES", "SOURCES", "SPLIT_FORMAT", "SplitConfig", "config_digest", "load_split"]
+__all__ = ["RIGS", "RIG_SIZES", "SOURCES", "SPLIT_FORMAT", "SplitConfig", "check_scene", "config_digest",
+           "load_split", "load_yaml"]
 
 SPLIT_FORMAT = "asdflow-split/1"
 #: where a split's captures come from: the procedural town (rendered) or analytic scenes
@@ -42,10 +43,36 @@ class SplitConfig:
     rig: str = "paper"                 # a rig preset of asdflow_gt.render.rigs (town source only)
 
     def __post_init__(self):
-        if not self.name or "/" in self.name:
-            raise ValueError(f"name must be a non-empty word, got {self.name!r}")
+        if not isinstance(self.name, str) or not self.name or "/" in self.name or self.name.strip(".") == "":
+            raise ValueError(f"key 'name': expected a non-empty word (a folder name), got {self.name!r}")
+        for key in ("seed", "sequences", "frames"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ValueError(f"key {key!r}: expected an integer, got {v!r}")
+        if self.seed < 0:
+            raise ValueError(f"key 'seed': must be >= 0, got {self.seed}")
         if self.sequences < 1 or self.frames < 2:
             raise ValueError("sequences must be >= 1 and frames >= 2")
+        for key in ("flow", "scene"):
+            if not isinstance(getattr(self, key), dict):
+                raise ValueError(f"key {key!r}: expected a mapping, got {getattr(self, key)!r}")
+        if self.cameras is not None:
+            cams = self.cameras
+            if isinstance(cams, str) or not isinstance(cams, (list, tuple)) or not cams \
+                    or not all(isinstance(c, str) and c for c in cams) or len(set(cams)) != len(cams):
+                raise ValueError(f"key 'cameras': expected a list of distinct camera names, got {cams!r}")
+        if self.resolution is not None:
+            r = self.resolution
+            if not isinstance(r, (list, tuple)) or len(r) != 2 or any(isinstance(x, bool) or not isinstance(x, int)
+                                                                     or x < 1 for x in r):
+                raise ValueError(f"key 'resolution': expected WxH (two positive integers), got {r!r}")
+        if isinstance(self.shard_size, bool) or not isinstance(self.shard_size, (str, int)):
+            raise ValueError(f"key 'shard_size': expected a size like 1GB, got {self.shard_size!r}")
+        from ..dataset.shards import parse_size
+        try:
+            parse_size(self.shard_size)
+        except InputError as exc:
+            raise ValueError(f"key 'shard_size': {exc.message}") from None
         if self.source not in SOURCES:
             raise ValueError(f"source must be one of {SOURCES}, got {self.source!r}")
         check_direction(self.direction, both=True)
@@ -65,7 +92,14 @@ class SplitConfig:
             object.__setattr__(self, "resolution", (480, 270) if self.rig == "paper" else RIG_SIZES[self.rig])
         object.__setattr__(self, "cameras", tuple(self.cameras))
         object.__setattr__(self, "resolution", tuple(int(x) for x in self.resolution))
-        FlowOptions(**self.flow)
+        known = sorted(FlowOptions.__dataclass_fields__)
+        if set(self.flow) - set(known):
+            raise ValueError(f"key 'flow': unknown key(s) {sorted(set(self.flow) - set(known))}; "
+                             f"known keys are {known}")
+        try:
+            FlowOptions(**self.flow)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"key 'flow': {exc}") from None
 
     def to_dict(self) -> dict:
         """Plain dict (the config hash's input); ``rig`` is left out while it is ``paper``, so
@@ -77,15 +111,71 @@ class SplitConfig:
         return d
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """YAML's safe loader, refusing a key given twice in one mapping (the last would win silently)."""
+
+
+def _no_duplicates(loader, node, deep=False):
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(None, None, f"key {key!r} is given twice", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _no_duplicates)
+
+
+def load_yaml(path: Path):
+    """A YAML file's content; :class:`InputError` naming the file (one line) when it cannot be read
+    as YAML, holds a key twice or is not UTF-8 text."""
+    try:
+        return yaml.load(path.read_text(), Loader=_StrictLoader)
+    except UnicodeDecodeError:
+        raise InputError("not valid YAML (not UTF-8 text)", path) from None
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        at = f" at line {where.line + 1}, column {where.column + 1}" if where is not None else ""
+        raise InputError(f"not valid YAML ({problem}{at})", path) from None
+
+
+def check_scene(cfg: SplitConfig) -> None:
+    """Make the first sequence's scene (no rendering) so that a ``scene`` key or value its source
+    cannot use is an error before anything is built: ValueError naming the key."""
+    import inspect
+    from .seeding import sequence_name, sequence_seed
+    w, h = cfg.resolution
+    seed = sequence_seed(cfg.seed, 0)
+    if cfg.source == "analytic":
+        from ..analytic import random_street as make
+        fixed = ("seed", "width", "height", "n_frames", "sequence")
+    else:
+        from ..render.town import town_scene as make
+        fixed = ("seed", "n_frames", "width", "height", "rig")
+    allowed = [n for n in inspect.signature(make).parameters if n not in fixed]
+    unknown = sorted(set(cfg.scene) - set(allowed))
+    if unknown:
+        raise ValueError(f"key 'scene': unknown key(s) {unknown} for source {cfg.source!r}; known keys are {allowed}")
+    try:
+        if cfg.source == "analytic":
+            make(seed, w, h, cfg.frames, sequence=sequence_name(cfg, 0), **cfg.scene)
+        else:
+            make(seed, n_frames=cfg.frames, width=w, height=h, rig=cfg.rig, **cfg.scene) \
+                .with_overrides(cameras=list(cfg.cameras))
+    except (TypeError, ValueError) as exc:
+        msg = exc.message if isinstance(exc, InputError) else str(exc)
+        raise ValueError(f"key '{'cameras' if 'camera' in msg and 'unknown camera' in msg else 'scene'}': {msg}") from None
+
+
 def load_split(path) -> SplitConfig:
     """Read a split YAML file; errors name the file and the key."""
     path = Path(path)
     if not path.is_file():
         raise InputError("split file is missing", path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise InputError(f"not valid YAML ({exc})", path) from None
+    raw = load_yaml(path)
     if not isinstance(raw, dict):
         raise InputError("expected a mapping of split settings", path)
     if raw.get("format", SPLIT_FORMAT) != SPLIT_FORMAT:
@@ -95,15 +185,20 @@ def load_split(path) -> SplitConfig:
     unknown = sorted(set(raw) - known)
     if unknown:
         raise InputError(f"unknown key(s) {unknown}; known keys are {sorted(known)}", path)
+    missing = [k for k in ("name", "seed", "sequences") if k not in raw]
+    if missing:
+        raise InputError(f"missing key(s) {missing} (required: name, seed, sequences)", path)
     if isinstance(raw.get("resolution"), str):
         try:
             raw["resolution"] = tuple(int(x) for x in raw["resolution"].lower().split("x"))
         except ValueError:
             raise InputError(f"key 'resolution': expected WxH, got {raw['resolution']!r}", path) from None
     try:
-        return SplitConfig(**raw)
+        cfg = SplitConfig(**raw)
+        check_scene(cfg)
     except (TypeError, ValueError) as exc:
-        raise InputError(str(exc), path) from None
+        raise InputError(exc.message if isinstance(exc, InputError) else str(exc), path) from None
+    return cfg
 
 
 def config_digest(cfg: SplitConfig) -> str:

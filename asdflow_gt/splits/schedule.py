@@ -11,7 +11,7 @@ import os
 import sys
 from typing import Iterator
 
-from ..errors import WorkerError
+from ..errors import InputError, WorkerError
 from .tasks import build_sequence
 
 __all__ = ["WORKER_THREAD_ENV", "die_with_parent", "sequence_tasks", "worker_environment", "worker_start_method"]
@@ -164,7 +164,12 @@ def _dask_client(stack: contextlib.ExitStack, scheduler: str | None, cluster: st
                                                  processes=True, dashboard_address=None))
         stack.enter_context(Client(local))
     else:
-        stack.enter_context(Client(scheduler))
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError, ValueError) as exc:       # no scheduler there, a bad address
+            raise InputError(f"cannot reach the dask scheduler at {scheduler!r} ({type(exc).__name__}: "
+                             f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})", param="scheduler") from None
+        stack.enter_context(client)
 
 
 @contextlib.contextmanager
