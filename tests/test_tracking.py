@@ -273,6 +273,21 @@ def test_cli_bad_input_exits_2(occlusion_samples, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "000001.meta.json" in err and "Traceback" not in err
     assert main(["track", str(bad), "--out", str(out), "--min-iou", "1.5"]) == 2
+    for option in (["--degrade", "--seed", "-5"], ["--degrade", "--max-radius", "3000"],
+                   ["--degrade", "--spurious-rate", "1e9"]):
+        assert main(["track", str(occlusion_samples / "mv0"), "--out", str(out), *option]) == 2, option
+    capsys.readouterr()
+    # a gap names the data and the sample; data with nothing to score says so, naming the option
+    gap = tmp_path / "gap"
+    shutil.copytree(occlusion_samples / "mv0", gap)
+    for p in gap.rglob("000002.*"):
+        p.unlink()
+    assert main(["track", str(gap), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{gap}:" in err[0] and "the sequence has a gap" in err[0], err
+    assert main(["track", str(occlusion_samples / "mv0"), "--out", str(out), "--min-pixels", "100000000"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--min-pixels" in err[0] and "nothing to score" in err[0], err
     assert not out.exists()
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 import click
 
 from ..dataset import iter_samples
+from ..errors import InputError
 from ..dataset.reader import count_samples
 from ..tracking.degrade import DegradeOptions
 from ..tracking.run import NoSamplesToTrack, TrackOptions, track_samples, write_report
@@ -18,12 +19,13 @@ __all__ = ["track"]
 @click.argument("data", type=click.Path())
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="report JSON to write")
 @click.option("--degrade", is_flag=True, help="degrade the ground-truth masks (erosion/dilation, drops, spurious)")
-@click.option("--seed", default=TrackOptions.seed, show_default=True, type=int, help="seed of the degradation")
+@click.option("--seed", default=TrackOptions.seed, show_default=True, type=click.IntRange(0),
+              help="seed of the degradation")
 @click.option("--p-drop", default=DegradeOptions.p_drop, show_default=True, type=click.FloatRange(0, 1),
               help="with --degrade: probability a detection is dropped")
 @click.option("--spurious-rate", default=DegradeOptions.spurious_rate, show_default=True,
-              type=click.FloatRange(0), help="with --degrade: mean spurious detections per frame")
-@click.option("--max-radius", default=DegradeOptions.max_radius, show_default=True, type=click.IntRange(0),
+              type=click.FloatRange(0, 100), help="with --degrade: mean spurious detections per frame")
+@click.option("--max-radius", default=DegradeOptions.max_radius, show_default=True, type=click.IntRange(0, 64),
               help="with --degrade: erosion/dilation radius drawn from -R..R pixels")
 @click.option("--min-iou", default=TrackOptions.min_iou, show_default=True, type=click.FloatRange(0, 1, max_open=True),
               help="tracker: a propagated mask matches a detection when IoU > this")
@@ -55,6 +57,13 @@ def track(data, out, degrade, seed, p_drop, spurious_rate, max_radius, min_iou, 
         from ..dataset.reader import no_samples_error
         raise no_samples_error(data, "forward", "no forward samples to track", param=None,
                                reads="track reads forward samples only") from None
+    except InputError as exc:
+        # a problem of one sample (a gap, an unknown instance) names its key: say in which data
+        if exc.path is not None and not Path(exc.path).exists() and not exc.path.startswith(str(data)):
+            raise InputError(exc.message, f"{data}:{exc.path}", param=exc.param) from None
+        if exc.path is None:
+            raise InputError(exc.message, data, param=exc.param) from None
+        raise
     finally:
         close()
     write_report(report, out)

@@ -328,7 +328,8 @@ def _write_scene_picture(folder, scene: _Scene, evals: dict) -> None:
 def _report(evals: dict, scenes: list[str], frames: int, options: TrackOptions) -> dict:
     results = {m: evals[m].result() for m in METHODS}
     if not results["modal"].tracks:
-        raise InputError("no ground-truth objects with at least min_pixels visible pixels in the data")
+        raise InputError(f"no ground-truth object has at least {options.min_pixels} visible pixel(s) in any frame: "
+                         f"nothing to score", param="min_pixels")
     report = {"format": REPORT_FORMAT, "scenes": scenes, "frames": frames,
               "options": dataclasses.asdict(options)}
     for m in METHODS:
