@@ -29,8 +29,15 @@ def build_split(split, out, jobs, scheduler, cluster, only, quiet):
     """Build the data set of SPLIT (a pipelines/splits/*.yaml file) under --out."""
     if scheduler and cluster:
         raise click.UsageError("give --scheduler or --cluster, not both")
-    logging.basicConfig(level=logging.WARNING if quiet else logging.INFO, format="%(message)s")
+    import sys
+    # on a terminal a line starts by clearing the progress bar's line (the bar is drawn again after it)
+    logging.basicConfig(level=logging.WARNING if quiet else logging.INFO,
+                        format=("\r\x1b[K" if sys.stderr.isatty() else "") + "%(message)s")
     logging.getLogger("OpenGL").setLevel(logging.WARNING)     # not "No OpenGL_accelerate module loaded"
+    if cluster or scheduler:
+        # dask.distributed's own start-up chatter (scheduler, workers, plugins): its warnings only
+        import dask
+        dask.config.set({"logging.distributed": "error"})
     cfg = load_split(split)
     indices = None
     if only:

@@ -160,6 +160,8 @@ def _run_tasks(cfg: SplitConfig, out: Path, todo: list, *, jobs: int, scheduler:
     """Build the sequences ``todo`` and return their run facts in the order they finished; after a
     failure of local workers, what they left is removed (a dask cluster's workers may still run)."""
     facts = []
+    if progress:
+        progress(0, len(todo))                # the bar from the start, not after the first sequence
     with sequence_tasks(cfg.to_dict(), todo, str(out), jobs=jobs, scheduler=scheduler, cluster=cluster,
                         start_method=start_method) as results:
         try:
