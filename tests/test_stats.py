@@ -385,3 +385,41 @@ def test_shard_data_set_gives_the_counts_of_its_sample_directory(samples_dir, sa
     doc = stats.run_stats(shards, tmp_path / "r")
     assert doc["sources"] == stats.accumulate_samples(samples).to_dict()["sources"]
     assert doc["occlusion"]["samples"] == len(samples) == manifest["counts"]["forward"]
+
+
+def test_non_finite_flow_an_unwritable_out_and_kitti_without_valid_pixels_are_bad_input(samples_dir, tmp_path,
+                                                                                         capsys):
+    import dataclasses
+    import shutil
+    from asdflow_gt.sample import read_sample, write_sample
+    data = tmp_path / "nan"
+    shutil.copytree(samples_dir[0], data)
+    first = sorted(data.rglob("*.flow.exr"))[0]
+    s = read_sample(first)
+    u = s.channels["full.u"].copy()
+    u[np.argwhere(s.channels["full.valid"] > 0)[0][0], np.argwhere(s.channels["full.valid"] > 0)[0][1]] = np.nan
+    write_sample(dataclasses.replace(s, channels={**s.channels, "full.u": u}), data)
+    (tmp_path / "afile").write_text("x")
+    no_valid = tmp_path / "kv"
+    no_valid.mkdir()
+    # B, G, R as OpenCV writes them: the valid channel (KITTI's third, B) 0 everywhere
+    cv2.imwrite(str(no_valid / "000000_10.png"), np.full((4, 5, 3), 2 ** 15, np.uint16) * np.array([0, 1, 1], np.uint16))
+    cases = [([str(data), "--out", str(tmp_path / "o1")], f"{s.key}: full.u / full.v hold 1 non-finite value(s)"),
+             ([str(samples_dir[0]), "--out", str(tmp_path / "afile" / "o")],
+              f"cannot create the report folder ({tmp_path / 'afile'} is a file, not a folder)"),
+             ([str(samples_dir[0]), "--kitti", str(no_valid), "--out", str(tmp_path / "o3")], "hold no valid pixel")]
+    for args, needle in cases:
+        assert main(["stats", *args]) == 2, args
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "kv", "nan"]
+
+
+def test_a_source_all_above_the_magnitude_range_still_plots(samples_dir, tmp_path):
+    """KITTI flow of 512 px everywhere lies above the magnitude bins: the plot's range comes from
+    the sources that fill a bin (a crash before)."""
+    k = tmp_path / "k"
+    k.mkdir()
+    cv2.imwrite(str(k / "000000_10.png"), np.full((4, 5, 3), 2 ** 15, np.uint16) * np.array([1, 1, 0], np.uint16))
+    doc = stats.run_stats(samples_dir[0], tmp_path / "r", kitti=k)
+    assert (tmp_path / "r" / "stats.json").is_file() and doc["sources"]["kitti"]["pixels"] == 20

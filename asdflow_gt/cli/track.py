@@ -1,6 +1,7 @@
 """``asdflow-gt track``: Modal-MaskProp vs Amodal-MaskProp panoptic tracking on sample data."""
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import click
@@ -59,7 +60,7 @@ def track(data, out, degrade, seed, p_drop, spurious_rate, max_radius, min_iou, 
                                reads="track reads forward samples only") from None
     except InputError as exc:
         # a problem of one sample (a gap, an unknown instance) names its key: say in which data
-        if exc.path is not None and not Path(exc.path).exists() and not exc.path.startswith(str(data)):
+        if exc.path is not None and re.fullmatch(r"[^/]+/[^/]+/[^/]+", exc.path) and not Path(exc.path).exists():
             raise InputError(exc.message, f"{data}:{exc.path}", param=exc.param) from None
         if exc.path is None:
             raise InputError(exc.message, data, param=exc.param) from None

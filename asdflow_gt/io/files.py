@@ -8,6 +8,7 @@ it); they are removed when the write fails.
 """
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 from contextlib import contextmanager
@@ -20,12 +21,27 @@ from ..errors import InputError
 from .native import native_output_captured
 
 
+def make_folder(folder: Path, named=None) -> None:
+    """``folder`` and its parents, created; :class:`InputError` naming ``named`` (default: the
+    folder) where a file stands in the way or the place cannot be written (no permission, a
+    read-only file system), which are the caller's choice of path, not a bug."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
+        if blocker is not None:
+            raise InputError(f"cannot write here ({blocker} is a file, not a folder)", named or folder) from None
+        if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOENT):
+            raise InputError(f"cannot write here ({exc.strerror})", named or folder) from None
+        raise
+
+
 @contextmanager
 def atomic_path(path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; renamed onto ``path`` when the block succeeds,
     removed when it raises. Parent folders are created."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent, path)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
     try:
         yield tmp

@@ -28,6 +28,9 @@ def check_output_dir(out, what: str = "output folder") -> Path:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"{what} exists and is not a folder", out)
+    blocker = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
+    if blocker is not None:
+        raise InputError(f"cannot create the {what} ({blocker} is a file, not a folder)", out)
     return out
 
 
@@ -67,7 +70,14 @@ def _staged(out, what: str, finish) -> Iterator[Path]:
     created = first_missing(out.parent)
     stage = out.parent / f".{out.name}.staging-{os.getpid()}"
     shutil.rmtree(stage, ignore_errors=True)
-    stage.mkdir(parents=True)
+    try:
+        stage.mkdir(parents=True)
+    except OSError as exc:            # a file where a folder must be, no permission, a read-only place
+        blocker = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
+        if created is not None:
+            shutil.rmtree(created, ignore_errors=True)
+        why = f"{blocker} is a file, not a folder" if blocker is not None else (exc.strerror or str(exc))
+        raise InputError(f"cannot create the {what} ({why})", out) from None
     try:
         yield stage
         finish(stage, out)

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..sample import Sample
 from ..schema import NUM_LEVELS
 
@@ -276,6 +277,12 @@ class StatsAccumulator:
 
     def add_sample(self, sample: Sample) -> None:
         ch = sample.channels
+        for layer in ["full"] + [f"M{n}" for n in sample.levels]:
+            valid = ch[f"{layer}.valid"] > 0
+            bad = int(np.count_nonzero(~np.isfinite(ch[f"{layer}.u"][valid]))
+                      + np.count_nonzero(~np.isfinite(ch[f"{layer}.v"][valid])))
+            if bad:       # the format's flow is finite (asdflow-gt verify says the same)
+                raise InputError(f"{layer}.u / {layer}.v hold {bad} non-finite value(s) where valid", sample.key)
         self.flow["full"].add(ch["full.u"], ch["full.v"], ch["full.valid"])
         for n in sample.levels:
             u, v, valid = ch[f"M{n}.u"], ch[f"M{n}.v"], ch[f"M{n}.valid"]

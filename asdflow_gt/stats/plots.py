@@ -53,8 +53,9 @@ def _plot_hist(ax, acc: StatsAccumulator, name: str, sources=_PLOT_SOURCES) -> N
     if name in ("dudx", "dudy"):
         ax.set_xlim(-2, 2)
     if name == "magnitude":
+        # the right end of the highest bin any source fills (all of a source may lie above the range)
         top = max([acc.flow[s].hist[name].bins.edges[np.nonzero(acc.flow[s].hist[name].counts)[0].max() + 1]
-                   for s, *_ in sources if acc.flow[s].hist[name].n] or [10.0])
+                   for s, *_ in sources if np.any(acc.flow[s].hist[name].counts)] or [10.0])
         ax.set_xlim(0, min(512, top * 1.05))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)

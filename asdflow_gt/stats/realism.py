@@ -61,6 +61,8 @@ def kitti_ground_truth(external) -> dict[str, list[Path]]:
     """``{'2012': [...], '2015': [...]}``: the KITTI ground-truth flow PNGs under ``external``
     (see the module doc), sorted. Raises :class:`InputError` naming the folder if either is empty."""
     root = Path(external)
+    if not root.is_dir():
+        raise InputError("external data folder is missing" if not root.exists() else "is not a folder", root)
     kitti = root / "kitti" if (root / "kitti").is_dir() else root
     found = {"2012": sorted(kitti.glob("*kitti2012*/training/flow_occ/*.png")),
              "2015": sorted(kitti.glob("*kitti2015*/training/flow_occ/*.png"))
@@ -220,7 +222,8 @@ def town_flow_stats(seeds, frames: int, *, n_jobs: int = 1, town: dict | None = 
 
 
 def _js_row(a: FlowStats, b: FlowStats) -> dict:
-    return {h: round(js_divergence(a.hist[h].clipped(), b.hist[h].clipped()), 4) for h in HISTOGRAMS}
+    # 6 decimals: the table shows 3, and rounding twice (to 4, then 3) would change some of them
+    return {h: round(js_divergence(a.hist[h].clipped(), b.hist[h].clipped()), 6) for h in HISTOGRAMS}
 
 
 def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0: int = 0, n_jobs: int = 1,
@@ -283,7 +286,8 @@ def realism_table(doc: dict) -> str:
         return f"| {label} | " + " | ".join(f"{r[h]:.3f}" for h in HISTOGRAMS) + " |\n"
     return (head + line(f"KITTI 2015 ({n15} files) vs KITTI 2012 ({n12} files): real against real",
                         rows["real_2015_vs_2012"])
-            + line(f"town, kitti rig, front camera, {s['sequences']} sequences ({doc['samples']} samples) "
+            + line(f"town, kitti rig, front camera, {s['sequences']} sequence{'s' * (s['sequences'] != 1)} "
+                   f"({doc['samples']} sample{'s' * (doc['samples'] != 1)}) "
                    f"vs all {n12 + n15} KITTI files", rows["town_vs_kitti"])
             + line("the same vs KITTI 2015 only", rows["town_vs_kitti_2015"])
             + line("the same vs KITTI 2012 only", rows["town_vs_kitti_2012"])

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 from typing import Callable, Iterable
 
+from ..errors import InputError
 from ..io import write_json
 from ..schema import directions_of
 from .compare import kitti_distances
@@ -88,11 +88,14 @@ def run_stats(data, out, *, kitti=None, direction: str = "forward", n_jobs: int 
         raise no_samples_error(data, direction, f"no {' or '.join(dirs)} samples found")
     if kitti_files:
         acc = accumulate_kitti(wrap("KITTI", kitti_files), acc=acc)
+        if acc.flow["kitti"].pixels == 0:
+            raise InputError(f"the {len(kitti_files)} KITTI file(s) hold no valid pixel (the third channel "
+                             f"is 0 everywhere): nothing to compare with", kitti)
     doc = report(acc, data=str(data), kitti=None if kitti is None else str(kitti),
                  kitti_files=[p.name for p in kitti_files], direction=direction)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    plot_report(acc, out)
-    write_json(out / "stats.json", doc, inline_number_lists=True)
+    from ..io import staged_output
+    with staged_output(out, "report folder") as stage:        # nothing in ``out`` unless all is written
+        plot_report(acc, stage)
+        write_json(stage / "stats.json", doc, inline_number_lists=True)
     log.info("stats of %d samples and %d KITTI files -> %s", acc.occlusion.samples, len(kitti_files), out)
     return doc
