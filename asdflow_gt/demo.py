@@ -46,14 +46,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default="out/demo")
     ap.add_argument("--analytic", action="store_true", help="the exact ray-cast example instead of the town")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--frames", type=int, default=4)
-    ap.add_argument("--resolution", default="320x180")
+    ap.add_argument("--seed", type=int, default=None, help="the town's seed (default 0)")
+    ap.add_argument("--frames", type=int, default=None, help="frames (default 4)")
+    ap.add_argument("--resolution", default=None, help="WxH (default 320x180)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     if a.analytic:
+        given = [f"--{n}" for n in ("seed", "frames", "resolution") if getattr(a, n) is not None]
+        if given:          # the analytic example is one fixed scene
+            ap.error(f"{', '.join(given)}: not with --analytic (its scene is fixed: 320x240, 3 frames)")
         return analytic_demo(out)
-    return render_demo(out, a.seed, a.frames, a.resolution)
+    return render_demo(out, 0 if a.seed is None else a.seed, 4 if a.frames is None else a.frames,
+                       a.resolution or "320x180")
+
+
+__all__ = ["analytic_demo", "main", "render_demo"]
 
 
 if __name__ == "__main__":

@@ -9,8 +9,8 @@ project (sample directories, shards, splits, exports, verify) goes through them.
 
 Extensions (:data:`EXTENSIONS`, in this order):
 
-* ``flow.exr``  every layer as named channels (flow float32 pixels, masks and ids uint32, ZIP
-  lossless by default); ``meta.json`` (canonical JSON); ``rgb.png`` (frame t, 8-bit RGB) and, at
+* ``flow.exr``  every layer as named channels (flow float32 pixels, masks and ids uint32; lossless,
+  boxed ZSTD by default, :data:`DEFAULT_COMPRESSION` / :data:`DEFAULT_LAYOUT`); ``meta.json`` (canonical JSON); ``rgb.png`` (frame t, 8-bit RGB) and, at
   a sequence end, ``rgb1.png`` (frame t+1).
 * Backward samples (t+1 -> t, pixels of frame t+1) are stored under the key of frame t+1 as
   ``backward.flow.exr`` / ``backward.meta.json``.
@@ -46,11 +46,14 @@ DEFAULT_COMPRESSION = "zstd"
 FIRST_PART = "full"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Sample:
     """One camera, one frame pair. ``channels`` maps the EXR channel names of the sample spec to
     (H, W) arrays (u, v float32 pixels; masks and ids uint32); ``meta`` is the meta.json dict;
-    ``rgb`` (H, W, 3) uint8 frame t, ``rgb1`` frame t+1 (only at a sequence end)."""
+    ``rgb`` (H, W, 3) uint8 frame t, ``rgb1`` frame t+1 (only at a sequence end).
+
+    Samples compare and hash by identity (they hold arrays): compare two with
+    ``a.key == b.key and a.meta == b.meta and all(np.array_equal(a.channels[c], b.channels[c]) ...)``."""
     sequence: str
     camera: str
     frame: str
@@ -106,9 +109,14 @@ class Sample:
         return np.dstack([self.channels[f"{layer}.u"], self.channels[f"{layer}.v"]])
 
     def layer(self, layer: str) -> dict:
-        """``{field: array}`` of one layer, e.g. ``sample.layer('M2')['visible']``."""
+        """``{field: array}`` of one layer, e.g. ``sample.layer('M2')['visible']``; KeyError for a
+        layer the sample does not have (as :meth:`flow`)."""
         p = layer + "."
-        return {k[len(p):]: v for k, v in self.channels.items() if k.startswith(p)}
+        out = {k[len(p):]: v for k, v in self.channels.items() if k.startswith(p)}
+        if not out:
+            raise KeyError(f"{self.key} ({self.direction}) has no layer {layer!r}; its layers are "
+                           f"full, {', '.join(f'M{n}' for n in self.levels)}")
+        return out
 
 
 def member_extensions(direction: str) -> tuple[str, str]:
@@ -211,8 +219,28 @@ def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str =
                              f"missing)", name_of(meta_ext)) from None
         except (ValueError, TypeError) as exc:
             raise InputError(f"not a valid {SAMPLE_FORMAT} {direction} sample ({exc})", name_of(flow_ext)) from None
+        problem = _disagreement(s, key)
+        if problem:
+            raise InputError(problem, name_of(meta_ext))
         out.append(s)
     return out
+
+
+def _disagreement(s: Sample, key: str) -> str | None:
+    """What a decoded sample's meta.json says against where and how it is stored (None: nothing)."""
+    meta = s.meta
+    if meta.get("format", SAMPLE_FORMAT) != SAMPLE_FORMAT:
+        return f"meta format {meta.get('format')!r}, expected {SAMPLE_FORMAT!r}"
+    if key and "/" in key and s.key != key:
+        return f"meta says {s.key!r}, stored under key {key!r}"
+    if key and "/" not in key and s.frame != key:              # one file read alone: its name is the frame
+        return f"meta says frame {s.frame!r}, stored as frame {key!r}"
+    if meta.get("direction", s.direction) != s.direction:
+        return f"meta direction {meta.get('direction')!r} but stored as {s.direction} sample"
+    H, W = s.shape
+    if "image_size" in meta and list(meta["image_size"]) != [W, H]:
+        return f"meta image_size {meta['image_size']} but the channels are {W}x{H}"
+    return None
 
 
 # ----------------------------------------------------------------------------- sample directories
@@ -283,7 +311,7 @@ def read_sample(path, direction: str | None = None) -> Sample:
     """
     path = Path(path)
     name = path.name
-    for suffix in (".backward.flow.exr", ".backward.meta.json", ".flow.exr", ".meta.json"):
+    for suffix in (".backward.flow.exr", ".backward.meta.json", ".flow.exr", ".meta.json", ".backward"):
         if name.endswith(suffix):
             name = name[: -len(suffix)]
             direction = direction or ("backward" if suffix.startswith(".backward") else "forward")

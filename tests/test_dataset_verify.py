@@ -181,8 +181,13 @@ def test_invariant_violations(base, tmp_path, case):
     samples = tmp_path / "samples"
     shutil.copytree(base / "samples", samples)
     write_sample(bad, samples)                      # replaces the good sample of KEY
-    pack(samples, tmp_path / "data")
-    for data in (samples, tmp_path / "data"):
+    datas = [samples, tmp_path / "data"]
+    try:
+        pack(samples, tmp_path / "data")
+    except InputError as exc:                       # a meta that every reader refuses cannot be packed
+        assert message in str(exc) and KEY in str(exc)
+        datas = [samples]
+    for data in datas:
         r = verify(data)
         assert not r.ok
         assert {p.where.rsplit(":", 1)[-1] for p in r.problems} == {KEY}, [p.line() for p in r.problems]

@@ -42,6 +42,53 @@ def test_backward_sample_has_its_own_suffix(tmp_path, small_capture):
     r = read_sample(paths["flow"])
     assert r.direction == "backward" and r.meta["frame_target"] == "000000"
     assert find_samples(tmp_path) == [] and find_samples(tmp_path, "backward") == [paths["flow"]]
+    stem = read_sample(str(paths["flow"])[: -len(".flow.exr")])        # the path without its suffixes
+    assert stem.direction == "backward" and stem.meta["direction"] == "backward"
+
+
+def test_meta_that_disagrees_with_its_file_is_an_error(tmp_path, small_capture):
+    """The readers refuse a meta.json whose key, direction, format or image size is not the
+    file's (the sample would carry a wrong key or direction into every reader)."""
+    from asdflow_gt.errors import InputError
+    s = compute_sample(small_capture, "000000", "000001", "front")
+    meta_path = write_sample(s, tmp_path)["meta"]
+    good = json.loads(meta_path.read_text())
+    for edit, needle in (({"frame": "000001"}, "meta says frame '000001', stored as frame '000000'"),
+                         ({"direction": "backward"}, "meta direction 'backward' but stored as forward sample"),
+                         ({"format": "asdflow-sample/9"}, "meta format 'asdflow-sample/9'"),
+                         ({"image_size": [10, 10]}, "meta image_size [10, 10] but the channels are 96x72")):
+        meta_path.write_text(json.dumps({**good, **edit}))
+        with pytest.raises(InputError) as e:
+            read_sample(meta_path)
+        assert e.value.path == str(meta_path) and needle in e.value.message, e.value.message
+    from asdflow_gt.dataset import iter_samples
+    meta_path.write_text(json.dumps({**good, "camera": "back"}))     # read as a data set: the whole key
+    with pytest.raises(InputError, match="meta says 'analytic_0000/back/000000', stored under key "
+                                         "'analytic_0000/front/000000'"):
+        list(iter_samples(tmp_path))
+
+
+def test_sample_layers_and_identity(tmp_path, small_capture):
+    s = compute_sample(small_capture, "000000", "000001", "front")
+    assert set(s.layer("M1")) >= {"u", "v", "mask", "valid", "visible", "instance", "class"}
+    for absent in ("M7", "m1", "bogus"):
+        with pytest.raises(KeyError, match="has no layer"):
+            s.layer(absent)
+    r1 = read_sample(write_sample(s, tmp_path)["flow"])
+    r2 = read_sample(tmp_path / f"{s.key}.flow.exr")
+    assert r1 == r1 and r1 != r2 and len({r1, r2}) == 2                 # by identity: no array comparison error
+
+
+def test_count_samples_checks_the_folder_as_the_readers_do(tmp_path, small_capture):
+    from asdflow_gt.dataset import count_samples, iter_samples
+    from asdflow_gt.errors import InputError
+    run_capture(small_capture, tmp_path / "s")
+    assert count_samples(tmp_path / "s") == len(list(iter_samples(tmp_path / "s"))) == 4
+    for sub in (tmp_path / "s" / "analytic_0000", tmp_path / "s" / "analytic_0000" / "front"):
+        with pytest.raises(InputError, match="must lie at"):
+            count_samples(sub)
+        with pytest.raises(InputError, match="must lie at"):
+            list(iter_samples(sub))
 
 
 def test_backward_flow_inverts_forward_on_noc_pixels(small_capture):
@@ -180,3 +227,11 @@ def test_a_sample_prints_in_one_line_and_names_its_layers(small_capture):
     assert "\n" not in text and len(text) < 300 and s.key in text and "levels=" in text
     with pytest.raises(KeyError, match="has no layer 'M7'; its layers are full, M0"):
         s.flow("M7")
+
+
+def test_the_analytic_demo_refuses_the_town_demos_options(tmp_path, capsys):
+    from asdflow_gt.demo import main
+    with pytest.raises(SystemExit) as e:
+        main(["--analytic", "--seed", "3", "--out", str(tmp_path / "d")])
+    assert e.value.code == 2 and "--seed: not with --analytic" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()

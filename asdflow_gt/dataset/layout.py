@@ -98,6 +98,7 @@ class Layout:
             return sum(int(c.get(d, 0)) for d in directions)
         if self.kind == "samples":
             from ..sample import find_samples
+            directory_keys(self.path)          # the folder's layout checked as the readers check it
             return sum(len(find_samples(self.path, d)) for d in directions)
         from .shards import iter_tar_names
         have: dict[str, set] = {}
