@@ -221,6 +221,20 @@ def test_nothing_to_verify_or_pack_is_an_error(tmp_path, capsys):
     assert not (tmp_path / "data").exists()
 
 
+def test_a_file_that_is_no_tar_is_bad_input_but_a_broken_tar_fails_verification(base, tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("not a data set")
+    assert main(["verify", str(tmp_path / "notes.txt")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "notes.txt" in err[0] and "not a shard" in err[0]
+    renamed = tmp_path / "shard.data"            # a real shard under another name is still read
+    shutil.copy(next((base / "data").glob("*.tar")), renamed)
+    r = verify(renamed)
+    assert r.keys > 0 and r.ok
+    (tmp_path / "broken.tar").write_bytes(b"\x00garbage" * 10)
+    assert main(["verify", str(tmp_path / "broken.tar")]) == 1
+    assert "tar unreadable" in capsys.readouterr().out
+
+
 def test_frames_must_be_8_bit_rgb_and_none_missing(tmp_path):
     """A camera whose frames have images needs every one (rgb.png, or the rgb1.png before it at a
     sequence end), and each an 8-bit RGB PNG: readers would convert others silently."""

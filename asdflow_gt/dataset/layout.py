@@ -14,6 +14,7 @@ the key ``{sequence}/{camera}/{frame}`` and its members (:mod:`asdflow_gt.sample
 """
 from __future__ import annotations
 
+import tarfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -145,6 +146,8 @@ def layout_of(data) -> Layout:
     if not data.exists():
         raise InputError("data set is missing", data)
     if data.is_file():
+        if data.suffix != ".tar" and not tarfile.is_tarfile(data):
+            raise InputError("not a shard (.tar), a data set or a sample directory", data)
         return Layout(data, "tar")
     return Layout(data, "shards" if is_dataset(data) else "samples")
 
