@@ -8,7 +8,12 @@ lens shift, vertical sensor fit, a portrait image and a rolled pose), non-rigid 
 joint and all four wheels of the car spin), ``rig`` (the van's class on an animated empty, its
 mesh a mirrored child), ``compositor`` (a File Output node in the compositor), or a scene the capture must refuse: ``topology``
 (a Build modifier), ``subsurf`` (a deforming person subdivided after its armature),
-``background-moves``, ``ortho``, ``pano``, ``no-camera``, ``no-participant``, ``bad-class``.
+``background-moves``, ``ortho``, ``pano``, ``no-camera``, ``no-participant``, ``bad-class``,
+``hidden-background-moves`` (moving, hidden in the viewport), ``animated-visibility`` (a
+keyframed hide_render), ``pixel-aspect`` (non-square pixels), ``vertex-instances``,
+``instance-background-moves`` (a moving collection instance without a class). ``instances``: the
+van is a collection instance of an excluded asset collection, the person is disabled in
+viewports, the car hidden with the eye icon, and an extruded text ``Sign`` is a participant.
 """
 import math
 import sys
@@ -108,6 +113,60 @@ def main(kind, out):
         house.keyframe_insert("location", frame=1)
         house.location.x += 2
         house.keyframe_insert("location", frame=5)
+    elif kind in ("instances", "instance-background-moves"):
+        # the van as a collection instance (how linked assets are placed): its mesh in an asset
+        # collection excluded from the view layer, placed by an animated empty
+        van = ob["Van"]
+        del van["asdflow_class"]
+        asset = bpy.data.collections.new("VanAsset")
+        scene.collection.children.link(asset)
+        for c in list(van.users_collection):
+            c.objects.unlink(van)
+        asset.objects.link(van)
+        where = van.location.copy()
+        van.location = (0, 0, 1.2)
+        bpy.context.view_layer.layer_collection.children["VanAsset"].exclude = True
+        inst = bpy.data.objects.new("VanInstance", None)
+        scene.collection.objects.link(inst)
+        inst.instance_type, inst.instance_collection = "COLLECTION", asset
+        inst.location = (where.x, where.y, 0)
+        inst.keyframe_insert("location", frame=1)
+        inst.location.x -= 1.5
+        inst.rotation_euler = (0, 0, math.radians(8))
+        inst.keyframe_insert("location", frame=5)
+        inst.keyframe_insert("rotation_euler", frame=5)
+        if kind == "instances":
+            inst["asdflow_class"] = "truck"
+            # participants Cycles renders but the viewport does not show
+            ob["Person"].hide_viewport = True                 # Disable in Viewports
+            ob["Car"].hide_set(True)                           # the eye icon
+            # a rigid, moving text participant, extruded (its bound_box is flat)
+            text = bpy.data.objects.new("Sign", bpy.data.curves.new("Sign", "FONT"))
+            scene.collection.objects.link(text)
+            text.data.body, text.data.extrude, text.data.size = "GO", 0.15, 1.5
+            text.rotation_euler = (math.radians(90), 0, math.radians(-90))
+            text["asdflow_class"] = "bicycle"
+            text.location = (9, 2.5, 3.0)
+            text.keyframe_insert("location", frame=1)
+            text.location = (9, 1.0, 3.2)
+            text.keyframe_insert("location", frame=5)
+    elif kind == "hidden-background-moves":
+        house = ob["House.L"]
+        house.keyframe_insert("location", frame=1)
+        house.location.x += 2
+        house.keyframe_insert("location", frame=5)
+        house.hide_set(True)
+    elif kind == "animated-visibility":
+        person = ob["Person"]
+        person.keyframe_insert("hide_render", frame=1)
+        person.hide_render = True
+        person.keyframe_insert("hide_render", frame=3)
+        person.hide_render = False
+    elif kind == "pixel-aspect":
+        scene.render.pixel_aspect_x = 1.25
+    elif kind == "vertex-instances":
+        # the car's wheels instanced on the vertices of the car (instance_type VERTS)
+        ob["Car"].instance_type = "VERTS"
     elif kind in ("ortho", "pano"):
         ob["Front"].data.type = "ORTHO" if kind == "ortho" else "PANO"
     elif kind == "no-camera":

@@ -159,7 +159,43 @@ def nonrigid(tmp_path_factory):
     return captured(tmp_path_factory, "nonrigid", 0)
 
 
-@pytest.mark.parametrize("which", ["street", "nonrigid"])
+@pytest.fixture(scope="module")
+def instances(tmp_path_factory):
+    return captured(tmp_path_factory, "instances", 0)
+
+
+def test_collection_instance_viewport_hidden_and_text_participants(instances):
+    """A collection instance is a participant made of its (made real) objects; participants
+    hidden in the viewport but rendered, and an extruded text, are captured like any other."""
+    _, cap, samples = instances
+    info = json.loads((cap / "capture.json").read_text())
+    names = info["blender"]["objects"]
+    assert sorted(names.values()) == ["Car", "Person", "Sign", "VanInstance"]
+    van = next(k for k, v in names.items() if v == "VanInstance")
+    assert [m.split(".")[0] for m in info["blender"]["members"][van]] == ["Van"]
+    report = json.loads((cap / "blender_report.json").read_text())
+    assert report["standard_flow_vs_vector_pass"]["worst_within_1e-3"] >= 0.99
+    c = DirectoryCapture(cap)
+    seen = {iid: 0 for iid in map(int, names)}
+    for frame in c.info.frames:
+        cf = c.camera_frame(frame, "Front")
+        for iid in seen:
+            seen[iid] += int((cf.instance == iid).sum())
+    assert all(n > 200 for n in seen.values()), seen
+    # Blender's own Vector pass on each participant's interior pixels
+    for p in find_samples(samples, "forward"):
+        s = read_sample(p)
+        chans, _, _ = read_channels(cap / "frames" / s.frame / "Front" / "blender.exr")
+        theirs = np.dstack([chans["forward.u"], chans["forward.v"]])
+        inst = c.camera_frame(s.frame, "Front").instance
+        inside = interior_mask(inst) & (s.channels["full.valid"] > 0)
+        err = np.linalg.norm(s.flow("full") - theirs, axis=2)
+        for iid in map(int, names):
+            part = inside & (inst == iid)
+            assert part.sum() > 20 and np.mean(err[part] <= 1e-3) >= 0.99, (s.frame, names[str(iid)])
+
+
+@pytest.mark.parametrize("which", ["street", "nonrigid", "instances"])
 def test_every_layer_equals_an_independent_ground_truth(request, which):
     _, cap, samples = request.getfixturevalue(which)
     c = DirectoryCapture(cap)
@@ -216,6 +252,11 @@ def test_camera_shift_vertical_fit_and_portrait(tmp_path):
     ("no-camera", "no camera"),
     ("no-participant", "no traffic participant"),
     ("bad-class", "asdflow_class 'lorry'"),
+    ("hidden-background-moves", "background object 'House.L' moves"),
+    ("instance-background-moves", "of the collection instance 'VanInstance') moves"),
+    ("animated-visibility", "object 'Person': its render visibility"),
+    ("pixel-aspect", "pixel aspect 1.25:1"),
+    ("vertex-instances", "instances its children on its verts"),
 ])
 def test_refused_scenes_exit_2_with_one_line_and_no_capture(tmp_path, capfd, kind, needle):
     blend = build(kind, tmp_path / f"{kind}.blend")
@@ -250,6 +291,16 @@ def test_an_earlier_capture_survives_a_refused_run(street, tmp_path):
     blend = build("ortho", tmp_path / "ortho.blend")
     assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0"]) == 2
     assert sorted(p.relative_to(cap) for p in cap.rglob("*")) == before
+
+
+def test_frames_beyond_the_scenes_range_are_rendered_with_a_warning(street, tmp_path, caplog):
+    blend, _, _ = street
+    out = tmp_path / "capture"
+    assert main(["blender-capture", str(blend), "--out", str(out), "--samples", "0", "--frames", "5:6",
+                 "--resolution", "80x60"]) == 0
+    warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any("frames 5:6 reach beyond the scene's frame range 1:5" in m and str(blend) in m for m in warned), warned
+    assert json.loads((out / "capture.json").read_text())["frames"] == ["000005", "000006"]
 
 
 def test_capture_is_deterministic(street, tmp_path):
@@ -426,16 +477,20 @@ def test_the_example_script_writes_its_blend_into_a_new_folder(tmp_path):
     assert check_blend_file(out) == out           # Blender 5 writes zstd-compressed .blend files
 
 
-def test_the_blender_worker_dies_with_its_parent(tmp_path):
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM"])
+def test_the_blender_worker_dies_with_its_parent(tmp_path, sig):
     """kill -9 of a process running blender-capture takes its Blender worker with it at once, and
-    leaves no capture."""
+    leaves no capture; ``kill`` (SIGTERM) also removes the temporary folders and exits 143."""
     import psutil
     import signal
     import time
     blend = build("street", tmp_path / "street.blend")
     out = tmp_path / "capture"
+    tmp = tmp_path / "tmp"                     # its temporary folders (kill -9 leaves them)
+    tmp.mkdir()
     parent = subprocess.Popen([sys.executable, "-m", "asdflow_gt.cli", "blender-capture", str(blend), "--out", str(out),
-                               "--samples", "4096"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                               "--samples", "4096"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              env=dict(os.environ, TMPDIR=str(tmp)))
     try:
         worker, t0 = None, time.monotonic()
         while worker is None and time.monotonic() - t0 < 60:
@@ -444,8 +499,8 @@ def test_the_blender_worker_dies_with_its_parent(tmp_path):
                            if any(a.endswith("worker.py") for a in c.cmdline())), None)
         assert worker is not None, "the worker did not start"
         time.sleep(4)        # into the first RGB render (4096 samples: minutes), far from its next progress line
-        os.kill(parent.pid, signal.SIGKILL)
-        parent.wait()
+        os.kill(parent.pid, getattr(signal, sig))
+        code = parent.wait(timeout=30)
         # at once, by the kernel (a write to the closed progress pipe would take minutes)
         gone, alive = psutil.wait_procs([worker], timeout=3)
         for p in alive:
@@ -455,6 +510,9 @@ def test_the_blender_worker_dies_with_its_parent(tmp_path):
         if parent.poll() is None:
             parent.kill()
     assert not out.exists()
+    if sig == "SIGTERM":
+        assert code == 128 + signal.SIGTERM
+        assert list(tmp.iterdir()) == []
 
 
 def test_the_scenes_compositor_writes_nothing(tmp_path):

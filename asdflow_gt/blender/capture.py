@@ -69,11 +69,13 @@ def parse_frames(value: str | None) -> tuple[int, int] | None:
     """``'A:B'`` (Blender frame numbers, both included) -> (A, B); None -> None."""
     if value is None:
         return None
-    m = re.fullmatch(r"\s*(\d+)\s*:\s*(\d+)\s*", value)
-    if not m or int(m.group(2)) <= int(m.group(1)):
-        raise InputError(f"frames must look like A:B with A < B (Blender frame numbers, both included), "
-                         f"got {value!r}", param="frames")
-    return int(m.group(1)), int(m.group(2))
+    m = re.fullmatch(r"\s*(-?\d+)\s*:\s*(-?\d+)\s*", value)
+    if not m:
+        raise InputError(f"must look like A:B (Blender frame numbers, both included), got {value!r}", param="frames")
+    a, b = int(m.group(1)), int(m.group(2))
+    if a < 0 or b <= a:
+        raise InputError(f"{value!r}: need 0 <= A < B (two Blender frames or more, both included)", param="frames")
+    return a, b
 
 
 def _channel(chans: dict, suffix: str, path: Path) -> np.ndarray:

@@ -72,11 +72,14 @@ def run_worker(job: dict, *, where=None, progress=None) -> dict:
         job_path = Path(tmp) / "job.json"
         job_path.write_text(json.dumps(dict(job, events_fd=write_fd)))
         log_path = Path(tmp) / "blender.log"
+        scratch = Path(tmp) / "tmp"              # Blender's own temporary folder: removed with ours,
+        scratch.mkdir()                          # also when the worker is killed
         with open(log_path, "wb") as log_file:
             try:
                 proc = subprocess.Popen([str(python), str(WORKER), str(job_path)], stdin=subprocess.DEVNULL,
                                         stdout=log_file, stderr=subprocess.STDOUT, pass_fds=(write_fd,),
-                                        preexec_fn=_dies_with(os.getpid()), cwd=tmp)
+                                        preexec_fn=_dies_with(os.getpid()), cwd=tmp,
+                                        env=dict(os.environ, TMPDIR=str(scratch)))
             except OSError as exc:
                 os.close(read_fd)
                 raise InputError(f"the Blender environment cannot run ({exc}); recreate it with "
@@ -90,6 +93,8 @@ def run_worker(job: dict, *, where=None, progress=None) -> dict:
                         event = json.loads(line)
                         if event["event"] == "progress" and progress is not None:
                             progress(event["done"], event["total"])
+                        elif event["event"] == "warning":
+                            log.warning("%s: %s", where or "blender", event["message"])
                         last = event
                 code = proc.wait()
             except BaseException:

@@ -6,8 +6,8 @@ standard library. It renders raw passes into the job's folder; the package side 
 converts them and writes the capture (so every check and file format stays in one place).
 
 Events go to the file descriptor ``job["events_fd"]``, one JSON object per line:
-``{"event": "progress", "done": i, "total": n}``, ``{"event": "refused", "message": ..., "path": ...}``
-(bad input: exit 2) and ``{"event": "done"}``. Blender's own chatter goes to stdout/stderr.
+``{"event": "progress", "done": i, "total": n}``, ``{"event": "warning", "message": ...}``,
+``{"event": "refused", "message": ..., "path": ...}`` (bad input: exit 2) and ``{"event": "done"}``. Blender's own chatter goes to stdout/stderr.
 
 What it writes into ``job["raw"]``::
 
@@ -85,6 +85,77 @@ def open_scene(job):
             raise Refusal(f"Blender cannot open it: {str(exc).strip().splitlines()[-1]}", path) from None
     scene = bpy.context.scene
     return scene
+
+
+def match_viewport_to_render(scene, view_layer):
+    """Make the viewport depsgraph (the only one Python can evaluate) hold what Cycles renders, so
+    that poses, vertices and boxes are those of the render: objects and collections disabled in
+    viewports or hidden with the eye icon are shown (Cycles renders them unless hidden from
+    render); every modifier is on in the viewport exactly when it is on in renders, subdivision at
+    its render levels; curves, text, surfaces and metaballs at their render resolution. The
+    ``.blend`` on disk is not changed."""
+    def walk(lc):
+        if not lc.exclude and not lc.collection.hide_render:
+            lc.hide_viewport = False
+            lc.collection.hide_viewport = False
+        for child in lc.children:
+            walk(child)
+    walk(view_layer.layer_collection)
+    for ob in scene.objects:
+        if ob.hide_viewport:
+            ob.hide_viewport = False
+        if ob.hide_get(view_layer=view_layer):
+            ob.hide_set(False, view_layer=view_layer)
+        for mod in ob.modifiers:
+            if mod.show_viewport != mod.show_render:
+                mod.show_viewport = mod.show_render
+            if mod.type in ("SUBSURF", "MULTIRES") and mod.levels != mod.render_levels:
+                mod.levels = mod.render_levels
+        data = ob.data
+        if ob.type in ("CURVE", "FONT", "SURFACE"):
+            if data.render_resolution_u and data.resolution_u != data.render_resolution_u:
+                data.resolution_u = data.render_resolution_u
+            if ob.type == "SURFACE" and data.render_resolution_v and data.resolution_v != data.render_resolution_v:
+                data.resolution_v = data.render_resolution_v
+        elif ob.type == "META" and data.render_resolution and data.resolution != data.render_resolution:
+            data.resolution = data.render_resolution
+
+
+#: instancing the capture makes real: a collection instance (how linked assets are placed)
+REALIZED_INSTANCES = ("COLLECTION",)
+
+
+def realize_instances(scene, view_layer, where):
+    """Make every rendered collection instance real (Blender's Make Instances Real, keeping the
+    hierarchy): its objects become children of the instancing empty, so an empty with an
+    ``asdflow_class`` is a participant made of them and a moving instance in the background is
+    seen to move. Nested instances are made real too. Returns {new object: the collection instance
+    it was made from}."""
+    import bpy
+    made_real = {}
+    for _ in range(16):                       # nesting depth
+        cols = render_visible_collections(view_layer)
+        instancers = [o for o in scene.objects
+                      if o.instance_type in REALIZED_INSTANCES and o.instance_collection is not None
+                      and not o.hide_render and any(c.name in cols for c in o.users_collection)]
+        if not instancers:
+            return made_real
+        before = set(bpy.data.objects.keys())
+        for o in bpy.data.objects:
+            if o.select_get(view_layer=view_layer):
+                o.select_set(False, view_layer=view_layer)
+        with bpy.context.temp_override(selected_objects=instancers, selected_editable_objects=instancers,
+                                       active_object=instancers[0], object=instancers[0]):
+            result = bpy.ops.object.duplicates_make_real(use_base_parent=True, use_hierarchy=True)
+        if "FINISHED" not in result:
+            raise RuntimeError(f"Make Instances Real of {[o.name for o in instancers]}: {result}")
+        names = {o.name for o in instancers}
+        for name in set(bpy.data.objects.keys()) - before:
+            top = bpy.data.objects[name]
+            while top.parent is not None and top.name not in names:
+                top = top.parent
+            made_real[name] = made_real.get(top.name, top.name)     # the outermost instance
+    raise Refusal("collection instances nested more than 16 deep", where)
 
 
 def render_visible_collections(view_layer):
@@ -217,8 +288,18 @@ def evaluated_points(ob, dg):
 
 
 def corners_local(ob, dg):
-    """The 8 corners (8, 3) of the evaluated object's bounding box, local coordinates."""
-    return np.array([tuple(c) for c in ob.evaluated_get(dg).bound_box], dtype=np.float64)
+    """The 8 corners (8, 3) of the evaluated object's bounding box, local coordinates. For a curve,
+    text or surface the box of its evaluated mesh too (their ``bound_box`` leaves out extrusion
+    and bevel: an extruded text has a flat box)."""
+    corners = np.array([tuple(c) for c in ob.evaluated_get(dg).bound_box], dtype=np.float64)
+    if ob.type == "MESH":
+        return corners
+    pts = evaluated_points(ob, dg)
+    if len(pts) == 0:
+        return corners
+    lo = np.minimum(corners.min(axis=0), pts.min(axis=0))
+    hi = np.maximum(corners.max(axis=0), pts.max(axis=0))
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
 
 
 def may_deform(ob):
@@ -238,8 +319,9 @@ class Motion:
     """Collects, frame by frame, which participants move non-rigidly (their members' evaluated
     vertices change in the participant's own frame) and proves the background still."""
 
-    def __init__(self, scene, participants, background, where):
+    def __init__(self, scene, participants, background, where, made_real=None):
         self.scene, self.where = scene, where
+        self.made_real = made_real or {}
         self.participants, self.background = participants, background
         self.first = {}
         self.nonrigid = {}            # instance id -> the first member seen to deform or move
@@ -269,9 +351,12 @@ class Motion:
         for name in self.background:
             ob = objects[name]
             pts = evaluated_points(ob, dg) if may_deform(ob) else corners_local(ob, dg)
-            if self._moved(("b", name), apply(np.array(ob.matrix_world), pts), f"background object {name!r}"):
-                raise Refusal(f"background object {name!r} moves or deforms; give it an asdflow_class property if "
-                              f"it is a traffic participant, or keep it still", self.where)
+            what = f"background object {name!r}"
+            if name in self.made_real:
+                what += f" (of the collection instance {self.made_real[name]!r})"
+            if self._moved(("b", name), apply(np.array(ob.matrix_world), pts), what):
+                raise Refusal(f"{what} moves or deforms; give {'that instance' if name in self.made_real else 'it'} "
+                              f"an asdflow_class property if it is a traffic participant, or keep it still", self.where)
 
 
 #: the AOVs of per-pixel motion (the surface point at the neighbouring frame, in the participant's
@@ -327,8 +412,8 @@ def member_positions(p, objects, dg, object_from_world, where):
         pts = evaluated_points(ob, dg)
         if len(pts) != len(ob.data.vertices):
             raise Refusal(f"object {name!r} of non-rigid participant {p['object']!r}: its modifiers change the "
-                          f"vertex count ({len(ob.data.vertices)} -> {len(pts)}, e.g. subdivision); apply them or "
-                          f"move them after the deformation", where)
+                          f"vertex count ({len(ob.data.vertices)} -> {len(pts)}, e.g. subdivision); the motion lives on "
+                          f"the mesh's own vertices: apply such modifiers, or remove them", where)
         out[name] = apply(object_from_world @ np.array(ob.matrix_world), pts).astype(np.float32)
     return out
 
@@ -524,11 +609,28 @@ def show_only(objects, visible_names, renderable):
             ob.visible_camera = want
 
 
+def animated_visibility(ob, frame):
+    """The refusal's message for an object whose render or camera visibility changes at ``frame``."""
+    what = f"object {ob.name!r}"
+    root = ob
+    while root is not None and "asdflow_class" not in root.keys():
+        root = root.parent
+    if root is not None:
+        what += f" (participant {root.name!r})" if root is not ob else ""
+        hint = "hide a participant at some frames with asdflow_absent_frames (a list of frame numbers) instead"
+    else:
+        hint = "the background must be the same at every frame"
+    return (f"{what}: its render visibility (Disable in Renders or Camera ray visibility) is animated "
+            f"and changes at frame {frame}; {hint}")
+
+
 def run(job, emit):
     import bpy
     where = job.get("blend")
     scene = open_scene(job)
     view_layer = bpy_view_layer(scene)
+    match_viewport_to_render(scene, view_layer)
+    made_real = realize_instances(scene, view_layer, where)
     classes = list(job["classes"])
     objects = {o.name: o for o in scene.objects}
     # cameras
@@ -550,7 +652,13 @@ def run(job, emit):
     if a < 0 or b <= a:
         raise Refusal(f"frames {a}:{b}: need 0 <= A < B (two frames or more)", where)
     frames = list(range(a, b + 1))
+    if a < scene.frame_start or b > scene.frame_end:
+        emit("warning", message=f"frames {a}:{b} reach beyond the scene's frame range {scene.frame_start}:"
+                                f"{scene.frame_end}; the animation there is what Blender extrapolates (held keys)")
     r = scene.render
+    if r.pixel_aspect_x != r.pixel_aspect_y:
+        raise Refusal(f"pixel aspect {r.pixel_aspect_x:g}:{r.pixel_aspect_y:g}: Blender cannot write the passes' "
+                      f"multilayer EXR with non-square pixels; set the pixel aspect to 1:1", where)
     if job.get("resolution"):
         width, height = job["resolution"]
     else:
@@ -559,15 +667,21 @@ def run(job, emit):
     renderable = renderable_objects(scene, view_layer)
     participants = participants_of(scene, renderable, classes, where)
     if not participants:
-        raise Refusal("the scene has no traffic participant (a mesh with a custom property asdflow_class, "
-                      "e.g. 'car', visible in renders)", where)
+        raise Refusal("the scene has no traffic participant (an object, a mesh or an empty above meshes, with a "
+                      "custom property asdflow_class, e.g. 'car', visible in renders)", where)
+    for p in participants.values():
+        for name in [p["object"], *p["members"]]:
+            if objects[name].instance_type in ("VERTS", "FACES") and objects[name].children:
+                raise Refusal(f"object {name!r} (participant {p['object']!r}) instances its children on its "
+                              f"{objects[name].instance_type.lower()}; make the instances real (Object > Apply > "
+                              f"Make Instances Real) first", where)
     member_of = {m: oid for oid, p in participants.items() for m in p["members"]}
     background = [o.name for o in renderable if o.name not in member_of]
     for ob in bpy.data.objects:
         ob.pass_index = member_of.get(ob.name, 0)
     renders = Renders(scene, view_layer, width, height, int(job["samples"]))
     raw = Path(job["raw"])
-    motion = Motion(scene, participants, background, where)
+    motion = Motion(scene, participants, background, where, made_real)
     info = {"blender": bpy.app.version_string, "scene": scene.name, "frames": frames,
             "frame_rate_hz": r.fps / r.fps_base, "width": width, "height": height,
             "cameras": {}, "participants": {str(k): v for k, v in participants.items()},
@@ -580,12 +694,18 @@ def run(job, emit):
         return {oid: rigid(objects[p["object"]].matrix_world, f"participant {p['object']!r}", where, mirror_ok=True)
                 for oid, p in present_at(f).items()}
 
-    info["calibration"] = render_calibration(scene, view_layer, renders, renderable, raw / "calibration.exr")
-    # pass 1: which participants move non-rigidly (and is the background still)
+    # pass 1: which participants move non-rigidly (and is the background still; is no object's
+    # render visibility animated)
     t = time.perf_counter()
+    geometry = [o for o in scene.objects if o.type in GEOMETRY_TYPES]
+    shown = {o.name: (o.hide_render, o.visible_camera) for o in geometry}
     for f in frames:
         scene.frame_set(f)
+        for o in geometry:
+            if (o.hide_render, o.visible_camera) != shown[o.name]:
+                raise Refusal(animated_visibility(o, f), where)
         motion.observe(bpy.context.evaluated_depsgraph_get(), objects, object_poses(f), present_at(f))
+    info["calibration"] = render_calibration(scene, view_layer, renders, renderable, raw / "calibration.exr")
     nonrigid = sorted(motion.nonrigid)
     prepare_nonrigid(scene, view_layer, participants, nonrigid, objects, where)
     info["nonrigid"] = {str(oid): motion.nonrigid[oid] for oid in nonrigid}
