@@ -141,3 +141,33 @@ def test_render_sequence_with_a_broken_mesh_writes_nothing(tmp_path):
             "--resolution", "64x48")
     one_line_error(r, "box.obj")
     assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="signals as on Linux")
+def test_sigterm_cleans_up_like_ctrl_c(tmp_path):
+    """``kill PID`` (SIGTERM) of a run that is writing its samples: exit 143, no staging folder,
+    no --out, and what the folder above held is kept."""
+    import os
+    import signal
+    import time
+    from asdflow_gt.analytic import default_capture
+    from asdflow_gt.capture import write_capture
+    cap = write_capture(default_capture(160, 120, 30), tmp_path / "cap")
+    (tmp_path / "keep.txt").write_text("keep")
+    proc = subprocess.Popen([*CLI, "from-capture", str(cap), "--out", str(tmp_path / "run"), "--direction", "both"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < 120:
+            stage = next(tmp_path.glob(".run.staging-*"), None)
+            if stage is not None and any(p.is_file() for p in stage.rglob("*")):
+                break                               # samples are being written
+            time.sleep(0.02)
+        assert proc.poll() is None, "the run ended before it was stopped"
+        os.kill(proc.pid, signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "Traceback" not in proc.stderr.read()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cap", "keep.txt"]

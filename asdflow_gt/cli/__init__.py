@@ -107,11 +107,29 @@ def _main(argv) -> int:
     return 0
 
 
+def _exit_on_termination() -> None:
+    """SIGTERM (``kill``, a cluster's scheduler) and SIGHUP (a closed terminal) raise
+    ``SystemExit(128 + signal)`` in the main thread instead of ending the process where it stands,
+    so that every cleanup runs as for Ctrl-C: staging folders and temporary files are removed,
+    child processes are stopped. A second such signal ends the process at once. A signal the
+    caller set to be ignored (``nohup``) stays ignored."""
+    import signal
+
+    def handler(signum, frame):
+        signal.signal(signum, signal.SIG_DFL)
+        raise SystemExit(128 + signum)
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) == signal.SIG_DFL:
+            signal.signal(sig, handler)
+
+
 def entry() -> int:
     """The ``asdflow-gt`` executable: :func:`main` in a process that runs only our code, so
-    trimesh's package import is deferred (see :mod:`asdflow_gt.render.deferred`)."""
+    trimesh's package import is deferred (see :mod:`asdflow_gt.render.deferred`); SIGTERM and
+    SIGHUP clean up as Ctrl-C does (:func:`_exit_on_termination`)."""
     from ..render import defer_trimesh_init
     defer_trimesh_init()
+    _exit_on_termination()
     return main()
 
 
