@@ -101,22 +101,34 @@ class Sample:
     def shape(self) -> tuple[int, int]:
         return self.channels["full.u"].shape
 
-    def flow(self, layer: str) -> np.ndarray:
-        """(H, W, 2) float32 flow of ``layer`` ('full', 'M0', 'M1', ...)."""
+    def flow(self, layer: str | int) -> np.ndarray:
+        """(H, W, 2) float32 flow of ``layer`` ('full', 'M0', 'M1', ..., or a level number of
+        :attr:`levels`: 2 is 'M2')."""
+        layer = _layer_name(layer)
         if f"{layer}.u" not in self.channels:
             raise KeyError(f"{self.key} ({self.direction}) has no layer {layer!r}; its layers are "
                            f"full, {', '.join(f'M{n}' for n in self.levels)}")
         return np.dstack([self.channels[f"{layer}.u"], self.channels[f"{layer}.v"]])
 
-    def layer(self, layer: str) -> dict:
-        """``{field: array}`` of one layer, e.g. ``sample.layer('M2')['visible']``; KeyError for a
-        layer the sample does not have (as :meth:`flow`)."""
+    def layer(self, layer: str | int) -> dict:
+        """``{field: array}`` of one layer, e.g. ``sample.layer('M2')['visible']`` (or
+        ``sample.layer(2)``); KeyError for a layer the sample does not have (as :meth:`flow`)."""
+        layer = _layer_name(layer)
         p = layer + "."
         out = {k[len(p):]: v for k, v in self.channels.items() if k.startswith(p)}
         if not out:
             raise KeyError(f"{self.key} ({self.direction}) has no layer {layer!r}; its layers are "
                            f"full, {', '.join(f'M{n}' for n in self.levels)}")
         return out
+
+
+def _layer_name(layer) -> str:
+    """'M2' for 2 (a level number, as in :attr:`Sample.levels`); a name stays as it is."""
+    if isinstance(layer, (int, np.integer)) and not isinstance(layer, bool):
+        return f"M{int(layer)}"
+    if not isinstance(layer, str):
+        raise TypeError(f"a layer is a name ('full', 'M0', ...) or a level number, got {layer!r}")
+    return layer
 
 
 def member_extensions(direction: str) -> tuple[str, str]:

@@ -82,6 +82,12 @@ CASES = {
     "depth-kind": edit_json("capture.json", set_key("depth", value="disparity")),
     "frame-rate-text": edit_json("capture.json", set_key("frame_rate_hz", value="fast")),
     "classes-a-list": edit_json("capture.json", set_key("classes", value=[1, 2])),
+    "camera-width-fraction": edit_json("capture.json", set_key("cameras", "front", "width", value=48.5)),
+    "camera-width-text": edit_json("capture.json", set_key("cameras", "front", "width", value="48")),
+    "camera-width-bool": edit_json("capture.json", set_key("cameras", "front", "width", value=True)),
+    "class-id-text": edit_json("capture.json", set_key("classes", value={"car": 26})),
+    "class-name-number": edit_json("capture.json", set_key("classes", value={"26": 7})),
+    "object-class-id-text": edit_json(f"{LAST}/poses.json", set_key("objects", "10", "class_id", value="car")),
     "poses-not-json": write_text(f"{LAST}/poses.json", "nope"),
     "poses-a-list": write_text(f"{LAST}/poses.json", "[1]"),
     "object-no-class-id": edit_json(f"{LAST}/poses.json", set_key("objects", "10", "class_id", value=KeyError)),
@@ -104,6 +110,17 @@ CASES = {
 }
 
 
+#: what the line must say, where Python's own wording would not do
+NEEDLES = {
+    "camera-width-fraction": "cameras.front: width must be an integer, got 48.5",
+    "camera-width-text": "width must be an integer, got '48'",
+    "camera-width-bool": "width must be an integer, got True",
+    "class-id-text": "key 'classes': class id 'car'",
+    "class-name-number": "the name of class 26 must be a non-empty string",
+    "object-class-id-text": "objects.10: class_id must be an integer, got 'car'",
+}
+
+
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     from asdflow_gt.analytic import default_capture
@@ -123,4 +140,5 @@ def test_bad_capture_gives_one_line(tmp_path, base, capsys, case):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in err, err
     assert bad.name in lines[0], lines[0]
+    assert NEEDLES.get(case, "") in lines[0], lines[0]
     assert not out.exists()

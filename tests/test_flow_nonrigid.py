@@ -117,6 +117,8 @@ def test_object_depth_rejects_motion_of_another_shape():
         ObjectDepth(1, 0, 0, np.ones((4, 5), np.float32), next_points=np.zeros((4, 4, 3), np.float32))
     with pytest.raises(ValueError, match="prev_points"):
         ObjectDepth(1, 0, 0, np.ones((4, 5), np.float32), prev_points=np.zeros((4, 5, 3)))
+    with pytest.raises(ValueError, match="next_points as a numpy array .* got list"):
+        ObjectDepth(1, 0, 0, np.ones((4, 5), np.float32), next_points=np.zeros((4, 5, 3), np.float32).tolist())
 
 
 def _digest(cap) -> str:
@@ -240,3 +242,34 @@ def test_motion_of_a_multi_part_object_file_is_refused(tmp_path, cap, capsys):
     rc, io = run_cli(cap, tmp_path / "out", capsys)
     assert rc == 2 and str(path) in io.err and "single-part" in io.err
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("*"))
+
+
+def _drop_prev(ch):
+    return {k: v for k, v in ch.items() if not k.startswith("prev.")}
+
+
+def test_a_missing_group_fails_check_capture_as_it_fails_from_capture(tmp_path, cap, capsys):
+    """next.* without prev.* in a middle frame: forward samples are fine, backward ones need prev.*
+    there; check-capture with the same --direction finds it first, naming the file."""
+    path = cap / "frames/000001/cam/objects/1.exr"
+    edit(path, _drop_prev)
+    assert main(["check-capture", str(cap)]) == 0                        # forward, the default
+    assert main(["from-capture", str(cap), "--out", str(tmp_path / "fwd")]) == 0
+    capsys.readouterr()
+    assert main(["check-capture", str(cap), "--direction", "both"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and "backward flow to frame 000000 needs its prev.X/Y/Z" in err[0]
+    assert main(["from-capture", str(cap), "--out", str(tmp_path / "both"), "--direction", "both"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "object 1 moves per pixel" in err[0] and "needs prev.X/Y/Z" in err[0]
+    assert not (tmp_path / "both").exists()
+
+
+def test_a_second_depth_file_of_one_object_is_refused(tmp_path, cap, capsys):
+    """7.exr and 007.exr would be the same object: refused, naming both (one was ignored)."""
+    folder = cap / "frames/000001/cam/objects"
+    shutil.copy(folder / "1.exr", folder / "001.exr")
+    capsys.readouterr()
+    assert main(["check-capture", str(cap)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a second depth file of object 1" in err[0] and "001.exr" in err[0], err

@@ -71,9 +71,14 @@ def test_meta_that_disagrees_with_its_file_is_an_error(tmp_path, small_capture):
 def test_sample_layers_and_identity(tmp_path, small_capture):
     s = compute_sample(small_capture, "000000", "000001", "front")
     assert set(s.layer("M1")) >= {"u", "v", "mask", "valid", "visible", "instance", "class"}
-    for absent in ("M7", "m1", "bogus"):
+    for absent in ("M7", "m1", "bogus", 7):
         with pytest.raises(KeyError, match="has no layer"):
             s.layer(absent)
+    level = s.levels[-1]                                  # level numbers name the same layers
+    assert s.layer(level).keys() == s.layer(f"M{level}").keys()
+    assert np.array_equal(s.flow(level), s.flow(f"M{level}"))
+    with pytest.raises(TypeError, match="a layer is a name"):
+        s.layer(None)
     r1 = read_sample(write_sample(s, tmp_path)["flow"])
     r2 = read_sample(tmp_path / f"{s.key}.flow.exr")
     assert r1 == r1 and r1 != r2 and len({r1, r2}) == 2                 # by identity: no array comparison error

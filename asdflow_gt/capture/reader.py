@@ -16,7 +16,7 @@ from ..io.exr import read_channels
 from ..geometry import check_pose, pixel_grid, range_to_z
 from ..io.jsonio import read_json
 from ..io.files import read_png
-from .records import CAPTURE_FORMAT, MOTION_CHANNELS, CameraFrame, CaptureInfo, FramePoses, Intrinsics, ObjectDepth, ObjectPose
+from .records import CAPTURE_FORMAT, MOTION_CHANNELS, CameraFrame, CaptureInfo, FramePoses, Intrinsics, ObjectDepth, ObjectPose, as_id
 from .rules import check_camera_frame, check_depth
 
 def _read_png(path: Path, shape, kinds=("uint8", "uint16"), channels=None) -> np.ndarray:
@@ -113,7 +113,7 @@ class DirectoryCapture:
             objs = {}
             for oid, o in _mapping(raw.get("objects", {}), "key 'objects'").items():
                 try:
-                    objs[int(oid)] = ObjectPose(o["world_from_object"], o["class_id"])
+                    objs[as_id(oid, "the id")] = ObjectPose(o["world_from_object"], o["class_id"])
                 except (KeyError, TypeError, ValueError) as exc:
                     raise ValueError(f"objects.{oid}: {_reason(exc)}") from None
             return FramePoses(cams, objs)
@@ -148,12 +148,16 @@ class DirectoryCapture:
         depth, _, _ = self._depth(d / "depth.exr", cam, crop_ok=False)
         background, _, _ = self._depth(d / "background.exr", cam, crop_ok=False)
         instance = _read_png(d / "instance.png", cam.shape, kinds=("uint16",))
-        objects = {}
+        objects, files = {}, {}
         odir = d / "objects"
         if odir.is_dir():
             for p in sorted(odir.glob("*.exr")):
                 if not p.stem.isdigit() or int(p.stem) <= 0:
                     raise InputError("object depth files are named {id}.exr with a positive id", p)
+                if int(p.stem) in files:                 # 7.exr and 007.exr
+                    raise InputError(f"a second depth file of object {int(p.stem)} (the other is "
+                                     f"{files[int(p.stem)].name})", p)
+                files[int(p.stem)] = p
                 raw = read_channels(p)
                 if "Z" not in raw[0]:
                     raise InputError(f"missing channel(s) ['Z']; has {sorted(raw[0])}", p)
@@ -175,7 +179,7 @@ class DirectoryCapture:
                 return d / "instance.png"
             if part == "poses":
                 return self.frame_dir(frame) / "poses.json"
-            return odir / f"{part}.exr"
+            return files.get(int(part), odir / f"{part}.exr")
         check_camera_frame(cf, poses, where)
         return cf
 

@@ -17,6 +17,25 @@ from .rules import check_camera_frame
 CAPTURE_FORMAT = "asdflow-capture/1"
 
 
+def as_int(value, what: str) -> int:
+    """``value`` as an int: an integer (or an integral float such as 96.0); a bool, a string or a
+    fraction is a ValueError naming ``what``."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{what} must be an integer, got {value!r}")
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)) and np.isfinite(value) and float(value).is_integer():
+        return int(value)
+    raise ValueError(f"{what} must be an integer, got {value!r}")
+
+
+def as_id(key, what: str) -> int:
+    """A JSON object key (or an int) as an id: decimal digits only."""
+    if isinstance(key, str) and key.isascii() and key.isdigit():
+        return int(key)
+    return as_int(key, what)
+
+
 @dataclass(frozen=True)
 class Intrinsics:
     """Pinhole camera: image ``width`` x ``height`` pixels and ``K`` (3, 3) float64 (OpenCV)."""
@@ -25,10 +44,11 @@ class Intrinsics:
     K: np.ndarray
 
     def __post_init__(self):
-        if int(self.width) <= 0 or int(self.height) <= 0:
-            raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
-        object.__setattr__(self, "width", int(self.width))
-        object.__setattr__(self, "height", int(self.height))
+        width, height = as_int(self.width, "width"), as_int(self.height, "height")
+        if width <= 0 or height <= 0:
+            raise ValueError(f"image size must be positive, got {width}x{height}")
+        object.__setattr__(self, "width", width)
+        object.__setattr__(self, "height", height)
         object.__setattr__(self, "K", check_intrinsics(self.K))
 
     @property
@@ -51,7 +71,7 @@ class ObjectPose:
 
     def __post_init__(self):
         object.__setattr__(self, "world_from_object", check_pose(self.world_from_object, "world_from_object"))
-        object.__setattr__(self, "class_id", int(self.class_id))
+        object.__setattr__(self, "class_id", as_int(self.class_id, "class_id"))
 
 
 @dataclass(frozen=True)
@@ -64,9 +84,10 @@ class FramePoses:
         cams = {str(k): check_pose(v, f"world_from_camera[{k}]") for k, v in self.world_from_camera.items()}
         objs = {}
         for k, v in self.objects.items():
-            if int(k) <= 0:
+            oid = as_id(k, "an object id")
+            if oid <= 0:
                 raise ValueError(f"object ids must be positive, got {k}")
-            objs[int(k)] = v if isinstance(v, ObjectPose) else ObjectPose(**v)
+            objs[oid] = v if isinstance(v, ObjectPose) else ObjectPose(**v)
         object.__setattr__(self, "world_from_camera", cams)
         object.__setattr__(self, "objects", dict(sorted(objs.items())))
 
@@ -101,8 +122,14 @@ class ObjectDepth:
             raise ValueError(f"object {self.instance_id}: expected (h, w) float32 depth, got {d.shape} {d.dtype}")
         if self.x0 < 0 or self.y0 < 0:
             raise ValueError(f"object {self.instance_id}: crop origin ({self.x0}, {self.y0}) is negative")
+        bad = int(np.count_nonzero(~(d >= 0)))          # NaN or negative (+inf is "no surface")
+        if bad:
+            raise ValueError(f"object {self.instance_id}: depth is NaN or negative at {bad} pixel(s)")
         for name in ("next_points", "prev_points"):
             p = getattr(self, name)
+            if p is not None and not isinstance(p, np.ndarray):
+                raise ValueError(f"object {self.instance_id}: expected {name} as a numpy array of shape "
+                                 f"{d.shape + (3,)} float32, got {type(p).__name__}")
             if p is not None and (p.shape != d.shape + (3,) or p.dtype != np.float32):
                 raise ValueError(f"object {self.instance_id}: expected {name} of shape {d.shape + (3,)} float32 "
                                  f"(the depth's window), got {p.shape} {p.dtype}")
@@ -213,7 +240,13 @@ class CaptureInfo:
         object.__setattr__(self, "frames", frames)
         if not isinstance(self.classes, Mapping):
             raise ValueError(f"key 'classes': expected a mapping of class id to name, got {type(self.classes).__name__}")
-        object.__setattr__(self, "classes", {int(k): str(v) for k, v in self.classes.items()})
+        classes = {}
+        for k, v in self.classes.items():
+            cid = as_id(k, f"key 'classes': class id {k!r}")
+            if not isinstance(v, str) or not v:
+                raise ValueError(f"key 'classes': the name of class {k} must be a non-empty string, got {v!r}")
+            classes[cid] = v
+        object.__setattr__(self, "classes", classes)
 
     def to_json(self) -> dict:
         out = {"format": CAPTURE_FORMAT, "sequence": self.sequence, "depth": self.depth,
@@ -253,4 +286,4 @@ class InMemoryCapture:
 
 
 __all__ = ["CAPTURE_FORMAT", "MOTION_CHANNELS", "CameraFrame", "CaptureInfo", "CaptureSource", "FramePoses", "InMemoryCapture",
-           "Intrinsics", "ObjectDepth", "ObjectPose"]
+           "Intrinsics", "ObjectDepth", "ObjectPose", "as_id", "as_int"]

@@ -69,8 +69,10 @@ def object_flows(cf0: CameraFrame, poses0: FramePoses, poses1: FramePoses, world
             if points is None:
                 have = [k for k in ("next", "prev") if od.motion(k) is not None]
                 need = f"{motion}.X/Y/Z" if motion else "the motion between adjacent frames only"
-                raise InputError(f"{where}: object {oid} moves per pixel ({'/'.join(have)}.X/Y/Z) but this pair "
-                                 f"needs {need}")
+                raise InputError(f"{where}: object {oid} moves per pixel (its file at frame {cf0.frame} has "
+                                 f"{' and '.join(f'{k}.X/Y/Z' for k in have)}) but this pair needs {need}; write "
+                                 f"next.* wherever the next listed frame has its pose and prev.* wherever the previous "
+                                 f"one has (or neither: the object then moves rigidly)")
             if cam1_from_world is None:
                 cam1_from_world = invert_pose(world_from_cam1)
             wf = points_flow(points, mask, x0, y0, K1, cam1_from_world @ pose1.world_from_object)
