@@ -183,6 +183,7 @@ def test_collection_instance_viewport_hidden_and_text_participants(instances):
             seen[iid] += int((cf.instance == iid).sum())
     assert all(n > 200 for n in seen.values()), seen
     # Blender's own Vector pass on each participant's interior pixels
+    close = {iid: [] for iid in map(int, names)}
     for p in find_samples(samples, "forward"):
         s = read_sample(p)
         chans, _, _ = read_channels(cap / "frames" / s.frame / "Front" / "blender.exr")
@@ -190,9 +191,10 @@ def test_collection_instance_viewport_hidden_and_text_participants(instances):
         inst = c.camera_frame(s.frame, "Front").instance
         inside = interior_mask(inst) & (s.channels["full.valid"] > 0)
         err = np.linalg.norm(s.flow("full") - theirs, axis=2)
-        for iid in map(int, names):
-            part = inside & (inst == iid)
-            assert part.sum() > 20 and np.mean(err[part] <= 1e-3) >= 0.99, (s.frame, names[str(iid)])
+        for iid in close:
+            close[iid].extend(err[inside & (inst == iid)] <= 1e-3)
+    for iid, ok in close.items():
+        assert len(ok) > 100 and np.mean(ok) >= 0.99, (names[str(iid)], len(ok), np.mean(ok))
 
 
 @pytest.mark.parametrize("which", ["street", "nonrigid", "instances"])

@@ -213,10 +213,12 @@ def test_meta_levels_not_matching_channels(base, tmp_path):
         assert "cannot decode" in r.problems[0].message and "M4" in r.problems[0].message
 
 
-def test_nothing_to_verify_or_pack_is_an_error(tmp_path, capsys):
+def test_nothing_to_verify_or_pack_is_an_error(tmp_path, capsys, capture_dir):
     (tmp_path / "empty").mkdir()
     assert main(["verify", str(tmp_path / "empty")]) == 1
     assert "no samples" in capsys.readouterr().out
+    assert main(["verify", str(capture_dir)]) == 1                   # a capture is not samples
+    assert "a capture (capture.json), not samples: check it with `asdflow-gt check-capture`" in capsys.readouterr().out
     assert main(["pack", str(tmp_path / "empty"), "--out", str(tmp_path / "data")]) == 2
     assert not (tmp_path / "data").exists()
 

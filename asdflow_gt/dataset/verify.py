@@ -440,6 +440,9 @@ def verify(data, *, progress=None) -> VerifyReport:
                                                       f"{len(done)} sequence(s) complete{' (' if done else ''}{', '.join(done[:4])}"
                                                       f"{', ...' if len(done) > 4 else ''}{')' if done else ''}; rerun build-split "
                                                       f"with the same output folder to resume it"))
+        elif not keys and (data / "capture.json").is_file():
+            report.problems.append(Problem(str(data), "a capture (capture.json), not samples: check it with "
+                                                      "`asdflow-gt check-capture`, make samples with `from-capture`"))
         elif not keys:
             report.problems.append(Problem(str(data), "no samples ({sequence}/{camera}/{frame}.flow.exr) found"))
         report.seconds = time.perf_counter() - t0
