@@ -163,6 +163,53 @@ def test_reader_errors(tmp_path):
         list(iter_samples(bad))
 
 
+def test_a_shard_cut_at_a_member_boundary_is_refused_by_every_reader(samples_dir, tmp_path, capsys):
+    """A copy cut short just before a member's header is still a valid tar with fewer samples:
+    the readers compare each shard's size (and keys) with its manifest entry instead of losing
+    those samples without a word."""
+    import shutil
+    from asdflow_gt.dataset import FlowPairs
+    data = tmp_path / "data"
+    pack(samples_dir, data, shard_size="150KB")
+    shard = data / json.loads((data / MANIFEST).read_text())["shards"][0]["name"]
+    with tarfile.open(shard) as tf:
+        last = tf.getmembers()[-1]
+    shard.write_bytes(shard.read_bytes()[:last.offset])          # the last member's header and on
+    with tarfile.open(shard) as tf:                               # still a readable tar
+        assert len(tf.getmembers()) > 1
+    for read in (lambda: list(iter_samples(data, "both")), lambda: DataSet(data),
+                 lambda: FlowPairs(data, "backward"), lambda: list(iter_samples(shard, "both"))):
+        with pytest.raises(InputError, match="the manifest says .* run asdflow-gt verify"):
+            read()
+    capsys.readouterr()
+    assert main(["export", str(data), "--format", "flo", "--out", str(tmp_path / "flo")]) == 2
+    assert "truncated or replaced" in capsys.readouterr().err and not (tmp_path / "flo").exists()
+    # same size, other keys (a shard replaced by another one): caught once it is read
+    shard2 = data / json.loads((data / MANIFEST).read_text())["shards"][-1]["name"]
+    manifest = json.loads((data / MANIFEST).read_text())
+    assert shard2 != shard
+    shutil.copy(shard2, shard)
+    manifest["shards"][0]["bytes"] = shard.stat().st_size
+    (data / MANIFEST).write_text(json.dumps(manifest))
+    with pytest.raises(InputError, match="the manifest lists"):
+        list(iter_samples(data, "both"))
+
+
+def test_flow_pairs_refuses_half_a_sample(samples_dir, tmp_path):
+    """A key with meta.json but no flow.exr is an error in FlowPairs as in iter_samples (it was
+    left out without a word)."""
+    import shutil
+    from asdflow_gt.dataset import FlowPairs
+    from asdflow_gt.sample import find_samples
+    copy = tmp_path / "samples"
+    shutil.copytree(samples_dir, copy)
+    victim = find_samples(copy, "forward")[0]
+    victim.unlink()
+    with pytest.raises(InputError, match="member is missing") as e:
+        FlowPairs(copy)
+    assert str(victim) in str(e.value)
+
+
 def test_cli_pack_verify(samples_dir, tmp_path, capsys):
     assert main(["pack", str(samples_dir), "--out", str(tmp_path / "d"), "--shard-size", "100KB"]) == 0
     out = capsys.readouterr().out

@@ -242,6 +242,10 @@ def test_bad_arrays_are_errors():
     mask[1, 1] = np.inf
     with pytest.raises(ValueError, match="predicted mask of level 1: 1 non-finite"):
         frame_sums(*one, {1: flow()}, {1: mask})
+    with pytest.raises(ValueError, match=r"predicted mask of level 1: a float mask is a probability in \[0, 1\]"):
+        frame_sums(*one, {1: flow()}, {1: block(0, 1, 0, 1).astype(np.float32) * 4 - 2})
+    with pytest.raises(ValueError, match="an integer mask holds 0 and 1 only"):
+        frame_sums(*one, {1: flow()}, {1: block(0, 1, 0, 1).astype(np.int64) * 255})
 
 
 def test_level_sums_of_full_arrays_equal_frame_sums():

@@ -132,8 +132,10 @@ def malformed_cases(s):
     nan = dict(base, **{"M1.u": np.full_like(base["M1.u"], np.nan)})
     small = {k: v[:10, :10].copy() for k, v in base.items()}
     m8 = dict(base, **{"M8.u": base["M1.u"], "M8.v": base["M1.v"], "M8.mask": base["M1.mask"]})
+    two = dict(base, **{"M1.mask": (base["M1.mask"] * 2).astype(np.uint32)})          # 0/2, not 0/1
+    logits = dict(base, **{"M1.mask": np.where(base["M1.mask"] > 0, 3.0, -3.0).astype(np.float32)})
     return [(no_full, "full.u"), (no_mask, "M1.mask"), (nan, "non-finite"), (small, "10x10"),
-            (m8, "beyond M7")]
+            (m8, "beyond M7"), (two, "an integer mask holds 0 and 1 only"), (logits, "logits? apply a sigmoid")]
 
 
 def test_malformed_prediction_is_an_error_naming_the_file(data, tmp_path, capsys):

@@ -22,7 +22,7 @@ from typing import Iterator
 from ..errors import InputError
 from ..sample import EXTENSIONS, Sample, decode_entry, member_extensions, member_path
 from ..schema import DIRECTIONS
-from .manifest import is_dataset, read_manifest
+from .manifest import check_shard_keys, check_shard_size, enclosing_entry, is_dataset, read_manifest
 
 KINDS = ("samples", "shards", "tar")
 
@@ -77,11 +77,16 @@ class Layout:
 
     def shard_paths(self) -> list[Path]:
         """The shard files, in manifest order (``tar``: the file itself); none for ``samples``."""
+        return [p for p, _ in self.shard_entries()]
+
+    def shard_entries(self) -> list[tuple[Path, dict | None]]:
+        """``(shard file, its manifest entry)`` in manifest order; a lone ``tar`` gets the entry of
+        the nearest manifest above it that lists it (None if none does)."""
         if self.kind == "tar":
-            return [self.path]
+            return [(self.path, enclosing_entry(self.path))]
         if self.kind == "samples":
             return []
-        return [self.path / s["name"] for s in self.manifest()["shards"]]
+        return [(self.path / s["name"], s) for s in self.manifest()["shards"]]
 
     def keys(self) -> list[str]:
         """Every key, sorted (``tar`` and ``shards`` read the manifest or the tar headers)."""
@@ -118,14 +123,18 @@ class Layout:
                 yield str(self.path), key, directory_entry(self.path, key, extensions)
             return
         seen: dict[str, Path] = {}
-        for p in self.shard_paths():
+        for p, entry in self.shard_entries():
             if not p.is_file():
                 raise InputError("shard listed in manifest.json is missing", p)
+            check_shard_size(p, entry)
+            read = []
             for key, members in iter_tar_entries(p):
                 if key in seen:
                     raise InputError(f"key {key!r} is stored in {seen[key]} too; run asdflow-gt verify", p)
                 seen[key] = p
+                read.append(key)
                 yield str(p), key, members
+            check_shard_keys(p, entry, read)
 
     def decode(self, where: str, key: str, members: dict, directions=DIRECTIONS) -> list[Sample]:
         """The samples of one entry; errors name the member's file (``samples``) or ``shard:key.ext``."""

@@ -99,5 +99,45 @@ def shard_matches(path: Path, entry: dict) -> bool:
     return file_sha256(path)[0] == entry.get("sha256")
 
 
+def enclosing_entry(shard: Path) -> dict | None:
+    """The entry of the nearest ``manifest.json`` in ``shard``'s folder or above that lists it (so
+    a lone shard is checked against its manifest too); None when no manifest lists it."""
+    shard = Path(shard).resolve()
+    for folder in shard.parents:
+        if not (folder / MANIFEST).is_file():
+            continue
+        rel = shard.relative_to(folder).as_posix()
+        try:
+            entries = read_manifest(folder)["shards"]
+        except InputError:
+            continue
+        for e in entries:
+            if e.get("name") == rel:
+                return dict(e)
+    return None
+
+
+def check_shard_size(path: Path, entry: dict | None) -> None:
+    """The readers' cheap guard (a stat, no hashing): a shard whose size is not its manifest
+    entry's ``bytes`` is an :class:`InputError` (a copy cut short, even at a member boundary, would
+    otherwise read as a shard with fewer samples)."""
+    if entry is None or not isinstance(entry.get("bytes"), int):
+        return
+    size = path.stat().st_size
+    if size != entry["bytes"]:
+        raise InputError(f"{size} bytes, the manifest says {entry['bytes']} (truncated or replaced?); "
+                         f"run asdflow-gt verify", path)
+
+
+def check_shard_keys(path: Path, entry: dict | None, keys: list) -> None:
+    """After reading a shard: the keys it held are those its manifest entry lists."""
+    if entry is None or not isinstance(entry.get("keys"), list) or keys == entry["keys"]:
+        return
+    missing = [k for k in entry["keys"] if k not in set(keys)]
+    raise InputError(f"holds {len(keys)} key(s), the manifest lists {len(entry['keys'])}"
+                     f"{f' (missing {missing[0]!r} ...)' if missing else ''}; run asdflow-gt verify", path)
+
+
 __all__ = ["FORMAT", "MANIFEST", "SHARD_NAME", "SHARD_PATH_RE", "SHARD_RE", "Generators", "build_manifest",
-           "file_sha256", "is_dataset", "read_manifest", "shard_matches"]
+           "check_shard_keys", "check_shard_size", "enclosing_entry", "file_sha256", "is_dataset", "read_manifest",
+           "shard_matches"]

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.files import read_png
-from ..sample import Sample, member_extensions
+from ..sample import Sample, member_extensions, member_path
 from ..schema import NUM_LEVELS, check_direction
 from .reader import DataSet
 
@@ -45,8 +45,17 @@ class FlowPairs:
             raise ValueError(f"levels must be one of {', '.join(LEVEL_MODES)}, got {levels!r}")
         self.levels, self.images = levels, images
         self.data = DataSet(data)
-        flow_ext = member_extensions(self.direction)[0]
-        self.keys = [k for k in self.data.keys if flow_ext in self.data.extensions(k)]
+        flow_ext, meta_ext = member_extensions(self.direction)
+        self.keys = []
+        for k in self.data.keys:
+            has = self.data.extensions(k)
+            if (flow_ext in has) != (meta_ext in has):      # half a sample: an error, as iter_samples
+                missing = flow_ext if meta_ext in has else meta_ext
+                where = member_path(self.data.data, k, missing) if self.data.layout.kind == "samples" \
+                    else f"{self.data.data}:{k}.{missing}"
+                raise InputError("member is missing", where)
+            if flow_ext in has:
+                self.keys.append(k)
         if not self.keys:
             other = "backward" if self.direction == "forward" else "forward"
             have = sum(member_extensions(other)[0] in self.data.extensions(k) for k in self.data.keys)

@@ -22,6 +22,7 @@ from ..sample import EXTENSIONS, Sample, decode_entry, member_path
 from ..schema import directions_of
 from .layout import directory_entry, layout_of
 from .shards import split_member
+from .manifest import check_shard_keys, check_shard_size
 
 log = logging.getLogger(__name__)
 
@@ -136,18 +137,23 @@ class DataSet:
         if self.layout.kind == "samples":
             self.keys = self.layout.keys()
         else:
-            for p in self.layout.shard_paths():
+            for p, entry in self.layout.shard_entries():
                 if not p.is_file():
                     raise InputError("shard listed in manifest.json is missing", p)
-                self._index_shard(p)
+                check_shard_size(p, entry)
+                check_shard_keys(p, entry, self._index_shard(p))
             self.keys = sorted(self._index)
         self._keyset = set(self.keys)
 
-    def _index_shard(self, p: Path) -> None:
+    def _index_shard(self, p: Path) -> list[str]:
+        """Index the members of shard ``p``; returns its keys in file order."""
+        keys = []
         try:
             with tarfile.open(p, "r:") as tf:
                 for info in tf:
                     key, ext = split_member(info.name)
+                    if key not in self._index:
+                        keys.append(key)
                     where, offs = self._index.setdefault(key, (p, {}))
                     if where != p or ext in offs:
                         raise InputError(f"key {key!r} is stored twice ({where} and {p}); "
@@ -155,6 +161,7 @@ class DataSet:
                     offs[ext] = (info.offset_data, info.size)
         except (tarfile.TarError, ValueError, OSError) as exc:
             raise InputError(f"cannot index tar ({exc})", p) from None
+        return keys
 
     def __len__(self) -> int:
         return len(self.keys)

@@ -21,7 +21,7 @@ from ..schema import FULL_CHANNELS, NUM_LEVELS, SAMPLE_FORMAT, level_channels
 from ..stratify import Edge, greedy_acyclic
 from ..sample import EXTENSIONS, FIRST_PART, level_box
 from .layout import Layout, layout_of
-from .manifest import MANIFEST, SHARD_RE, file_sha256, read_manifest
+from .manifest import MANIFEST, SHARD_RE, enclosing_entry, file_sha256, read_manifest
 from .shards import check_key, iter_tar_entries
 
 BINARY_FIELDS = ("valid", "noc", "mask", "visible")
@@ -451,7 +451,7 @@ def verify(data, *, progress=None) -> VerifyReport:
     report = VerifyReport(str(data), "shards")
     if layout.kind == "tar":
         root, manifest = data.parent, None
-        shards = [_enclosing_entry(data) or {"name": data.name}]
+        shards = [enclosing_entry(data) or {"name": data.name}]
     else:
         root = data
         try:
@@ -513,24 +513,6 @@ def verify(data, *, progress=None) -> VerifyReport:
         report.problems.append(Problem(str(data), "the data set holds no samples"))
     report.seconds = time.perf_counter() - t0
     return report
-
-
-def _enclosing_entry(shard: Path) -> dict | None:
-    """The entry of the nearest ``manifest.json`` in ``shard``'s folder or above that lists it (so a
-    lone shard is checked against its sha256 too); None when no manifest lists it."""
-    shard = shard.resolve()
-    for folder in shard.parents:
-        if not (folder / MANIFEST).is_file():
-            continue
-        rel = shard.relative_to(folder).as_posix()
-        try:
-            entries = read_manifest(folder)["shards"]
-        except InputError:
-            continue
-        for e in entries:
-            if e.get("name") == rel:
-                return dict(e)
-    return None
 
 
 def _check_manifest(report: VerifyReport, data: Path, manifest: dict) -> None:

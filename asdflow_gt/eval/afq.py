@@ -39,7 +39,7 @@ from ..schema import NUM_LEVELS
 
 __all__ = ["AFQResult", "FULL", "LevelFigures", "LevelSums", "NOT_PENALISED", "PROTOCOLS", "PX_LIMITS",
            "THRESHOLDS", "add_sums", "check_protocol", "endpoint_error", "frame_sums", "frame_wauc",
-           "level_sums", "level_weights", "summarise", "wauc_weights"]
+           "level_sums", "level_weights", "mask_value_problem", "summarise", "wauc_weights"]
 
 PROTOCOLS = ("reference", "paper")
 THRESHOLDS = np.arange(1, 101, dtype=np.float64) / 20.0   # delta_i = i / 20 px, i = 1..100
@@ -106,7 +106,25 @@ def _check_mask(name: str, a, shape) -> np.ndarray:
         raise ValueError(f"{name}: expected an {shape} mask, got {a.shape} {a.dtype}")
     if np.issubdtype(a.dtype, np.floating) and not np.all(np.isfinite(a)):
         raise ValueError(f"{name}: {int(np.count_nonzero(~np.isfinite(a)))} non-finite values")
+    problem = mask_value_problem(a)
+    if problem:
+        raise ValueError(f"{name}: {problem}")
     return a
+
+
+def mask_value_problem(a: np.ndarray) -> str | None:
+    """What is wrong with the values of a mask, or None: a float mask is a probability in [0, 1]
+    (> 0.5 is inside), an integer mask holds 0 and 1 only, a bool mask anything."""
+    if a.dtype == bool or a.size == 0:
+        return None
+    lo, hi = a.min(), a.max()
+    if np.issubdtype(a.dtype, np.floating):
+        if lo < 0 or hi > 1:
+            return (f"a float mask is a probability in [0, 1], got values from {float(lo):.4g} to {float(hi):.4g} "
+                    f"(logits? apply a sigmoid first)")
+    elif lo < 0 or hi > 1:
+        return f"an integer mask holds 0 and 1 only, got values from {int(lo)} to {int(hi)}"
+    return None
 
 
 def endpoint_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:

@@ -27,6 +27,7 @@ from ..errors import InputError, require_dir
 from ..io.exr import read_channels, write_channels
 from ..io import atomic_path
 from ..schema import DIRECTION_INFIX, DIRECTIONS, NUM_LEVELS, check_direction
+from .afq import mask_value_problem
 
 __all__ = ["FILE_END", "FILE_ENDS", "Prediction", "find_predictions", "prediction_path", "read_prediction",
            "write_prediction"]
@@ -107,6 +108,9 @@ def _mask(chans: dict, n: int, path: Path) -> np.ndarray:
         raise InputError(f"channel {c}: mask must be float32 (probability) or uint32, got {a.dtype}", path)
     if a.dtype == np.float32 and not np.all(np.isfinite(a)):
         raise InputError(f"channel {c}: {int(np.count_nonzero(~np.isfinite(a)))} non-finite values", path)
+    problem = mask_value_problem(a)
+    if problem:
+        raise InputError(f"channel {c}: {problem}", path)
     return a
 
 
