@@ -38,7 +38,11 @@ def _python(p) -> bool:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SIGKILL and process trees as on Linux")
-def test_kill_9_of_the_parent_leaves_no_worker(tmp_path):
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM"])
+def test_kill_9_of_the_parent_leaves_no_worker(tmp_path, sig):
+    """kill -9: the workers die with the parent. kill (SIGTERM): the run stops at once, exit 143,
+    its workers stopped (a forked worker must not keep the CLI's SIGTERM handler, which would let
+    it finish its sequence first)."""
     cfg = tmp_path / "kill.yaml"
     cfg.write_text(SPLIT)
     out = tmp_path / "data"
@@ -54,13 +58,17 @@ def test_kill_9_of_the_parent_leaves_no_worker(tmp_path):
                 break                               # both at work, and one sequence complete
             time.sleep(0.1)
         assert len(workers) >= 2, "the workers did not start"
-        os.kill(parent.pid, signal.SIGKILL)
-        parent.wait(timeout=10)
+        os.kill(parent.pid, getattr(signal, sig))
+        code = parent.wait(timeout=10)
         gone, alive = psutil.wait_procs(workers, timeout=10)
         assert alive == [], f"processes outlived their parent: {[p.pid for p in alive]}"
     finally:
         if parent.poll() is None:
             parent.kill()
+    if sig == "SIGTERM":
+        assert code == 128 + signal.SIGTERM, parent.stderr.read().decode()[-2000:]
+        assert "Traceback" not in parent.stderr.read().decode()
+        return
     r = subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "verify", str(out)], cwd=ROOT, capture_output=True,
                        text=True)
     assert r.returncode == 1 and "an unfinished split" in r.stdout and "rerun build-split" in r.stdout, r.stdout

@@ -91,9 +91,14 @@ def _local_pool(config: dict, todo: list, out: str, jobs: int, method: str | Non
 
 
 def _worker_init(parent: int) -> None:
-    """Start of a pool worker: it never outlives the process that started the run, and it runs
-    only our code (trimesh's package import deferred)."""
+    """Start of a pool worker: it never outlives the process that started the run, it ends at once
+    when the run stops it (SIGTERM: a forked worker would inherit the CLI's handler, which turns
+    SIGTERM into a SystemExit that waits for the current render), and it runs only our code
+    (trimesh's package import deferred)."""
+    import signal
     from ..render import defer_trimesh_init
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
     die_with_parent(parent)
     defer_trimesh_init()
 
