@@ -49,7 +49,7 @@ $(BLENDER_STAMP):
 blender-demo: $(STAMP) $(BLENDER_STAMP)
 	$(BLENDER_VENV)/bin/python examples/blender_scene.py out/blender/street.blend
 	$(PY) -m asdflow_gt.cli blender-capture out/blender/street.blend --out out/blender/capture
-	$(PY) -m asdflow_gt.cli from-capture out/blender/capture --out out/blender/samples
+	$(PY) -m asdflow_gt.cli from-capture out/blender/capture --out out/blender/samples --direction both
 
 test: $(STAMP) $(TORCH_STAMP) $(BLENDER_STAMP)
 	$(PY) -m pytest
