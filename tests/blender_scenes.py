@@ -11,7 +11,10 @@ mesh a mirrored child), ``compositor`` (a File Output node in the compositor), o
 ``background-moves``, ``ortho``, ``pano``, ``no-camera``, ``no-participant``, ``bad-class``,
 ``hidden-background-moves`` (moving, hidden in the viewport), ``animated-visibility`` (a
 keyframed hide_render), ``pixel-aspect`` (non-square pixels), ``vertex-instances``,
-``instance-background-moves`` (a moving collection instance without a class). ``instances``: the
+``instance-background-moves`` (a moving collection instance without a class),
+``instance-animated`` (keyframes inside the instanced collection), ``unbaked-rigid-body``,
+``displacement`` (a participant's material displaces its surface). ``markers-and-layers``: a
+second camera bound to a timeline marker, and an active view layer that is not the first. ``instances``: the
 van is a collection instance of an excluded asset collection, the person is disabled in
 viewports, the car hidden with the eye icon, and an extruded text ``Sign`` is a participant.
 """
@@ -113,7 +116,30 @@ def main(kind, out):
         house.keyframe_insert("location", frame=1)
         house.location.x += 2
         house.keyframe_insert("location", frame=5)
-    elif kind in ("instances", "instance-background-moves"):
+    elif kind == "unbaked-rigid-body":
+        person = ob["Person"]
+        person.animation_data_clear()
+        with bpy.context.temp_override(scene=scene, object=person, active_object=person, selected_objects=[person]):
+            bpy.ops.rigidbody.world_add()
+            bpy.ops.rigidbody.object_add()
+    elif kind == "displacement":
+        mat = bpy.data.materials.new("bumpy")
+        mat.use_nodes = True
+        nodes = mat.node_tree.nodes
+        disp = nodes.new("ShaderNodeDisplacement")
+        mat.node_tree.links.new(disp.outputs[0], nodes["Material Output"].inputs["Displacement"])
+        mat.displacement_method = "DISPLACEMENT"
+        ob["Person"].data.materials.clear()
+        ob["Person"].data.materials.append(mat)
+    elif kind == "markers-and-layers":
+        # a camera bound to a timeline marker, and an active view layer that is not the first
+        side = bpy.data.objects.new("Side", bpy.data.cameras.new("Side"))
+        scene.collection.objects.link(side)
+        side.location, side.rotation_euler = (20, 20, 30), (0.6, 0, 2.5)
+        scene.timeline_markers.new("cut", frame=1).camera = side
+        layer = scene.view_layers.new("Active")
+        bpy.context.window.view_layer = layer
+    elif kind in ("instances", "instance-background-moves", "instance-animated"):
         # the van as a collection instance (how linked assets are placed): its mesh in an asset
         # collection excluded from the view layer, placed by an animated empty
         van = ob["Van"]
@@ -126,6 +152,10 @@ def main(kind, out):
         where = van.location.copy()
         van.location = (0, 0, 1.2)
         bpy.context.view_layer.layer_collection.children["VanAsset"].exclude = True
+        if kind == "instance-animated":                          # animation inside the asset
+            van.keyframe_insert("location", frame=1)
+            van.location.z += 0.5
+            van.keyframe_insert("location", frame=5)
         inst = bpy.data.objects.new("VanInstance", None)
         scene.collection.objects.link(inst)
         inst.instance_type, inst.instance_collection = "COLLECTION", asset

@@ -259,6 +259,9 @@ def test_camera_shift_vertical_fit_and_portrait(tmp_path):
     ("animated-visibility", "object 'Person': its render visibility"),
     ("pixel-aspect", "pixel aspect 1.25:1"),
     ("vertex-instances", "instances its children on its verts"),
+    ("instance-animated", "object 'Van' of its collection 'VanAsset' is animated"),
+    ("unbaked-rigid-body", "object 'Person' (participant 'Person') is in a rigid-body simulation that is not baked"),
+    ("displacement", "material 'bumpy' displaces the surface"),
 ])
 def test_refused_scenes_exit_2_with_one_line_and_no_capture(tmp_path, capfd, kind, needle):
     blend = build(kind, tmp_path / f"{kind}.blend")
@@ -293,6 +296,20 @@ def test_an_earlier_capture_survives_a_refused_run(street, tmp_path):
     blend = build("ortho", tmp_path / "ortho.blend")
     assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0"]) == 2
     assert sorted(p.relative_to(cap) for p in cap.rglob("*")) == before
+
+
+def test_a_marker_camera_and_a_second_view_layer_change_nothing(street, tmp_path):
+    """A camera bound to a timeline marker would take over the renders, and a view layer other
+    than the first crashed the calibration: the capture is the street's, pixel for pixel."""
+    _, street_cap, _ = street
+    blend = build("markers-and-layers", tmp_path / "ml.blend")
+    cap = tmp_path / "capture"
+    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0", "--frames", "1:3",
+                 "--cameras", "Front"]) == 0
+    a, b = DirectoryCapture(cap), DirectoryCapture(street_cap)
+    for frame in a.info.frames:
+        x, y = a.camera_frame(frame, "Front"), b.camera_frame(frame, "Front")
+        assert np.array_equal(x.depth, y.depth) and np.array_equal(x.instance, y.instance), frame
 
 
 def test_frames_beyond_the_scenes_range_are_rendered_with_a_warning(street, tmp_path, caplog):

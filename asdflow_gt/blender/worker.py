@@ -140,6 +140,13 @@ def realize_instances(scene, view_layer, where):
                       and not o.hide_render and any(c.name in cols for c in o.users_collection)]
         if not instancers:
             return made_real
+        for inst in instancers:
+            moving = next((o for o in inst.instance_collection.all_objects if _animated_inside(o)), None)
+            if moving is not None:
+                raise Refusal(f"collection instance {inst.name!r}: object {moving.name!r} of its collection "
+                              f"{inst.instance_collection.name!r} is animated (keyframes, drivers, constraints or "
+                              f"an armature), which the capture cannot follow inside an instance; make a library "
+                              f"override of it (Object > Library Override > Make) or append the asset", where)
         before = set(bpy.data.objects.keys())
         for o in bpy.data.objects:
             if o.select_get(view_layer=view_layer):
@@ -156,6 +163,18 @@ def realize_instances(scene, view_layer, where):
                 top = top.parent
             made_real[name] = made_real.get(top.name, top.name)     # the outermost instance
     raise Refusal("collection instances nested more than 16 deep", where)
+
+
+def _animated_inside(ob) -> bool:
+    """Whether an object inside an instanced collection moves or deforms by itself (Make
+    Instances Real copies it without its animation, frozen at the current frame)."""
+    ad = ob.animation_data
+    if ad is not None and (ad.action is not None or len(ad.drivers) or len(ad.nla_tracks)):
+        return True
+    if len(ob.constraints) or ob.find_armature() is not None or ob.type == "ARMATURE":
+        return True
+    return any(m.type in ("ARMATURE", "HOOK", "CLOTH", "SOFT_BODY", "MESH_CACHE", "MESH_SEQUENCE_CACHE")
+               for m in ob.modifiers)
 
 
 def render_visible_collections(view_layer):
@@ -472,7 +491,7 @@ class Renders:
         r.resolution_x, r.resolution_y, r.resolution_percentage = width, height, 100
         r.use_motion_blur = False           # the Vector pass needs it off; the capture has no blur
         r.use_persistent_data = True
-        r.use_single_layer = True           # the active view layer only: one Depth, one Vector pass
+        r.use_single_layer = False          # the one layer with use=True (run): one Depth, one Vector pass
         r.film_transparent = False
         r.use_compositing = False           # the render itself is written: no compositor (its File
         r.use_sequencer = False             # Output nodes would write files), no video strips
@@ -609,6 +628,31 @@ def show_only(objects, visible_names, renderable):
             ob.visible_camera = want
 
 
+def check_member(ob, participant, scene, where):
+    """Refuse a participant's object whose renders would not all see one surface: an unbaked
+    simulation (each render simulates again), material displacement (the surface leaves the
+    object's bounds, which frame its alone-render)."""
+    what = f"object {ob.name!r} (participant {participant!r})"
+    rbw = scene.rigidbody_world
+    if ob.rigid_body is not None and rbw is not None and rbw.enabled and not rbw.point_cache.is_baked:
+        raise Refusal(f"{what} is in a rigid-body simulation that is not baked; bake it (Scene > Rigid Body World "
+                      f"> Cache > Bake) so that every render sees the same state", where)
+    for m in ob.modifiers:
+        cache = getattr(m, "point_cache", None)
+        if m.show_render and cache is not None and not cache.is_baked:
+            raise Refusal(f"{what}: its {m.type.lower().replace('_', ' ')} simulation ({m.name!r}) is not baked; "
+                          f"bake it (Physics > Cache > Bake) so that every render sees the same state", where)
+    for slot in ob.material_slots:
+        mat = slot.material
+        if mat is None or getattr(mat, "displacement_method", "BUMP") == "BUMP" or mat.node_tree is None:
+            continue
+        out = next((n for n in mat.node_tree.nodes if n.type == "OUTPUT_MATERIAL" and n.is_active_output), None)
+        if out is not None and out.inputs["Displacement"].is_linked:
+            raise Refusal(f"{what}: material {mat.name!r} displaces the surface (Displacement: "
+                          f"{mat.displacement_method.title().replace('_', ' ')}), beyond the object's bounds; set it to "
+                          f"Bump Only, or model the displacement (a Displace modifier)", where)
+
+
 def animated_visibility(ob, frame):
     """The refusal's message for an object whose render or camera visibility changes at ``frame``."""
     what = f"object {ob.name!r}"
@@ -629,6 +673,10 @@ def run(job, emit):
     where = job.get("blend")
     scene = open_scene(job)
     view_layer = bpy_view_layer(scene)
+    for vl in scene.view_layers:             # exactly the layer evaluated here is rendered
+        vl.use = vl == view_layer
+    for marker in scene.timeline_markers:    # a camera bound to a marker would take over renders
+        marker.camera = None
     match_viewport_to_render(scene, view_layer)
     made_real = realize_instances(scene, view_layer, where)
     classes = list(job["classes"])
@@ -675,6 +723,9 @@ def run(job, emit):
                 raise Refusal(f"object {name!r} (participant {p['object']!r}) instances its children on its "
                               f"{objects[name].instance_type.lower()}; make the instances real (Object > Apply > "
                               f"Make Instances Real) first", where)
+    for p in participants.values():
+        for name in p["members"]:
+            check_member(objects[name], p["object"], scene, where)
     member_of = {m: oid for oid, p in participants.items() for m in p["members"]}
     background = [o.name for o in renderable if o.name not in member_of]
     for ob in bpy.data.objects:
@@ -758,8 +809,14 @@ def run(job, emit):
         dg = bpy.context.evaluated_depsgraph_get()
         world_pts = {}
         for oid, p in present.items():
-            world_pts[oid] = np.concatenate([apply(np.array(objects[m].matrix_world), corners_local(objects[m], dg))
-                                             for m in p["members"]])
+            world_pts[oid] = [apply(np.array(objects[m].matrix_world), corners_local(objects[m], dg))
+                              for m in p["members"]]
+        present_ids = {m: oid for oid, p in present.items() for m in p["members"]}
+        for inst in dg.object_instances:    # instances (geometry nodes, particles) a member makes
+            if inst.is_instance and inst.parent is not None and inst.parent.original.name in present_ids:
+                corners = np.array([tuple(c) for c in inst.object.bound_box], dtype=np.float64)
+                world_pts[present_ids[inst.parent.original.name]].append(apply(np.array(inst.matrix_world), corners))
+        world_pts = {oid: np.concatenate(pts) for oid, pts in world_pts.items()}
         seconds["scene"] += time.perf_counter() - t
         for cam in cams:
             K = intrinsics(cam, scene, width, height)
