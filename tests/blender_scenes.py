@@ -13,7 +13,8 @@ mesh a mirrored child), ``compositor`` (a File Output node in the compositor), o
 keyframed hide_render), ``pixel-aspect`` (non-square pixels), ``vertex-instances``,
 ``instance-background-moves`` (a moving collection instance without a class),
 ``instance-animated`` (keyframes inside the instanced collection), ``unbaked-rigid-body``,
-``displacement`` (a participant's material displaces its surface). ``markers-and-layers``: a
+``displacement`` (a participant's material displaces its surface), ``gn-instances`` (a moving
+participant ``Boxes`` made only of geometry-nodes instances). ``markers-and-layers``: a
 second camera bound to a timeline marker, and an active view layer that is not the first. ``instances``: the
 van is a collection instance of an excluded asset collection, the person is disabled in
 viewports, the car hidden with the eye icon, and an extruded text ``Sign`` is a participant.
@@ -26,6 +27,19 @@ import bpy
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 import blender_scene  # noqa: E402
+
+
+def moving_empty(scene, name, location, degrees):
+    """An empty at ``location`` that moves 1.5 m along -x and turns by ``degrees`` from frame 1 to 5."""
+    empty = bpy.data.objects.new(name, None)
+    scene.collection.objects.link(empty)
+    empty.location = location
+    empty.keyframe_insert("location", frame=1)
+    empty.location.x -= 1.5
+    empty.rotation_euler = (0, 0, math.radians(degrees))
+    empty.keyframe_insert("location", frame=5)
+    empty.keyframe_insert("rotation_euler", frame=5)
+    return empty
 
 
 def main(kind, out):
@@ -82,18 +96,11 @@ def main(kind, out):
         # the class on an animated empty whose child is the (mirrored) van mesh
         van = ob["Van"]
         del van["asdflow_class"]
-        rig = bpy.data.objects.new("VanRig", None)
-        scene.collection.objects.link(rig)
+        rig = moving_empty(scene, "VanRig", van.location.copy(), 10)
         rig["asdflow_class"] = "truck"
-        rig.location = van.location
         van.parent = rig
         van.location = (0, 0, 0)
         van.scale = (-1.0, 1.0, 1.0)
-        rig.keyframe_insert("location", frame=1)
-        rig.location.x -= 1.5
-        rig.rotation_euler = (0, 0, math.radians(10))
-        rig.keyframe_insert("location", frame=5)
-        rig.keyframe_insert("rotation_euler", frame=5)
     elif kind == "compositor":
         # a compositor whose File Output node writes next to the .blend (``{out}.compositor/``)
         ng = bpy.data.node_groups.new("comp", "CompositorNodeTree")
@@ -111,11 +118,35 @@ def main(kind, out):
         wheel.keyframe_insert("rotation_euler", frame=1)
         wheel.rotation_euler = (0, math.radians(90), 0)
         wheel.keyframe_insert("rotation_euler", frame=5)
-    elif kind == "background-moves":
+    elif kind in ("background-moves", "hidden-background-moves"):
         house = ob["House.L"]
         house.keyframe_insert("location", frame=1)
         house.location.x += 2
         house.keyframe_insert("location", frame=5)
+        if kind == "hidden-background-moves":
+            house.hide_set(True)                                # hidden in the viewport only
+    elif kind == "gn-instances":
+        # a moving participant whose geometry is only instances (geometry nodes: cubes on a line,
+        # reaching 3 m beyond the empty mesh's bounds)
+        me = bpy.data.meshes.new("Boxes")
+        boxes = bpy.data.objects.new("Boxes", me)
+        scene.collection.objects.link(boxes)
+        boxes["asdflow_class"] = "truck"
+        tree = bpy.data.node_groups.new("boxes", "GeometryNodeTree")
+        tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+        line, cube = tree.nodes.new("GeometryNodeMeshLine"), tree.nodes.new("GeometryNodeMeshCube")
+        place, out_node = tree.nodes.new("GeometryNodeInstanceOnPoints"), tree.nodes.new("NodeGroupOutput")
+        line.inputs["Count"].default_value = 4
+        line.inputs["Offset"].default_value = (1.0, 0.0, 0.0)
+        cube.inputs["Size"].default_value = (0.6, 0.6, 0.6)
+        tree.links.new(line.outputs["Mesh"], place.inputs["Points"])
+        tree.links.new(cube.outputs["Mesh"], place.inputs["Instance"])
+        tree.links.new(place.outputs["Instances"], out_node.inputs["Geometry"])
+        boxes.modifiers.new("boxes", "NODES").node_group = tree
+        boxes.location = (9, 2.5, 0.5)
+        boxes.keyframe_insert("location", frame=1)
+        boxes.location = (9, 1.5, 0.5)
+        boxes.keyframe_insert("location", frame=5)
     elif kind == "unbaked-rigid-body":
         person = ob["Person"]
         person.animation_data_clear()
@@ -156,15 +187,8 @@ def main(kind, out):
             van.keyframe_insert("location", frame=1)
             van.location.z += 0.5
             van.keyframe_insert("location", frame=5)
-        inst = bpy.data.objects.new("VanInstance", None)
-        scene.collection.objects.link(inst)
+        inst = moving_empty(scene, "VanInstance", (where.x, where.y, 0), 8)
         inst.instance_type, inst.instance_collection = "COLLECTION", asset
-        inst.location = (where.x, where.y, 0)
-        inst.keyframe_insert("location", frame=1)
-        inst.location.x -= 1.5
-        inst.rotation_euler = (0, 0, math.radians(8))
-        inst.keyframe_insert("location", frame=5)
-        inst.keyframe_insert("rotation_euler", frame=5)
         if kind == "instances":
             inst["asdflow_class"] = "truck"
             # participants Cycles renders but the viewport does not show
@@ -180,12 +204,6 @@ def main(kind, out):
             text.keyframe_insert("location", frame=1)
             text.location = (9, 1.0, 3.2)
             text.keyframe_insert("location", frame=5)
-    elif kind == "hidden-background-moves":
-        house = ob["House.L"]
-        house.keyframe_insert("location", frame=1)
-        house.location.x += 2
-        house.keyframe_insert("location", frame=5)
-        house.hide_set(True)
     elif kind == "animated-visibility":
         person = ob["Person"]
         person.keyframe_insert("hide_render", frame=1)

@@ -298,6 +298,27 @@ def test_an_earlier_capture_survives_a_refused_run(street, tmp_path):
     assert sorted(p.relative_to(cap) for p in cap.rglob("*")) == before
 
 
+def test_a_participant_made_of_geometry_nodes_instances(tmp_path):
+    """Its mesh is empty: its box comes from the instances it makes, and its render alone holds
+    them all (the capture refused it before, 'visible but has no objects/N.exr')."""
+    blend = build("gn-instances", tmp_path / "gn.blend")
+    cap = tmp_path / "capture"
+    assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0", "--frames", "1:3"]) == 0
+    info = json.loads((cap / "capture.json").read_text())
+    boxes = int(next(k for k, v in info["blender"]["objects"].items() if v == "Boxes"))
+    report = json.loads((cap / "blender_report.json").read_text())
+    assert report["standard_flow_vs_vector_pass"]["worst_within_1e-3"] >= 0.99
+    c = DirectoryCapture(cap)
+    for frame in c.info.frames:
+        cf = c.camera_frame(frame, "Front")
+        visible = cf.instance == boxes
+        assert visible.sum() > 100, frame
+        od = cf.objects[boxes]
+        amodal = np.zeros_like(visible)
+        amodal[od.y0:od.y0 + od.depth.shape[0], od.x0:od.x0 + od.depth.shape[1]] = od.mask
+        assert not (visible & ~amodal).any(), frame          # every visible pixel inside its amodal mask
+
+
 def test_a_marker_camera_and_a_second_view_layer_change_nothing(street, tmp_path):
     """A camera bound to a timeline marker would take over the renders, and a view layer other
     than the first crashed the calibration: the capture is the street's, pixel for pixel."""

@@ -138,6 +138,21 @@ class DirectoryCapture:
             z = range_to_z(z, us, vs, cam.K)
         return z, x0, y0
 
+    def object_files(self, frame: str, camera: str) -> dict:
+        """``{id: path}`` of the object depth files of a camera frame, in id order: ``{id}.exr``
+        with a positive id (leading zeros read: ``007.exr`` is object 7); a second file of one id
+        is an :class:`InputError` naming both."""
+        files = {}
+        odir = self.frame_dir(frame) / camera / "objects"
+        for p in sorted(odir.glob("*.exr")) if odir.is_dir() else []:
+            if not p.stem.isdigit() or int(p.stem) <= 0:
+                raise InputError("object depth files are named {id}.exr with a positive id", p)
+            if int(p.stem) in files:                 # 7.exr and 007.exr
+                raise InputError(f"a second depth file of object {int(p.stem)} (the other is "
+                                 f"{files[int(p.stem)].name})", p)
+            files[int(p.stem)] = p
+        return dict(sorted(files.items()))
+
     def camera_frame(self, frame: str, camera: str) -> CameraFrame:
         if camera not in self.info.cameras:
             raise InputError(f"unknown camera {camera!r}; capture has {sorted(self.info.cameras)}",
@@ -148,24 +163,18 @@ class DirectoryCapture:
         depth, _, _ = self._depth(d / "depth.exr", cam, crop_ok=False)
         background, _, _ = self._depth(d / "background.exr", cam, crop_ok=False)
         instance = _read_png(d / "instance.png", cam.shape, kinds=("uint16",))
-        objects, files = {}, {}
+        objects = {}
         odir = d / "objects"
-        if odir.is_dir():
-            for p in sorted(odir.glob("*.exr")):
-                if not p.stem.isdigit() or int(p.stem) <= 0:
-                    raise InputError("object depth files are named {id}.exr with a positive id", p)
-                if int(p.stem) in files:                 # 7.exr and 007.exr
-                    raise InputError(f"a second depth file of object {int(p.stem)} (the other is "
-                                     f"{files[int(p.stem)].name})", p)
-                files[int(p.stem)] = p
-                raw = read_channels(p)
-                if "Z" not in raw[0]:
-                    raise InputError(f"missing channel(s) ['Z']; has {sorted(raw[0])}", p)
-                motion = _motion(raw[0], p)
-                z, x0, y0 = self._depth(p, cam, crop_ok=True, chans=({"Z": raw[0]["Z"]},) + raw[1:])
-                od = ObjectDepth(int(p.stem), x0, y0, z, motion.get("next"), motion.get("prev")).tight()
-                if od is not None:
-                    objects[od.instance_id] = od
+        files = self.object_files(frame, camera)
+        for oid, p in files.items():
+            raw = read_channels(p)
+            if "Z" not in raw[0]:
+                raise InputError(f"missing channel(s) ['Z']; has {sorted(raw[0])}", p)
+            motion = _motion(raw[0], p)
+            z, x0, y0 = self._depth(p, cam, crop_ok=True, chans=({"Z": raw[0]["Z"]},) + raw[1:])
+            od = ObjectDepth(oid, x0, y0, z, motion.get("next"), motion.get("prev")).tight()
+            if od is not None:
+                objects[od.instance_id] = od
         semantic = rgb = None
         if (d / "semantic.png").exists():
             semantic = _read_png(d / "semantic.png", cam.shape).astype(np.uint16)

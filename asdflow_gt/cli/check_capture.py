@@ -10,13 +10,12 @@ line on stderr naming the file (the CLI's ``main`` prints :class:`~asdflow_gt.er
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 import numpy as np
 
 from ..capture import DirectoryCapture
 from ..errors import InputError
+from ..flow import pair_motion
 from ..pipeline import parse_frames, sample_pairs
 
 
@@ -51,40 +50,32 @@ def check_capture(capture, cameras, frames, direction):
                                   for oid, od in cf.objects.items() if not od.rigid}
             non_rigid.update(motion[frame, cam])
     if len(idx) > 1:
-        _check_motion_pairs(source, capture, sample_pairs(source, cams, frames, direction), motion)
+        _check_motion_pairs(source, sample_pairs(source, cams, frames, direction), motion)
     moving = f" ({len(non_rigid)} with per-pixel motion)" if non_rigid else ""
     click.echo(f"{info.sequence}: OK: {_count(len(idx), 'frame')}, {_count(len(cams), 'camera')}, "
                f"{_count(len(objects), 'object')}{moving}, {pixels} pixels checked ({visible} visible object "
                f"pixels) in {capture}")
 
 
-def _check_motion_pairs(source, capture, jobs, motion) -> None:
+def _check_motion_pairs(source, jobs, motion) -> None:
     """Every pair from-capture would make (``jobs``, :func:`~asdflow_gt.pipeline.sample_pairs`)
     finds the per-pixel motion it needs: ``next.*`` of frame0 when frame1 is the next listed
     frame, ``prev.*`` when it is the previous one, for each non-rigid object posed at frame1."""
-    frames = source.info.frames
     for f0, f1, cam, direction in jobs:
-        step = frames.index(f1) - frames.index(f0)
+        need = pair_motion(source, f0, f1)
         posed = source.poses(f1).objects
         for oid, groups in motion[f0, cam].items():
             if oid not in posed:
                 continue
-            path = _object_file(Path(capture) / "frames" / f0 / cam / "objects", oid)
+            path = source.object_files(f0, cam)[oid]
             has = " and ".join(f"{g}.X/Y/Z" for g in sorted(groups))
-            if step not in (1, -1):
+            if need is None:
                 raise InputError(f"object {oid} moves per pixel ({has}), so its flow to frame {f1} (not a neighbour "
                                  f"in the capture's frame list) is undefined; select neighbouring frames", path)
-            need = "next" if step == 1 else "prev"
             if need not in groups:
                 raise InputError(f"object {oid} moves per pixel (has {has}) but the {direction} flow to frame {f1} "
                                  f"needs its {need}.X/Y/Z; write next.* wherever the next listed frame has its pose "
                                  f"and prev.* wherever the previous one has (or neither: it then moves rigidly)", path)
-
-
-def _object_file(folder: Path, oid: int) -> Path:
-    """The depth file of object ``oid`` in ``folder`` (its name may carry leading zeros)."""
-    return next((p for p in sorted(folder.glob("*.exr")) if p.stem.isdigit() and int(p.stem) == oid),
-                folder / f"{oid}.exr")
 
 
 def _count(n: int, noun: str) -> str:

@@ -75,10 +75,6 @@ class Layout:
             raise ValueError(f"a {self.kind} layout has no manifest")
         return read_manifest(self.path)
 
-    def shard_paths(self) -> list[Path]:
-        """The shard files, in manifest order (``tar``: the file itself); none for ``samples``."""
-        return [p for p, _ in self.shard_entries()]
-
     def shard_entries(self) -> list[tuple[Path, dict | None]]:
         """``(shard file, its manifest entry)`` in manifest order; a lone ``tar`` gets the entry of
         the nearest manifest above it that lists it (None if none does)."""

@@ -56,7 +56,7 @@ class FlowOptions:
             raise ValueError("min_visible_pixels must be >= 0")
 
 
-def _motion_of(source: CaptureSource, frame0: str, frame1: str) -> str | None:
+def pair_motion(source: CaptureSource, frame0: str, frame1: str) -> str | None:
     """Which per-pixel motion of a non-rigid object moves frame0's pixels to frame1: 'next' when
     frame1 is the next listed frame, 'prev' when it is the previous one, else None (undefined)."""
     frames = source.info.frames
@@ -106,7 +106,7 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
     wc1 = poses1.world_from_camera[camera]
     K1 = cf1.intrinsics.K
     channels, background = background_layer(cf0, poses0, wc1, K1, buffers)
-    objects = object_flows(cf0, poses0, poses1, wc1, K1, _motion_of(source, frame0, frame1),
+    objects = object_flows(cf0, poses0, poses1, wc1, K1, pair_motion(source, frame0, frame1),
                            f"sequence {source.info.sequence}, camera {camera}, frame {frame0} -> {frame1}")
     channels.update(full_layer(cf0, background, objects, max_depth_2x2(cf1.depth, buffers), poses0, poses1,
                                 wc1, K1, options, buffers))
@@ -130,4 +130,4 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
                   meta=meta, direction=direction, rgb=cf0.rgb if direction == "forward" else None)
 
 
-__all__ = ["FlowOptions", "SampleBuffers", "compute_sample", "config_hash", "folded_transform", "rigid_flow"]
+__all__ = ["FlowOptions", "SampleBuffers", "compute_sample", "config_hash", "folded_transform", "pair_motion", "rigid_flow"]
