@@ -16,7 +16,7 @@ __all__ = ["baseline"]
 _DEFAULTS = inspect.signature(run_baseline).parameters
 
 
-@click.command("baseline")
+@click.command("baseline", short_help="Fill each object's occluded flow from its visible flow")
 @click.argument("method", type=click.Choice(METHODS))
 @click.option("--data", required=True, type=click.Path(), help="ground-truth data set (standard flow and masks)")
 @click.option("--out", required=True, type=click.Path(file_okay=False),

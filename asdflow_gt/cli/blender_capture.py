@@ -8,7 +8,7 @@ from .progress import progress_bar
 from .render_sequence import _resolution
 
 
-@click.command("blender-capture")
+@click.command("blender-capture", short_help="Render an animated .blend into a capture with Cycles")
 @click.argument("scene", type=click.Path(dir_okay=True))
 @click.option("--out", required=True, type=click.Path(), help="capture folder to write (replaced as a whole)")
 @click.option("--cameras", default=None, help="comma-separated camera object names [default: every camera]")

@@ -14,7 +14,7 @@ __all__ = ["build_split"]
 _DEFAULTS = inspect.signature(run_split).parameters
 
 
-@click.command("build-split")
+@click.command("build-split", short_help="Build a split's data set from its YAML definition")
 @click.argument("split", type=click.Path(dir_okay=False))
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="data set directory")
 @click.option("--jobs", default=_DEFAULTS["jobs"].default, show_default=True, type=click.IntRange(1),

@@ -19,7 +19,7 @@ from ..flow import pair_motion
 from ..pipeline import parse_frames, sample_pairs
 
 
-@click.command("check-capture")
+@click.command("check-capture", short_help="Check a capture against the format; writes nothing")
 @click.argument("capture", type=click.Path(file_okay=False))
 @click.option("--cameras", default=None, help="comma-separated camera names (default: all)")
 @click.option("--frames", default=None, help="A:B, a python slice over frame indices (default: all)")

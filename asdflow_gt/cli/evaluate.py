@@ -23,7 +23,7 @@ def sample_count(data, direction: str) -> int | None:
     return count_samples(data, direction) if Path(data).is_dir() else None
 
 
-@click.command("evaluate")
+@click.command("evaluate", short_help="Score predictions against ground truth (AFQ, mIoU)")
 @click.option("--gt", "gt", required=True, type=click.Path(), help="ground-truth data set (sample directory or shards)")
 @click.option("--pred", required=True, type=click.Path(),
               help="prediction directory ({sequence}/{camera}/{frame}.flow.exr; .backward.flow.exr for backward)")

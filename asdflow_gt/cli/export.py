@@ -9,7 +9,7 @@ from ..dataset.reader import count_samples
 from .progress import progress_bar
 
 
-@click.command("export")
+@click.command("export", short_help="Export samples as KITTI, Sintel, .flo or ASD files")
 @click.argument("data", type=click.Path())
 @click.option("--format", "fmt", required=True, type=click.Choice(FORMATS),
               help="output layout (listed above)")

@@ -12,17 +12,20 @@ from .progress import progress_bar
 from ..schema import DIRECTION_CHOICES, NUM_LEVELS, OVERFLOW_POLICIES
 
 
-@click.command("from-capture")
+@click.command("from-capture", short_help="Turn a capture into ground-truth samples")
 @click.argument("capture", type=click.Path(file_okay=False))
 @click.option("--out", required=True, type=click.Path(), help="sample directory to write")
 @click.option("--cameras", default=None, help="comma-separated camera names (default: all)")
 @click.option("--frames", default=None, help="A:B, a python slice over frame indices (default: all)")
 @click.option("--levels", default=FlowOptions.levels, show_default=True, type=click.IntRange(2, NUM_LEVELS),
-              help="levels M0..M{levels-1}")
-@click.option("--overflow", default=FlowOptions.overflow, show_default=True, type=click.Choice(OVERFLOW_POLICIES))
-@click.option("--min-visible-pixels", default=FlowOptions.min_visible_pixels, show_default=True, type=click.IntRange(0))
+              help="number of occlusion levels: M0 (background) .. M{levels-1}")
+@click.option("--overflow", default=FlowOptions.overflow, show_default=True, type=click.Choice(OVERFLOW_POLICIES),
+              help="objects beyond the last level: drop them and record them in meta.json, or stop the run (error)")
+@click.option("--min-visible-pixels", default=FlowOptions.min_visible_pixels, show_default=True, type=click.IntRange(0),
+              help="an object with fewer visible pixels at t gets no level (listed as excluded in meta.json)")
 @click.option("--direction", default="forward", show_default=True,
-              type=click.Choice(DIRECTION_CHOICES))
+              type=click.Choice(DIRECTION_CHOICES),
+              help="forward (t -> t+1), backward (t+1 -> t, {frame}.backward.*) or both samples of every pair")
 @click.option("--compression", default=DEFAULT_COMPRESSION, show_default=True, type=click.Choice(sorted(COMPRESSION)),
               help="lossless EXR compression (zstd: smaller and faster; zip: every OpenEXR reader)")
 @click.option("--layout", default=DEFAULT_LAYOUT, show_default=True, type=click.Choice(LAYOUTS),

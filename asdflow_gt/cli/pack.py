@@ -7,7 +7,7 @@ from ..dataset.shards import DEFAULT_SHARD_SIZE, pack as pack_data, parse_size
 from .progress import progress_bar
 
 
-@click.command("pack")
+@click.command("pack", short_help="Pack samples into tar shards with a manifest")
 @click.argument("data", type=click.Path())
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="data set directory to write")
 @click.option("--shard-size", default="1GB", show_default=True,

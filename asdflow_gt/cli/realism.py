@@ -14,7 +14,7 @@ __all__ = ["realism"]
 _DEFAULTS = inspect.signature(realism_report).parameters
 
 
-@click.command("realism")
+@click.command("realism", short_help="Compare the town's flow statistics with KITTI's")
 @click.option("--external", required=True, type=click.Path(file_okay=False),
               help="folder of the shared external data (holding kitti/ with KITTI 2012 and 2015 ground truth)")
 @click.option("--out", default="out/realism", show_default=True, type=click.Path(file_okay=False),
@@ -23,7 +23,8 @@ _DEFAULTS = inspect.signature(realism_report).parameters
               help="town sequences (seeds SEED0, SEED0 + 1, ...)")
 @click.option("--frames", default=_DEFAULTS["frames"].default, show_default=True, type=click.IntRange(2),
               help="frames per sequence (frames - 1 forward samples each)")
-@click.option("--seed0", default=_DEFAULTS["seed0"].default, show_default=True, type=click.IntRange(0))
+@click.option("--seed0", default=_DEFAULTS["seed0"].default, show_default=True, type=click.IntRange(0),
+              help="town seed of the first sequence")
 @click.option("--jobs", default=_DEFAULTS["n_jobs"].default, show_default=True, type=click.IntRange(1),
               help="parallel workers (joblib), one sequence each; the same counts for any value")
 def realism(external, out, sequences, frames, seed0, jobs):

@@ -27,7 +27,7 @@ def _resolution(value: str | None):
     return w, h
 
 
-@click.command("render-sequence")
+@click.command("render-sequence", short_help="Render a town or scene file into ground-truth samples")
 @click.option("--seed", type=click.IntRange(0), default=None, help="procedural town seed (default 0 unless --scene)")
 @click.option("--scene", "scene_file", type=click.Path(dir_okay=False), default=None,
               help="scene file (YAML or JSON, asdflow-scene/1) instead of a generated town")
@@ -43,8 +43,10 @@ def _resolution(value: str | None):
               help="also write the capture (asdflow-capture/1) here")
 @click.option("--save-scene", default=None, type=click.Path(dir_okay=False),
               help="write the scene that is rendered to this YAML/JSON file")
-@click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTION_CHOICES))
-@click.option("--levels", default=FlowOptions.levels, show_default=True, type=click.IntRange(2, NUM_LEVELS))
+@click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTION_CHOICES),
+              help="forward (t -> t+1), backward (t+1 -> t, {frame}.backward.*) or both samples of every pair")
+@click.option("--levels", default=FlowOptions.levels, show_default=True, type=click.IntRange(2, NUM_LEVELS),
+              help="number of occlusion levels: M0 (background) .. M{levels-1}; objects beyond are dropped")
 @click.option("--compare-full-frame", is_flag=True,
               help="also render every object of frame 0 at full frame and report the comparison with its crop")
 @click.option("--no-pictures", is_flag=True, help="skip the PNG pictures")

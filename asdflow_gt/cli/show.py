@@ -13,7 +13,7 @@ from ..viz import write_picture
 from ..schema import DIRECTIONS
 
 
-@click.command("show")
+@click.command("show", short_help="Draw a picture of a sample: frames, flow, every level")
 @click.argument("target", nargs=-1, required=True)
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write")
 @click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTIONS),

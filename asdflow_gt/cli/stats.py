@@ -14,7 +14,7 @@ __all__ = ["stats"]
 _DEFAULTS = inspect.signature(run_stats).parameters
 
 
-@click.command("stats")
+@click.command("stats", short_help="Flow and occlusion statistics of data (vs KITTI)")
 @click.argument("data", type=click.Path())
 @click.option("--kitti", "kitti", default=None, type=click.Path(),
               help="KITTI flow ground truth: a folder of flow PNGs or one holding flow_occ/")

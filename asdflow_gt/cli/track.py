@@ -16,7 +16,7 @@ from .progress import progress_bar
 __all__ = ["track"]
 
 
-@click.command("track")
+@click.command("track", short_help="Track objects by mask propagation (modal vs amodal)")
 @click.argument("data", type=click.Path())
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="report JSON to write")
 @click.option("--degrade", is_flag=True, help="degrade the ground-truth masks (erosion/dilation, drops, spurious)")

@@ -9,7 +9,7 @@ from ..dataset.verify import report_dict, verify as verify_data
 from .progress import progress_bar
 
 
-@click.command("verify")
+@click.command("verify", short_help="Check a data set, shard or samples (exit 1 if bad)")
 @click.argument("data", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON instead of lines")
 def verify(data, as_json):
