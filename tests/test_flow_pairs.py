@@ -101,6 +101,45 @@ def test_torch_dataloader_with_two_workers(rendered):
     assert seen == ds.keys
 
 
+def test_torch_dataloader_batches_four_with_collate_pairs(rendered):
+    """levels="list" (the default) at batch_size=4: torch's default collate cannot stack layer lists
+    of different lengths; collate_pairs stacks every other field and keeps layers per item."""
+    torch = pytest.importorskip("torch", reason="make test installs torch (CPU)")
+    from asdflow_gt.dataset import collate_pairs
+    ds = FlowPairs(rendered / "data")
+    assert FlowPairs.collate is collate_pairs or FlowPairs.collate([ds[0]])["key"] == [ds.keys[0]]
+    loader = torch.utils.data.DataLoader(ds, batch_size=4, num_workers=0, shuffle=False, collate_fn=collate_pairs)
+    batches = list(loader)
+    assert len(batches) == 1
+    batch = batches[0]
+    h, w = ds[0]["flow"].shape[:2]
+    assert batch["key"] == ds.keys and batch["direction"] == ["forward"] * 4
+    assert tuple(batch["flow"].shape) == (4, h, w, 2) and batch["flow"].dtype == torch.float32
+    assert tuple(batch["img1"].shape) == (4, h, w, 3) and batch["img1"].dtype == torch.uint8
+    assert batch["valid"].dtype == torch.bool and tuple(batch["noc"].shape) == (4, h, w)
+    assert len(batch["layers"]) == 4
+    for i in range(4):
+        item = ds[i]
+        assert torch.equal(batch["flow"][i], torch.from_numpy(item["flow"]))
+        assert torch.equal(batch["img2"][i], torch.from_numpy(item["img2"]))
+        assert [lay["level"] for lay in batch["layers"][i]] == [lay["level"] for lay in item["layers"]]
+        for got, want in zip(batch["layers"][i], item["layers"]):
+            assert torch.equal(got["mask"], torch.from_numpy(want["mask"])) and got["mask"].dtype == torch.bool
+            assert torch.equal(got["flow"], torch.from_numpy(want["flow"]))
+    fixed = FlowPairs(rendered / "data", levels="fixed")
+    b = next(iter(torch.utils.data.DataLoader(fixed, batch_size=4, collate_fn=FlowPairs.collate)))
+    assert tuple(b["layer_flow"].shape) == (4, 8, h, w, 2) and "layers" not in b
+
+
+def test_collate_pairs_refuses_samples_of_two_sizes(rendered):
+    pytest.importorskip("torch", reason="make test installs torch (CPU)")
+    from asdflow_gt.dataset import collate_pairs
+    ds = FlowPairs(rendered / "data", images=False)
+    small = dict(ds[1], key="other/front/000000", flow=ds[1]["flow"][:10])
+    with pytest.raises(InputError, match=r"different sizes in one batch: .* is 64x48, other/front/000000 is 64x10"):
+        collate_pairs([ds[0], small])
+
+
 def test_iter_samples_says_when_only_the_other_direction_is_there(tmp_path, caplog):
     from asdflow_gt.analytic import default_capture
     from asdflow_gt.dataset import iter_samples

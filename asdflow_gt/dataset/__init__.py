@@ -12,10 +12,10 @@
 Samples become bytes and back only in :mod:`asdflow_gt.sample` (``encode_sample``, ``decode_entry``).
 """
 from .layout import Layout, layout_of
-from .pairs import FlowPairs
+from .pairs import FlowPairs, collate_pairs
 from .reader import (NO_SAMPLES_HINT, DataSet, count_samples, decode_entry, iter_records, iter_samples,
                      no_samples_error, to_record)
 from .shards import ShardWriter, pack, write_shards
 
-__all__ = ["DataSet", "FlowPairs", "Layout", "NO_SAMPLES_HINT", "ShardWriter", "count_samples", "decode_entry",
+__all__ = ["DataSet", "FlowPairs", "Layout", "NO_SAMPLES_HINT", "ShardWriter", "collate_pairs", "count_samples", "decode_entry",
            "iter_records", "iter_samples", "layout_of", "no_samples_error", "pack", "to_record", "write_shards"]

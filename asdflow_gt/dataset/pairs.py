@@ -1,9 +1,10 @@
 """``FlowPairs``: a map-style training data set over the samples of one direction, with frames t
 and t+1 beside each sample (what torchvision's optical-flow data sets give).
 
-``FlowPairs(DATA, direction="forward")[i]`` is a dict of numpy arrays (no torch needed; torch's
-``DataLoader`` with worker processes and the default collate takes it, batch size 1 or, for
-same-sized samples with ``levels="fixed"``, more):
+``FlowPairs(DATA, direction="forward")[i]`` is a dict of numpy arrays (no torch needed). Torch's
+``DataLoader`` with worker processes takes it: with ``collate_fn=collate_pairs`` (also
+``FlowPairs.collate``) at any batch size of same-sized samples, with torch's default collate at
+batch size 1 or, with ``levels="fixed"``, more:
 
 * ``key``: the sample's key ``{sequence}/{camera}/{frame}``; ``direction``;
 * ``img1``, ``img2``: (H, W, 3) uint8 RGB of the sample's frame and of the frame its pixels move to
@@ -19,6 +20,12 @@ same-sized samples with ``levels="fixed"``, more):
 Frame t+1's image is the next key's ``rgb.png`` or, at a sequence end, this key's ``rgb1.png``;
 ``images=False`` leaves img1/img2 out (for data without RGB). A sample whose frames are missing
 is an :class:`~asdflow_gt.errors.InputError` naming the key.
+
+``collate_pairs(items)`` batches items as torch's default collate does (arrays stacked into tensors
+with a batch dimension first, ``key`` and ``direction`` lists), except ``layers``: their number
+differs from sample to sample, so the batch's ``layers`` is one list per item, each as the item
+had it with its arrays as tensors. Samples of different sizes in one batch are an
+:class:`~asdflow_gt.errors.InputError` naming two of them.
 """
 from __future__ import annotations
 
@@ -66,6 +73,11 @@ class FlowPairs:
             seq, cam, frame = k.split("/")
             self._frames.setdefault((seq, cam), []).append(frame)
 
+    @staticmethod
+    def collate(items: list[dict]) -> dict:
+        """:func:`collate_pairs`: a ``collate_fn`` for torch's ``DataLoader`` at any batch size."""
+        return collate_pairs(items)
+
     def __len__(self) -> int:
         return len(self.keys)
 
@@ -101,6 +113,26 @@ class FlowPairs:
         return data, f"{where}:{key}.{ext}"
 
 
+def collate_pairs(items: list[dict]) -> dict:
+    """A batch of :class:`FlowPairs` items for torch's ``DataLoader`` (``collate_fn=collate_pairs``):
+    torch's default collate of every field but ``layers``, which stays one list per item (its arrays
+    as tensors); needs torch. Items of different image sizes are an InputError naming two keys."""
+    from torch.utils.data import default_collate, default_convert
+    if not items:
+        raise ValueError("collate_pairs needs at least one item")
+    first = items[0]
+    for item in items[1:]:
+        if item["flow"].shape != first["flow"].shape:
+            h0, w0 = first["flow"].shape[:2]
+            h1, w1 = item["flow"].shape[:2]
+            raise InputError(f"samples of different sizes in one batch: {first['key']} is {w0}x{h0}, "
+                             f"{item['key']} is {w1}x{h1}; use batch_size=1 or data of one size")
+    batch = default_collate([{k: v for k, v in item.items() if k != "layers"} for item in items])
+    if "layers" in first:
+        batch["layers"] = [default_convert(item["layers"]) for item in items]
+    return batch
+
+
 def _layer_list(sample: Sample) -> list[dict]:
     out = []
     for n in sample.levels:
@@ -129,4 +161,4 @@ def _fixed_layers(sample: Sample) -> dict:
     return out
 
 
-__all__ = ["FlowPairs", "LEVEL_MODES"]
+__all__ = ["FlowPairs", "LEVEL_MODES", "collate_pairs"]
