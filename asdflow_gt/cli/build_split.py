@@ -36,7 +36,8 @@ def build_split(split, out, jobs, scheduler, cluster, only, quiet):
     logging.getLogger("OpenGL").setLevel(logging.WARNING)     # not "No OpenGL_accelerate module loaded"
     if cluster or scheduler:
         # dask.distributed's own start-up chatter (scheduler, workers, plugins): its warnings only
-        import dask
+        from ..extras import require
+        dask = require("dask")
         dask.config.set({"logging.distributed": "error"})
     cfg = load_split(split)
     indices = None

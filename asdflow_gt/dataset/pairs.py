@@ -117,6 +117,8 @@ def collate_pairs(items: list[dict]) -> dict:
     """A batch of :class:`FlowPairs` items for torch's ``DataLoader`` (``collate_fn=collate_pairs``):
     torch's default collate of every field but ``layers``, which stays one list per item (its arrays
     as tensors); needs torch. Items of different image sizes are an InputError naming two keys."""
+    from ..extras import require
+    require("torch")
     from torch.utils.data import default_collate, default_convert
     if not items:
         raise ValueError("collate_pairs needs at least one item")

@@ -163,6 +163,8 @@ def _dask_tasks(config: dict, todo: list, out: str, jobs: int) -> Iterator[dict]
 def _dask_client(stack: contextlib.ExitStack, scheduler: str | None, cluster: str | None, jobs: int) -> None:
     """Enter a dask.distributed client on ``stack``: of the scheduler at ``scheduler``, or of a new
     LocalCluster of ``jobs`` one-thread worker processes (``cluster='local'``)."""
+    from ..extras import require
+    require("dask.distributed")
     from dask.distributed import Client, LocalCluster
     if cluster == "local":
         local = stack.enter_context(LocalCluster(n_workers=max(jobs, 1), threads_per_worker=1,

@@ -109,7 +109,8 @@ def _plot_occlusion(plt, acc: StatsAccumulator, path: Path) -> Path:
 def plot_report(acc: StatsAccumulator, out) -> list[Path]:
     """PNGs under ``out``: fig4.png (direction and du/dx, ours vs KITTI, the paper's Fig. 4 style),
     one per histogram (``{name}.png``) and occlusion.png; returns the paths written."""
-    import matplotlib
+    from ..extras import require
+    matplotlib = require("matplotlib")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

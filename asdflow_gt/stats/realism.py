@@ -311,7 +311,8 @@ def _above_view_table(ab: dict) -> str:
 
 def _plots(out: Path, sources: dict) -> None:
     """``fig4.png`` (direction and du/dx, as the paper's Fig. 4) and ``histograms.png`` (all four)."""
-    import matplotlib
+    from ..extras import require
+    matplotlib = require("matplotlib")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     labels = {"direction": "flow direction (deg, v down)", "dudx": "du/dx (px/px)", "dudy": "du/dy (px/px)",
