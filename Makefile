@@ -10,26 +10,23 @@ SPLIT ?= mini
 JOBS ?= 2
 DATA_ROOT ?= data
 
-venv: $(STAMP)
+# .venv with the package and every extra (what the tests need); a target installs only what it needs
+venv: $(VENV)/.extra-test
 
+# the core install: renders captures and writes, reads and checks samples
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test]"
+	$(PY) -m pip install -q -e .
 	touch $(STAMP)
 
-# The tests of the training loader and of RAFT's readers need torch (its CPU build, a 190 MB wheel,
-# from the configured registries, else from PyTorch's own index):
-# installed into the virtual environment by `make test`, not a dependency of the package.
-TORCH_STAMP := $(VENV)/.torch
-TORCH_VERSION ?= 2.13.0
-$(TORCH_STAMP): $(STAMP)
-	$(PY) -m pip install -q "torch==$(TORCH_VERSION)+cpu" || \
-	  $(PY) -m pip install -q "torch==$(TORCH_VERSION)+cpu" --index-url https://download.pytorch.org/whl/cpu \
-	    --extra-index-url https://pypi.org/simple
-	touch $(TORCH_STAMP)
+# an extra of the package (pyproject.toml): plots (matplotlib), dask (dask.distributed), torch (its CPU
+# build, a 190 MB wheel), test (the other three, pytest, pytest-xdist, hypothesis, psutil, ruff)
+$(VENV)/.extra-%: $(STAMP) pyproject.toml
+	$(PY) -m pip install -q -e ".[$*]"
+	touch $@
 
-# Blender (issue 17): bpy 5.0.1 needs Python 3.11 and numpy < 2, so it gets an environment of its own
+# Blender: bpy 5.0.1 needs Python 3.11 and numpy < 2, so it gets an environment of its own
 # (a 374 MB wheel, about 1 GB installed); the package finds it at .venv-blender (or $$ASDFLOW_BLENDER_PYTHON).
 BLENDER_PYTHON ?= python3.11
 BLENDER_VENV := .venv-blender
@@ -45,22 +42,30 @@ $(BLENDER_STAMP):
 	$(BLENDER_VENV)/bin/python -c "import bpy; print('bpy', bpy.app.version_string)"
 	touch $(BLENDER_STAMP)
 
-# the Blender example: a small animated street -> capture -> samples (out/blender)
+# the Blender example: a small animated street -> capture -> samples (out/blender);
+# BLENDER_DEMO_ARGS go to blender-capture, e.g. "--resolution 64x48 --samples 1 --frames 1:2"
+BLENDER_DEMO_ARGS ?=
 blender-demo: $(STAMP) $(BLENDER_STAMP)
 	$(BLENDER_VENV)/bin/python examples/blender_scene.py out/blender/street.blend
-	$(PY) -m asdflow_gt.cli blender-capture out/blender/street.blend --out out/blender/capture
+	$(PY) -m asdflow_gt.cli blender-capture out/blender/street.blend --out out/blender/capture $(BLENDER_DEMO_ARGS)
 	$(PY) -m asdflow_gt.cli from-capture out/blender/capture --out out/blender/samples --direction both
 
-test: $(STAMP) $(TORCH_STAMP) $(BLENDER_STAMP)
-	$(PY) -m pytest
+# ruff, then the tests on 2 workers; --dist loadfile keeps each test file on one worker, so that its
+# module-scoped fixtures (rendered towns, written data sets) are built once
+PYTEST_WORKERS ?= 2
+test: $(VENV)/.extra-test $(BLENDER_STAMP)
+	$(PY) -m ruff check asdflow_gt tests benchmarks examples tools
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist loadfile
 
 demo: $(STAMP)
 	$(PY) -m asdflow_gt.demo --out out/demo
 
+# BENCH_ARGS: --quick (fewer repeats), --smallest (a check that it runs), --only STAGES, --out FILE
+BENCH_ARGS ?=
 # writes out/bench/ (results.json and the table); `make bench-record` rewrites the tracked
 # benchmarks/results.json and BENCHMARKS.md
 bench: $(STAMP)
-	$(PY) benchmarks/bench.py
+	$(PY) benchmarks/bench.py $(BENCH_ARGS)
 
 # Blender: seconds per camera-frame of blender-capture and --renderer blender vs pyrender -> out/bench/blender.json
 bench-blender: $(STAMP) $(BLENDER_STAMP)
@@ -72,33 +77,34 @@ bench-record: $(STAMP)
 clean:
 	rm -rf out build .pytest_cache
 
-# issue 5: regenerate a split (resumable: rerun after an interruption), all three paper splits,
+# regenerate a split (resumable: rerun after an interruption), all three paper splits,
 # and the KITTI-comparison statistics of a built split.
 split: $(STAMP)
 	$(PY) -m asdflow_gt.cli build-split pipelines/splits/$(SPLIT).yaml --out $(DATA_ROOT)/$(SPLIT) --jobs $(JOBS)
 
+SPLITS ?= train val test
 splits: $(STAMP)
-	for s in train val test; do $(MAKE) split SPLIT=$$s || exit 1; done
+	for s in $(SPLITS); do $(MAKE) split SPLIT=$$s || exit 1; done
 
-stats: $(STAMP)
+stats: $(VENV)/.extra-plots
 	test -f $(DATA_ROOT)/$(SPLIT)/manifest.json || $(MAKE) split SPLIT=$(SPLIT)
 	$(PY) -m asdflow_gt.cli stats $(DATA_ROOT)/$(SPLIT) $(if $(wildcard $(KITTI)/flow_occ),--kitti $(KITTI)) --out $(DATA_ROOT)/$(SPLIT)-stats --jobs $(JOBS)
 
-# issue 19: the realism report: the town with the KITTI rig (front camera, 1242x375) against every KITTI
+# the realism report: the town with the KITTI rig (front camera, 1242x375) against every KITTI
 # ground-truth file in ../shared/external, beside KITTI 2015 vs 2012; table and plots in out/realism
 EXTERNAL ?= ../shared/external
 REALISM_SEQUENCES ?= 20
 REALISM_FRAMES ?= 3
 .PHONY: realism
-realism: $(STAMP)
+realism: $(VENV)/.extra-plots
 	$(PY) -m asdflow_gt.cli realism --external $(EXTERNAL) --out out/realism --sequences $(REALISM_SEQUENCES) \
 		--frames $(REALISM_FRAMES) --jobs $(JOBS)
 
-# issue 6: KITTI-comparison statistics of the demo samples, against the shared KITTI 2015 flow_occ
+# KITTI-comparison statistics of the demo samples, against the shared KITTI 2015 flow_occ
 # files when they are there (beside the repository); the report goes to out/demo/stats.
 KITTI ?= ../shared/external/kitti/KittiSceneFlow_kitti2015/training
 .PHONY: stats-demo
-stats-demo: $(STAMP)
+stats-demo: $(VENV)/.extra-plots
 	test -d out/demo/samples || $(MAKE) demo
 	$(PY) -m asdflow_gt.cli stats out/demo/samples $(if $(wildcard $(KITTI)/flow_occ),--kitti $(KITTI)) --out out/demo/stats
 
@@ -113,7 +119,7 @@ baselines: $(STAMP)
 	  $(PY) -m asdflow_gt.cli evaluate --gt "$(DATA)" --pred "$(BASELINES_OUT)/$$m" --out "$(BASELINES_OUT)/$$m.json" || exit 1; \
 	done
 
-# Panoptic tracking (issue 9): Modal- vs Amodal-MaskProp on a sample directory.
+# Panoptic tracking: Modal- vs Amodal-MaskProp on a sample directory.
 #   make track DATA=out/samples [TRACK_OUT=out/track.json] [TRACK_ARGS="--degrade --seed 0"]
 TRACK_OUT ?= out/track.json
 TRACK_ARGS ?=
@@ -127,7 +133,7 @@ track: track-data $(STAMP)
 track-demo: $(STAMP)
 	$(PY) examples/panoptic_tracking.py out/tracking --size 320x240 --seeds 0,1,2,3,4
 
-# issue 4: pack, verify, export (all three formats) and draw the demo samples (runs `make demo` if needed)
+# pack, verify, export (all three formats) and draw the demo samples (runs `make demo` if needed)
 .PHONY: demo-data
 demo-data: $(STAMP)
 	test -d out/demo/samples || $(MAKE) demo
@@ -140,7 +146,7 @@ demo-data: $(STAMP)
 	$(VENV)/bin/asdflow-gt export out/demo/data --format asd --out out/demo/export/asd
 	$(VENV)/bin/asdflow-gt show out/demo/data town_0000/front/000000 --out out/demo/pictures/show_front_000000.png
 
-# render-sequence (issue 3): one procedural town sequence, e.g. `make render SEED=7 RES=960x540`
+# render-sequence: one procedural town sequence, e.g. `make render SEED=7 RES=960x540`
 SEED ?= 0
 FRAMES ?= 10
 RES ?= 480x270
