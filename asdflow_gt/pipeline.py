@@ -73,7 +73,7 @@ def compute_samples(source: CaptureSource, jobs, *, options: FlowOptions = FlowO
     The samples share one :class:`~asdflow_gt.flow.SampleBuffers`: a sample's arrays are valid
     until the next sample is requested, so write (or copy) each one before asking for the next."""
     last = {}
-    for f0, f1, cam, d in jobs:
+    for _f0, f1, cam, d in jobs:
         if d == "forward":
             last[cam] = max(last.get(cam, f1), f1, key=source.info.frames.index)
     cache: dict = {}

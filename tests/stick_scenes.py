@@ -99,7 +99,7 @@ def reference_levels(depths: dict) -> tuple[dict, set]:
     g = nx.DiGraph()
     g.add_nodes_from(ids)
     broken = set()
-    for (a, b), w in sorted(weight.items(), key=lambda kv: (-kv[1], kv[0][0], kv[0][1])):
+    for (a, b), _w in sorted(weight.items(), key=lambda kv: (-kv[1], kv[0][0], kv[0][1])):
         if nx.has_path(g, b, a):
             broken.add((a, b))
         else:

@@ -205,5 +205,5 @@ def test_analytic_example_matches_closed_form_everywhere(camera):
         s = compute_sample(cap, f0, f1, camera, direction="forward" if f0 < f1 else "backward")
         worst = check_against_closed_form(s, sc)
         assert worst["full"][1] > 1000 and worst["M0"][1] > 1000
-        for name, (err, count) in worst.items():
+        for name, (err, _count) in worst.items():
             assert err < 1e-3, (camera, f0, name, err)

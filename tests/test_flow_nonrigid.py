@@ -57,7 +57,7 @@ def test_nonrigid_sphere_equals_closed_form_on_every_layer(twist, f0, f1, direct
     sc, cap = twist
     s = compute_sample(cap, f0, f1, "cam", direction=direction)
     worst = check_against_closed_form(s, sc)
-    for name, (err, count) in worst.items():
+    for name, (err, _count) in worst.items():
         assert err < 1e-3, (f0, f1, name, err)
     obj = next(o for o in s.meta["objects"] if o["instance_id"] == 1)
     assert obj["motion"] == "per-pixel" and obj["occluded_pixels"] > 20 and obj["level"] >= 2

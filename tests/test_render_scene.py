@@ -184,7 +184,7 @@ def test_scene_io_is_the_home_of_files_and_hash_and_scene_re_exports_it(tmp_path
     for name in scene_io.__all__:
         assert getattr(scene, name) is getattr(scene_io, name)
     with pytest.raises(AttributeError):
-        scene.no_such_name
+        _ = scene.no_such_name
     s = town_scene(2, n_frames=2, width=32, height=24)
     assert scene_io.load_scene(scene_io.save_scene(s, tmp_path / "s.yaml")) == s
     assert set(scene.__all__).isdisjoint(scene_io.__all__)
