@@ -15,22 +15,37 @@ import importlib
 __version__ = "0.2.0"
 GENERATOR = "asdflow-gt"
 
-#: public name -> module that defines it
+#: public name -> module that defines it, by job (docs/api.md lists them with an example each)
 _PUBLIC = {
-    # captures (input)
+    # captures (input) and the capture sources
     "CameraFrame": "capture", "CaptureInfo": "capture", "CaptureSource": "capture",
     "DirectoryCapture": "capture", "FramePoses": "capture", "InMemoryCapture": "capture",
     "Intrinsics": "capture", "ObjectDepth": "capture", "ObjectPose": "capture",
-    "write_capture": "capture",
+    "check_camera_frame": "capture", "write_capture": "capture",
+    "default_capture": "analytic",
+    "Scene": "render.scene", "load_scene": "render.scene", "save_scene": "render.scene",
+    "town_scene": "render.town", "render_capture": "render.gl.capture", "render_sequence": "render.sequence",
+    "blender_capture": "blender",
     # flow and samples
     "FlowOptions": "flow", "SampleBuffers": "flow", "compute_sample": "flow",
     "Sample": "sample", "read_sample": "sample", "write_sample": "sample",
     "run_capture": "pipeline",
-    "stratify": "stratify",
-    # data sets
-    "DataSet": "dataset", "FlowPairs": "dataset", "ShardWriter": "dataset", "iter_samples": "dataset", "iter_records": "dataset",
-    "decode_entry": "dataset", "pack": "dataset", "write_shards": "dataset",
+    # data sets and splits
+    "DataSet": "dataset", "FlowPairs": "dataset", "ShardWriter": "dataset", "collate_pairs": "dataset",
+    "iter_samples": "dataset", "iter_records": "dataset", "decode_entry": "dataset", "pack": "dataset",
+    "write_shards": "dataset",
     "verify": "dataset.verify",
+    "SplitConfig": "splits", "build_split": "splits", "load_split": "splits",
+    # export
+    "export": "dataset.export",
+    # evaluation
+    "evaluate_predictions": "eval.report", "report_table": "eval.report", "run_baseline": "eval.baselines",
+    # statistics
+    "run_stats": "stats", "realism_report": "stats",
+    # tracking
+    "TrackOptions": "tracking", "track_samples": "tracking",
+    # pictures
+    "flow_to_rgb": "viz", "sample_picture": "viz",
     # errors
     "InputError": "errors",
 }

@@ -284,6 +284,8 @@ def default_scene(width: int = 320, height: int = 240, n_frames: int = 3) -> Ana
 
 
 def default_capture(width: int = 320, height: int = 240, n_frames: int = 3) -> AnalyticCapture:
+    """The exact ray-cast example capture (a street with a car, a person and occlusions, seed 0):
+    a capture source of ``n_frames`` frames of two cameras, ``front`` and ``back``, at ``width`` x ``height``."""
     return AnalyticCapture(default_scene(width, height, n_frames), seed=0)
 
 

@@ -2,7 +2,9 @@
 
 The library speaks of its own parameters. Where a message suggests another value for one
 (``missing_rgb='grey'``), it says so through :class:`Suggestion`, and the command line shows
-the option of the same name instead (``--missing-rgb grey``).
+the option of the same name instead (``--missing-rgb grey``). Where it suggests another job of
+the project (verify a data set), it says so through :class:`Step`, and the command line names
+its command instead.
 """
 from __future__ import annotations
 
@@ -23,25 +25,48 @@ class Suggestion:
         return f"{setting} {self.effect}".strip()
 
 
+@dataclass(frozen=True)
+class Step:
+    """A next step that gets past an error, where it is another job of the project: ``job`` names
+    it (a command line shows its own command for the job instead), ``text`` says it in the
+    library's words."""
+    job: str
+    text: str
+
+    def render(self, command_of=None) -> str:
+        return (command_of(self.job) if command_of else None) or self.text
+
+
+#: the next steps the library suggests, in its words (the command line names its commands)
+VERIFY = Step("verify", "verify the data set (asdflow_gt.verify lists every problem)")
+RESUME_SPLIT = Step("resume-split", "build the split again into the same folder to resume it")
+MAKE_SAMPLES = Step("make-samples", "check it with asdflow_gt.check_camera_frame, make samples of it with "
+                                    "asdflow_gt.run_capture")
+
+
 class InputError(ValueError):
     """Bad input (a capture, a sample, a prediction, a config): the message names the file and the problem."""
 
     def __init__(self, message: str, path=None, *, param: str | None = None,
-                 suggestion: Suggestion | None = None):
+                 suggestion: Suggestion | None = None, step: Step | None = None):
         self.path = None if path is None else str(path)
         self.message = message
         self.param = param
         self.suggestion = suggestion
+        self.step = step
         super().__init__(self.line())
 
-    def line(self, flag_of=None) -> str:
+    def line(self, flag_of=None, command_of=None) -> str:
         """The one-line message. ``param`` (the parameter whose value is wrong) opens it, and
-        ``flag_of(param)`` gives a parameter's command-line option to name instead."""
+        ``flag_of(param)`` gives a parameter's command-line option to name instead; a
+        :class:`Step` ends it, ``command_of(job)`` the words for it to use instead."""
         text = self.message
         if self.param:
             text = f"{(flag_of(self.param) if flag_of else None) or self.param} {text}"
         if self.suggestion is not None:
             text = f"{text} ({self.suggestion.text(flag_of)})"
+        if self.step is not None:
+            text = f"{text}; {self.step.render(command_of)}"
         return f"{self.path}: {text}" if self.path else text
 
 
@@ -65,4 +90,5 @@ class WorkerError(RuntimeError):
     rerun resumes it. The CLI prints the message and exits with code 1."""
 
 
-__all__ = ["InputError", "LevelOverflowError", "Suggestion", "WorkerError", "require_dir"]
+__all__ = ["MAKE_SAMPLES", "RESUME_SPLIT", "VERIFY", "InputError", "LevelOverflowError", "Step", "Suggestion",
+           "WorkerError", "require_dir"]

@@ -16,14 +16,17 @@ Extensions (:data:`EXTENSIONS`, in this order):
   ``backward.flow.exr`` / ``backward.meta.json``.
 
 A sample directory's files are written to temporary names beside their targets and renamed into
-place only when every one of them is complete (meta.json last), so an interrupted run leaves no
-half-written sample and an earlier sample is replaced whole or not at all.
+place only when every one of them is complete, one by one, meta.json last
+(:func:`asdflow_gt.io.files.write_files`): no file is ever half-written, and a failed write (a
+full disk) leaves an earlier sample of the key as it was. The renames are not one step: a run
+stopped between two of them leaves the new flow beside the earlier meta.json, and a member the
+new sample lacks (an earlier ``rgb1.png``) stays. The commands write into a staging folder and
+move it into place only when the whole run succeeded (:mod:`asdflow_gt.io.staging`).
 """
 from __future__ import annotations
 
 import io
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,7 +34,7 @@ import numpy as np
 
 from .errors import InputError
 from .io.exr import read_parts, write_channels, write_parts
-from .io.files import read_png
+from .io.files import read_png, write_files
 from .io.jsonio import json_bytes
 from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, SAMPLE_FORMAT, channel_dtype,
                      check_direction, level_channels)
@@ -231,28 +234,34 @@ def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str =
                              f"missing)", name_of(meta_ext)) from None
         except (ValueError, TypeError) as exc:
             raise InputError(f"not a valid {SAMPLE_FORMAT} {direction} sample ({exc})", name_of(flow_ext)) from None
-        problem = _disagreement(s, key)
-        if problem:
-            raise InputError(problem, name_of(meta_ext))
+        problems = identity_problems(s, key)
+        if problems:
+            raise InputError(problems[0], name_of(meta_ext))
         out.append(s)
     return out
 
 
-def _disagreement(s: Sample, key: str) -> str | None:
-    """What a decoded sample's meta.json says against where and how it is stored (None: nothing)."""
-    meta = s.meta
+def identity_problems(sample: Sample, key: str | None = None) -> list[str]:
+    """What a sample's meta.json says against where and how the sample is stored, as messages
+    (empty: nothing): its ``format``; its sequence/camera/frame against ``key`` (a whole key
+    ``{sequence}/{camera}/{frame}``, or a frame alone for a file read by itself; None: not
+    checked); its ``direction`` (absent: the stored one); its ``image_size`` against the
+    channels. Every reader refuses a sample with the first of them; ``verify`` lists them all."""
+    meta = sample.meta
+    out = []
     if meta.get("format", SAMPLE_FORMAT) != SAMPLE_FORMAT:
-        return f"meta format {meta.get('format')!r}, expected {SAMPLE_FORMAT!r}"
-    if key and "/" in key and s.key != key:
-        return f"meta says {s.key!r}, stored under key {key!r}"
-    if key and "/" not in key and s.frame != key:              # one file read alone: its name is the frame
-        return f"meta says frame {s.frame!r}, stored as frame {key!r}"
-    if meta.get("direction", s.direction) != s.direction:
-        return f"meta direction {meta.get('direction')!r} but stored as {s.direction} sample"
-    H, W = s.shape
+        out.append(f"meta format {meta.get('format')!r}, expected {SAMPLE_FORMAT!r}")
+    meta_key = f"{meta.get('sequence')}/{meta.get('camera')}/{meta.get('frame')}"
+    if key and "/" in key and meta_key != key:
+        out.append(f"meta says {meta_key!r}, stored under key {key!r}")
+    if key and "/" not in key and meta.get("frame") != key:          # one file read alone: its name is the frame
+        out.append(f"meta says frame {meta.get('frame')!r}, stored as frame {key!r}")
+    if meta.get("direction", sample.direction) != sample.direction:
+        out.append(f"meta direction {meta.get('direction')!r} but stored as {sample.direction} sample")
+    H, W = sample.shape
     if "image_size" in meta and list(meta["image_size"]) != [W, H]:
-        return f"meta image_size {meta['image_size']} but the channels are {W}x{H}"
-    return None
+        out.append(f"meta image_size {meta['image_size']} but the channels are {W}x{H}")
+    return out
 
 
 # ----------------------------------------------------------------------------- sample directories
@@ -292,17 +301,7 @@ def write_sample(sample: Sample, root, compression: str = DEFAULT_COMPRESSION, l
     names = dict(zip(member_extensions(sample.direction), ("flow", "meta")), **{"rgb.png": "rgb", "rgb1.png": "rgb1"})
     order = sorted(members, key=lambda ext: ext.endswith("meta.json"))
     final = {ext: member_path(root, sample.key, ext) for ext in order}
-    final[order[0]].parent.mkdir(parents=True, exist_ok=True)
-    tmp = {ext: p.with_name(f".{p.name}.tmp{os.getpid()}") for ext, p in final.items()}
-    try:
-        for ext in order:
-            tmp[ext].write_bytes(members[ext])
-    except BaseException:
-        for t in tmp.values():
-            t.unlink(missing_ok=True)
-        raise
-    for ext in order:
-        os.replace(tmp[ext], final[ext])
+    write_files((final[ext], members[ext]) for ext in order)
     return {names[ext]: final[ext] for ext in order}
 
 
@@ -353,5 +352,5 @@ def find_samples(root, direction: str = "forward") -> list[Path]:
     return sorted(found)
 
 
-__all__ = ["DEFAULT_COMPRESSION", "DEFAULT_LAYOUT", "EXTENSIONS", "FIRST_PART", "LAYOUTS", "Sample", "exr_parts", "level_box", "decode_entry", "encode_sample", "find_samples", "member_extensions",
-           "member_path", "read_sample", "sample_paths", "write_sample"]
+__all__ = ["DEFAULT_COMPRESSION", "DEFAULT_LAYOUT", "EXTENSIONS", "FIRST_PART", "LAYOUTS", "Sample", "exr_parts", "level_box", "decode_entry", "encode_sample", "find_samples", "identity_problems",
+           "member_extensions", "member_path", "read_sample", "sample_paths", "write_sample"]

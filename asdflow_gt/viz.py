@@ -227,11 +227,19 @@ SEMANTIC_COLORS = {7: (128, 64, 128), 8: (244, 35, 232), 11: (70, 70, 70), 12: (
                    30: (0, 0, 110), 31: (0, 80, 100), 32: (0, 0, 230), 33: (119, 11, 32)}
 
 
-def depth_to_rgb(depth: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 RGB of a depth map (H, W) (metres, 0 = no surface): inverse depth in the
-    magma colour map scaled to its 99th percentile (near = bright), black where there is no surface."""
+def depth_scale(depth: np.ndarray) -> float:
+    """The inverse depth (1/m) drawn at full brightness by :func:`depth_to_rgb`: the 99th
+    percentile of ``1 / depth`` over the pixels with a surface (1.0 when there is none)."""
     inv = np.where(depth > 0, 1.0 / np.maximum(depth, 1e-6), 0.0)
-    top = float(np.quantile(inv[depth > 0], 0.99)) if (depth > 0).any() else 1.0
+    return float(np.quantile(inv[depth > 0], 0.99)) if (depth > 0).any() else 1.0
+
+
+def depth_to_rgb(depth: np.ndarray, top: float | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 RGB of a depth map (H, W) (metres, 0 = no surface): inverse depth in the
+    magma colour map, full brightness at ``top`` (1/m, default :func:`depth_scale`) and above
+    (near = bright), black where there is no surface."""
+    inv = np.where(depth > 0, 1.0 / np.maximum(depth, 1e-6), 0.0)
+    top = depth_scale(depth) if top is None else float(top)
     g = np.clip(inv / max(top, 1e-9) * 255, 0, 255).astype(np.uint8)
     out = cv2.applyColorMap(g, cv2.COLORMAP_MAGMA)[..., ::-1].copy()
     out[depth <= 0] = 0
@@ -247,32 +255,130 @@ def ids_to_rgb(ids: np.ndarray) -> np.ndarray:
     return rgb
 
 
+def _text_scale(H: int) -> float:
+    return max(0.4, H / 450)
+
+
+def depth_bar_geometry(H: int, W: int) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1), exclusive ends: where :func:`draw_depth_bar` puts the colour bar in an
+    (H, W) panel: a strip at the right edge, below the panel's label."""
+    bw = max(4, W // 40)
+    x1 = W - max(2, W // 100)
+    y0 = int(round(40 * _text_scale(H)))
+    y1 = H - max(3, H // 20)
+    if y1 - y0 < 8:                                   # a very flat panel: the bar takes its height
+        y0, y1 = 1, H - 1
+    return x1 - bw, y0, x1, y1
+
+
+def depth_ticks(top: float, length: int, min_gap: int = 1) -> list[tuple[float, int]]:
+    """Ticks of a depth colour bar of ``length`` px (row 0 at full brightness, the nearest): round
+    depths in metres (1, 2, 5 x 10^k) and the row of the bar whose colour they have in
+    :func:`depth_to_rgb` with scale ``top`` (1/m), nearest first, at least ``min_gap`` rows apart."""
+    ticks: list[tuple[float, int]] = []
+    if length < 2 or not top > 0:
+        return ticks
+    for k in range(-2, 6):
+        for m in (1, 2, 5):
+            d = m * 10.0 ** k
+            frac = 1.0 / (d * top)                     # the fraction of full brightness of depth d
+            if frac > 1:
+                continue
+            row = int(round((1 - frac) * (length - 1)))
+            if row > length - 1 - min_gap // 2 or (ticks and row - ticks[-1][1] < min_gap):
+                continue
+            ticks.append((round(d, 2), row))
+    return ticks
+
+
+def draw_depth_bar(tile: np.ndarray, top: float) -> list[tuple[float, int]]:
+    """Draw the colour bar of a :func:`depth_to_rgb` panel drawn with scale ``top`` (1/m) into
+    ``tile`` (H, W, 3) in place: the magma ramp from full brightness (top) to black (infinitely
+    far, bottom) at :func:`depth_bar_geometry`, with ticks labelled in metres on its left.
+    Returns the ticks as (metres, row of the picture)."""
+    H, W = tile.shape[:2]
+    x0, y0, x1, y1 = depth_bar_geometry(H, W)
+    length = y1 - y0
+    g = np.round(np.linspace(255, 0, length)).astype(np.uint8)[:, None]
+    ramp = cv2.applyColorMap(g, cv2.COLORMAP_MAGMA)[..., ::-1]
+    scale = _text_scale(H) * 0.8
+    thick = max(1, int(round(scale)))
+    (_, th), base = cv2.getTextSize("10 m", cv2.FONT_HERSHEY_SIMPLEX, scale, thick)
+    ticks = [(d, y0 + r) for d, r in depth_ticks(top, length, th + base + 2)]
+    labels = [f"{d:g} m" for d, _ in ticks]
+    tw = max([cv2.getTextSize(s, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)[0][0] for s in labels] + [0])
+    bx0 = max(0, x0 - tw - 8)
+    back = tile[max(0, y0 - th // 2 - 2):min(H, y1 + th // 2 + 2), bx0:x1 + 1]
+    back[:] = back // 3                                # darkened backing: the labels stay readable
+    tile[y0:y1, x0:x1] = ramp[:, 0][:, None]
+    for (_, y), text in zip(ticks, labels):
+        tile[y, max(0, x0 - 3):x0] = 255
+        (w, _), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)
+        cv2.putText(tile, text, (x0 - 5 - w, min(H - 1, y + th // 2)), cv2.FONT_HERSHEY_SIMPLEX, scale,
+                    (255, 255, 255), thick, cv2.LINE_AA)
+    return ticks
+
+
+def amodal_to_rgb(cf) -> np.ndarray:
+    """(H, W, 3) uint8 RGB of the amodal masks of a ``CameraFrame``: the visible part of each
+    object (where the frame's instance map holds its id) in its :func:`ids_to_rgb` colour, the
+    hidden part hatched (diagonal stripes of the colour lightened halfway to white, and the
+    colour at a quarter), every whole mask outlined in white (also where a nearer object covers
+    it); black where there is no object."""
+    H, W = cf.intrinsics.shape
+    out = np.zeros((H, W, 3), np.uint8)
+    stripe = max(2, H // 60)
+    yy, xx = np.mgrid[0:H, 0:W]
+    hatch = ((xx + yy) // stripe) % 2 == 0
+    edges = np.zeros((H, W), bool)
+    visible = []
+    for oid, od in sorted(cf.objects.items(), key=lambda kv: -kv[1].depth[kv[1].mask].mean()):
+        x0, y0, x1, y1 = od.window
+        colour = ids_to_rgb(np.array([oid]))[0].astype(np.uint16)
+        vis = od.mask & (cf.instance[y0:y1, x0:x1] == oid)
+        hid = od.mask & ~vis
+        win, hw = out[y0:y1, x0:x1], hatch[y0:y1, x0:x1]
+        win[hid & hw] = ((colour + 255) // 2).astype(np.uint8)
+        win[hid & ~hw] = (colour // 4).astype(np.uint8)
+        visible.append(((x0, y0, x1, y1), vis, colour.astype(np.uint8)))
+        m = np.pad(od.mask, 1)
+        edge = od.mask & ~(m[:-2, 1:-1] & m[2:, 1:-1] & m[1:-1, :-2] & m[1:-1, 2:])
+        edges[y0:y1, x0:x1] |= edge
+    for (x0, y0, x1, y1), vis, colour in visible:      # visible parts never overlap
+        out[y0:y1, x0:x1][vis] = colour
+    out[edges] = 255
+    return out
+
+
 def frame_picture(cf) -> np.ndarray:
     """(2H, 3W, 3) uint8 RGB picture of the passes of one capture frame (a ``CameraFrame``): rgb,
-    depth, empty-scene depth / instances, semantic ids (:data:`SEMANTIC_COLORS`), amodal masks (the
-    nearest object on top). Draws on copies, never on the frame's own arrays."""
+    depth, empty-scene depth (each with its colour bar in metres, :func:`draw_depth_bar`) /
+    instances, semantic ids (:data:`SEMANTIC_COLORS`), amodal masks (:func:`amodal_to_rgb`: the
+    visible part of each object solid, the hidden part hatched, each mask outlined). Draws on
+    copies, never on the frame's own arrays."""
     H, W = cf.intrinsics.shape
     sem = np.full((H, W, 3), 128, np.uint8)
     for k, c in SEMANTIC_COLORS.items():
         sem[cf.semantic == k] = c
-    amodal = np.zeros((H, W), np.uint32)
-    for oid, od in sorted(cf.objects.items(), key=lambda kv: -kv[1].depth[kv[1].mask].mean()):
-        x0, y0, x1, y1 = od.window
-        win = amodal[y0:y1, x0:x1]
-        win[od.mask] = oid
+    tops = {"depth": depth_scale(cf.depth), "empty scene depth": depth_scale(cf.background)}
     panels = [("rgb", cf.rgb if cf.rgb is not None else np.zeros((H, W, 3), np.uint8)),
-              ("depth", depth_to_rgb(cf.depth)), ("empty scene depth", depth_to_rgb(cf.background)),
-              ("instance", ids_to_rgb(cf.instance)), ("semantic", sem), ("amodal masks", ids_to_rgb(amodal))]
+              ("depth", depth_to_rgb(cf.depth, tops["depth"])),
+              ("empty scene depth", depth_to_rgb(cf.background, tops["empty scene depth"])),
+              ("instance", ids_to_rgb(cf.instance)), ("semantic", sem),
+              ("amodal masks (hatched: hidden)", amodal_to_rgb(cf))]
     grid = np.zeros((2 * H, 3 * W, 3), np.uint8)
     for i, (name, img) in enumerate(panels):
         r, c = divmod(i, 3)
         tile = np.array(img, np.uint8, copy=True)          # never draw on the capture's own arrays
-        scale = max(0.4, H / 450)
+        if name in tops:
+            draw_depth_bar(tile, tops[name])
+        scale = _text_scale(H)
         cv2.putText(tile, name, (int(4 * scale), int(30 * scale)), cv2.FONT_HERSHEY_SIMPLEX, scale,
                     (255, 255, 255), max(1, int(round(scale))), cv2.LINE_AA)
         grid[r * H:(r + 1) * H, c * W:(c + 1) * W] = tile
     return grid
 
 
-__all__ = ["SEMANTIC_COLORS", "WHEEL", "depth_to_rgb", "flow_scale", "flow_to_rgb", "frame_picture",
-           "ids_to_rgb", "layer_scale", "picture_shape", "sample_panels", "sample_picture", "wheel_legend", "write_picture"]
+__all__ = ["SEMANTIC_COLORS", "WHEEL", "amodal_to_rgb", "depth_bar_geometry", "depth_scale", "depth_ticks",
+           "depth_to_rgb", "draw_depth_bar", "flow_scale", "flow_to_rgb", "frame_picture", "ids_to_rgb",
+           "layer_scale", "picture_shape", "sample_panels", "sample_picture", "wheel_legend", "write_picture"]

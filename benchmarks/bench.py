@@ -1,7 +1,10 @@
 """``make bench``: speed and size of each stage against what the machine allows, measured side by
 side in one run. Writes ``benchmarks/results.json`` and the table in ``BENCHMARKS.md``.
 
-    python benchmarks/bench.py [--quick] [--only flow,nonrigid,encode,decode,render,end_to_end]
+    python benchmarks/bench.py [--quick | --smallest] [--only flow,nonrigid,encode,decode,render,end_to_end]
+
+``--smallest`` runs every stage at its smallest settings (160x90 frames, a one-sequence split of
+two frames, one repeat): a check that the benchmark runs, in seconds; its figures mean nothing.
 
 Stages (see BENCHMARKS.md for the goals):
 - flow: ms per sample at 1920x1080 with 20 objects, against the memory floor (copying the bytes the
@@ -40,6 +43,13 @@ from asdflow_gt.analytic import (AnalyticCapture, AnalyticObject, AnalyticScene,
 from asdflow_gt.capture import Intrinsics  # noqa: E402
 
 
+#: frame size of the 1080p stages, and the split of end_to_end (``--smallest`` makes both tiny)
+SIZE = (1920, 1080)
+SMALLEST_SIZE = (160, 90)
+SPLIT = ROOT / "pipelines" / "splits" / "mini.yaml"
+SMALLEST_SPLIT = {"name": "bench_smallest", "sequences": 1, "frames": 2, "cameras": ["front"], "resolution": "64x48"}
+
+
 def timed(fn, repeat=5):
     """Median and best wall time (s) of ``fn()`` over ``repeat`` runs, and its last result."""
     times, out = [], None
@@ -50,7 +60,8 @@ def timed(fn, repeat=5):
     return statistics.median(times), min(times), out
 
 
-def street_1080p(n_objects=20, width=1920, height=1080):
+def street_1080p(n_objects=20, width=None, height=None):
+    width, height = width or SIZE[0], height or SIZE[1]
     f = 0.8 * width
     K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
     rng = np.random.default_rng(0)
@@ -103,7 +114,7 @@ def bench_flow(quick: bool) -> dict:
     fresh = fresh_copy_seconds(read + written)
     dense_t, _, _ = timed(lambda: dense_layers(cap, "000000", "000001", "front"), 1 if quick else 2)
     return {"ms_per_sample": round(med * 1e3, 1), "ms_best": round(best * 1e3, 1),
-            "resolution": [1920, 1080], "objects": len(cf0.objects), "levels": sample.levels,
+            "resolution": list(SIZE), "objects": len(cf0.objects), "levels": sample.levels,
             "amodal_pixels": amodal, "bytes_read": read, "bytes_written": written,
             "floor_ms": round(floor * 1e3, 1), "ratio_to_floor": round(med / floor, 2),
             "new_arrays_ms": round(new_med * 1e3, 1), "new_arrays_ratio_to_floor": round(new_med / floor, 2),
@@ -148,7 +159,7 @@ def bench_nonrigid(quick: bool) -> dict:
     k_nr = timed(lambda: kernels(True), 3 if quick else 9)[0]
     k_r = timed(lambda: kernels(False), 3 if quick else 9)[0]
     extra = out["nonrigid"][0] - out["rigid"][0]
-    return {"resolution": [1920, 1080], "objects": len(cf0.objects), "nonrigid_amodal_pixels": amodal,
+    return {"resolution": list(SIZE), "objects": len(cf0.objects), "nonrigid_amodal_pixels": amodal,
             "rigid_ms_per_sample": round(out["rigid"][0] * 1e3, 1),
             "nonrigid_ms_per_sample": round(out["nonrigid"][0] * 1e3, 1),
             "extra_ns_per_nonrigid_pixel": round(extra / amodal * 1e9, 1),
@@ -159,9 +170,9 @@ def bench_nonrigid(quick: bool) -> dict:
 def town_sample_1080p(seed: int = 3):
     """The issue's town sample: seed 3, front camera, 1920x1080, frames 0 -> 1 (rendered here);
     returns (capture, render ms per camera-frame)."""
-    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.gl.capture import render_capture
     from asdflow_gt.render.town import town_scene
-    scene = town_scene(seed, n_frames=2, width=1920, height=1080).with_overrides(cameras=["front"])
+    scene = town_scene(seed, n_frames=2, width=SIZE[0], height=SIZE[1]).with_overrides(cameras=["front"])
     t = time.perf_counter()
     r = render_capture(scene)
     return r.capture, (time.perf_counter() - t) / 2
@@ -241,7 +252,7 @@ def bench_encode(quick: bool) -> dict:
         f = out["samples"][name]["layouts"][key]
         return {"layout": DEFAULT_LAYOUT, "compression": DEFAULT_COMPRESSION, "bytes": f["bytes"],
                 "ms": f["encode_ms"], "fraction_of_raw": f["fraction_of_raw"], "ms_vs_flow": f["encode_vs_flow"]}
-    out["default"] = dict(default("town"), sample="town 3, front, 1920x1080, frames 0 -> 1", street=default("street"))
+    out["default"] = dict(default("town"), sample=f"town 3, front, {SIZE[0]}x{SIZE[1]}, frames 0 -> 1", street=default("street"))
     return out
 
 
@@ -264,9 +275,9 @@ def bench_render(quick: bool) -> dict:
     """Town 0 at 1920x1080, front camera, 2 frames: every pass timed by the renderer itself; every
     object of frame 0 also rendered at full frame to compare (crop pixels are bit-identical)."""
     import dataclasses
-    from asdflow_gt.render.capture import RenderOptions, render_capture
+    from asdflow_gt.render.gl.capture import RenderOptions, render_capture
     from asdflow_gt.render.town import town_scene
-    scene = town_scene(0, n_frames=2, width=1920, height=1080).with_overrides(cameras=["front"])
+    scene = town_scene(0, n_frames=2, width=SIZE[0], height=SIZE[1]).with_overrides(cameras=["front"])
     scene = dataclasses.replace(scene, name="bench_render")
     r = render_capture(scene, options=RenderOptions(compare_full_frame=True))
     ms, calls = r.stats["mean_ms"], r.stats["passes"]
@@ -276,7 +287,7 @@ def bench_render(quick: bool) -> dict:
     crop_all = ms["objects"] * objects_per_frame
     full_all = cmp_["full_frame_ms_per_object"] * objects_per_frame
     passes = ms["full"] + ms["rgb"] + ms["background"] + crop_all
-    return {"resolution": [1920, 1080], "camera_frames": frames, "objects_per_camera_frame": objects_per_frame,
+    return {"resolution": list(SIZE), "camera_frames": frames, "objects_per_camera_frame": objects_per_frame,
             "mean_crop_pixels": round(r.stats["mean_crop_pixels"]),
             "pass_ms": {k: ms[k] for k in ("full", "rgb", "background", "objects", "objects_full_frame")},
             "objects_ms_per_camera_frame": round(crop_all, 1),
@@ -293,10 +304,15 @@ def bench_end_to_end(quick: bool) -> dict:
     --jobs 1 and --jobs 2, alternating, 5 times each (1 with --quick) on the same machine in the same
     run; the medians are compared, and the run report of the median run gives the stages."""
     import subprocess
-    split = ROOT / "pipelines" / "splits" / "mini.yaml"
+    split = SPLIT
     runs = {1: [], 2: []}
     tmp = Path(tempfile.mkdtemp())
     try:
+        if SMALLEST:
+            import yaml
+            config = dict(yaml.safe_load(SPLIT.read_text()), **SMALLEST_SPLIT)
+            split = tmp / "smallest.yaml"
+            split.write_text(yaml.safe_dump(config, sort_keys=False))
         for rep in range(1 if quick else 5):
             for jobs in (1, 2):
                 data = tmp / f"j{jobs}-{rep}"
@@ -320,10 +336,11 @@ def bench_end_to_end(quick: bool) -> dict:
                                "peak_rss_mb_per_worker": summary["peak_rss_mb"],
                                "start_method": report.get("start_method")}
     out["scaling_2_jobs"] = round(out["jobs_2"]["samples_per_second"] / out["jobs_1"]["samples_per_second"], 2)
-    out["split"] = "mini"
+    out["split"] = SMALLEST_SPLIT["name"] if SMALLEST else "mini"
     return out
 
 
+SMALLEST = False
 STAGES = {"flow": bench_flow, "nonrigid": bench_nonrigid, "encode": bench_encode, "decode": bench_decode, "render": bench_render,
           "end_to_end": bench_end_to_end}
 
@@ -425,6 +442,9 @@ def write_markdown(results: dict, path: Path) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--smallest", action="store_true",
+                    help="every stage at its smallest settings (160x90, a one-sequence split, one repeat): "
+                         "checks that the benchmark runs; its figures mean nothing (not with --record)")
     ap.add_argument("--only", default=None, help="comma-separated stages")
     ap.add_argument("--out", default=str(ROOT / "out" / "bench" / "results.json"),
                     help="results file (default out/bench/results.json; --record: benchmarks/results.json)")
@@ -433,6 +453,11 @@ def main(argv=None) -> int:
     ap.add_argument("--record", action="store_true",
                     help="write the tracked benchmarks/results.json and BENCHMARKS.md (only when asked)")
     a = ap.parse_args(argv)
+    global SMALLEST, SIZE
+    if a.smallest:
+        if a.record:
+            ap.error("--smallest cannot be recorded: its figures mean nothing")
+        SMALLEST, SIZE, a.quick = True, SMALLEST_SIZE, True
     if a.record:
         a.out, a.markdown = str(ROOT / "benchmarks" / "results.json"), str(ROOT / "BENCHMARKS.md")
     elif a.markdown is None:

@@ -31,7 +31,7 @@ def main() -> int:
     from asdflow_gt.blender import blender_capture, blender_python
     from asdflow_gt.io import write_json
     from asdflow_gt.blender.town import render_capture_blender
-    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.gl.capture import render_capture
     from asdflow_gt.render.town import town_scene
 
     out = {"machine": {"cpus": __import__("os").cpu_count()}, "street": {}, "town": {}}

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from asdflow_gt.flow import compute_sample  # noqa: E402
-from asdflow_gt.render.capture import render_capture  # noqa: E402
+from asdflow_gt.render.gl.capture import render_capture  # noqa: E402
 from asdflow_gt.render.town import crossing_scene  # noqa: E402
 from asdflow_gt.viz import flow_to_rgb  # noqa: E402
 

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from asdflow_gt.flow import compute_sample
-from asdflow_gt.render.capture import render_capture
+from asdflow_gt.render.gl.capture import render_capture
 from asdflow_gt.render.town import town_scene
 from asdflow_gt.viz import flow_to_rgb
 

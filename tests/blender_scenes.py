@@ -1,6 +1,8 @@
 """Scenes for the Blender tests, built by Blender's Python (not collected by pytest).
 
-    BLENDER_PYTHON tests/blender_scenes.py KIND OUT.blend
+    BLENDER_PYTHON tests/blender_scenes.py KIND OUT.blend [KIND OUT.blend ...]
+
+(several scenes, one Blender start)
 
 KIND: ``street`` (examples/blender_scene.py as it is), ``shifted`` (the street seen by a camera with
 lens shift, vertical sensor fit, a portrait image and a rolled pose), non-rigid participants
@@ -230,4 +232,8 @@ def main(kind, out):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    pairs = sys.argv[1:]
+    if not pairs or len(pairs) % 2:
+        raise SystemExit("usage: blender_scenes.py KIND OUT.blend [KIND OUT.blend ...]")
+    for kind, out in zip(pairs[::2], pairs[1::2]):
+        main(kind, out)

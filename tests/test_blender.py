@@ -1,4 +1,4 @@
-"""Blender as a capture source (issue 17): blender-capture and render-sequence --renderer blender.
+"""Blender as a capture source: blender-capture and render-sequence --renderer blender.
 
 Needs Blender's environment (``make blender``; ``make test`` creates it). Without it these tests
 skip, except under CI (``CI`` set), where a missing environment is a failure.
@@ -34,9 +34,14 @@ except InputError as exc:
 
 
 def build(kind: str, path: Path) -> Path:
-    subprocess.run([str(BLENDER), str(ROOT / "tests" / "blender_scenes.py"), kind, str(path)], check=True,
-                   capture_output=True)
-    return path
+    return build_many({kind: path})[kind]
+
+
+def build_many(paths: dict) -> dict:
+    """{kind: path} of test scenes, built in one Blender process."""
+    args = [str(a) for kind, path in paths.items() for a in (kind, path)]
+    subprocess.run([str(BLENDER), str(ROOT / "tests" / "blender_scenes.py"), *args], check=True, capture_output=True)
+    return dict(paths)
 
 
 def captured(tmp_path_factory, kind: str, rgb_samples: int):
@@ -245,7 +250,7 @@ def test_camera_shift_vertical_fit_and_portrait(tmp_path):
     assert not (cap / "frames" / "000002" / "Front" / "rgb.png").exists()
 
 
-@pytest.mark.parametrize("kind,needle", [
+REFUSED = [
     ("topology", "object 'Person' (participant 'Person') changes its number of vertices"),
     ("subsurf", "its modifiers change the vertex count"),
     ("background-moves", "background object 'House.L' moves"),
@@ -262,15 +267,47 @@ def test_camera_shift_vertical_fit_and_portrait(tmp_path):
     ("instance-animated", "object 'Van' of its collection 'VanAsset' is animated"),
     ("unbaked-rigid-body", "object 'Person' (participant 'Person') is in a rigid-body simulation that is not baked"),
     ("displacement", "material 'bumpy' displaces the surface"),
-])
-def test_refused_scenes_exit_2_with_one_line_and_no_capture(tmp_path, capfd, kind, needle):
-    blend = build(kind, tmp_path / f"{kind}.blend")
-    out = tmp_path / "capture"
-    capfd.readouterr()
-    assert main(["blender-capture", str(blend), "--out", str(out), "--samples", "0", "--frames", "1:3"]) == 2
-    err = capfd.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and needle in err[0] and str(blend) in err[0], err
-    assert not out.exists()
+]
+
+
+@pytest.fixture(scope="class")
+def refused_blends(tmp_path_factory):
+    root = tmp_path_factory.mktemp("refused")
+    return build_many({kind: root / f"{kind}.blend" for kind, _ in REFUSED})
+
+
+@pytest.fixture(scope="class")
+def one_blender():
+    """Every capture of the class in one Blender process."""
+    from asdflow_gt.blender.runner import serving
+    with serving():
+        yield
+
+
+@pytest.mark.usefixtures("one_blender")
+class TestRefusedScenes:
+    @pytest.mark.parametrize("kind,needle", REFUSED)
+    def test_refused_scenes_exit_2_with_one_line_and_no_capture(self, refused_blends, tmp_path, capfd, kind, needle):
+        blend = refused_blends[kind]
+        out = tmp_path / "capture"
+        capfd.readouterr()
+        assert main(["blender-capture", str(blend), "--out", str(out), "--samples", "0", "--frames", "1:3"]) == 2
+        err = capfd.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0] and str(blend) in err[0], err
+        assert not out.exists()
+
+    def test_one_process_served_every_refusal_and_still_captures(self, refused_blends, tmp_path):
+        """After the refusals, the same Blender process captures a good scene: a refusal leaves
+        nothing behind in it."""
+        import psutil
+        from asdflow_gt.blender import runner
+        blend = build("street", tmp_path / "street.blend")
+        assert main(["blender-capture", str(blend), "--out", str(tmp_path / "cap"), "--samples", "0",
+                     "--frames", "1:2"]) == 0
+        assert len(runner._serve.procs) == 1
+        served = runner._serve.procs[0].proc
+        assert psutil.Process(served.pid).cmdline()[-1] == "--serve"
+        assert list(DirectoryCapture(tmp_path / "cap").info.frames) == ["000001", "000002"]
 
 
 def test_not_a_blend_file_missing_file_and_missing_environment(tmp_path, capfd, monkeypatch):
@@ -355,7 +392,7 @@ def test_capture_is_deterministic(street, tmp_path):
 @pytest.fixture(scope="module")
 def town_both():
     from asdflow_gt.blender.town import render_capture_blender
-    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.gl.capture import render_capture
     from asdflow_gt.render.town import town_scene
     scene = town_scene(0, n_frames=3, width=256, height=160).with_overrides(cameras=["front"])
     return scene, render_capture_blender(scene, samples=1), render_capture(scene)
@@ -536,7 +573,7 @@ def test_the_blender_worker_dies_with_its_parent(tmp_path, sig):
         while worker is None and time.monotonic() - t0 < 60:
             time.sleep(0.2)
             worker = next((c for c in psutil.Process(parent.pid).children()
-                           if any(a.endswith("worker.py") for a in c.cmdline())), None)
+                           if any(a.endswith("inside/main.py") for a in c.cmdline())), None)
         assert worker is not None, "the worker did not start"
         time.sleep(4)        # into the first RGB render (4096 samples: minutes), far from its next progress line
         os.kill(parent.pid, getattr(signal, sig))

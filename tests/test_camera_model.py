@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from asdflow_gt.render.camera_model import READ_FLOOR, apply_camera_model, has_camera_model
+from asdflow_gt.render.finish import READ_FLOOR, apply_camera_model, has_camera_model
 from asdflow_gt.render.scene import CameraSpec, scene_from_dict, scene_hash, scene_to_dict
 
 
@@ -85,7 +85,7 @@ def test_scene_files_keep_the_model_and_leave_it_out_at_its_defaults():
 
 def test_the_model_changes_rgb_only_and_the_photometric_check_warps_the_rendered_frames():
     from asdflow_gt.pipeline import compute_samples, sample_pairs
-    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.gl.capture import render_capture
     from asdflow_gt.render.consistency import sequence_consistency
     from asdflow_gt.render.town import town_scene
     plain = town_scene(7, n_frames=2, width=120, height=72).with_overrides(cameras=["front"])

@@ -11,7 +11,8 @@ import pytest
 from asdflow_gt.cli import main
 from asdflow_gt.dataset import DataSet, ShardWriter, iter_records, iter_samples, pack, write_shards
 from asdflow_gt.dataset.manifest import MANIFEST
-from asdflow_gt.dataset.shards import parse_size, split_member
+from asdflow_gt.dataset.shards import parse_size
+from asdflow_gt.dataset.tarfiles import split_member
 from asdflow_gt.sample import EXTENSIONS
 from asdflow_gt.dataset.verify import verify
 from asdflow_gt.errors import InputError
@@ -179,11 +180,13 @@ def test_a_shard_cut_at_a_member_boundary_is_refused_by_every_reader(samples_dir
         assert len(tf.getmembers()) > 1
     for read in (lambda: list(iter_samples(data, "both")), lambda: DataSet(data),
                  lambda: FlowPairs(data, "backward"), lambda: list(iter_samples(shard, "both"))):
-        with pytest.raises(InputError, match="the manifest says .* run asdflow-gt verify"):
+        with pytest.raises(InputError, match=r"the manifest says .*; verify the data set \(asdflow_gt.verify") as exc:
             read()
+        assert "asdflow-gt" not in str(exc.value)          # the library's words; the command line names its command
     capsys.readouterr()
     assert main(["export", str(data), "--format", "flo", "--out", str(tmp_path / "flo")]) == 2
-    assert "truncated or replaced" in capsys.readouterr().err and not (tmp_path / "flo").exists()
+    err = capsys.readouterr().err
+    assert "truncated or replaced?); run asdflow-gt verify on it" in err and not (tmp_path / "flo").exists()
     # same size, other keys (a shard replaced by another one): caught once it is read
     shard2 = data / json.loads((data / MANIFEST).read_text())["shards"][-1]["name"]
     manifest = json.loads((data / MANIFEST).read_text())

@@ -218,7 +218,7 @@ def test_nothing_to_verify_or_pack_is_an_error(tmp_path, capsys, capture_dir):
     assert main(["verify", str(tmp_path / "empty")]) == 1
     assert "no samples" in capsys.readouterr().out
     assert main(["verify", str(capture_dir)]) == 1                   # a capture is not samples
-    assert "a capture (capture.json), not samples: check it with `asdflow-gt check-capture`" in capsys.readouterr().out
+    assert "a capture (capture.json), not samples; check it with `asdflow-gt check-capture`" in capsys.readouterr().out
     assert main(["pack", str(tmp_path / "empty"), "--out", str(tmp_path / "data")]) == 2
     assert not (tmp_path / "data").exists()
 

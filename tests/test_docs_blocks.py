@@ -26,7 +26,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 #: pages other people write and test: their blocks are not run here
-OTHERS = {"blender.md", "api.md", "testing.md"}
+OTHERS = {"blender.md", "testing.md"}
 #: what a page folder links from the repository, so that it looks like a clone
 LINKED = ("examples", "docs", "pipelines", "benchmarks", "Makefile", "pyproject.toml", ".venv", ".venv-blender")
 
@@ -139,7 +139,7 @@ def test_exceptions_are_few_and_say_why():
     total = sum(len(blocks(md)) for md in doc_pages())
     assert all(reason for _, _, (_, reason) in skipped)
     assert total - len(skipped) >= 10, f"only {total - len(skipped)} of {total} blocks run"
-    assert len(skipped) <= 13, "blocks not run: " + "; ".join(f"{p}:{n} {r}" for p, n, (_, r) in skipped)
+    assert len(skipped) <= 14, "blocks not run: " + "; ".join(f"{p}:{n} {r}" for p, n, (_, r) in skipped)
 
 
 def test_an_unmarked_failing_block_fails_and_a_marked_one_is_counted(tmp_path):

@@ -220,20 +220,20 @@ def test_backward_samples_are_evaluated_with_direction_backward(both, tmp_path, 
 
 
 def test_the_other_direction_is_suggested_only_for_predictions_of_the_same_frame_pairs(both, tmp_path, capsys):
-    from asdflow_gt.eval.report import OtherDirectionError, evaluate_predictions
+    from asdflow_gt.eval.report import evaluate_predictions
     pred = tmp_path / "nb"
     assert main(["baseline", "mean", "--data", str(both), "--out", str(pred), "--direction", "backward"]) == 0
     # the library names its own parameter, the command its flag
-    with pytest.raises(OtherDirectionError, match="direction='backward'") as exc:
+    with pytest.raises(InputError, match="direction='backward' reads them") as exc:
         evaluate_predictions(iter_samples(both), pred)
-    assert exc.value.suggested == "backward" and "--direction" not in str(exc.value)
+    assert exc.value.suggestion.value == "backward" and "--direction" not in str(exc.value)
     # backward predictions of another sequence are no reason to evaluate backward
     other = tmp_path / "other"
     shutil.copytree(pred / "analytic_0000", other / "elsewhere_0000")
     assert find_predictions(other, "backward") and not find_predictions(other)
     with pytest.raises(InputError, match="no forward prediction matches") as exc:
         evaluate_predictions(iter_samples(both), other)
-    assert not isinstance(exc.value, OtherDirectionError) and "evaluate them" not in str(exc.value)
+    assert exc.value.suggestion is None and "reads them" not in str(exc.value)
     capsys.readouterr()
     assert main(["evaluate", "--gt", str(both), "--pred", str(other)]) == 2
     err = capsys.readouterr().err
@@ -244,7 +244,7 @@ def test_no_ground_truth_of_the_direction_is_an_error_naming_the_data(data, caps
     assert main(["evaluate", "--gt", str(data), "--pred", str(data), "--direction", "backward"]) == 2
     err = capsys.readouterr().err
     assert f"{data}: no backward ground-truth samples found" in err and "Traceback" not in err, err
-    assert "it holds 4 forward sample(s): evaluate them with --direction forward" in err, err
+    assert "it holds 4 forward sample(s) (--direction forward reads them)" in err, err
     assert main(["baseline", "mean", "--data", str(data), "--out", str(data.parent / "nb"),
                  "--direction", "backward"]) == 2
     assert "no backward ground-truth samples" in capsys.readouterr().err
@@ -293,7 +293,7 @@ def test_commands_on_backward_only_data_say_so_in_one_line(both, tmp_path, capsy
              (["stats", str(data), "--out", str(tmp_path / "s")], "(--direction backward reads them)"),
              (["baseline", "mean", "--data", str(data), "--out", str(tmp_path / "b")], "(--direction backward reads them)"),
              (["track", str(data), "--out", str(tmp_path / "t")], "track reads forward samples only"),
-             (["evaluate", "--gt", str(data), "--pred", str(data)], "evaluate them with --direction backward")]
+             (["evaluate", "--gt", str(data), "--pred", str(data)], "(--direction backward reads them)")]
     for argv, hint in cases:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()

@@ -11,11 +11,11 @@ import pytest
 from asdflow_gt.errors import InputError
 from asdflow_gt.flow import compute_sample
 from asdflow_gt.pipeline import compute_samples, sample_pairs
-from asdflow_gt.render.capture import render_capture, scene_nodes
+from asdflow_gt.render.gl.capture import render_capture, scene_nodes
 from asdflow_gt.render.consistency import MIN_FRACTION_WITHIN, sequence_consistency
-from asdflow_gt.render.meshes import Joint, articulated_parts
+from asdflow_gt.render.shapes import Joint, articulated_parts
 from asdflow_gt.render.scene import Material, Shape
-from asdflow_gt.render.scene_io import load_scene, save_scene, scene_from_dict, scene_to_dict
+from asdflow_gt.render.scene.files import load_scene, save_scene, scene_from_dict, scene_to_dict
 from asdflow_gt.render.town import crossing_scene, town_scene
 from flow_helpers import assert_equals_dense_reference
 

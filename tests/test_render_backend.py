@@ -5,9 +5,10 @@ import pytest
 from asdflow_gt.analytic import AnalyticObject, AnalyticScene, Plane, Sphere, camera_pose, cast
 from asdflow_gt.capture.records import Intrinsics
 from asdflow_gt.geometry import invert_pose, pixel_grid, ray_directions, transform_points
-from asdflow_gt.render.backend import NodeSpec, PrimitiveSpec, SceneRenderer, View, decode_ids, id_colors
-from asdflow_gt.render.capture import RenderOptions, projected_bbox, render_capture
-from asdflow_gt.render.meshes import hull_points, shape_parts
+from asdflow_gt.render.gl.backend import SceneRenderer, View
+from asdflow_gt.render.nodes import NodeSpec, PrimitiveSpec, decode_ids, id_colors
+from asdflow_gt.render.gl.capture import RenderOptions, projected_bbox, render_capture
+from asdflow_gt.render.shapes import hull_points, shape_parts
 from asdflow_gt.render.scene import (CameraSpec, Material, Rig, Scene, SceneObject, Shape, StaticItem,
                                      Trajectory, Waypoint, placement)
 
@@ -171,7 +172,7 @@ def test_frame_with_nothing_in_the_world_renders_as_sky():
 
 
 def test_plane_groups_number_coplanar_triangles_in_order_of_appearance():
-    from asdflow_gt.render.capture import plane_groups
+    from asdflow_gt.render.nodes import plane_groups
     quad = np.array([[0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 0, 1], [1, 1, 1], [0, 1, 1]], float)   # z = 1, 2 triangles
     wall = np.array([[0, 0, 0], [0, 1, 0], [0, 1, 1]], float)                                   # x = 0
     v = np.concatenate([wall, quad, wall + [0, 0, 5], quad + [0, 0, 0.5]])
@@ -179,7 +180,7 @@ def test_plane_groups_number_coplanar_triangles_in_order_of_appearance():
 
 
 def test_near_far_is_the_largest_safe_znear():
-    from asdflow_gt.render.capture import near_far
+    from asdflow_gt.render.gl.capture import near_far
     K_ = np.array([[100.0, 0.0, 49.5], [0.0, 100.0, 39.5], [0.0, 0.0, 1.0]])
     boxes = np.array([[[-1.0, -1.0, 10.0], [1.0, 1.0, 12.0]]])        # 10 m ahead of a camera at the origin
     opts = RenderOptions(znear_min=0.05, znear_max=20.0, near_margin=0.9)
@@ -193,7 +194,7 @@ def test_near_far_is_the_largest_safe_znear():
 
 def test_compare_crop_counts_on_a_hand_built_case():
     from asdflow_gt.capture.records import ObjectDepth
-    from asdflow_gt.render.capture import CropComparison, compare_crop
+    from asdflow_gt.render.gl.capture import CropComparison, compare_crop
     full = np.zeros((4, 5), np.float32)
     full[1:3, 1:4] = [[2.0, 2.0, 2.0], [4.0, 4.0, 0.0]]
     crop = np.array([[2.0, 2.0, 2.0], [4.0, 4.001, 4.0]], np.float32)     # one extra pixel, one off by 1e-3

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asdflow_gt.render import meshes
+from asdflow_gt.render import shapes as meshes
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -102,7 +102,7 @@ import json, sys
 from asdflow_gt.render import defer_trimesh_init
 defer_trimesh_init()
 from asdflow_gt.render.town import town_scene
-from asdflow_gt.render.capture import render_capture
+from asdflow_gt.render.gl.capture import render_capture
 scene = town_scene(3, n_frames=2, width=48, height=32).with_overrides(cameras=["front"])
 render_capture(scene)
 before = {"scipy": "scipy.spatial" in sys.modules, "trimesh_init": "Trimesh" in vars(sys.modules["trimesh"]),
@@ -121,7 +121,7 @@ print(json.dumps({**before, "volume": float(box.volume), "is_trimesh": isinstanc
 
 
 def test_library_imports_leave_trimesh_alone():
-    code = ("import sys, asdflow_gt.render.backend, asdflow_gt.render.meshes; "
+    code = ("import sys, asdflow_gt.render.gl.backend, asdflow_gt.render.shapes; "
             "print(type(sys.modules['trimesh']).__name__, 'Trimesh' in vars(sys.modules['trimesh']))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
     assert r.returncode == 0, r.stderr

@@ -1,4 +1,4 @@
-"""Every patch of pyrender (``render/pyrender_patches.py``) against stock pyrender: the same pixels,
+"""Every patch of pyrender (``render/gl/patches.py``) against stock pyrender: the same pixels,
 or, for the 0-sample framebuffer, the same GL calls with 0 samples; the version and signature
 guard; no global effect at import time."""
 from __future__ import annotations
@@ -16,11 +16,13 @@ import numpy as np
 import pytest
 
 from asdflow_gt.analytic import camera_pose
-from asdflow_gt.render import backend, pyrender_patches
-from asdflow_gt.render.backend import NodeSpec, PrimitiveSpec, SceneRenderer, View, id_colors
-from asdflow_gt.render.capture import render_capture, scene_nodes
-from asdflow_gt.render.meshes import shape_parts
-from asdflow_gt.render.pyrender_patches import PATCHED_METHODS, PYRENDER_VERSION, check_pyrender, import_pyrender
+from asdflow_gt.render.gl import backend
+from asdflow_gt.render.gl import patches as pyrender_patches
+from asdflow_gt.render.gl.backend import SceneRenderer, View
+from asdflow_gt.render.gl.capture import render_capture
+from asdflow_gt.render.nodes import NodeSpec, PrimitiveSpec, id_colors, scene_nodes
+from asdflow_gt.render.shapes import shape_parts
+from asdflow_gt.render.gl.patches import PATCHED_METHODS, PYRENDER_VERSION, check_pyrender, import_pyrender
 from asdflow_gt.render.scene import Material, Shape, placement
 from asdflow_gt.render.town import town_scene
 
@@ -243,11 +245,11 @@ def test_imports_have_no_global_effect_and_the_first_renderer_applies_them():
     code = """
 import json, os, sys
 import numpy as np
-import asdflow_gt.render, asdflow_gt.render.backend, asdflow_gt.render.capture, asdflow_gt.render.sequence
-import asdflow_gt.render.pyrender_patches
+import asdflow_gt.render, asdflow_gt.render.gl.backend, asdflow_gt.render.gl.capture, asdflow_gt.render.sequence
+import asdflow_gt.render.gl.patches
 before = {"env": os.environ.get("PYOPENGL_PLATFORM"), "infty": hasattr(np, "infty"),
           "modules": sorted(m for m in ("OpenGL", "pyrender") if m in sys.modules)}
-from asdflow_gt.render.backend import gl_info, offscreen_renderer
+from asdflow_gt.render.gl.backend import gl_info, offscreen_renderer
 offscreen_renderer()
 after = {"env": os.environ.get("PYOPENGL_PLATFORM"), "infty": hasattr(np, "infty"),
          "modules": sorted(m for m in ("OpenGL", "pyrender") if m in sys.modules), "platform": gl_info()["platform"]}

@@ -9,7 +9,7 @@ import pytest
 from asdflow_gt.errors import InputError
 from asdflow_gt.render.scene import (Scene, Trajectory, Waypoint, load_scene, save_scene, scene_from_dict,
                                      scene_hash, scene_to_dict)
-from asdflow_gt.render.textures import TEXTURES, texture
+from asdflow_gt.render.town.textures import TEXTURES, texture
 from asdflow_gt.render.town import town_scene
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
@@ -179,15 +179,21 @@ def test_town_scenes_are_those_of_the_seed_forever():
     assert scene_hash(a) == "967cfc4b98747714" and scene_hash(b) == "04b9a07eb6bcee18"
 
 
-def test_scene_io_is_the_home_of_files_and_hash_and_scene_re_exports_it(tmp_path):
-    from asdflow_gt.render import scene, scene_io
-    for name in scene_io.__all__:
-        assert getattr(scene, name) is getattr(scene_io, name)
+def test_the_scene_package_exports_every_public_name_of_its_modules(tmp_path):
+    import importlib
+    from asdflow_gt.render import scene
+    from asdflow_gt.render.scene import files
+    for name in ("bend", "description", "files", "mesh_files", "records", "rigs"):
+        module = importlib.import_module(f"asdflow_gt.render.scene.{name}")
+        for public in module.__all__:
+            if public in ("KITTI_FRAME_RATE_HZ", "KITTI_INTRINSICS", "KITTI_SIZE", "kitti_cameras", "paper_cameras",
+                          "MeshTriangles"):
+                continue              # reached through their module
+            assert getattr(scene, public) is getattr(module, public), (name, public)
     with pytest.raises(AttributeError):
         _ = scene.no_such_name
     s = town_scene(2, n_frames=2, width=32, height=24)
-    assert scene_io.load_scene(scene_io.save_scene(s, tmp_path / "s.yaml")) == s
-    assert set(scene.__all__).isdisjoint(scene_io.__all__)
+    assert files.load_scene(files.save_scene(s, tmp_path / "s.yaml")) == s
 
 
 def test_records_take_mappings_for_nested_records_and_name_the_field():
@@ -224,7 +230,7 @@ def test_an_edited_mesh_file_is_read_again():
     """shape_parts caches a mesh by its path, size and modification time: an edited file is new."""
     import os
     import tempfile
-    from asdflow_gt.render.meshes import shape_parts
+    from asdflow_gt.render.shapes import shape_parts
     from asdflow_gt.render.scene import Material, Shape
     with tempfile.TemporaryDirectory() as d:
         p = os.path.join(d, "m.obj")

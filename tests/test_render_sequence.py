@@ -79,7 +79,7 @@ def test_report_and_consistency_thresholds(runs):
 def test_consistency_catches_a_wrong_flow(runs):
     """The same check on a flow shifted by half a pixel fails: the figures can fail."""
     from asdflow_gt.render.consistency import sequence_consistency
-    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.gl.capture import render_capture
     from asdflow_gt.render.scene import load_scene
     from asdflow_gt.flow import compute_sample
     import dataclasses
@@ -180,7 +180,7 @@ def test_rerun_replaces_the_sequence_folder_and_a_failed_run_leaves_nothing(tmp_
 
 def test_frame_picture_does_not_draw_on_the_capture():
     import numpy as np
-    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.gl.capture import render_capture
     from asdflow_gt.viz import frame_picture
     from asdflow_gt.render.town import town_scene
     cap = render_capture(town_scene(1, n_frames=2, width=96, height=54).with_overrides(cameras=["front"])).capture
@@ -198,7 +198,7 @@ def test_render_sequence_help_states_the_town_defaults():
     import inspect
 
     from asdflow_gt.cli.render_sequence import render_sequence
-    from asdflow_gt.render.rigs import paper_cameras
+    from asdflow_gt.render.scene.rigs import paper_cameras
     from asdflow_gt.render.town import town_scene
     sig = inspect.signature(town_scene).parameters
     size = inspect.signature(paper_cameras).parameters

@@ -9,7 +9,7 @@ import yaml
 
 from asdflow_gt.cli import main
 from asdflow_gt.errors import InputError
-from asdflow_gt.render.rigs import KITTI_INTRINSICS, RIG_PRESETS, preset_cameras
+from asdflow_gt.render.scene.rigs import KITTI_INTRINSICS, RIG_PRESETS, preset_cameras
 from asdflow_gt.render.scene import CameraSpec, Rig, Trajectory, load_scene, save_scene, scene_hash, scene_to_dict
 from asdflow_gt.render.town import town_scene
 from asdflow_gt.splits import load_split

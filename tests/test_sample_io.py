@@ -116,12 +116,12 @@ def test_failed_write_leaves_nothing(tmp_path, small_capture, monkeypatch):
     from pathlib import Path
     real = Path.write_bytes
 
-    def write_bytes(self, data):          # the disk fills up at meta.json, the last file written
-        if "meta.json" in self.name:
+    def write_bytes(self, data):          # the disk fills up at meta.json (its temporary name), the last file written
+        if ".meta." in self.name and self.name.endswith(".json"):
             raise OSError("disk full")
         return real(self, data)
     monkeypatch.setattr(Path, "write_bytes", write_bytes)
-    with pytest.raises(OSError):
+    with pytest.raises(OSError, match="disk full"):
         write_sample(s, tmp_path)
     assert [p for p in tmp_path.rglob("*") if p.is_file()] == []
 

@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from asdflow_gt.render.bend import Bend, BentPath
-from asdflow_gt.render.drive import Path, ROLL_DEG_PER_MPS2, SpeedProfile, Drive, body_angles
-from asdflow_gt.render.meshes import bent_parts, shape_parts
+from asdflow_gt.render.scene.bend import Bend, BentPath
+from asdflow_gt.render.town.drive import Path, ROLL_DEG_PER_MPS2, SpeedProfile, Drive, body_angles
+from asdflow_gt.render.shapes import bent_parts, shape_parts
 from asdflow_gt.render.scene import Material, Shape, StaticItem, scene_from_dict, scene_hash, scene_to_dict
 from asdflow_gt.render.town import town_scene
 

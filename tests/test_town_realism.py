@@ -1,13 +1,14 @@
-"""The ego's drive (render/drive.py: paths, speed profiles, pitch and roll; analytic checks), the town's
+"""The ego's drive (render/town/drive.py: paths, speed profiles, pitch and roll; analytic checks), the town's
 manoeuvres and determinism, the flat id colours of the FLAT shaders, and the realism report."""
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from asdflow_gt.render import drive as dr
+from asdflow_gt.render.town import drive as dr
 from asdflow_gt.render.scene import Trajectory, Waypoint, placement, scene_hash
-from asdflow_gt.render.town import HALF_ROAD, town_scene
+from asdflow_gt.render.town import town_scene
+from asdflow_gt.render.town.generate import HALF_ROAD
 
 REPO = Path(__file__).resolve().parents[1]
 EXTERNAL = REPO.parent / "shared" / "external"
@@ -134,7 +135,7 @@ def test_town_turns_somewhere_and_is_deterministic():
 
 
 def test_flat_shader_edit_is_guarded():
-    from asdflow_gt.render.pyrender_patches import FLAT_SHADER_EDITS, _flat_source
+    from asdflow_gt.render.gl.patches import FLAT_SHADER_EDITS, _flat_source
     text = "in vec4 color_0;\nout vec4 color_multiplier;\n"
     assert "flat out vec4 color_multiplier;" in _flat_source("flat.vert", text)
     with pytest.raises(RuntimeError, match="flat.frag"):
@@ -143,7 +144,7 @@ def test_flat_shader_edit_is_guarded():
 
 
 def test_flat_id_colours_are_installed():
-    from asdflow_gt.render.backend import offscreen_renderer
+    from asdflow_gt.render.gl.backend import offscreen_renderer
     pc = offscreen_renderer()._renderer._program_cache
     assert pc.get_program._asdflow_flat
     prog = pc.get_program("flat.vert", "flat.frag", defines={"COLOR_0_LOC": 2, "NORMAL_LOC": 1})
@@ -219,7 +220,7 @@ def test_rgb_looks_leave_every_ground_truth_pass_alone():
     """Shadows, fog and 2x2 supersampling change the RGB only: depth, instance, semantic, the
     empty-scene depth and every object pass are bit-identical to those of the plain look."""
     import dataclasses
-    from asdflow_gt.render.capture import render_capture
+    from asdflow_gt.render.gl.capture import render_capture
     from asdflow_gt.render.scene import Lighting
     base = town_scene(1, n_frames=2, width=96, height=54).with_overrides(cameras=["front"])
     plain = dataclasses.replace(base, lighting=Lighting(), rig=dataclasses.replace(

@@ -3,7 +3,7 @@
 
 Blender runs in an environment of its own (``make blender``: bpy 5.0.1, Python 3.11, numpy < 2);
 this package never imports ``bpy``. :mod:`.runner` finds that environment and runs
-:mod:`.worker` (a script executed by Blender's Python) as a child process; :mod:`.capture` turns
+:mod:`.inside.main` (scripts executed by Blender's Python, :mod:`.inside`) as a child process; :mod:`.capture` turns
 what it rendered into an ``asdflow-capture/1`` folder.
 """
 from .capture import BLENDER_FILE, REPORT_FILE, blender_capture, check_blend_file, parse_frames

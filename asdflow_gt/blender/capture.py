@@ -1,6 +1,6 @@
 """``.blend`` -> ``asdflow-capture/1``: the passes Blender rendered, read, checked and written.
 
-The worker (:mod:`.worker`, inside Blender) renders every pass with Cycles: one sample at each
+The worker (:mod:`.inside.main`, inside Blender) renders every pass with Cycles: one sample at each
 pixel centre for depth, instance ids (the Object Index pass), the empty scene and each participant
 alone (inside its projected box); RGB with the requested samples, denoised. This module turns
 those files into capture records, writes the capture (staged: nothing is left behind on failure)
@@ -33,7 +33,7 @@ from ..io.exr import read_parts, write_channels
 from ..io.files import read_png
 from ..render.scene import CLASS_IDS, PARTICIPANT_CLASSES
 from .runner import run_worker
-from .worker import CALIBRATION_AOV, MOTION_AOVS, NO_SURFACE
+from .inside.shared import CALIBRATION_AOV, MOTION_AOVS, NO_SURFACE
 
 log = logging.getLogger(__name__)
 

@@ -2,8 +2,8 @@
 
 The scene is turned into a *description* (``scene.json``, ``meshes.npz`` and the procedural
 textures as PNG) holding exactly the triangles, texture coordinates, colours and poses that the
-pyrender backend draws (:func:`asdflow_gt.render.capture.scene_nodes`), so both renderers see the
-same geometry. Blender's side (:mod:`.build_scene`) builds a Blender scene from it: one mesh object
+pyrender backend draws (:func:`asdflow_gt.render.nodes.scene_nodes`), so both renderers see the
+same geometry. Blender's side (:mod:`.inside.scene`) builds a Blender scene from it: one mesh object
 per primitive (a participant's other primitives are its children, so they belong to its
 instance), keyframed poses, a sun lamp that casts shadows and the sky colour as the world. Then
 the same worker as ``blender-capture`` renders the passes. Each triangle also carries its plane id
@@ -21,11 +21,10 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..render.backend import fogged
-from ..render.camera_model import apply_camera_model, has_camera_model
-from ..render.capture import RenderedSequence, _item_from_piece, capture_info, plane_groups, scene_nodes
+from ..render.finish import apply_camera_model, fogged, has_camera_model
+from ..render.nodes import RenderedSequence, capture_info, item_from_piece, plane_groups, scene_nodes
 from ..render.scene import Scene
-from ..render.textures import texture
+from ..render.town.textures import texture
 from .capture import _Raw, vector_pass_agreement
 from .runner import run_worker
 
@@ -76,8 +75,8 @@ def write_description(scene: Scene, folder) -> Path:
     sn = scene_nodes(scene)
     sizes = {(c.width, c.height) for c in scene.rig.cameras}
     if len(sizes) != 1:
-        raise InputError(f"--renderer blender renders every camera at one resolution; this rig has {sorted(sizes)} "
-                         f"(give --resolution)")
+        raise InputError(f"Blender renders every camera of a rig at one resolution; this rig has {sorted(sizes)}: "
+                         f"give its cameras one size")
     (width, height), = sizes
     frames = list(range(scene.n_frames))
     times = [scene.time(i) for i in frames]
@@ -111,7 +110,7 @@ def write_description(scene: Scene, folder) -> Path:
         # joint's transform for the distance travelled (vertices relative to the pivot, as drawn)
         for k, joint in enumerate(sn.joints.get(ob.instance_id, ()), start=1):
             piece = by_key[("obj", ob.instance_id, k)]
-            local = [_item_from_piece(joint, ob.trajectory.distance(t)).tolist() for t in times]
+            local = [item_from_piece(joint, ob.trajectory.distance(t)).tolist() for t in times]
             items.append({"name": f"{name}.{joint.name}", "parent": name, "local_poses": local,
                           "primitives": [d.primitive(f"o{ob.instance_id}_{k}_{j}", p)
                                          for j, p in enumerate(piece.primitives)]})
@@ -138,7 +137,7 @@ def foggy(rgb: np.ndarray, depth: np.ndarray, lighting) -> np.ndarray:
 
 
 def render_capture_blender(scene: Scene, *, samples: int = 16, progress=None) -> RenderedSequence:
-    """Render ``scene`` with Cycles: the same records as :func:`asdflow_gt.render.capture.render_capture`
+    """Render ``scene`` with Cycles: the same records as :func:`asdflow_gt.render.gl.capture.render_capture`
     (the capture in memory, the plane-id map of every view, seconds per pass)."""
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="asdflow-blender-town-") as tmp:

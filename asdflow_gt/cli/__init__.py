@@ -71,6 +71,19 @@ def _drop_no_samples_hint(record) -> bool:
     return not getattr(record, NO_SAMPLES_HINT, False)
 
 
+#: what the command line says for a next step the library names (:class:`asdflow_gt.errors.Step`)
+STEP_WORDS = {
+    "verify": "run asdflow-gt verify on it for every problem",
+    "resume-split": "rerun build-split with the same output folder to resume it",
+    "make-samples": "check it with `asdflow-gt check-capture`, make samples with `from-capture`",
+}
+
+
+def step_words(job: str) -> str | None:
+    """The command line's words for the library's next step ``job``."""
+    return STEP_WORDS.get(job)
+
+
 def main(argv=None) -> int:
     import logging
     reader_log = logging.getLogger("asdflow_gt.dataset.reader")
@@ -97,7 +110,7 @@ def _main(argv) -> int:
         click.echo(f"asdflow-gt: error: {exc.format_message()}", err=True)
         return 2
     except InputError as exc:                  # bad input only: a bug of ours keeps its traceback
-        click.echo(f"asdflow-gt: error: {exc.line(_flag_namer(argv))}", err=True)
+        click.echo(f"asdflow-gt: error: {exc.line(_flag_namer(argv), step_words)}", err=True)
         return 2
     except WorkerError as exc:
         click.echo(f"asdflow-gt: error: {exc}", err=True)
@@ -125,7 +138,7 @@ def _exit_on_termination() -> None:
 
 def entry() -> int:
     """The ``asdflow-gt`` executable: :func:`main` in a process that runs only our code, so
-    trimesh's package import is deferred (see :mod:`asdflow_gt.render.deferred`); SIGTERM and
+    trimesh's package import is deferred (see :mod:`asdflow_gt.render.gl.deferred`); SIGTERM and
     SIGHUP clean up as Ctrl-C does (:func:`_exit_on_termination`)."""
     from ..render import defer_trimesh_init
     defer_trimesh_init()

@@ -10,7 +10,7 @@ from ..dataset import iter_samples
 from ..dataset.reader import count_samples
 from ..eval.afq import PROTOCOLS
 from ..schema import DIRECTIONS
-from ..eval.report import OtherDirectionError, evaluate_predictions, report_dict, report_table, write_report
+from ..eval.report import evaluate_predictions, report_dict, report_table, write_report
 from .progress import progress_iter
 
 __all__ = ["evaluate", "sample_count"]
@@ -38,10 +38,7 @@ def evaluate(gt, pred, protocol, direction, out):
     """AFQ, mWAUC, mIoU (percent) with per-level WAUC, IoU, EPE, 1/3/5 px, and the standard flow's figures."""
     samples = iter_samples(gt, direction)
     bar = progress_iter(samples, f"{direction} samples", sample_count(gt, direction))
-    try:
-        ev = evaluate_predictions(bar, pred, protocol=protocol, direction=direction, gt=gt)
-    except OtherDirectionError as exc:           # the library names its parameter; here it is a flag
-        raise exc.with_hint(f"--direction {exc.suggested}") from None
+    ev = evaluate_predictions(bar, pred, protocol=protocol, direction=direction, gt=gt)
     click.echo(report_table(ev))
     if out:
         click.echo(f"report -> {write_report(report_dict(ev), out)}")

@@ -72,7 +72,7 @@ def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, cap
                     levels, compare_full_frame, no_pictures, compression, layout, max_flow, renderer, samples,
                     exposure, vignetting, noise):
     """Render a driving sequence (procedural town or scene file) and write its ground-truth samples."""
-    from ..render.capture import RenderOptions
+    from ..render.gl.capture import RenderOptions
     from ..render.scene import load_scene, save_scene as write_scene
     from ..render.sequence import render_sequence as run
     from ..render.town import town_scene
@@ -91,7 +91,7 @@ def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, cap
         scene = load_scene(scene_file)
         if rig is not None:
             import dataclasses
-            from ..render.rigs import preset_cameras
+            from ..render.scene.rigs import preset_cameras
             scene = dataclasses.replace(scene, rig=dataclasses.replace(
                 scene.rig, cameras=preset_cameras(rig), preset=None if rig == "paper" else rig))
     else:

@@ -6,6 +6,7 @@ import json
 import click
 
 from ..dataset.verify import report_dict, verify as verify_data
+from . import step_words
 from .progress import progress_bar
 
 
@@ -23,7 +24,7 @@ def verify(data, as_json):
         click.echo(json.dumps(report_dict(report), indent=1, sort_keys=True))
     else:
         for p in report.problems:
-            click.echo(p.line())
+            click.echo(p.line(step_words))
         click.echo(report.summary())
     if not report.ok:
         click.get_current_context().exit(1)

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import InputError, Suggestion
 from ..sample import Sample
-from ..io import atomic_path, write_json
+from ..io import write_image, write_json, write_png
 
 MIN_FLOW = -1687.0
 MAX_FLOW = 695.0
@@ -94,12 +94,6 @@ def read_flow_png(path) -> tuple[np.ndarray, np.ndarray]:
     return decode(img[..., ::-1])
 
 
-def _imwrite(path: Path, img: np.ndarray, params=()) -> None:
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), img, list(params)):
-            raise OSError(f"cannot write {path}")
-
-
 def asd_frame(sample: Sample) -> str:
     """The 4-digit frame name of a forward sample; its target must be the next integer."""
     f, t = str(sample.frame), str(sample.meta.get("frame_target", ""))
@@ -136,7 +130,7 @@ class AsdExporter:
         img, c = encode(flow, valid, b)
         self.counts[f"{layer}_clamped"] += c["clamped"]
         self.counts[f"{layer}_loader_invalid"] += c["loader_invalid"]
-        _imwrite(path, np.ascontiguousarray(img[..., ::-1]))
+        write_png(path, img)
 
     def _class_ids(self, sample: Sample) -> dict[int, int]:
         ids = {}
@@ -167,7 +161,7 @@ class AsdExporter:
             self.counts["placeholder_images"] += 1
         else:
             self.counts["images"] += 1
-        _imwrite(path, np.ascontiguousarray(rgb[..., ::-1]), (cv2.IMWRITE_JPEG_QUALITY, self.quality))
+        write_image(path, np.ascontiguousarray(rgb[..., ::-1]), (cv2.IMWRITE_JPEG_QUALITY, self.quality))
 
     def add(self, sample: Sample) -> None:
         if sample.direction != "forward":
@@ -191,9 +185,9 @@ class AsdExporter:
         ids = self._class_ids(sample)
         surface = (ch["M0.mask"] > 0) | (ch["full.instance"] > 0)
         base = np.where(surface, UNLABELED, SKY).astype(np.uint8)
-        _imwrite(self._path("sseg_full", sample, f), self._semantic(ch["full.instance"], ids, base))
-        _imwrite(self._path("sseg_empty", sample, f),
-                 np.where(ch["M0.mask"] > 0, UNLABELED, SKY).astype(np.uint8))
+        write_png(self._path("sseg_full", sample, f), self._semantic(ch["full.instance"], ids, base))
+        write_png(self._path("sseg_empty", sample, f),
+                  np.where(ch["M0.mask"] > 0, UNLABELED, SKY).astype(np.uint8))
         amflow, amseg = {}, {}
         am_json = self._path("amflow", sample, f)
         seg_json = self._path("amsseg", sample, f)
@@ -203,8 +197,8 @@ class AsdExporter:
             self._flow(am_json.parent / name, sample.flow(f"M{n}"), lay["valid"] > 0, lay["mask"] > 0, "amodal")
             amflow[str(n)] = {"file_name": name, "level": n}
             sname = f"{sample.camera}_full_{f}_amsemseg_{n}.png"
-            _imwrite(seg_json.parent / sname,
-                     self._semantic(lay["instance"], ids, np.zeros(lay["mask"].shape, np.uint8)))
+            write_png(seg_json.parent / sname,
+                      self._semantic(lay["instance"], ids, np.zeros(lay["mask"].shape, np.uint8)))
             amseg[str(n)] = {"file_name": sname, "level": n}
             self.counts["layers"] += 1
         write_json(am_json, {"flow": amflow, "key": sample.key})

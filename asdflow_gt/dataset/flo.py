@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import write_bytes
+from ..io import write_file
 
 MAGIC = np.float32(202021.25)
 UNKNOWN = np.float32(1e10)
@@ -40,7 +40,7 @@ def write_flo(path, flow: np.ndarray, valid: np.ndarray | None = None) -> None:
     if valid is not None:
         f[~np.asarray(valid).astype(bool)] = UNKNOWN
     h, w = f.shape[:2]
-    write_bytes(path, MAGIC.astype("<f4").tobytes() + np.array([w, h], "<i4").tobytes() + f.astype("<f4").tobytes())
+    write_file(path, MAGIC.astype("<f4").tobytes() + np.array([w, h], "<i4").tobytes() + f.astype("<f4").tobytes())
 
 
 __all__ = ["MAGIC", "UNKNOWN", "read_flo", "write_flo"]

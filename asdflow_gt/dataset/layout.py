@@ -14,15 +14,15 @@ the key ``{sequence}/{camera}/{frame}`` and its members (:mod:`asdflow_gt.sample
 """
 from __future__ import annotations
 
-import tarfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
-from ..errors import InputError
-from ..sample import EXTENSIONS, Sample, decode_entry, member_extensions, member_path
+from ..errors import VERIFY, InputError
+from ..sample import EXTENSIONS, Sample, decode_entry, find_samples, member_extensions, member_path
 from ..schema import DIRECTIONS
 from .manifest import check_shard_keys, check_shard_size, enclosing_entry, is_dataset, read_manifest
+from .tarfiles import is_tar, iter_tar_entries, iter_tar_names
 
 KINDS = ("samples", "shards", "tar")
 
@@ -90,7 +90,6 @@ class Layout:
             return directory_keys(self.path)
         if self.kind == "shards":
             return sorted(k for s in self.manifest()["shards"] for k in s.get("keys", []))
-        from .shards import iter_tar_names
         return sorted({key for key, _ in iter_tar_names(self.path)})
 
     def count(self, directions=DIRECTIONS) -> int:
@@ -99,10 +98,8 @@ class Layout:
             c = self.manifest()["counts"]
             return sum(int(c.get(d, 0)) for d in directions)
         if self.kind == "samples":
-            from ..sample import find_samples
             directory_keys(self.path)          # the folder's layout checked as the readers check it
             return sum(len(find_samples(self.path, d)) for d in directions)
-        from .shards import iter_tar_names
         have: dict[str, set] = {}
         for key, ext in iter_tar_names(self.path):
             have.setdefault(key, set()).add(ext)
@@ -113,7 +110,6 @@ class Layout:
         """``(where, key, members)`` of every key in key order. A sample directory reads only the
         member files among ``extensions`` (of ``keys``, when the caller already listed them); a
         shard yields every member."""
-        from .shards import iter_tar_entries
         if self.kind == "samples":
             for key in directory_keys(self.path) if keys is None else keys:
                 yield str(self.path), key, directory_entry(self.path, key, extensions)
@@ -126,7 +122,7 @@ class Layout:
             read = []
             for key, members in iter_tar_entries(p):
                 if key in seen:
-                    raise InputError(f"key {key!r} is stored in {seen[key]} too; run asdflow-gt verify", p)
+                    raise InputError(f"key {key!r} is stored in {seen[key]} too", p, step=VERIFY)
                 seen[key] = p
                 read.append(key)
                 yield str(p), key, members
@@ -151,7 +147,7 @@ def layout_of(data) -> Layout:
     if not data.exists():
         raise InputError("data set is missing", data)
     if data.is_file():
-        if data.suffix != ".tar" and not tarfile.is_tarfile(data):
+        if not is_tar(data):
             raise InputError("not a shard (.tar), a data set or a sample directory", data)
         return Layout(data, "tar")
     return Layout(data, "shards" if is_dataset(data) else "samples")

@@ -13,7 +13,7 @@ import re
 from pathlib import Path
 from typing import Iterable
 
-from ..errors import InputError
+from ..errors import VERIFY, InputError
 from ..io.jsonio import read_json
 from ..schema import SAMPLE_FORMAT
 
@@ -125,8 +125,8 @@ def check_shard_size(path: Path, entry: dict | None) -> None:
         return
     size = path.stat().st_size
     if size != entry["bytes"]:
-        raise InputError(f"{size} bytes, the manifest says {entry['bytes']} (truncated or replaced?); "
-                         f"run asdflow-gt verify", path)
+        raise InputError(f"{size} bytes, the manifest says {entry['bytes']} (truncated or replaced?)", path,
+                         step=VERIFY)
 
 
 def check_shard_keys(path: Path, entry: dict | None, keys: list) -> None:
@@ -135,7 +135,7 @@ def check_shard_keys(path: Path, entry: dict | None, keys: list) -> None:
         return
     missing = [k for k in entry["keys"] if k not in set(keys)]
     raise InputError(f"holds {len(keys)} key(s), the manifest lists {len(entry['keys'])}"
-                     f"{f' (missing {missing[0]!r} ...)' if missing else ''}; run asdflow-gt verify", path)
+                     f"{f' (missing {missing[0]!r} ...)' if missing else ''}", path, step=VERIFY)
 
 
 __all__ = ["FORMAT", "MANIFEST", "SHARD_NAME", "SHARD_PATH_RE", "SHARD_RE", "Generators", "build_manifest",

@@ -13,16 +13,15 @@ WebDataset-style dict ``{extension: bytes}`` into samples (for ``webdataset.WebD
 from __future__ import annotations
 
 import logging
-import tarfile
 from pathlib import Path
 from typing import Iterator
 
-from ..errors import InputError
+from ..errors import VERIFY, InputError
 from ..sample import EXTENSIONS, Sample, decode_entry, member_path
 from ..schema import directions_of
 from .layout import directory_entry, layout_of
-from .shards import split_member
 from .manifest import check_shard_keys, check_shard_size
+from .tarfiles import iter_tar_members
 
 log = logging.getLogger(__name__)
 
@@ -64,24 +63,36 @@ NO_SAMPLES_HINT = "asdflow_no_samples_hint"
 def no_samples_error(data, direction: str, problem: str, *, param: str | None = "direction",
                      reads: str = "") -> InputError:
     """The :class:`InputError` (naming ``data``) of a command that found no ``direction`` samples:
-    ``problem``, and where ``data`` holds samples of the other direction how many, with a
-    suggestion of ``param`` (the caller's direction parameter) = the other direction, or, for a
-    caller without one (``param=None``), ``reads`` (what it reads instead: "export reads forward
-    samples only")."""
-    from ..errors import Suggestion
-    other = {"forward": "backward", "backward": "forward"}.get(direction)
+    ``problem``, and where ``data`` holds samples of the other direction, :func:`other_direction_error`."""
+    other = OTHER_DIRECTION.get(direction)
     n_other = 0
     if other is not None:
         try:
             n_other = count_samples(data, other)
         except (InputError, OSError):
             n_other = 0
+    return other_direction_error(problem, data, direction, n_other, param=param, reads=reads)
+
+
+#: the other direction of each
+OTHER_DIRECTION = {"forward": "backward", "backward": "forward"}
+
+
+def other_direction_error(problem: str, path, direction: str, n_other: int, *, what: str = "sample(s)",
+                          param: str | None = "direction", reads: str = "") -> InputError:
+    """The one message for "nothing of ``direction`` here" (``problem``, naming ``path``): where
+    there are ``n_other`` of the other direction (``what``: "sample(s)", "prediction(s) of these
+    frame pairs"), it says how many, with a suggestion of ``param`` (the caller's direction
+    parameter) = the other direction, or, for a caller without one (``param=None``), ``reads``
+    (what it reads instead: "export reads forward samples only")."""
+    from ..errors import Suggestion
     if not n_other:
-        return InputError(problem, data)
-    text = f"{problem}; it holds {n_other} {other} sample(s)"
+        return InputError(problem, path)
+    other = OTHER_DIRECTION[direction]
+    text = f"{problem}; it holds {n_other} {other} {what}"
     if param is None:
-        return InputError(f"{text}{'; ' + reads if reads else ''}", data)
-    return InputError(text, data, suggestion=Suggestion(param, other, "reads them"))
+        return InputError(f"{text}{'; ' + reads if reads else ''}", path)
+    return InputError(text, path, suggestion=Suggestion(param, other, "reads them"))
 
 
 def count_samples(data, direction: str = "forward") -> int:
@@ -148,19 +159,13 @@ class DataSet:
     def _index_shard(self, p: Path) -> list[str]:
         """Index the members of shard ``p``; returns its keys in file order."""
         keys = []
-        try:
-            with tarfile.open(p, "r:") as tf:
-                for info in tf:
-                    key, ext = split_member(info.name)
-                    if key not in self._index:
-                        keys.append(key)
-                    where, offs = self._index.setdefault(key, (p, {}))
-                    if where != p or ext in offs:
-                        raise InputError(f"key {key!r} is stored twice ({where} and {p}); "
-                                         f"run asdflow-gt verify", self.data)
-                    offs[ext] = (info.offset_data, info.size)
-        except (tarfile.TarError, ValueError, OSError) as exc:
-            raise InputError(f"cannot index tar ({exc})", p) from None
+        for key, ext, offset, size in iter_tar_members(p):
+            if key not in self._index:
+                keys.append(key)
+            where, offs = self._index.setdefault(key, (p, {}))
+            if where != p or ext in offs:
+                raise InputError(f"key {key!r} is stored twice ({where} and {p})", self.data, step=VERIFY)
+            offs[ext] = (offset, size)
         return keys
 
     def __len__(self) -> int:

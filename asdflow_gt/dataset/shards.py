@@ -16,21 +16,18 @@ so ``webdataset.WebDataset(urls)`` yields one dict per key with those extensions
 backward sample of frame t+1 -> t shares the key of frame t+1, as in a sample directory).
 
 Tar bytes are deterministic: keys in sorted order, members in ``EXTENSIONS`` order, every header
-with mtime 0, uid/gid 0, empty user/group names, mode 0444; no timestamps or host names anywhere.
-A shard is written under a temporary name and renamed when complete; ``manifest.json`` is written
-last (also atomically), so a data set with a manifest is always complete.
+with mtime 0, uid/gid 0, empty user/group names, mode 0444; no timestamps or host names anywhere
+(:class:`~asdflow_gt.dataset.tarfiles.TarWriter`). A shard is written under a temporary name and
+renamed when complete; ``manifest.json`` is written last (also atomically), so a data set with a
+manifest is always complete.
 """
 from __future__ import annotations
 
-import hashlib
-import io
 import logging
-import os
 import re
-import tarfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Iterable
 
 from ..errors import InputError
 from ..io import staged_replacement
@@ -38,15 +35,13 @@ from ..io.jsonio import write_json
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, EXTENSIONS, Sample, encode_sample
 from .layout import layout_of
 from .manifest import MANIFEST, SHARD_NAME, SHARD_RE, Generators, build_manifest
+from .tarfiles import TarWriter, check_key, member_bytes, tar_size
 
 log = logging.getLogger(__name__)
 
 DEFAULT_SHARD_SIZE = 10 ** 9
 _UNITS = {"": 1, "b": 1, "kb": 10 ** 3, "mb": 10 ** 6, "gb": 10 ** 9, "tb": 10 ** 12,
           "kib": 2 ** 10, "mib": 2 ** 20, "gib": 2 ** 30, "tib": 2 ** 40}
-_MEMBER_RE = re.compile(r"^((?:.*/|)[^./]+)\.([^/]+)$")   # webdataset's key / extension split
-#: a pax extended header (name longer than ustar's 99 characters) costs three more 512-byte blocks
-_PAX_HEADER_BYTES = 3 * tarfile.BLOCKSIZE
 
 
 def parse_size(text) -> int:
@@ -63,67 +58,6 @@ def parse_size(text) -> int:
     return size
 
 
-def check_key(key: str) -> str:
-    """A key ``{sequence}/{camera}/{frame}``: three non-empty parts, no '.' in the frame, no '..'."""
-    parts = key.split("/")
-    if len(parts) != 3 or any(p in ("", ".", "..") for p in parts) or "." in parts[2]:
-        raise ValueError(f"key must be {{sequence}}/{{camera}}/{{frame}} without '.' in the frame, got {key!r}")
-    return key
-
-
-def split_member(name: str) -> tuple[str, str]:
-    """``'seq/cam/000001.backward.flow.exr'`` -> ``('seq/cam/000001', 'backward.flow.exr')``."""
-    m = _MEMBER_RE.match(name)
-    if not m:
-        raise ValueError(f"tar member {name!r} is not {{key}}.{{extension}}")
-    return m.group(1), m.group(2)
-
-
-# ----------------------------------------------------------------------------- reading
-def iter_tar_entries(path, fileobj=None) -> Iterator[tuple[str, dict[str, bytes]]]:
-    """``(key, {extension: bytes})`` of a shard in file order; members of a key must be adjacent."""
-    path = Path(path)
-    seen: set = set()
-    key, members = None, {}
-    try:
-        with tarfile.open(path if fileobj is None else None, mode="r|", fileobj=fileobj) as tf:
-            for info in tf:
-                if not info.isfile():
-                    raise InputError(f"tar member {info.name!r} is not a regular file", path)
-                try:
-                    k, ext = split_member(info.name)
-                except ValueError as exc:
-                    raise InputError(str(exc), path) from None
-                if k != key:
-                    if key is not None:
-                        yield key, members
-                    if k in seen:
-                        raise InputError(f"members of key {k!r} are not adjacent", path)
-                    seen.add(k)
-                    key, members = k, {}
-                if ext in members:
-                    raise InputError(f"duplicate member {info.name!r}", path)
-                members[ext] = tf.extractfile(info).read()
-    except (tarfile.TarError, EOFError, OSError) as exc:
-        raise InputError(f"cannot read tar ({exc.__class__.__name__}: {exc})", path) from None
-    if key is not None:
-        yield key, members
-
-
-def iter_tar_names(path) -> Iterator[tuple[str, str]]:
-    """``(key, extension)`` of every member of a shard, from the tar headers alone."""
-    path = Path(path)
-    try:
-        with tarfile.open(path, "r:") as tf:
-            for info in tf:
-                try:
-                    yield split_member(info.name)
-                except ValueError as exc:
-                    raise InputError(str(exc), path) from None
-    except (tarfile.TarError, EOFError, OSError) as exc:
-        raise InputError(f"cannot read tar ({exc.__class__.__name__}: {exc})", path) from None
-
-
 # ----------------------------------------------------------------------------- writing
 def check_dataset_out(out) -> Path:
     """``out`` as a Path, if it may receive a data set: new, empty, or a data set (replaced)."""
@@ -135,34 +69,6 @@ def check_dataset_out(out) -> Path:
         if other:
             raise InputError(f"output directory is not empty and not a data set (holds {sorted(other)[:3]})", out)
     return out
-
-
-class _HashingFile:
-    """A write-only file wrapper that hashes and counts what goes through it."""
-
-    def __init__(self, f):
-        self.f, self.sha, self.n = f, hashlib.sha256(), 0
-
-    def write(self, b):
-        self.sha.update(b)
-        self.n += len(b)
-        return self.f.write(b)
-
-    def tell(self):
-        return self.n
-
-
-def _tar_size(offset: int) -> int:
-    """Bytes of a tar whose members end at ``offset``: + 2 zero blocks, padded to 20 blocks."""
-    return -(-(offset + 2 * tarfile.BLOCKSIZE) // tarfile.RECORDSIZE) * tarfile.RECORDSIZE
-
-
-def _tarinfo(name: str, size: int) -> tarfile.TarInfo:
-    ti = tarfile.TarInfo(name)
-    ti.size, ti.mtime, ti.mode, ti.type = size, 0, 0o444, tarfile.REGTYPE
-    ti.uid = ti.gid = 0
-    ti.uname = ti.gname = ""
-    return ti
 
 
 @dataclass(frozen=True)
@@ -210,7 +116,7 @@ class ShardWriter:
         self.generators = Generators()
         self.manifest: dict | None = None
         self._key, self._members = None, {}
-        self._tar = self._raw = self._hash = self._tmp = None
+        self._tar: TarWriter | None = None
         self._keys: list = []
         self._forward = self._backward = 0
 
@@ -244,38 +150,29 @@ class ShardWriter:
         if self._key is None or not self._members:
             return
         key, members = self._key, self._members
-        need = sum(tarfile.BLOCKSIZE + -(-len(b) // tarfile.BLOCKSIZE) * tarfile.BLOCKSIZE +
-                   (_PAX_HEADER_BYTES if len(key) + len(e) >= 99 else 0) for e, b in members.items())
-        if self._tar is not None and self._keys and _tar_size(self._tar.offset + need) > self.shard_size:
+        need = member_bytes(key, members)
+        if self._tar is not None and self._keys and tar_size(self._tar.offset + need) > self.shard_size:
             self._close_shard()
         if self._tar is None:
             self._open_shard()
         for ext in EXTENSIONS:
             if ext in members:
-                data = members[ext]
-                self._tar.addfile(_tarinfo(f"{key}.{ext}", len(data)), io.BytesIO(data))
+                self._tar.add(f"{key}.{ext}", members[ext])
         self._keys.append(key)
         self._forward += "flow.exr" in members or "meta.json" in members
         self._backward += "backward.flow.exr" in members or "backward.meta.json" in members
         self._key, self._members = key, {}
 
     def _open_shard(self) -> None:
-        name = SHARD_NAME.format(len(self.shards))
-        self._tmp = self.out / f".{name}.tmp{os.getpid()}"
-        self._raw = open(self._tmp, "wb")
-        self._hash = _HashingFile(self._raw)
-        self._tar = tarfile.open(fileobj=self._hash, mode="w", format=tarfile.PAX_FORMAT)
+        self._tar = TarWriter(self.out / SHARD_NAME.format(len(self.shards)))
         self._keys, self._forward, self._backward = [], 0, 0
 
     def _close_shard(self) -> None:
-        self._tar.close()
-        self._raw.close()
-        name = SHARD_NAME.format(len(self.shards))
-        os.replace(self._tmp, self.out / name)
-        self.shards.append(ShardInfo(name, self._hash.sha.hexdigest(), self._hash.n, tuple(self._keys),
-                                     self._forward, self._backward))
-        log.debug("wrote %s/%s: %d keys, %d bytes", self.out, name, len(self._keys), self._hash.n)
-        self._tar = self._raw = self._hash = self._tmp = None
+        name = self._tar.path.name
+        sha, size = self._tar.commit()
+        self.shards.append(ShardInfo(name, sha, size, tuple(self._keys), self._forward, self._backward))
+        log.debug("wrote %s/%s: %d keys, %d bytes", self.out, name, len(self._keys), size)
+        self._tar = None
 
     def close(self) -> dict:
         """Finish the last shard, write manifest.json, remove stale shards; returns the manifest."""
@@ -297,10 +194,7 @@ class ShardWriter:
     def abort(self) -> None:
         """Drop the shard being written (temporary file) and write no manifest."""
         if self._tar is not None:
-            try:
-                self._raw.close()
-            finally:
-                self._tmp.unlink(missing_ok=True)
+            self._tar.discard()
         self._tar = None
         self.manifest = {}
 
@@ -353,5 +247,4 @@ def pack(data, out, *, shard_size=DEFAULT_SHARD_SIZE, progress=None) -> dict:
         return w.manifest
 
 
-__all__ = ["DEFAULT_SHARD_SIZE", "ShardInfo", "ShardWriter", "check_key", "iter_tar_entries", "iter_tar_names",
-           "pack", "parse_size", "split_member", "write_shards"]
+__all__ = ["DEFAULT_SHARD_SIZE", "ShardInfo", "ShardWriter", "pack", "parse_size", "write_shards"]

@@ -15,14 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from ..sample import Sample
-from ..schema import FULL_CHANNELS, NUM_LEVELS, SAMPLE_FORMAT, level_channels
+from ..errors import MAKE_SAMPLES, RESUME_SPLIT, InputError, Step
+from ..sample import EXTENSIONS, FIRST_PART, Sample, identity_problems, level_box
+from ..schema import FULL_CHANNELS, NUM_LEVELS, level_channels
 from ..stratify import Edge, greedy_acyclic
-from ..sample import EXTENSIONS, FIRST_PART, level_box
 from .layout import Layout, layout_of
 from .manifest import MANIFEST, SHARD_RE, enclosing_entry, file_sha256, read_manifest
-from .shards import check_key, iter_tar_entries
+from .tarfiles import check_key, iter_tar_entries
 
 BINARY_FIELDS = ("valid", "noc", "mask", "visible")
 
@@ -31,9 +30,11 @@ BINARY_FIELDS = ("valid", "noc", "mask", "visible")
 class Problem:
     where: str      # shard or directory, with ':key' when a sample is concerned
     message: str
+    step: Step | None = None      # what gets past it (a command line names its command)
 
-    def line(self) -> str:
-        return f"BAD {self.where}: {self.message}"
+    def line(self, command_of=None) -> str:
+        text = self.message if self.step is None else f"{self.message}; {self.step.render(command_of)}"
+        return f"BAD {self.where}: {text}"
 
 
 @dataclass
@@ -133,19 +134,10 @@ def _check_parts(sample: Sample, parts) -> list[str]:
 
 
 def _check_identity(sample: Sample, key: str | None) -> list[str]:
-    """Meta format, key, direction and image size agree with the sample and its RGB frames."""
-    out = []
-    meta = sample.meta
-    if meta.get("format", SAMPLE_FORMAT) != SAMPLE_FORMAT:
-        out.append(f"meta format {meta.get('format')!r}, expected {SAMPLE_FORMAT!r}")
-    meta_key = f"{meta.get('sequence')}/{meta.get('camera')}/{meta.get('frame')}"
-    if key is not None and key != meta_key:
-        out.append(f"meta says {meta_key!r}, stored under key {key!r}")
-    if meta.get("direction", "forward") != sample.direction:
-        out.append(f"meta direction {meta.get('direction')!r} but stored as {sample.direction} sample")
+    """Meta format, key, direction and image size agree with the sample (the readers' rule,
+    :func:`asdflow_gt.sample.identity_problems`), and its RGB frames have the flow's size."""
+    out = identity_problems(sample, key)
     H, W = sample.shape
-    if "image_size" in meta and list(meta["image_size"]) != [W, H]:
-        out.append(f"meta image_size {meta['image_size']} but the channels are {W}x{H}")
     for name in ("rgb", "rgb1"):
         img = getattr(sample, name)
         if img is not None and img.shape != (H, W, 3):
@@ -438,11 +430,10 @@ def verify(data, *, progress=None) -> VerifyReport:
         if (data / "sequences").is_dir() and not keys:
             report.problems.append(Problem(str(data), f"an unfinished split (no {MANIFEST} at the top): "
                                                       f"{len(done)} sequence(s) complete{' (' if done else ''}{', '.join(done[:4])}"
-                                                      f"{', ...' if len(done) > 4 else ''}{')' if done else ''}; rerun build-split "
-                                                      f"with the same output folder to resume it"))
+                                                      f"{', ...' if len(done) > 4 else ''}{')' if done else ''}",
+                                           step=RESUME_SPLIT))
         elif not keys and (data / "capture.json").is_file():
-            report.problems.append(Problem(str(data), "a capture (capture.json), not samples: check it with "
-                                                      "`asdflow-gt check-capture`, make samples with `from-capture`"))
+            report.problems.append(Problem(str(data), "a capture (capture.json), not samples", step=MAKE_SAMPLES))
         elif not keys:
             report.problems.append(Problem(str(data), "no samples ({sequence}/{camera}/{frame}.flow.exr) found"))
         report.seconds = time.perf_counter() - t0
@@ -563,7 +554,8 @@ def report_dict(report: VerifyReport) -> dict:
     """JSON-able form of a report (for ``--json``)."""
     return {"data": report.data, "layout": report.layout, "shards": report.shards, "keys": report.keys,
             "samples": report.samples, "ok": report.ok,
-            "problems": [{"where": p.where, "message": p.message} for p in report.problems]}
+            "problems": [{"where": p.where, "message": p.message if p.step is None else f"{p.message}; {p.step.text}"}
+                         for p in report.problems]}
 
 
 __all__ = ["verify", "check_sample", "check_storage", "VerifyReport", "Problem", "report_dict"]

@@ -12,7 +12,7 @@ from ..sample import Sample
 from .afq import FULL, NOT_PENALISED, AFQResult, add_sums, check_protocol, frame_sums, summarise
 from .predictions import FILE_ENDS, Prediction, find_predictions, read_prediction
 
-__all__ = ["Evaluation", "OtherDirectionError", "evaluate_predictions", "report_dict", "report_table",
+__all__ = ["Evaluation", "evaluate_predictions", "report_dict", "report_table",
            "sample_sums", "write_report"]
 
 log = logging.getLogger(__name__)
@@ -41,25 +41,6 @@ class Evaluation:
     direction: str = "forward"
 
 
-class OtherDirectionError(InputError):
-    """Nothing of the requested direction to evaluate, where data of the other direction,
-    ``suggested``, would be: the message ends in a hint that names this library's parameter
-    (``direction='backward'``). A caller with other words for it (a command line flag) rewords the
-    hint with :meth:`with_hint`."""
-
-    def __init__(self, problem: str, path=None, *, suggested: str, hint: str | None = None):
-        self.problem, self.suggested = problem, suggested
-        self.hint = f"direction={suggested!r}" if hint is None else hint
-        super().__init__(f"{problem}: evaluate them with {self.hint}", path)
-
-    def with_hint(self, hint: str) -> "OtherDirectionError":
-        """The same error with ``hint`` in place of ``direction='...'``."""
-        return OtherDirectionError(self.problem, self.path, suggested=self.suggested, hint=hint)
-
-
-_OTHER = {"forward": "backward", "backward": "forward"}
-
-
 def _counterpart_key(sample: Sample) -> str | None:
     """The key of the other direction's sample of the same frame pair (its frame is this sample's
     target frame), None if meta.json does not say the target."""
@@ -70,32 +51,20 @@ def _counterpart_key(sample: Sample) -> str | None:
 def _no_ground_truth(direction: str, gt) -> InputError:
     """The error for a data set without ``direction`` samples; it suggests the other direction
     when ``gt`` (a path) holds samples of it."""
+    from ..dataset.reader import no_samples_error
     problem = f"no {direction} ground-truth samples found"
-    other = _OTHER[direction]
-    n_other = 0
-    if gt is not None:
-        from ..dataset.reader import count_samples
-        try:
-            n_other = count_samples(gt, other)
-        except (InputError, OSError):
-            n_other = 0
-    if n_other:
-        return OtherDirectionError(f"{problem}; it holds {n_other} {other} sample(s)", gt, suggested=other)
-    return InputError(problem, gt)
+    return InputError(problem) if gt is None else no_samples_error(gt, direction, problem)
 
 
 def _no_match(direction: str, pred_root, missing: list, counterparts: set) -> InputError:
     """The error for predictions of which none matches a ground-truth sample; it suggests the other
     direction only when ``pred_root`` holds other-direction predictions of the same frame pairs
     (``counterparts``: their keys)."""
+    from ..dataset.reader import OTHER_DIRECTION, other_direction_error
     problem = (f"no {direction} prediction matches any of the {len(missing)} ground-truth samples "
                f"(expected e.g. {missing[0]}{FILE_ENDS[direction]})")
-    other = _OTHER[direction]
-    n_other = len(counterparts & set(find_predictions(pred_root, other)))
-    if n_other:
-        return OtherDirectionError(f"{problem}; it holds {n_other} {other} prediction(s) of these frame pairs",
-                                   pred_root, suggested=other)
-    return InputError(problem, pred_root)
+    n_other = len(counterparts & set(find_predictions(pred_root, OTHER_DIRECTION[direction])))
+    return other_direction_error(problem, pred_root, direction, n_other, what="prediction(s) of these frame pairs")
 
 
 def evaluate_predictions(samples: Iterable[Sample], pred_root, *, protocol: str = "reference",
@@ -126,7 +95,7 @@ def evaluate_predictions(samples: Iterable[Sample], pred_root, *, protocol: str 
     ------
     InputError
         A sample of the other direction, no ground-truth sample, no prediction matching any sample,
-        a malformed prediction. :class:`OtherDirectionError` (an InputError) where the other
+        a malformed prediction. :class:`InputError` with a suggestion of ``direction`` where the other
         direction's data would match.
     """
     check_protocol(protocol)

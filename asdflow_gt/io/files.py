@@ -1,10 +1,11 @@
 """Atomic file writes and folder swaps: a reader never sees a half-written file.
 
 Every writer of the project goes through these: :func:`atomic_path` for writers that need a
-path (OpenEXR, OpenCV), :func:`write_bytes` for bytes, :func:`write_png` for images,
-:func:`swap_folder` to replace a folder as a whole. Temporary names sit beside the target (same
-file system, so the final rename is atomic) and keep its extension (OpenCV picks the format by
-it); they are removed when the write fails.
+path (OpenEXR), :func:`write_file` for bytes or text, :func:`write_files` for several files
+that appear together, :class:`AtomicFile` for a file written in pieces (a tar shard),
+:func:`write_image` / :func:`write_png` for images, :func:`swap_folder` to replace a folder as a
+whole. Temporary names sit beside the target (same file system, so the final rename is atomic)
+and keep its extension (OpenCV picks the format by it); they are removed when the write fails.
 """
 from __future__ import annotations
 
@@ -36,13 +37,18 @@ def make_folder(folder: Path, named=None) -> None:
         raise
 
 
+def _temporary(path: Path) -> Path:
+    """The temporary name of ``path`` while it is written: hidden, beside it, same extension."""
+    return path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+
+
 @contextmanager
 def atomic_path(path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; renamed onto ``path`` when the block succeeds,
     removed when it raises. Parent folders are created."""
     path = Path(path)
     make_folder(path.parent, path)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    tmp = _temporary(path)
     try:
         yield tmp
         os.replace(tmp, path)
@@ -50,21 +56,93 @@ def atomic_path(path) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
-def write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically; returns the path."""
+def write_file(path, data: bytes | str) -> Path:
+    """Write ``data`` (bytes, or text as UTF-8) to ``path`` atomically; returns the path."""
+    if isinstance(data, str):
+        data = data.encode("utf-8")
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
     return Path(path)
 
 
-def write_png(path, image: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 RGB image, or an (H, W) uint8/uint16 one, as PNG, atomically."""
+def write_files(files) -> list[Path]:
+    """Write several files, ``(path, bytes)`` pairs, each atomically: all of them are written to
+    temporary names first, and only when every one is complete are they renamed into place, one
+    by one in the order given. A failed write renames nothing; a failure between two renames
+    (a full disk cannot cause one) leaves the files renamed so far. Temporary files are removed
+    either way. Put last the file whose presence makes the group visible (a sample's meta.json).
+    Returns the paths."""
+    files = [(Path(p), data) for p, data in files]
+    for p, _ in files:
+        make_folder(p.parent, p)
+    tmps = [_temporary(p) for p, _ in files]
+    try:
+        for tmp, (_, data) in zip(tmps, files):
+            tmp.write_bytes(data)
+        for tmp, (p, _) in zip(tmps, files):
+            os.replace(tmp, p)
+    finally:
+        for tmp in tmps:
+            tmp.unlink(missing_ok=True)
+    return [p for p, _ in files]
+
+
+class AtomicFile:
+    """A binary file written in pieces (``write``) under a temporary name beside ``path``:
+    :meth:`commit` closes it and renames it onto ``path``, :meth:`discard` closes and removes it.
+    As a context manager it commits when the block succeeds and discards when it raises.
+    Parent folders are created."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        make_folder(self.path.parent, self.path)
+        self._tmp = _temporary(self.path)
+        self._file = open(self._tmp, "wb")
+
+    def write(self, data) -> int:
+        return self._file.write(data)
+
+    def commit(self) -> Path:
+        """Close the file and rename it onto :attr:`path`; returns the path."""
+        try:
+            self._file.close()
+            os.replace(self._tmp, self.path)
+        finally:
+            self._tmp.unlink(missing_ok=True)
+        return self.path
+
+    def discard(self) -> None:
+        """Close the file and remove it; :attr:`path` is left as it was."""
+        try:
+            self._file.close()
+        finally:
+            self._tmp.unlink(missing_ok=True)
+
+    def __enter__(self) -> "AtomicFile":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.discard()
+        return False
+
+
+def write_image(path, image: np.ndarray, params=()) -> Path:
+    """Write ``image`` as OpenCV stores it (channels in OpenCV's BGR order; the format from the
+    extension of ``path``, ``params`` OpenCV's write flags such as ``(cv2.IMWRITE_JPEG_QUALITY,
+    95)``), atomically; returns the path."""
     import cv2        # here, not at import: a process that forks workers must not start OpenCV's threads
-    a = np.ascontiguousarray(image[..., ::-1] if image.ndim == 3 else image)
     with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), a):
+        if not cv2.imwrite(str(tmp), image, list(params)):
             raise OSError(f"cannot write {path}")
     return Path(path)
+
+
+def write_png(path, image: np.ndarray) -> Path:
+    """Write an (H, W, 3) uint8 RGB image, or an (H, W) uint8/uint16 one, as PNG, atomically."""
+    return write_image(path, np.ascontiguousarray(image[..., ::-1] if image.ndim == 3 else image))
 
 
 def read_png(source, where=None, *, flags: str = "color") -> np.ndarray:
@@ -102,4 +180,5 @@ def swap_folder(stage: Path, final: Path) -> None:
         stage.rename(final)
 
 
-__all__ = ["atomic_path", "read_png", "swap_folder", "write_bytes", "write_png"]
+__all__ = ["AtomicFile", "atomic_path", "read_png", "swap_folder", "write_file", "write_files",
+           "write_image", "write_png"]

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .files import write_bytes
+from .files import write_file
 
 _NUMBER_LIST = re.compile(r"\[\s*((?:-?[0-9.eE+-]+,\s*)*-?[0-9.eE+-]+)\s*\]")
 
@@ -28,7 +28,7 @@ def json_bytes(obj, *, inline_number_lists: bool = False) -> bytes:
 
 def write_json(path, obj, *, inline_number_lists: bool = False) -> Path:
     """Write ``obj`` canonically to ``path`` through a temporary name (never half written)."""
-    return write_bytes(path, json_bytes(obj, inline_number_lists=inline_number_lists))
+    return write_file(path, json_bytes(obj, inline_number_lists=inline_number_lists))
 
 
 def read_json(path):

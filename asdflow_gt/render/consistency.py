@@ -161,7 +161,7 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
     """Figures of every sample of ``direction`` and of the whole sequence (pooled), with pass/fail
     flags. The check is the same both ways: from the sample's ``frame`` to its ``frame_target``.
 
-    ``rendered``: a :class:`~asdflow_gt.render.capture.RenderedSequence`; ``samples``:
+    ``rendered``: a :class:`~asdflow_gt.render.nodes.RenderedSequence`; ``samples``:
     :class:`Sample` records of its capture (those of the other direction are skipped). The
     photometric check warps the frames as rendered, before any camera model (its noise and
     vignetting belong to no surface, so no flow could carry them: ``rendered.scene_rgb``)."""

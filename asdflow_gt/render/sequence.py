@@ -1,6 +1,6 @@
 """One rendered sequence end to end: scene -> capture -> samples, report and pictures.
 
-``render_sequence`` renders the scene (:func:`.capture.render_capture`), runs the core pipeline on
+``render_sequence`` renders the scene (:func:`.gl.capture.render_capture`), runs the core pipeline on
 the in-memory capture in the same process (:func:`asdflow_gt.pipeline.run_capture`), optionally
 writes the capture (``asdflow-capture/1``), checks the flow against the renderings
 (:mod:`.consistency`) and writes, under ``{out}/{sequence}/``:
@@ -34,12 +34,12 @@ from ..io.jsonio import write_json
 from ..pipeline import run_capture
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, read_sample
 from ..viz import frame_picture, write_picture
-from .backend import gl_info
-from .capture import RenderOptions, render_capture
-from .camera_model import CAMERA_MODEL_KEYS, has_camera_model
+from .gl.backend import gl_info
+from .gl.capture import RenderOptions, render_capture
+from .finish import CAMERA_MODEL_KEYS, has_camera_model
 from .consistency import sequence_consistency
 from .scene import CLASS_IDS, Scene
-from .scene_io import scene_hash
+from .scene.files import scene_hash
 
 log = logging.getLogger(__name__)
 
@@ -153,7 +153,7 @@ def _render_sequence(scene: Scene, out: Path, job: _Job) -> dict:
 
 def _render_and_write(scene: Scene, out: Path, job: _Job, seconds: dict):
     """Render the scene, write its samples under ``out`` (and the capture to ``job.capture_dir``);
-    returns the :class:`~.capture.RenderedSequence` and the pipeline's summary, ``seconds`` updated."""
+    returns the :class:`~.nodes.RenderedSequence` and the pipeline's summary, ``seconds`` updated."""
     t = time.perf_counter()
     if job.renderer == "blender":
         from ..blender.town import render_capture_blender

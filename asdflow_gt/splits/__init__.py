@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..errors import InputError
-from ..io import first_missing, read_json, write_bytes, write_json
+from ..io import first_missing, read_json, write_file, write_json
 from .config import SOURCES, SPLIT_FORMAT, SplitConfig, check_scene, config_digest, load_split
 from .resume import clean_leftovers, sequence_done
 from .schedule import WORKER_THREAD_ENV, sequence_tasks, worker_environment, worker_start_method
@@ -186,8 +186,8 @@ def _write_run_report(out: Path, summary: SplitSummary, facts: list[dict], **run
               "finished_unix": time.time()}
     run_dir = out / "run"
     run_dir.mkdir(exist_ok=True)
-    return write_bytes(run_dir / f"report-{int(time.time())}-{os.getpid()}.json",
-                       (json.dumps(report, indent=1) + "\n").encode())
+    return write_file(run_dir / f"report-{int(time.time())}-{os.getpid()}.json",
+                      (json.dumps(report, indent=1) + "\n").encode())
 
 
 def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None = None,

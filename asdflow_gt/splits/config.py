@@ -19,7 +19,7 @@ __all__ = ["RIGS", "RIG_SIZES", "SOURCES", "SPLIT_FORMAT", "SplitConfig", "check
 SPLIT_FORMAT = "asdflow-split/1"
 #: where a split's captures come from: the procedural town (rendered) or analytic scenes
 SOURCES = ("town", "analytic")
-#: rig presets a split may name (see :mod:`asdflow_gt.render.rigs`) and their image sizes
+#: rig presets a split may name (see :mod:`asdflow_gt.render.scene.rigs`) and their image sizes
 RIGS = ("paper", "kitti")
 RIG_SIZES = {"kitti": (1242, 375)}
 
@@ -40,7 +40,7 @@ class SplitConfig:
     layout: str = DEFAULT_LAYOUT
     flow: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)
-    rig: str = "paper"                 # a rig preset of asdflow_gt.render.rigs (town source only)
+    rig: str = "paper"                 # a rig preset of asdflow_gt.render.scene.rigs (town source only)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or "/" in self.name or self.name.strip(".") == "":

@@ -2,9 +2,12 @@
 so any sequence can be regenerated alone, and its name."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .config import SplitConfig
+if TYPE_CHECKING:
+    from .config import SplitConfig
 
 __all__ = ["sequence_name", "sequence_seed"]
 

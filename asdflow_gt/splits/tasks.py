@@ -31,7 +31,7 @@ def sequence_capture(cfg: SplitConfig, index: int):
         seconds = {}
     else:
         import dataclasses
-        from ..render.capture import render_capture
+        from ..render.gl.capture import render_capture
         from ..render.town import town_scene
         scene = town_scene(seed, n_frames=cfg.frames, width=w, height=h, rig=cfg.rig, **cfg.scene)
         scene = dataclasses.replace(scene, name=name).with_overrides(cameras=list(cfg.cameras))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import write_bytes
+from ..io import write_file
 from ..schema import NUM_LEVELS
 from .histograms import FLOW_BINS, OCCLUDED_FRACTION_BINS, StatsAccumulator
 
@@ -66,7 +66,7 @@ def _save(plt, fig, path: Path) -> Path:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
-    write_bytes(path, buf.getvalue())
+    write_file(path, buf.getvalue())
     plt.close(fig)
     return path
 

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import staged_output, write_json
+from ..io import staged_output, write_file, write_json
 from .compare import js_divergence
 from .histograms import FLOW_BINS, FlowStats
 
@@ -178,7 +178,7 @@ def _sequence_stats(seed: int, frames: int, town: dict) -> tuple[FlowStats, dict
     """Render one town sequence (kitti rig, front camera) and count its forward samples' standard
     flow (and, apart, the same within the lidar's field of view: :func:`lidar_field_of_view`)."""
     from ..pipeline import compute_samples, sample_pairs
-    from ..render.capture import render_capture
+    from ..render.gl.capture import render_capture
     from ..render.town import town_scene
     t = time.perf_counter()
     scene = town_scene(seed, n_frames=frames, rig="kitti", **town).with_overrides(cameras=["front"])
@@ -266,7 +266,7 @@ def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0
     with staged_output(out, "report folder") as stage:        # nothing in ``out`` unless all is written
         write_json(stage / "realism.json", doc, inline_number_lists=True)
         write_json(stage / "timings.json", {"seconds": round(seconds, 1), "per_sequence": per_sequence})
-        (stage / "realism.md").write_text(realism_table(doc))
+        write_file(stage / "realism.md", realism_table(doc))
         _plots(stage, {"town (kitti rig, front)": ours, "KITTI 2015": k15, "KITTI 2012": k12})
     log.info("realism: %s -> %s", rows["town_vs_kitti"], out)
     return {**doc, "seconds": round(seconds, 1), "per_sequence": per_sequence}

@@ -1,6 +1,6 @@
-"""Blender side of ``render-sequence --renderer blender``: build a Blender scene from a description.
+"""The town's scene built in Blender from a description (:func:`asdflow_gt.blender.town.render_capture_blender`).
 
-Runs inside Blender's Python, imported by :mod:`.worker` (see :mod:`asdflow_gt.blender.town` for
+Runs inside Blender's Python, imported by :mod:`.prepare` (see :mod:`asdflow_gt.blender.town` for
 what the description holds). Every mesh is flat-shaded triangles exactly as the pyrender backend
 draws them; materials are Principled BSDF with base colour = texture x vertex colour x colour
 factor, roughness 1, no metal (pyrender's material). The sun casts shadows; the world is the sky
@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["build"]
+from geometry import CV_FROM_BLENDER_CAMERA
 
-CV_FROM_BLENDER_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
+__all__ = ["build"]
 
 
 def _mesh(name, arrays, key):

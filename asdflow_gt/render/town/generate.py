@@ -7,7 +7,7 @@ traffic lights before it, buildings (set back by the district's front yards), wa
 street lights, signs, trees and bushes, grass around. A district (:data:`DISTRICTS`: ``city``,
 ``residential``, ``road``) sets setbacks, heights, gaps, trees and the share of trucks and buses.
 
-The ego car (rig preset ``paper``'s four cameras, or ``kitti``'s one: :mod:`.rigs`) drives a
+The ego car (rig preset ``paper``'s four cameras, or ``kitti``'s one: :mod:`asdflow_gt.render.scene.rigs`) drives a
 manoeuvre of :mod:`.drive`: cruising with speed changes, stopping at the red light, or turning
 left or right at the crossing; the rendered window is drawn along the manoeuvre, and its
 waypoints (one per frame, exact there) carry the body's pitch and roll. Traffic: moving cars,
@@ -31,11 +31,11 @@ import dataclasses
 
 import numpy as np
 
-from .scene import (CameraSpec, Lighting, Material, Rig, Scene, SceneObject, Shape, StaticItem,
+from ..scene import (CameraSpec, Lighting, Material, Rig, Scene, SceneObject, Shape, StaticItem,
                     Trajectory, Waypoint)
-from .bend import Bend, BentPath
-from .drive import body_angles, manoeuvre
-from .rigs import paper_cameras, preset_cameras
+from ..scene.bend import Bend, BentPath
+from .drive import MANOEUVRES, body_angles, manoeuvre
+from ..scene.rigs import paper_cameras, preset_cameras
 from .textures import LANE_M, N_LANES, PARKING_M, ROAD_TILE_M, ROAD_WIDTH_M
 
 X_MIN, X_MAX = -60.0, 160.0
@@ -62,7 +62,7 @@ def default_rig(width: int = 480, height: int = 270, hfov_deg: float = 90.0) -> 
 
 
 def _rig_cameras(rig: str, width: int | None, height: int | None, hfov_deg: float) -> tuple:
-    """The cameras of rig preset ``rig`` (:mod:`.rigs`) at ``width`` x ``height`` (None: the preset's own)."""
+    """The cameras of rig preset ``rig`` (:mod:`asdflow_gt.render.scene.rigs`) at ``width`` x ``height`` (None: the preset's own)."""
     if rig == "paper":
         return default_rig(width or 480, height or 270, hfov_deg)
     size = (width, height) if width and height else None
@@ -359,7 +359,7 @@ CURVE_SHARE, CURVE_RADIUS_M, CURVE_END_M = 0.5, (80.0, 300.0), 15.0
 
 
 def _curve(seed: int, x_int: float, curve: bool | None) -> Bend | None:
-    """The bend of the main street's approach (:class:`.bend.Bend`; None: straight), drawn from its
+    """The bend of the main street's approach (:class:`asdflow_gt.render.scene.Bend`; None: straight), drawn from its
     own generator ``default_rng((seed, 19))`` (the town's other draws are those of a town without
     it): in :data:`CURVE_SHARE` of towns (``curve`` True / False: always / never) the street before
     ``x_int - (HALF_ROAD + SIDEWALK_M) - CURVE_END_M`` is an arc curving left or right."""
@@ -507,7 +507,6 @@ DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1
 
 def _check_town_args(*, density, curve, manoeuvre_kind, hfov_deg, frame_rate_hz, camera_model) -> None:
     """ValueError naming the argument for a value :func:`town_scene` cannot use."""
-    from .drive import MANOEUVRES
 
     def number(name, v):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
@@ -535,10 +534,10 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
                rig: str = "paper", manoeuvre_kind: str | None = None, camera_model: dict | None = None,
                curve: bool | None = None) -> Scene:
     """The town of ``seed`` (see the module docstring); ``density`` scales the traffic.
-    ``rig`` names a rig preset (:mod:`.rigs`); ``width`` x ``height`` resize its cameras (default:
+    ``rig`` names a rig preset (:mod:`asdflow_gt.render.scene.rigs`); ``width`` x ``height`` resize its cameras (default:
     480x270 for ``paper``, the preset's own size otherwise); ``hfov_deg`` is the ``paper`` rig's.
     ``manoeuvre_kind`` forces the ego's manoeuvre (:data:`.drive.MANOEUVRES`; default: drawn).
-    ``camera_model`` sets every camera's RGB camera model (:mod:`.camera_model`; default: none).
+    ``camera_model`` sets every camera's RGB camera model (:mod:`asdflow_gt.render.finish`; default: none).
     ``curve`` forces (True) or forbids (False) the curve of the main street's approach (default:
     drawn, :func:`_curve`).
 

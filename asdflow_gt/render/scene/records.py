@@ -1,71 +1,10 @@
-"""The scene description (``asdflow-scene/1``): what the renderer draws, frozen and serialisable.
+"""The records of a scene description: shapes, materials, trajectories, background items,
+traffic participants, cameras and lighting (frozen, validated, serialisable; the file layout is in
+the package's docstring, :mod:`asdflow_gt.render.scene`).
 
-A scene is static background geometry, traffic participants with trajectories, an ego vehicle
-carrying a camera rig, lighting, a frame rate and a number of frames. It is written by
-:mod:`asdflow_gt.render.town` from a seed, or by hand as a YAML or JSON file
-(:func:`.scene_io.load_scene` / :func:`.scene_io.save_scene`, chosen by the file's extension).
-Every record converts to a plain dict with one generic :func:`.scene_io.scene_to_dict` and back
-with :func:`.scene_io.scene_from_dict` (the typed reader :func:`.serde.from_dict`), so a saved scene
-reloads into an equal record and re-renders byte-identically. This module holds the records;
-:mod:`.scene_io` their files, dict form and hash (its names can still be imported from here).
-
-World frame: x forward along the road, y left, z up (right-handed), metres. An object's own frame
-has its origin on the ground under its centre, x forward, y left, z up; its pose at time t is
-``translation(xyz(t)) @ rot_z(yaw(t))``. Times are seconds, frame i is at ``t = i / frame_rate_hz``.
-
-File layout (every key is listed; ``[]`` = list)::
-
-    format: asdflow-scene/1
-    name: town_0007                  # the capture's sequence name
-    seed: 7                          # or null for a hand-written scene
-    frame_rate_hz: 10.0
-    n_frames: 10
-    lighting: {sun_direction: [x, y, z], sun_intensity: 3.0, ambient: 0.35, sky_color: [r, g, b]}
-    rig:
-      trajectory: {waypoints: [{t: 0.0, xyz: [x, y, z], yaw_deg: 0.0}, ...]}   # the ego vehicle
-      cameras: [{name: front, xyz: [1.5, 0, 1.6], yaw_deg: 0, pitch_deg: 0, hfov_deg: 90,
-                 width: 480, height: 270}, ...]                               # xyz, yaw in the ego frame
-      preset: kitti                  # optional: the cameras of a rig preset where `cameras` is left out
-    background: [{class_name: building, shape: SHAPE, material: MATERIAL, xyz: [x, y, z], yaw_deg: 0}, ...]
-    objects: [{instance_id: 1, class_name: car, shape: SHAPE, material: MATERIAL,
-               trajectory: {waypoints: [...]}, motion: articulated}, ...]   # motion: see MOTIONS
-
-    SHAPE:    {kind: car, size: [4.4, 1.8, 1.5], mesh: null}   # see SHAPE_SIZES; kind 'mesh' reads
-              the file ``mesh`` (any format trimesh reads; relative to the scene file), in the object frame
-    MATERIAL: {texture: paint, color: [r, g, b], seed: 3, uv_scale: [1.0, 1.0], uv_offset: [0.0, 0.0]}
-
-Required keys: ``name``, ``rig`` with ``trajectory`` and ``cameras``, each camera's ``name``, each
-waypoint's ``t`` and ``xyz``, each item's ``class_name`` and ``shape`` (with ``kind``), each object's
-``instance_id`` and ``trajectory``. Every other key may be left out and takes the default of its
-record below (``frame_rate_hz`` 10, ``n_frames`` 10, ``seed`` null, lighting as above, a plain grey
-material, ``xyz`` 0 and ``yaw_deg`` 0 for background items, cameras at (1.5, 0, 1.6) with 90 degrees
-and 480x270). Numbers must be numbers (an integer where one is expected), names strings; an error
-names the file and the key path (``rig.cameras[0].width: expected an integer, got 'abc'``).
-A saved scene writes mesh paths relative to the file.
-
-An object's ``motion`` is ``rigid`` (the default; the key is then left out of written files, so
-files and hashes of scenes without articulation are as before) or ``articulated``: the pieces of
-its shape that move relative to it (a person's legs and arms, a rider's shins, every vehicle's
-wheels; :func:`.meshes.articulated_parts`) turn with the distance it has travelled, and the
-renderer writes their per-pixel motion (``next.*`` / ``prev.*``) into the capture.
-
-Keys added later, left out of a file (and of :func:`.scene_io.scene_to_dict`) while at their
-defaults, so that files written before them read, hash and render as before: a waypoint's
-``pitch_deg`` and ``roll_deg`` (0), a camera's ``fx, fy, cx, cy`` (all four or none; pixels,
-OpenCV convention; they replace ``hfov_deg``) and ``rgb_supersampling`` (1: one sample per
-pixel; 2..4: the RGB picture anti-aliased from s x s samples per pixel), the rig's ``preset``
-(null; ``paper`` or ``kitti``, see :mod:`.rigs`), the lighting's ``sun_color`` ([1, 1, 1]),
-``shadows`` (0; 1: the sun casts shadows), ``fog_density`` (0 per metre) and ``fog_color``, a
-camera's ``exposure_ev``, ``vignetting`` and ``noise`` (0: no camera model, :mod:`.camera_model`),
-a background item's ``bend`` (null; ``[x_end, radius, side]``: a slab or box bent with a curved
-street, :mod:`.bend`). Shadows, fog, supersampling and the camera model change the RGB pictures
-only, never a ground-truth pass.
-
-Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
-objects must be traffic participants, background items must not. An object exists from its first
-to its last waypoint time (inclusive); between waypoints position and yaw are interpolated
-linearly, yaw the shorter way round (170 -> -170 degrees turns 20 degrees). Camera yaw 0 looks
-forward, 90 left, 180 back, -90 right; pitch > 0 looks up.
+Conventions: world frame x forward along the road, y left, z up (right-handed), metres; an
+object's pose at time t is ``placement(xyz(t), yaw(t), pitch(t), roll(t))``; cameras are OpenCV
+(x right, y down, z forward) with the centre of pixel (u, v) at (u, v).
 """
 from __future__ import annotations
 
@@ -74,12 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..capture.records import Intrinsics
-from ..errors import InputError
-from ..geometry import CAMERA_AXES_FORWARD, rot_z
+from ...capture.records import Intrinsics
+from ...geometry import CAMERA_AXES_FORWARD, rot_z
+from .bend import Bend
 from .serde import from_dict
-
-SCENE_FORMAT = "asdflow-scene/1"
 
 #: semantic ids (Cityscapes-style, as in the paper's data); also the class ids of objects.
 CLASS_IDS = {"road": 7, "sidewalk": 8, "building": 11, "wall": 12, "fence": 13, "pole": 18,
@@ -112,6 +49,14 @@ SHAPE_SIZES = {
 }
 
 MAX_INSTANCE_ID = 65535      # instance.png is uint16
+
+#: the procedural textures a material may name (drawn by :mod:`asdflow_gt.render.town.textures`)
+TEXTURE_NAMES = ("asphalt", "road", "crosswalk", "sidewalk", "facade", "brick", "concrete", "grass", "foliage",
+                 "bark", "paint", "glass", "tyre", "cloth", "skin", "metal", "sign", "plain")
+
+#: the CameraSpec fields of the optional camera model (:mod:`asdflow_gt.render.finish`), and the
+#: value that leaves an image unchanged
+CAMERA_MODEL_KEYS = {"exposure_ev": 0.0, "vignetting": 0.0, "noise": 0.0}
 
 #: how an object's shape moves: with its pose alone, or with its articulated pieces turning too
 MOTIONS = ("rigid", "articulated")
@@ -151,7 +96,7 @@ class Shape:
 
 @dataclass(frozen=True)
 class Material:
-    """Surface look: a procedural ``texture`` (see :mod:`.textures`) times ``color`` (linear RGB
+    """Surface look: a procedural ``texture`` (see :mod:`asdflow_gt.render.town.textures`) times ``color`` (linear RGB
     0..1), variant ``seed``; texture coordinates are ``local_metres / uv_scale + uv_offset``."""
     texture: str = "plain"
     color: tuple = (0.6, 0.6, 0.6)
@@ -160,9 +105,8 @@ class Material:
     uv_offset: tuple = (0.0, 0.0)
 
     def __post_init__(self):
-        from .textures import TEXTURES
-        if self.texture not in TEXTURES:
-            raise ValueError(f"texture {self.texture!r} is unknown; known: {', '.join(sorted(TEXTURES))}")
+        if self.texture not in TEXTURE_NAMES:
+            raise ValueError(f"texture {self.texture!r} is unknown; known: {', '.join(sorted(TEXTURE_NAMES))}")
         c = _vec(self.color, 3, "material color")
         if not all(0.0 <= v <= 1.0 for v in c):
             raise ValueError(f"material color must be in 0..1, got {c}")
@@ -177,7 +121,7 @@ class Material:
 
 #: metadata of a field added after a format's first files: left out of the dict while at its default
 #: (:func:`asdflow_gt.io.to_dict`), so older files and their hashes stay as they were
-_LATER = {"omit_default": True}
+LATER = {"omit_default": True}
 
 
 @dataclass(frozen=True)
@@ -187,8 +131,8 @@ class Waypoint:
     t: float
     xyz: tuple
     yaw_deg: float = 0.0
-    pitch_deg: float = field(default=0.0, metadata=_LATER)
-    roll_deg: float = field(default=0.0, metadata=_LATER)
+    pitch_deg: float = field(default=0.0, metadata=LATER)
+    roll_deg: float = field(default=0.0, metadata=LATER)
 
     def __post_init__(self):
         object.__setattr__(self, "t", float(self.t))
@@ -280,25 +224,24 @@ class StaticItem:
     """A piece of the static world (background): its semantic class, shape, material and pose;
     optionally ``bend`` ``(x_end, radius, side)``: the item (a ``slab`` or ``box``), placed by its
     pose in a straight street frame, is bent with that street into an arc
-    (:class:`~asdflow_gt.render.bend.Bend`: a curved road or sidewalk)."""
+    (:class:`~asdflow_gt.render.scene.bend.Bend`: a curved road or sidewalk)."""
     class_name: str
     shape: Shape
     material: Material = Material()
     xyz: tuple = (0.0, 0.0, 0.0)
     yaw_deg: float = 0.0
-    bend: tuple | None = field(default=None, metadata=_LATER)
+    bend: tuple | None = field(default=None, metadata=LATER)
 
     def __post_init__(self):
         if self.class_name not in CLASS_IDS or self.class_name in PARTICIPANT_CLASSES + ("sky",):
             raise ValueError(f"background class {self.class_name!r} must be a static class of the table "
                              f"({', '.join(c for c in CLASS_IDS if c not in PARTICIPANT_CLASSES + ('sky',))}; "
                              f"sky is where no item is)")
-        _coerce(self, "shape", Shape)
-        _coerce(self, "material", Material)
+        coerce_record(self, "shape", Shape)
+        coerce_record(self, "material", Material)
         object.__setattr__(self, "xyz", _vec(self.xyz, 3, "background xyz"))
         object.__setattr__(self, "yaw_deg", float(self.yaw_deg))
         if self.bend is not None:
-            from .bend import Bend
             b = Bend(*_vec(self.bend, 3, "background bend (x_end, radius, side)"))
             if self.shape.kind not in ("slab", "box"):
                 raise ValueError(f"background bend: only slab and box items bend, not {self.shape.kind!r}")
@@ -327,9 +270,9 @@ class SceneObject:
         if self.class_name not in PARTICIPANT_CLASSES:
             raise ValueError(f"object {self.instance_id}: class {self.class_name!r} is not a traffic "
                              f"participant ({', '.join(PARTICIPANT_CLASSES)})")
-        _coerce(self, "shape", Shape)
-        _coerce(self, "material", Material)
-        _coerce(self, "trajectory", Trajectory)
+        coerce_record(self, "shape", Shape)
+        coerce_record(self, "material", Material)
+        coerce_record(self, "trajectory", Trajectory)
         if self.motion not in MOTIONS:
             raise ValueError(f"object {self.instance_id}: motion must be one of {', '.join(MOTIONS)}, "
                              f"got {self.motion!r}")
@@ -343,7 +286,7 @@ class SceneObject:
 class CameraSpec:
     """One camera of the rig: pose in the ego frame, horizontal field of view, image size, and
     optionally a camera model for its RGB frames (``exposure_ev``, ``vignetting``, ``noise``: see
-    :mod:`.camera_model`; all 0, the default, leave the frames as rendered).
+    :mod:`asdflow_gt.render.finish`; all 0, the default, leave the frames as rendered).
 
     The principal point is the image centre ``((W - 1) / 2, (H - 1) / 2)``, square pixels, unless
     ``fx, fy, cx, cy`` (pixels, OpenCV: the centre of pixel (u, v) is at (u, v)) are all given:
@@ -355,14 +298,14 @@ class CameraSpec:
     hfov_deg: float = 90.0
     width: int = 480
     height: int = 270
-    fx: float | None = field(default=None, metadata=_LATER)
-    fy: float | None = field(default=None, metadata=_LATER)
-    cx: float | None = field(default=None, metadata=_LATER)
-    cy: float | None = field(default=None, metadata=_LATER)
-    rgb_supersampling: int = field(default=1, metadata=_LATER)
-    exposure_ev: float = field(default=0.0, metadata=_LATER)
-    vignetting: float = field(default=0.0, metadata=_LATER)
-    noise: float = field(default=0.0, metadata=_LATER)
+    fx: float | None = field(default=None, metadata=LATER)
+    fy: float | None = field(default=None, metadata=LATER)
+    cx: float | None = field(default=None, metadata=LATER)
+    cy: float | None = field(default=None, metadata=LATER)
+    rgb_supersampling: int = field(default=1, metadata=LATER)
+    exposure_ev: float = field(default=0.0, metadata=LATER)
+    vignetting: float = field(default=0.0, metadata=LATER)
+    noise: float = field(default=0.0, metadata=LATER)
 
     def __post_init__(self):
         if not self.name or not str(self.name).replace("_", "").replace("-", "").isalnum():
@@ -425,38 +368,6 @@ class CameraSpec:
 
 
 @dataclass(frozen=True)
-class Rig:
-    """The ego vehicle's trajectory and the cameras it carries: ``cameras`` as listed, or, where the
-    list is left out (empty), those of ``preset`` (a name of :data:`.rigs.RIG_PRESETS`: ``paper``,
-    ``kitti``). A rig made from a preset keeps its name; a listed camera set wins over the preset."""
-    trajectory: Trajectory
-    cameras: tuple = field(default=(), metadata={"items": CameraSpec})
-    preset: str | None = field(default=None, metadata=_LATER)
-
-    def __post_init__(self):
-        _coerce(self, "trajectory", Trajectory)
-        cams = tuple(c if isinstance(c, CameraSpec) else CameraSpec(**c) for c in self.cameras)
-        if self.preset is not None:
-            from .rigs import preset_cameras
-            if not cams:
-                cams = preset_cameras(self.preset)
-            else:
-                preset_cameras(self.preset)      # the name is checked even where cameras are listed
-        if not cams:
-            raise ValueError("the rig needs at least one camera (or a preset)")
-        names = [c.name for c in cams]
-        if len(set(names)) != len(names):
-            raise ValueError(f"camera names must be unique, got {names}")
-        object.__setattr__(self, "cameras", cams)
-
-    def camera(self, name: str) -> CameraSpec:
-        for c in self.cameras:
-            if c.name == name:
-                return c
-        raise InputError(f"unknown camera {name!r}; the rig has {', '.join(c.name for c in self.cameras)}")
-
-
-@dataclass(frozen=True)
 class Lighting:
     """A sun (directional light travelling along ``-sun_direction``, of ``sun_color``), ambient
     light, sky colour; the sun's cast ``shadows`` (0 or 1) and fog (``fog_density`` per metre of
@@ -465,10 +376,10 @@ class Lighting:
     sun_intensity: float = 3.0
     ambient: float = 0.35
     sky_color: tuple = (0.62, 0.75, 0.92)
-    sun_color: tuple = field(default=(1.0, 1.0, 1.0), metadata=_LATER)
-    shadows: int = field(default=0, metadata=_LATER)
-    fog_density: float = field(default=0.0, metadata=_LATER)
-    fog_color: tuple = field(default=(0.75, 0.78, 0.8), metadata=_LATER)
+    sun_color: tuple = field(default=(1.0, 1.0, 1.0), metadata=LATER)
+    shadows: int = field(default=0, metadata=LATER)
+    fog_density: float = field(default=0.0, metadata=LATER)
+    fog_color: tuple = field(default=(0.75, 0.78, 0.8), metadata=LATER)
 
     def __post_init__(self):
         object.__setattr__(self, "sun_color", _vec(self.sun_color, 3, "sun_color"))
@@ -490,75 +401,7 @@ class Lighting:
         object.__setattr__(self, "ambient", float(self.ambient))
 
 
-@dataclass(frozen=True)
-class Scene:
-    """A whole sequence to render (see the module docstring for the file layout)."""
-    name: str
-    rig: Rig
-    background: tuple = field(default=(), metadata={"items": StaticItem})
-    objects: tuple = field(default=(), metadata={"items": SceneObject})
-    frame_rate_hz: float = 10.0
-    n_frames: int = 10
-    lighting: Lighting = Lighting()
-    seed: int | None = None
-    format: str = field(default=SCENE_FORMAT)
-
-    def __post_init__(self):
-        if self.format != SCENE_FORMAT:
-            raise ValueError(f"format must be {SCENE_FORMAT!r}, got {self.format!r}")
-        if not self.name or "/" in self.name or self.name.startswith("."):
-            raise ValueError(f"scene name must be a plain file name, got {self.name!r}")
-        _coerce(self, "rig", Rig)
-        _coerce(self, "lighting", Lighting)
-        bg = tuple(b if isinstance(b, StaticItem) else StaticItem(**b) for b in self.background)
-        objs = tuple(o if isinstance(o, SceneObject) else SceneObject(**o) for o in self.objects)
-        ids = [o.instance_id for o in objs]
-        if len(set(ids)) != len(ids):
-            raise ValueError("instance ids must be unique")
-        object.__setattr__(self, "background", bg)
-        object.__setattr__(self, "objects", objs)
-        if not self.frame_rate_hz > 0:
-            raise ValueError(f"frame_rate_hz must be positive, got {self.frame_rate_hz}")
-        object.__setattr__(self, "frame_rate_hz", float(self.frame_rate_hz))
-        if int(self.n_frames) < 2:
-            raise ValueError(f"n_frames must be at least 2, got {self.n_frames}")
-        object.__setattr__(self, "n_frames", int(self.n_frames))
-        if self.seed is not None:
-            object.__setattr__(self, "seed", int(self.seed))
-        t_last = (self.n_frames - 1) / self.frame_rate_hz
-        if not (self.rig.trajectory.exists(0.0) and self.rig.trajectory.exists(t_last)):
-            raise ValueError(f"the rig trajectory must cover t = 0 .. {t_last} s (all frames)")
-
-    def time(self, frame: int) -> float:
-        return frame / self.frame_rate_hz
-
-    @staticmethod
-    def frame_name(frame: int) -> str:
-        return f"{frame:06d}"
-
-    def world_from_camera(self, camera: str, frame: int) -> np.ndarray:
-        return self.rig.trajectory.pose(self.time(frame)) @ self.rig.camera(camera).ego_from_camera
-
-    def with_overrides(self, *, n_frames: int | None = None, cameras=None,
-                       resolution: tuple[int, int] | None = None, camera_model: dict | None = None) -> "Scene":
-        """The same scene with fewer/more frames, a subset of cameras, every camera resized, or
-        every camera's model set (``camera_model``: some of ``exposure_ev``, ``vignetting``, ``noise``)."""
-        rig = self.rig
-        if cameras:
-            rig = dataclasses.replace(rig, cameras=tuple(rig.camera(c) for c in cameras))
-        if resolution:
-            w, h = resolution
-            rig = dataclasses.replace(rig, cameras=tuple(c.resized(w, h) for c in rig.cameras))
-        if camera_model:
-            from .camera_model import CAMERA_MODEL_KEYS
-            unknown = sorted(set(camera_model) - set(CAMERA_MODEL_KEYS))
-            if unknown:
-                raise ValueError(f"camera model: unknown keys {unknown}; known: {', '.join(CAMERA_MODEL_KEYS)}")
-            rig = dataclasses.replace(rig, cameras=tuple(dataclasses.replace(c, **camera_model) for c in rig.cameras))
-        return dataclasses.replace(self, rig=rig, n_frames=self.n_frames if n_frames is None else n_frames)
-
-
-def _coerce(record, name: str, cls) -> None:
+def coerce_record(record, name: str, cls) -> None:
     """Field ``name`` of a record under construction as a ``cls`` record (given one, or a mapping)."""
     v = getattr(record, name)
     if not isinstance(v, cls):
@@ -567,19 +410,6 @@ def _coerce(record, name: str, cls) -> None:
         object.__setattr__(record, name, from_dict(cls, v, name))
 
 
-#: names of :mod:`.scene_io` that can still be imported from this module
-_SCENE_IO = ("load_scene", "save_scene", "scene_from_dict", "scene_hash", "scene_to_dict")
-
-
-def __getattr__(name: str):
-    """``from asdflow_gt.render.scene import load_scene`` (and the rest of :data:`_SCENE_IO`) keeps
-    working: they live in :mod:`.scene_io`, which imports this module (so it is looked up lazily)."""
-    if name in _SCENE_IO:
-        from . import scene_io
-        return getattr(scene_io, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-__all__ = ["CLASS_IDS", "MAX_INSTANCE_ID", "MOTIONS", "PARTICIPANT_CLASSES", "SCENE_FORMAT", "SHAPE_SIZES", "SKY_ID",
-           "CameraSpec", "Lighting", "Material", "Rig", "Scene", "SceneObject", "Shape", "StaticItem",
+__all__ = ["CAMERA_MODEL_KEYS", "CLASS_IDS", "MAX_INSTANCE_ID", "MOTIONS", "PARTICIPANT_CLASSES", "SHAPE_SIZES",
+           "SKY_ID", "TEXTURE_NAMES", "CameraSpec", "Lighting", "Material", "SceneObject", "Shape", "StaticItem",
            "Trajectory", "Waypoint", "placement"]

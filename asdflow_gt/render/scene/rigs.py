@@ -13,11 +13,11 @@ kitti     KITTI's left colour camera (``image_2``) as one camera named ``front``
 ========  ======================================================================================
 
 A preset resized to another image size (``--resolution``) keeps its field of view
-(:meth:`.scene.CameraSpec.resized`).
+(:meth:`.records.CameraSpec.resized`).
 """
 from __future__ import annotations
 
-from .scene import CameraSpec
+from .records import CameraSpec
 
 __all__ = ["DEFAULT_RIG", "KITTI_FRAME_RATE_HZ", "KITTI_INTRINSICS", "KITTI_SIZE", "RIG_PRESETS", "kitti_cameras",
            "paper_cameras", "preset_cameras"]

@@ -18,8 +18,9 @@ import numpy as np
 
 import trimesh.transformations as tf
 
-from ..errors import InputError
-from .scene import Material, Shape
+from .scene.bend import SEGMENT_M
+from .scene.mesh_files import read_mesh
+from .scene.records import Material, Shape
 
 __all__ = ["ROLE_MATERIALS", "Joint", "MeshPart", "Tris", "articulated_parts", "bent_parts", "hull_points",
            "part_material", "shape_parts"]
@@ -341,14 +342,7 @@ def _parts(shape: Shape) -> dict:
     if k == "pole":
         return {"body": [_cyl(0.07, s[0], (0, 0, s[0] / 2), sections=10)]}
     if k == "mesh":
-        import trimesh
-        try:
-            m = trimesh.load(shape.mesh, force="mesh", process=False)
-        except Exception as exc:      # trimesh raises many kinds for unreadable files
-            raise InputError(f"cannot read mesh ({exc})", shape.mesh) from None
-        if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
-            raise InputError("mesh has no triangles", shape.mesh)
-        return {"body": [m]}
+        return {"body": [read_mesh(shape.mesh)]}
     return {"car": _car, "truck": _truck, "bus": _bus, "person": _person, "rider": _rider,
             "bicycle": _bicycle, "motorcycle": _motorcycle, "tree": _tree}[k](*s)
 
@@ -387,12 +381,11 @@ def _strip_box(extent, centre, stations) -> Tris:
 
 
 def bent_parts(shape: Shape, material: Material, world_from_item: np.ndarray, bend) -> tuple:
-    """The mesh parts of a ``slab`` or ``box`` item bent by ``bend`` (:class:`.bend.Bend`), in
-    world coordinates: the box cut along its x into pieces of at most :data:`.bend.SEGMENT_M` (at
+    """The mesh parts of a ``slab`` or ``box`` item bent by ``bend`` (:class:`.scene.bend.Bend`), in
+    world coordinates: the box cut along its x into pieces of at most :data:`.scene.bend.SEGMENT_M` (at
     street-frame multiples of it when the item lies along the street, so that slabs side by side
     share their stations), texture coordinates from the unbent box (as :func:`shape_parts` has
     them), then every vertex moved by the item's pose and the bend; flat normals of the bent faces."""
-    from .bend import SEGMENT_M
     if shape.kind not in ("slab", "box"):
         raise ValueError(f"only slab and box items can be bent, not {shape.kind!r}")
     lx = shape.size[0]

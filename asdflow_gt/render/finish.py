@@ -1,6 +1,7 @@
-"""An optional camera model for the RGB frames: exposure, vignetting and sensor noise.
+"""What both renderers apply to a finished RGB frame: fog (:func:`fogged`) and the optional camera
+model (exposure, vignetting and sensor noise: :func:`apply_camera_model`).
 
-Applied to a finished RGB frame (either renderer's: pyrender's, after its supersampling and fog,
+The camera model is applied to a finished RGB frame (either renderer's: pyrender's, after its supersampling and fog,
 or Cycles', after the fog) in linear light, in this order:
 
 1. **exposure**: ``I * 2 ** exposure_ev``;
@@ -24,10 +25,10 @@ import zlib
 
 import numpy as np
 
-__all__ = ["CAMERA_MODEL_KEYS", "apply_camera_model", "has_camera_model"]
+from .scene.records import CAMERA_MODEL_KEYS
 
-#: the CameraSpec fields of the model, and the value that leaves an image unchanged
-CAMERA_MODEL_KEYS = {"exposure_ev": 0.0, "vignetting": 0.0, "noise": 0.0}
+__all__ = ["CAMERA_MODEL_KEYS", "apply_camera_model", "fogged", "has_camera_model"]
+
 #: the read-noise floor, as a linear intensity added to the signal in the noise variance
 READ_FLOOR = 0.01
 
@@ -58,3 +59,11 @@ def apply_camera_model(rgb: np.ndarray, K: np.ndarray, cam, seed: int | None, fr
         sigma = float(cam.noise) * np.sqrt(np.clip(lin, 0.0, None) + READ_FLOOR)
         lin = lin + sigma * rng.standard_normal(lin.shape)
     return np.ascontiguousarray(np.clip(np.rint(np.clip(lin, 0.0, 1.0) ** (1 / 2.2) * 255.0), 0, 255).astype(np.uint8))
+
+
+def fogged(linear: np.ndarray, depth: np.ndarray, density: float, color) -> np.ndarray:
+    """Fog over a picture in linear light: (H, W, 3) float64 mixed with ``color`` (sRGB 0..1,
+    gamma 2.2) by ``exp(-density * depth)`` per pixel (z-depth in metres; where ``depth`` is 0,
+    the sky, all fog). Used by the pyrender backend and for Cycles frames (:mod:`asdflow_gt.blender.town`)."""
+    t = np.where(depth > 0, np.exp(-density * depth.astype(np.float64)), 0.0)[..., None]
+    return linear * t + (np.asarray(color, np.float64) ** 2.2) * (1.0 - t)

@@ -1,5 +1,5 @@
 """How the ego car drives: a path on the road, a speed profile along it, and the body's pitch and
-roll that follow from its accelerations (the town's ego motion, :mod:`.town`).
+roll that follow from its accelerations (the town's ego motion, :mod:`.generate`).
 
 * **Path** (:class:`Path`): straight along the heading ``yaw0`` from ``start`` for ``straight_m``,
   then optionally a circular arc of ``radius_m`` turning by ``turn_deg`` (> 0 left), then straight
@@ -20,7 +20,7 @@ roll that follow from its accelerations (the town's ego motion, :mod:`.town`).
   :data:`SUSPENSION_S`, plus a small road vibration (three sinusoids each, from the seed; none at
   standstill).
 
-Angles follow :func:`.scene.placement`: yaw about +z, pitch > 0 nose up, roll > 0 left side up.
+Angles follow :func:`asdflow_gt.render.scene.placement`: yaw about +z, pitch > 0 nose up, roll > 0 left side up.
 """
 from __future__ import annotations
 

@@ -3,11 +3,11 @@
 * Platform: ``PYOPENGL_PLATFORM`` chooses (``egl`` when unset; ``osmesa`` as the fallback where
   EGL is unavailable, which needs PyOpenGL >= 3.1.4 and libosmesa6). Nothing is imported or set
   when this module is imported: the first renderer made (:func:`offscreen_renderer`) applies the
-  global effects and imports pyrender (:func:`.pyrender_patches.import_pyrender`).
+  global effects and imports pyrender (:func:`.patches.import_pyrender`).
 * One ``pyrender.OffscreenRenderer`` per process, created on first use and reused (deleting one on
   EGL terminates the shared display). One ``pyrender.Scene`` per rendered sequence: meshes are
   uploaded once, passes toggle ``mesh.is_visible`` and move the camera node.
-* pyrender's internals are touched only by :mod:`.pyrender_patches` (pinned pyrender 0.1.45,
+* pyrender's internals are touched only by :mod:`.patches` (pinned pyrender 0.1.45,
   checked): MSAA is off for every pass (pyrender's stock framebuffer has 4 samples, which makes
   depth come from sample 0, not the pixel centre, and blends ids at edges), so each pixel shows
   exactly the surface through its centre; windows are scissored; the context update and the draw
@@ -32,17 +32,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..geometry import opengl_from_opencv_pose, opengl_principal_point
-from .pyrender_patches import RendererPatches, flat_id_colours, import_pyrender, opengl_platform
-from .textures import texture
+from ...geometry import opengl_from_opencv_pose, opengl_principal_point
+from ..finish import fogged
+from ..nodes import PrimitiveSpec, decode_ids
+from ..town.textures import texture
+from .patches import RendererPatches, flat_id_colours, import_pyrender, opengl_platform
 
 if TYPE_CHECKING:
     import pyrender
 
 log = logging.getLogger(__name__)
 
-__all__ = ["NodeSpec", "PrimitiveSpec", "SceneRenderer", "View", "decode_ids", "fogged", "gl_info", "id_colors",
-           "offscreen_renderer", "platform", "renderer_patches"]
+__all__ = ["SceneRenderer", "View", "gl_info", "offscreen_renderer", "platform", "renderer_patches"]
 
 #: the process's renderer and its patches (made once by :func:`offscreen_renderer`)
 _PROCESS: dict = {}
@@ -55,7 +56,7 @@ def platform() -> str:
 
 def offscreen_renderer() -> pyrender.OffscreenRenderer:
     """The process's renderer (created once, with pyrender imported and its renderer patched:
-    MSAA off, windowed passes; see :mod:`.pyrender_patches`)."""
+    MSAA off, windowed passes; see :mod:`.patches`)."""
     r = _PROCESS.get("renderer")
     if r is None:
         pyrender = import_pyrender()
@@ -114,52 +115,6 @@ class View:
     @property
     def size(self) -> tuple[int, int]:
         return (self.width, self.height) if self.window is None else self.window[2:]
-
-
-@dataclass(frozen=True)
-class PrimitiveSpec:
-    """Triangles of one material: vertices/normals (N, 3) float32, faces (M, 3) uint32, texture
-    coordinates uv (N, 2) float32 and the procedural ``texture`` (name, seed) or None, per-vertex
-    ``colors`` (N, 3) float32 0..1 or None, and a ``color`` factor (3,) multiplying both."""
-    vertices: np.ndarray
-    normals: np.ndarray
-    faces: np.ndarray
-    uv: np.ndarray | None = None
-    texture: tuple | None = None
-    colors: np.ndarray | None = None
-    color: tuple = (1.0, 1.0, 1.0)
-
-
-@dataclass(frozen=True)
-class NodeSpec:
-    """One node of the scene: ``key`` (hashable), its primitives, initial pose (4, 4)."""
-    key: object
-    primitives: tuple
-    pose: np.ndarray
-
-
-def fogged(linear: np.ndarray, depth: np.ndarray, density: float, color) -> np.ndarray:
-    """Fog over a picture in linear light: (H, W, 3) float64 mixed with ``color`` (sRGB 0..1,
-    gamma 2.2) by ``exp(-density * depth)`` per pixel (z-depth in metres; where ``depth`` is 0,
-    the sky, all fog). Used by this backend and for Cycles frames (:mod:`asdflow_gt.blender.town`)."""
-    t = np.where(depth > 0, np.exp(-density * depth.astype(np.float64)), 0.0)[..., None]
-    return linear * t + (np.asarray(color, np.float64) ** 2.2) * (1.0 - t)
-
-
-def id_colors(ids) -> np.ndarray:
-    """Per-vertex colours (n, 3) float32 of the 24-bit ids (n,) that a FLAT pass writes back
-    exactly (8-bit channels: c / 255 rounds to c)."""
-    i = np.asarray(ids, np.int64)
-    if i.size and (i.min() <= 0 or i.max() >= 1 << 24):
-        raise ValueError(f"ids must be 1 .. 2^24 - 1, got {i.min()} .. {i.max()}")
-    c = np.stack([i & 255, (i >> 8) & 255, (i >> 16) & 255], axis=-1).astype(np.float32)
-    return c / np.float32(255)
-
-
-def decode_ids(color: np.ndarray) -> np.ndarray:
-    """(h, w) uint32 ids of a FLAT pass over id-coloured nodes (0 = nothing)."""
-    c = color[..., :3].astype(np.uint32)
-    return c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16)
 
 
 class SceneRenderer:

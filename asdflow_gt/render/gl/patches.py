@@ -116,7 +116,7 @@ def check_pyrender(pyrender) -> None:
             if params != expected:
                 problems.append(f"Renderer.{name} takes ({', '.join(params)}), expected ({', '.join(expected)})")
     if problems:
-        raise RuntimeError("pyrender differs from the one asdflow_gt.render.pyrender_patches is written for: "
+        raise RuntimeError("pyrender differs from the one asdflow_gt.render.gl.patches is written for: "
                            + "; ".join(problems) + f" (install pyrender=={PYRENDER_VERSION})")
 
 

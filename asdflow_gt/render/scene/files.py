@@ -1,6 +1,6 @@
 """Scene files (``asdflow-scene/1``, YAML or JSON), the scene's plain-dict form and its hash.
 
-The file layout is that of :mod:`.scene` (its module docstring lists every key). A scene reads
+The file layout is that of :mod:`asdflow_gt.render.scene` (its docstring lists every key). A scene reads
 back into an equal record (:func:`save_scene` then :func:`load_scene`); mesh paths are written
 relative to the file and read back absolute. :func:`scene_hash` names a scene's content wherever
 its files lie.
@@ -15,17 +15,18 @@ from pathlib import Path
 
 import yaml
 
-from ..io import to_dict
-from ..errors import InputError
-from ..io import short_hash
-from .scene import Scene
+from ...io import to_dict
+from ...errors import InputError
+from ...io import short_hash
+from .description import Scene
+from .mesh_files import read_mesh
 from .serde import from_dict
 
 __all__ = ["load_scene", "save_scene", "scene_from_dict", "scene_hash", "scene_to_dict"]
 
 
 def scene_to_dict(scene: Scene) -> dict:
-    """Plain dict (lists, numbers, strings) of a scene: the file layout of :mod:`.scene`. An
+    """Plain dict (lists, numbers, strings) of a scene: the file layout of :mod:`asdflow_gt.render.scene`. An
     object's ``motion`` is left out where it is the default ('rigid'), so scenes written before
     articulation existed keep their files and hashes."""
     data = to_dict(scene)
@@ -84,8 +85,7 @@ def load_scene(path) -> Scene:
 
 def _resolve_meshes(scene: Scene, path: Path) -> Scene:
     """Mesh paths made absolute (relative to the scene file ``path``) and each mesh read once (its
-    parts are cached for the render): a missing or unreadable mesh names the scene file and key."""
-    from .meshes import shape_parts
+    triangles are cached for the render): a missing or unreadable mesh names the scene file and key."""
 
     def fix(x, key):
         if x.shape.kind != "mesh":
@@ -96,7 +96,7 @@ def _resolve_meshes(scene: Scene, path: Path) -> Scene:
             raise InputError(f"{key}: mesh file {x.shape.mesh!r} is missing (looked for {p})", path)
         x = dataclasses.replace(x, shape=dataclasses.replace(x.shape, mesh=str(p)))
         try:
-            shape_parts(x.shape, x.material)
+            read_mesh(p)
         except InputError as exc:
             raise InputError(f"{key}: {exc.message} ({p})", path) from None
         return x

@@ -18,6 +18,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..scene.records import TEXTURE_NAMES
+
 __all__ = ["LANE_M", "LINE_M", "N_LANES", "PARKING_M", "ROAD_TILE_M", "ROAD_WIDTH_M", "TEXTURES", "texture"]
 
 #: road cross-section (metres from the right edge, y = -ROAD_WIDTH_M / 2, to the left edge).
@@ -233,6 +235,8 @@ TEXTURES = {"asphalt": _asphalt, "road": _road, "crosswalk": _crosswalk, "sidewa
             "facade": _facade, "brick": _brick, "concrete": _concrete, "grass": _grass,
             "foliage": _foliage, "bark": _bark, "paint": _paint, "glass": _glass, "tyre": _tyre,
             "cloth": _cloth, "skin": _skin, "metal": _metal, "sign": _sign, "plain": _plain}
+if tuple(TEXTURES) != TEXTURE_NAMES:       # the scene's vocabulary and what is drawn are one list
+    raise RuntimeError(f"textures drawn {tuple(TEXTURES)} differ from the scene's TEXTURE_NAMES {TEXTURE_NAMES}")
 
 
 @lru_cache(maxsize=256)

@@ -14,7 +14,7 @@ radius ``radius - side * y``, and lines of constant x (the street's cross-sectio
 the warp is continuous with its first derivatives at ``x_end``. Rigid things (buildings, poles,
 trees, vehicles) are placed at the warped point with the warped heading
 (:meth:`Bend.place`); ground slabs (roads, sidewalks) are bent vertex by vertex
-(:func:`asdflow_gt.render.meshes.bent_parts`), cut into pieces of at most
+(:func:`asdflow_gt.render.shapes.bent_parts`), cut into pieces of at most
 :data:`SEGMENT_M` along x first, so that two slabs that meet in the street frame meet, vertex for
 vertex, on the arc.
 """
@@ -79,7 +79,7 @@ class Bend:
 
 
 class BentPath:
-    """A :class:`.drive.Path` laid out in the street frame, driven on the bent street: ``pose(s)``
+    """A :class:`asdflow_gt.render.town.drive.Path` laid out in the street frame, driven on the bent street: ``pose(s)``
     gives world position and heading, and the path's own curvature plus the street's
     (:meth:`Bend.curvature`; exact on lanes, to first order in a lane change); ``s`` is the
     street-frame arc length (the speed profile's)."""
