@@ -52,14 +52,20 @@ def _assert_same_capture(a, b):
     return objects
 
 
+@pytest.fixture(scope="module")
+def patched_town(patches):
+    """A town through the patched renderer, and its scene (rendered once for every case below)."""
+    scene = town_scene(3, n_frames=2, width=96, height=54).with_overrides(cameras=["front", "left"])
+    return scene, render_capture(scene).capture
+
+
 @pytest.mark.parametrize("names", [("_update_context",), ("_sorted_mesh_nodes",), ("_configure_forward_pass_viewport",),
                                    ("_update_context", "_sorted_mesh_nodes", "_configure_forward_pass_viewport")])
-def test_patched_passes_equal_stock_pyrender(patches, names):
+def test_patched_passes_equal_stock_pyrender(patches, patched_town, names):
     """The context update once per scene, the sort over visible nodes and the scissored viewport
     change no pixel of any pass (without the scissor the whole frame is drawn and the same window
     read back)."""
-    scene = town_scene(3, n_frames=2, width=96, height=54).with_overrides(cameras=["front", "left"])
-    fast = render_capture(scene).capture
+    scene, fast = patched_town
     with patches.stock(*names):
         assert not patches.installed & set(names)
         stock = render_capture(scene).capture

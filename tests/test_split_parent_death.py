@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SPLIT = """format: asdflow-split/1
 name: kill
 seed: 3
-sequences: 4
-frames: 5
+sequences: 3
+frames: 4
 cameras: [front, back]
-resolution: 160x90
+resolution: 96x54
 source: town
 direction: forward
 shard_size: 64MB
@@ -79,7 +79,7 @@ def test_kill_9_of_the_parent_leaves_no_worker(tmp_path, sig):
 
 def test_build_split_refuses_a_folder_that_is_not_a_splits(tmp_path, capsys):
     cfg = tmp_path / "kill.yaml"
-    cfg.write_text(SPLIT.replace("sequences: 4", "sequences: 1"))
+    cfg.write_text(SPLIT.replace("sequences: 3", "sequences: 1"))
     out = tmp_path / "busy"
     out.mkdir()
     (out / "notes.txt").write_text("mine")

@@ -204,8 +204,13 @@ def test_kill_9_mid_run_then_rerun_gives_identical_output(tmp_path):
 
 
 def test_mini_split_end_to_end(tmp_path):
-    """The shipped mini split, rendered by the procedural town, verified and read back."""
-    cfg = load_split(REPO / "pipelines" / "splits" / "mini.yaml")
+    """The shipped mini split, rendered by the procedural town, verified and read back: its first
+    two sequences, three frames each (the whole split is the README's half minute; tests/
+    test_docs_make.py builds a split through make)."""
+    import dataclasses
+    shipped = load_split(REPO / "pipelines" / "splits" / "mini.yaml")
+    assert (shipped.sequences, shipped.frames, shipped.source) == (4, 6, "town")
+    cfg = dataclasses.replace(shipped, sequences=2, frames=3)
     out = tmp_path / "mini"
     summary = build_split(cfg, out, jobs=2)
     n = cfg.sequences * (cfg.frames - 1) * len(cfg.cameras)

@@ -132,3 +132,86 @@ def test_levels_over_the_dimmed_frame_and_dark_outlines(data):
 def test_show_data_without_key_names_a_key(data, tmp_path, capsys):
     assert main(["show", str(data / "data"), "--out", str(tmp_path / "a.png")]) == 2
     assert "needs a KEY" in capsys.readouterr().err and not (tmp_path / "a.png").exists()
+
+
+@pytest.fixture(scope="module")
+def occluded_frame():
+    """A camera frame of the analytic street where one object hides part of another."""
+    from asdflow_gt.analytic import default_capture
+    cap = default_capture(width=160, height=120, n_frames=2)
+    for cam in cap.info.cameras:
+        cf = cap.camera_frame("000000", cam)
+        for oid, od in cf.objects.items():
+            x0, y0, x1, y1 = od.window
+            if (od.mask & (cf.instance[y0:y1, x0:x1] != oid)).sum() > 50:
+                return cf
+    raise AssertionError("the analytic street has no occluded object")
+
+
+def _behind_a_wall(cf):
+    """``cf`` with a wall (background, id 0) in front of the left half of its biggest object."""
+    import dataclasses
+    oid, od = max(cf.objects.items(), key=lambda kv: kv[1].mask.sum())
+    x0, y0, x1, y1 = od.window
+    instance = cf.instance.copy()
+    wall = np.zeros(instance.shape, bool)
+    wall[y0:y1, x0:(x0 + x1) // 2] = True
+    instance[wall & (instance == oid)] = 0
+    return dataclasses.replace(cf, instance=instance), oid
+
+
+def test_the_amodal_panel_shows_the_hidden_parts_unlike_the_instance_panel(occluded_frame):
+    from asdflow_gt.viz import amodal_to_rgb, ids_to_rgb
+    cf = occluded_frame
+    out = amodal_to_rgb(cf).astype(int)
+    H, W = cf.intrinsics.shape
+    covered, outline = np.zeros((H, W), bool), np.zeros((H, W), bool)
+    for od in cf.objects.values():
+        x0, y0, x1, y1 = od.window
+        m = np.pad(od.mask, 1)
+        outline[y0:y1, x0:x1] |= od.mask & ~(m[:-2, 1:-1] & m[2:, 1:-1] & m[1:-1, :-2] & m[1:-1, 2:])
+        covered[y0:y1, x0:x1] |= od.mask
+    assert (out[outline] == 255).all()                            # every whole mask outlined
+    assert (out[~covered] == 0).all()                             # black where there is no object
+    for oid, od in cf.objects.items():
+        x0, y0, x1, y1 = od.window
+        colour = ids_to_rgb(np.array([oid]))[0].astype(int)
+        win, inst = out[y0:y1, x0:x1], cf.instance[y0:y1, x0:x1]
+        inner = od.mask & ~outline[y0:y1, x0:x1]
+        vis, hid = inner & (inst == oid), inner & (inst != oid)
+        assert (win[vis] == colour).all(), oid                    # the visible part in the instance colour
+        # the hidden part: hatched (lightened halfway to white, or at a quarter), unless another
+        # object's visible part (nearer) or hatching is drawn there
+        mine = (win[hid] == (colour + 255) // 2).all(axis=1) | (win[hid] == colour // 4).all(axis=1)
+        others = np.isin(inst[hid], [o for o in cf.objects if o != oid])
+        assert (mine | others).all(), oid                         # else a nearer object's visible part
+    walled, oid = _behind_a_wall(cf)
+    od = walled.objects[oid]
+    x0, y0, x1, y1 = od.window
+    colour = ids_to_rgb(np.array([oid]))[0].astype(int)
+    win = amodal_to_rgb(walled).astype(int)[y0:y1, x0:x1]
+    behind = od.mask & ~outline[y0:y1, x0:x1] & (walled.instance[y0:y1, x0:x1] == 0)
+    light, dark = (win[behind] == (colour + 255) // 2).all(axis=1), (win[behind] == colour // 4).all(axis=1)
+    assert behind.sum() > 50 and (light | dark).all() and light.sum() > 10 and dark.sum() > 10   # hatched stripes
+    inst_panel = ids_to_rgb(cf.instance).astype(int)
+    assert ((out != inst_panel).any(axis=2) & outline & (cf.instance != 0)).sum() > 20   # outlines cross occluders
+
+
+def test_the_depth_bar_ticks_have_the_colour_of_their_depth():
+    from asdflow_gt.viz import depth_bar_geometry, depth_scale, depth_to_rgb, draw_depth_bar
+    depth = np.linspace(2.0, 80.0, 240 * 320, dtype=np.float32).reshape(240, 320)
+    top = depth_scale(depth)
+    assert top == pytest.approx(float(np.quantile(1 / depth, 0.99)))
+    tile = depth_to_rgb(depth, top)
+    ticks = draw_depth_bar(tile, top)
+    x0, y0, x1, y1 = depth_bar_geometry(*tile.shape[:2])
+    assert len(ticks) >= 3 and [d for d, _ in ticks] == sorted(d for d, _ in ticks)     # nearest first
+    assert all(y0 <= y < y1 for _, y in ticks)
+    for d, y in ticks:
+        bar = tile[y, (x0 + x1) // 2].astype(int)
+        expected = depth_to_rgb(np.full((1, 1), d, np.float32), top)[0, 0].astype(int)
+        assert np.abs(bar - expected).max() <= 12, (d, bar, expected)
+    # a scale twice as large draws the same depth at half the brightness: further down the bar
+    ticks2 = draw_depth_bar(depth_to_rgb(depth, 2 * top), 2 * top)
+    rows = dict(ticks)
+    assert any(d in rows and y > rows[d] for d, y in ticks2)

@@ -19,6 +19,7 @@ import tempfile
 from pathlib import Path
 
 from ..errors import InputError, WorkerError
+from ..io import write_file
 from .inside.shared import EXIT_MISSING, FINAL_EVENTS, SERVE
 
 log = logging.getLogger(__name__)
@@ -182,7 +183,7 @@ def run_worker(job: dict, *, where=None, progress=None) -> dict:
         tmp = Path(tmp)
         job_path = tmp / "job.json"
         w = _serve.worker() if _serve is not None else _Worker(tmp)
-        job_path.write_text(json.dumps(dict(job, events_fd=w.write_fd)))
+        write_file(job_path, json.dumps(dict(job, events_fd=w.write_fd)))
         try:
             if _serve is None:
                 w.start(job_path)

@@ -12,15 +12,16 @@ the same worker as ``blender-capture`` renders the passes. Each triangle also ca
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..errors import InputError
+from ..io import write_file, write_png
 from ..render.finish import apply_camera_model, fogged, has_camera_model
 from ..render.nodes import RenderedSequence, capture_info, item_from_piece, plane_groups, scene_nodes
 from ..render.scene import Scene
@@ -49,7 +50,7 @@ class _Description:
             return None
         name = f"{key[0]}_{int(key[1])}.png"
         if name not in self.textures:
-            cv2.imwrite(str(self.folder / "textures" / name), np.ascontiguousarray(texture(*key))[..., ::-1])
+            write_png(self.folder / "textures" / name, texture(*key))
             self.textures[name] = True
         return name
 
@@ -122,10 +123,10 @@ def write_description(scene: Scene, folder) -> Path:
             "lighting": {"sun_direction": list(light.sun_direction), "sun_intensity": light.sun_intensity,
                          "ambient": light.ambient, "sky_color": list(light.sky_color),
                          "sun_color": list(light.sun_color)}}
-    np.savez(folder / "meshes.npz", **d.arrays)
-    path = folder / "scene.json"
-    path.write_text(json.dumps(desc))
-    return path
+    buf = io.BytesIO()
+    np.savez(buf, **d.arrays)
+    write_file(folder / "meshes.npz", buf.getvalue())
+    return write_file(folder / "scene.json", json.dumps(desc))
 
 
 def foggy(rgb: np.ndarray, depth: np.ndarray, lighting) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Amodal Flow Quality (AFQ): per-frame, per-level sums and their data-set aggregation.
 
 Pure array functions, usable inside a training loop (numpy in, float64 sums out), following
-``../shared/spec/afq-metric.md``. Two protocols:
+docs/afq-metric.md. Two protocols:
 
 ``reference`` (default; the authors' ``evaluate_FlowFormer_tile.py``, class ``Stats``, which produced
 the published numbers)

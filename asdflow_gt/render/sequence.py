@@ -23,13 +23,12 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..capture import write_capture
 from ..errors import InputError
 from ..flow import FlowOptions
-from ..io import check_output_dir, first_missing, swap_folder
+from ..io import check_output_dir, first_missing, swap_folder, write_png
 from ..io.jsonio import write_json
 from ..pipeline import run_capture
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, read_sample
@@ -207,7 +206,7 @@ def _write_pass_pictures(scene: Scene, rendered, pic_dir: Path) -> None:
     first = scene.frame_name(0)
     for cam in scene.rig.cameras:
         cf = rendered.capture.camera_frame(first, cam.name)
-        cv2.imwrite(str(pic_dir / f"{cam.name}_{first}_passes.png"), frame_picture(cf)[..., ::-1])
+        write_png(pic_dir / f"{cam.name}_{first}_passes.png", frame_picture(cf))
 
 
 def _report(scene: Scene, job: _Job, rendered, summary, samples: _CheckedSamples, consistency: dict,

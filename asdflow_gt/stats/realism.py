@@ -34,6 +34,7 @@ direction, du/dx, du/dy and magnitude: ours, KITTI 2015, KITTI 2012).
 """
 from __future__ import annotations
 
+import io
 import logging
 import time
 from pathlib import Path
@@ -53,7 +54,7 @@ log = logging.getLogger(__name__)
 
 REALISM_FORMAT = "asdflow-realism/1"
 HISTOGRAMS = ("direction", "dudx", "dudy", "magnitude")
-#: issue 19's bar: as close to KITTI as KITTI 2015 is to KITTI 2012 (JS, nats)
+#: the realism bar: as close to KITTI as KITTI 2015 is to KITTI 2012 (JS, nats)
 TARGETS = {"direction": 0.04, "dudx": 0.09, "dudy": 0.04, "magnitude": 0.03}
 
 
@@ -291,7 +292,7 @@ def realism_table(doc: dict) -> str:
                    f"vs all {n12 + n15} KITTI files", rows["town_vs_kitti"])
             + line("the same vs KITTI 2015 only", rows["town_vs_kitti_2015"])
             + line("the same vs KITTI 2012 only", rows["town_vs_kitti_2012"])
-            + "| target (issue 19) | " + " | ".join(f"<= {doc['targets'][h]}" for h in HISTOGRAMS) + " |\n"
+            + "| target | " + " | ".join(f"<= {doc['targets'][h]}" for h in HISTOGRAMS) + " |\n"
             + line("diagnostic, not the measure: the town's pixels a Velodyne at 1.73 m could see "
                    "(<= +2 deg elevation) vs all KITTI", rows["diagnostic_town_in_lidar_view_vs_kitti"])
             + _above_view_table(doc["above_view"]))
@@ -334,5 +335,7 @@ def _plots(out: Path, sources: dict) -> None:
             ax.grid(alpha=0.3)
         np.atleast_1d(axes)[0].legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(out / name, dpi=90, metadata={"Software": None})
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
+        write_file(out / name, buf.getvalue())
         plt.close(fig)

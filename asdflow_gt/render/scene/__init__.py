@@ -66,7 +66,7 @@ a background item's ``bend`` (null; ``[x_end, radius, side]``: a slab or box ben
 street, :mod:`.bend`). Shadows, fog, supersampling and the camera model change the RGB pictures
 only, never a ground-truth pass.
 
-Class names are those of the Cityscapes-style table of ``notes/prior-art.md`` (``CLASS_IDS``);
+Class names are those of the Cityscapes-style table of docs/classes.md (``CLASS_IDS``);
 objects must be traffic participants, background items must not. An object exists from its first
 to its last waypoint time (inclusive); between waypoints position and yaw are interpolated
 linearly, yaw the shorter way round (170 -> -170 degrees turns 20 degrees). Camera yaw 0 looks

@@ -15,9 +15,8 @@ from pathlib import Path
 
 import yaml
 
-from ...io import to_dict
 from ...errors import InputError
-from ...io import short_hash
+from ...io import short_hash, to_dict, write_file
 from .description import Scene
 from .mesh_files import read_mesh
 from .serde import from_dict
@@ -116,8 +115,4 @@ def save_scene(scene: Scene, path) -> Path:
         text = json.dumps(data, indent=1, sort_keys=False) + "\n"
     else:
         text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
+    return write_file(path, text)
