@@ -3,7 +3,7 @@ side in one run. Writes ``benchmarks/results.json`` and the table in ``BENCHMARK
 
     python benchmarks/bench.py [--quick | --smallest] [--only flow,nonrigid,encode,decode,render,end_to_end]
 
-``--smallest`` runs every stage at its smallest settings (160x90 frames, a one-sequence split of
+``--smallest`` runs every stage at its smallest settings (160x90 frames, a one-sequence analytic split of
 two frames, one repeat): a check that the benchmark runs, in seconds; its figures mean nothing.
 
 Stages (see BENCHMARKS.md for the goals):
@@ -47,7 +47,8 @@ from asdflow_gt.capture import Intrinsics  # noqa: E402
 SIZE = (1920, 1080)
 SMALLEST_SIZE = (160, 90)
 SPLIT = ROOT / "pipelines" / "splits" / "mini.yaml"
-SMALLEST_SPLIT = {"name": "bench_smallest", "sequences": 1, "frames": 2, "cameras": ["front"], "resolution": "64x48"}
+SMALLEST_SPLIT = {"name": "bench_smallest", "sequences": 1, "frames": 2, "cameras": ["front"], "resolution": "64x48",
+                  "source": "analytic"}     # a check that the stage runs: the town renders in the other stages
 
 
 def timed(fn, repeat=5):
@@ -168,7 +169,7 @@ def bench_nonrigid(quick: bool) -> dict:
 
 
 def town_sample_1080p(seed: int = 3):
-    """The issue's town sample: seed 3, front camera, 1920x1080, frames 0 -> 1 (rendered here);
+    """The benchmark's town sample: seed 3, front camera, 1920x1080, frames 0 -> 1 (rendered here);
     returns (capture, render ms per camera-frame)."""
     from asdflow_gt.render.gl.capture import render_capture
     from asdflow_gt.render.town import town_scene
@@ -212,7 +213,7 @@ def codec_figures(sample, flow: float, quick: bool) -> dict:
 
 def bench_encode(quick: bool) -> dict:
     """The street sample of the flow stage in every layout (the single-part ZIP and ZSTD keys as
-    before), and the issue's 1080p town sample; ``default`` is the writer's default layout and
+    before), and the 1080p town sample; ``default`` is the writer's default layout and
     compression on the town sample, beside the same on the street."""
     from asdflow_gt.sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, write_sample
     cap = AnalyticCapture(street_1080p())
@@ -357,7 +358,7 @@ def machine() -> dict:
 
 
 def table(r: dict) -> str:
-    """The results table of BENCHMARKS.md (goal column as in the issue)."""
+    """The results table of BENCHMARKS.md (with the goal of each stage)."""
     f, e, rd, ee = r.get("flow", {}), r.get("encode", {}), r.get("render", {}), r.get("end_to_end", {})
     ok = lambda c: "met" if c else "**not met**"
     rows = ["| stage | measured | compared with (same run) | goal | status |", "|---|---|---|---|---|"]

@@ -1,4 +1,4 @@
-"""Pictures of the town's looks for the README (issue 19): sun shadows, fog, dusk, a turn at an
+"""Pictures of the town's looks for the README: sun shadows, fog, dusk, a turn at an
 intersection with its flow, the optional camera model and a curved street, each through the
 ``kitti`` rig's front camera (1242x375).
 

@@ -211,6 +211,7 @@ def test_frames_must_be_decimal_strings(tmp_path, cap, capsys):
                                   ["baseline", "mean", "--data", "{x}", "--out", "{o}"], ["pack", "{x}", "--out", "{o}"],
                                   ["export", "{x}", "--format", "kitti", "--out", "{o}"],
                                   ["build-split", "{x}.yaml", "--out", "{o}"], ["render-sequence", "--scene", "{x}.yaml", "--out", "{o}"]])
+@pytest.mark.slow
 def test_every_command_reports_a_missing_input_in_one_line(tmp_path, args):
     """Exit code 2, exactly one line on stderr naming the missing path, nothing written."""
     x, o = tmp_path / "missing", tmp_path / "out"

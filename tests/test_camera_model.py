@@ -11,6 +11,8 @@ import pytest
 from asdflow_gt.render.finish import READ_FLOOR, apply_camera_model, has_camera_model
 from asdflow_gt.render.scene import CameraSpec, scene_from_dict, scene_hash, scene_to_dict
 
+pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slow part (docs/testing.md)
+
 
 def cam(**model):
     return SimpleNamespace(name="front", **{"exposure_ev": 0.0, "vignetting": 0.0, "noise": 0.0, **model})

@@ -1,5 +1,5 @@
 """A command that fails on bad input leaves nothing under its --out, keeps what was there, and
-prints exactly one line on stderr (issue 13). Run as the user runs it: the installed CLI in a
+prints exactly one line on stderr. Run as the user runs it: the installed CLI in a
 subprocess, so native libraries' own stderr output is seen too."""
 from __future__ import annotations
 

@@ -167,6 +167,7 @@ def test_show_draws_a_backward_sample_with_its_frames_and_writes_jpeg(rendered, 
     assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) is not None
 
 
+@pytest.mark.slow
 def test_render_sequence_max_flow_reaches_its_pictures(tmp_path):
     r = subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "render-sequence", "--seed", "1", "--frames", "2",
                         "--resolution", "64x48", "--cameras", "front", "--out", str(tmp_path), "--max-flow", "2.5"],

@@ -19,6 +19,8 @@ from asdflow_gt.render.scene.files import load_scene, save_scene, scene_from_dic
 from asdflow_gt.render.town import crossing_scene, town_scene
 from flow_helpers import assert_equals_dense_reference
 
+pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slow part (docs/testing.md)
+
 
 @pytest.fixture(scope="module")
 def crossing():

@@ -94,6 +94,7 @@ def test_every_town_shape_gives_the_triangles_trimesh_gives():
             assert np.array_equal(a, b), f"{shape.kind} {role}"
 
 
+@pytest.mark.slow
 def test_rendering_starts_without_trimesh_package_and_trimesh_still_works(tmp_path):
     """A process of ours (the CLI, a split worker) renders a frame without running trimesh's
     __init__ (nor importing scipy); trimesh used afterwards is the whole package."""

@@ -26,6 +26,8 @@ from asdflow_gt.render.gl.patches import PATCHED_METHODS, PYRENDER_VERSION, chec
 from asdflow_gt.render.scene import Material, Shape, placement
 from asdflow_gt.render.town import town_scene
 
+pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slow part (docs/testing.md)
+
 REPO = Path(__file__).resolve().parents[1]
 W, H = 96, 72
 K = np.array([[70.0, 0.0, (W - 1) / 2 + 3.3], [0.0, 76.0, (H - 1) / 2 - 2.1], [0.0, 0.0, 1.0]])

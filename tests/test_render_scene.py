@@ -167,10 +167,10 @@ def test_yaw_turns_the_shorter_way_between_waypoints():
 def test_town_scenes_are_those_of_the_seed_forever():
     """The town's random draws happen in a fixed order: splitting ``town_scene`` into steps (or
     any later change) must give the very same scenes. Update these hashes only for an intended
-    change of the town, which changes every rendered split (version 0.2.0: the cross street, the ego's
+    change of the town, which changes every rendered split (the cross street, the ego's
     manoeuvres, districts and weather changed them; before: d36066369041cb5b, 6a4ee9678114f31c)."""
-    # issue 18 made participants articulated (motion: articulated); with every object set back
-    # to rigid the scenes hash as version 0.2.0's town alone did (adfb9a37cbbd7593, f38e6aba7ea23697): same draws
+    # articulated participants (motion: articulated) changed them again; with every object set back
+    # to rigid the scenes hash as the crossing town before them did (adfb9a37cbbd7593, f38e6aba7ea23697): same draws
     import dataclasses
     rigid = lambda s: dataclasses.replace(s, objects=tuple(dataclasses.replace(o, motion="rigid") for o in s.objects))
     a = town_scene(7, n_frames=7, width=100, height=60)

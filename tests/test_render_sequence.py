@@ -10,6 +10,8 @@ from asdflow_gt.cli import main
 from asdflow_gt.pipeline import run_capture
 from asdflow_gt.render.consistency import DEPTH_REL_TOL, MAX_PHOTOMETRIC_RATIO, MIN_FRACTION_WITHIN
 
+pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slow part (docs/testing.md)
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
 
 ARGS = ["--frames", "3", "--cameras", "front,left", "--resolution", "120x68"]

@@ -15,6 +15,8 @@ from asdflow_gt.render.town import town_scene
 from asdflow_gt.splits import load_split
 from asdflow_gt.splits.config import config_digest
 
+pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slow part (docs/testing.md)
+
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = REPO / "examples" / "scenes"
 

@@ -15,6 +15,8 @@ import pytest
 
 from asdflow_gt.cli import main
 
+pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slow part (docs/testing.md)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 SPLIT = """format: asdflow-split/1

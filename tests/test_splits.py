@@ -63,7 +63,13 @@ def test_shipped_split_files_load():
         assert cfg.name == name
         sizes[name] = cfg.sequences
     assert (sizes["train"], sizes["val"], sizes["test"]) == (105, 15, 30)
-    assert load_split(REPO / "pipelines/splits/train.yaml").resolution == (1920, 1080)
+    paper = [load_split(REPO / "pipelines" / "splits" / f"{n}.yaml") for n in ("train", "val", "test")]
+    for cfg in paper:                       # the paper's layout: 1080p, four cameras, 100 frames, the town
+        assert (cfg.resolution, cfg.cameras, cfg.frames, cfg.source) == \
+            ((1920, 1080), ("front", "back", "left", "right"), 100, "town"), cfg.name
+    # no scene is in two splits: a test sequence drawn again for training would leak it
+    seeds = [{sequence_seed(cfg.seed, i) for i in range(cfg.sequences)} for cfg in paper]
+    assert sum(map(len, seeds)) == 150 and not (seeds[0] & seeds[1] or seeds[0] & seeds[2] or seeds[1] & seeds[2])
 
 
 @pytest.mark.parametrize("text,needle", [("name: x\nseed: 1\nsequences: 1\nbogus: 2\n", "unknown key(s) ['bogus']"),
@@ -143,6 +149,7 @@ def test_split_builds_a_data_set_that_every_reader_accepts(tmp_path):
     assert list((out / "run").glob("report-*.json"))
 
 
+@pytest.mark.slow
 def test_jobs_1_jobs_2_and_dask_give_identical_bytes(tmp_path):
     from dask.distributed import LocalCluster
     cfg = load_split(write_split(tmp_path / "s.yaml", sequences=4))
@@ -182,6 +189,7 @@ def test_rerun_skips_done_sequences_and_repairs_damage(tmp_path):
     assert fixed.built == 1 and data_digest(out) == before
 
 
+@pytest.mark.slow
 def test_kill_9_mid_run_then_rerun_gives_identical_output(tmp_path):
     split = write_split(tmp_path / "s.yaml", sequences=6, resolution="128x96", frames=4)
     ref = tmp_path / "ref"
@@ -203,6 +211,7 @@ def test_kill_9_mid_run_then_rerun_gives_identical_output(tmp_path):
     assert data_digest(out) == data_digest(ref)
 
 
+@pytest.mark.slow
 def test_mini_split_end_to_end(tmp_path):
     """The shipped mini split, rendered by the procedural town, verified and read back: its first
     two sequences, three frames each (the whole split is the README's half minute; tests/
@@ -224,6 +233,7 @@ def test_mini_split_end_to_end(tmp_path):
     assert all(s.rgb is not None for s in samples)
 
 
+@pytest.mark.slow
 def test_town_split_is_identical_across_backends(tmp_path):
     cfg = load_split(write_split(tmp_path / "s.yaml", source="town", sequences=2, frames=2,
                                  resolution="96x54", scene={}))
@@ -233,6 +243,7 @@ def test_town_split_is_identical_across_backends(tmp_path):
     assert len(a) >= 4 and a == b
 
 
+@pytest.mark.slow
 def test_split_sequences_end_with_frame_t1_rgb(tmp_path):
     """Like a sample directory, each sequence's last pair per camera carries frame t+1 (rgb1)."""
     cfg = load_split(write_split(tmp_path / "s.yaml", source="town", sequences=1, frames=3,
@@ -243,6 +254,7 @@ def test_split_sequences_end_with_frame_t1_rgb(tmp_path):
     assert samples[0].rgb1 is None and samples[1].rgb1 is not None and samples[1].rgb is not None
 
 
+@pytest.mark.slow
 def test_cli_forks_its_workers_and_every_start_method_gives_identical_bytes(tmp_path):
     """The CLI's parent process qualifies for fork (the fast start); fork, forkserver and spawn
     workers, and --jobs 1, write the same bytes."""

@@ -306,6 +306,7 @@ def test_kitti_counts_match_the_files():
         assert float(k.hist["dudx"].counts @ stats.DUDX_BINS.centres) == pytest.approx(du[inside].sum(), abs=1e-9)
 
 
+@pytest.mark.slow
 def test_cli_writes_stats_json_and_plots(samples_dir, tmp_path):
     d = kitti15()
     data = samples_dir[0]

@@ -14,6 +14,8 @@ from asdflow_gt.render.shapes import bent_parts, shape_parts
 from asdflow_gt.render.scene import Material, Shape, StaticItem, scene_from_dict, scene_hash, scene_to_dict
 from asdflow_gt.render.town import town_scene
 
+pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slow part (docs/testing.md)
+
 
 @pytest.mark.parametrize("side", [1.0, -1.0])
 def test_bend_is_an_arc_tangent_to_the_straight_street(side):

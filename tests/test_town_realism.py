@@ -10,6 +10,8 @@ from asdflow_gt.render.scene import Trajectory, Waypoint, placement, scene_hash
 from asdflow_gt.render.town import town_scene
 from asdflow_gt.render.town.generate import HALF_ROAD
 
+pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slow part (docs/testing.md)
+
 REPO = Path(__file__).resolve().parents[1]
 EXTERNAL = REPO.parent / "shared" / "external"
 
