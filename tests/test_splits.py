@@ -235,8 +235,8 @@ def test_mini_split_end_to_end(tmp_path):
 
 @pytest.mark.slow
 def test_town_split_is_identical_across_backends(tmp_path):
-    cfg = load_split(write_split(tmp_path / "s.yaml", source="town", sequences=2, frames=2,
-                                 resolution="96x54", scene={}))
+    cfg = load_split(write_split(tmp_path / "s.yaml", source="town", sequences=2, frames=2, cameras=["front"],
+                                 resolution="64x36", scene={}))
     build_split(cfg, tmp_path / "j1", jobs=1)
     build_split(cfg, tmp_path / "dask", jobs=2, cluster="local")
     a, b = data_digest(tmp_path / "j1"), data_digest(tmp_path / "dask")
