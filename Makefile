@@ -26,6 +26,11 @@ $(VENV)/.extra-%: $(STAMP) pyproject.toml
 	$(PY) -m pip install -q -e ".[$*]"
 	touch $@
 
+# the test extra holds the other three: they are installed with it
+$(VENV)/.extra-test: $(STAMP) pyproject.toml
+	$(PY) -m pip install -q -e ".[test]"
+	touch $@ $(VENV)/.extra-plots $(VENV)/.extra-dask $(VENV)/.extra-torch
+
 # Blender: bpy 5.0.1 needs Python 3.11 and numpy < 2, so it gets an environment of its own
 # (a 374 MB wheel, about 1 GB installed); the package finds it at .venv-blender (or $$ASDFLOW_BLENDER_PYTHON).
 BLENDER_PYTHON ?= python3.11
