@@ -33,10 +33,6 @@ except InputError as exc:
     pytest.skip(f"Blender's environment is missing ({exc})", allow_module_level=True)
 
 
-def build(kind: str, path: Path) -> Path:
-    return build_many({kind: path})[kind]
-
-
 def build_many(paths: dict) -> dict:
     """{kind: path} of test scenes, built in one Blender process."""
     args = [str(a) for kind, path in paths.items() for a in (kind, path)]
@@ -44,11 +40,41 @@ def build_many(paths: dict) -> dict:
     return dict(paths)
 
 
-def captured(tmp_path_factory, kind: str, rgb_samples: int):
+#: the test scenes the tests capture (read only: no test writes into a .blend)
+KINDS = ("street", "nonrigid", "instances", "shifted", "markers-and-layers", "gn-instances", "rig", "compositor")
+
+
+@pytest.fixture(scope="module")
+def blends(tmp_path_factory):
+    """{kind: .blend} of every test scene (:data:`KINDS` and the refused ones), built in one
+    Blender process."""
+    root = tmp_path_factory.mktemp("blends")
+    return build_many({kind: root / f"{kind}.blend" for kind in (*KINDS, *(k for k, _ in REFUSED))})
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_blender_for_the_module():
+    """Every capture of the module goes to one Blender process (:func:`serving`), except in the
+    tests that ask for :func:`fresh_blender`."""
+    from asdflow_gt.blender.runner import serving
+    with serving():
+        yield
+
+
+@pytest.fixture
+def fresh_blender(monkeypatch):
+    """Captures of this test start Blender processes of their own, as outside :func:`serving`
+    (a test that changes the Blender environment, or compares a fresh process with the served
+    one)."""
+    from asdflow_gt.blender import runner
+    monkeypatch.setattr(runner, "_serve", None)
+
+
+def captured(tmp_path_factory, blends, kind: str, rgb_samples: int):
     """(blend, capture, samples) of test scene ``kind``: blender-capture, then from-capture (both
     directions)."""
     root = tmp_path_factory.mktemp(f"blender-{kind}")
-    blend = build(kind, root / f"{kind}.blend")
+    blend = blends[kind]
     cap = root / "capture"
     assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", str(rgb_samples)]) == 0
     samples = root / "samples"
@@ -69,8 +95,8 @@ def test_interior_mask_keeps_pixels_whose_3x3_neighbourhood_is_one_instance():
 
 
 @pytest.fixture(scope="module")
-def street(tmp_path_factory):
-    return captured(tmp_path_factory, "street", 2)
+def street(tmp_path_factory, blends):
+    return captured(tmp_path_factory, blends, "street", 2)
 
 
 def _project(K, pts):
@@ -160,13 +186,13 @@ def test_standard_flow_equals_blenders_vector_pass(street):
 
 
 @pytest.fixture(scope="module")
-def nonrigid(tmp_path_factory):
-    return captured(tmp_path_factory, "nonrigid", 0)
+def nonrigid(tmp_path_factory, blends):
+    return captured(tmp_path_factory, blends, "nonrigid", 0)
 
 
 @pytest.fixture(scope="module")
-def instances(tmp_path_factory):
-    return captured(tmp_path_factory, "instances", 0)
+def instances(tmp_path_factory, blends):
+    return captured(tmp_path_factory, blends, "instances", 0)
 
 
 def test_collection_instance_viewport_hidden_and_text_participants(instances):
@@ -233,8 +259,8 @@ def test_every_layer_equals_an_independent_ground_truth(request, which):
             np.testing.assert_allclose(s.flow(f"M{o['level']}")[rows, cols][mask], flow[mask], atol=2e-3)
 
 
-def test_camera_shift_vertical_fit_and_portrait(tmp_path):
-    blend = build("shifted", tmp_path / "shifted.blend")
+def test_camera_shift_vertical_fit_and_portrait(blends, tmp_path):
+    blend = blends["shifted"]
     cap = tmp_path / "capture"
     assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0", "--frames", "2:4"]) == 0
     info = json.loads((cap / "capture.json").read_text())
@@ -271,9 +297,8 @@ REFUSED = [
 
 
 @pytest.fixture(scope="class")
-def refused_blends(tmp_path_factory):
-    root = tmp_path_factory.mktemp("refused")
-    return build_many({kind: root / f"{kind}.blend" for kind, _ in REFUSED})
+def refused_blends(blends):
+    return {kind: blends[kind] for kind, _ in REFUSED}
 
 
 @pytest.fixture(scope="class")
@@ -296,12 +321,12 @@ class TestRefusedScenes:
         assert len(err) == 1 and needle in err[0] and str(blend) in err[0], err
         assert not out.exists()
 
-    def test_one_process_served_every_refusal_and_still_captures(self, refused_blends, tmp_path):
+    def test_one_process_served_every_refusal_and_still_captures(self, refused_blends, blends, tmp_path):
         """After the refusals, the same Blender process captures a good scene: a refusal leaves
         nothing behind in it."""
         import psutil
         from asdflow_gt.blender import runner
-        blend = build("street", tmp_path / "street.blend")
+        blend = blends["street"]
         assert main(["blender-capture", str(blend), "--out", str(tmp_path / "cap"), "--samples", "0",
                      "--frames", "1:2"]) == 0
         assert len(runner._serve.procs) == 1
@@ -310,7 +335,7 @@ class TestRefusedScenes:
         assert list(DirectoryCapture(tmp_path / "cap").info.frames) == ["000001", "000002"]
 
 
-def test_not_a_blend_file_missing_file_and_missing_environment(tmp_path, capfd, monkeypatch):
+def test_not_a_blend_file_missing_file_and_missing_environment(blends, fresh_blender, tmp_path, capfd, monkeypatch):
     fake = tmp_path / "scene.blend"
     fake.write_text("not blender")
     for args, needle in [([str(fake)], "not a .blend file"), ([str(tmp_path / "none.blend")], "file is missing"),
@@ -320,25 +345,25 @@ def test_not_a_blend_file_missing_file_and_missing_environment(tmp_path, capfd, 
         err = capfd.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0], err
     monkeypatch.setenv("ASDFLOW_BLENDER_PYTHON", str(tmp_path / "no-python"))
-    blend = build("street", tmp_path / "street.blend")
+    blend = blends["street"]
     assert main(["blender-capture", str(blend), "--out", str(tmp_path / "out")]) == 2
     err = capfd.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "make blender" in err[0], err
     assert not (tmp_path / "out").exists()
 
 
-def test_an_earlier_capture_survives_a_refused_run(street, tmp_path):
+def test_an_earlier_capture_survives_a_refused_run(street, blends):
     _, cap, _ = street
     before = sorted(p.relative_to(cap) for p in cap.rglob("*"))
-    blend = build("ortho", tmp_path / "ortho.blend")
+    blend = blends["ortho"]
     assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0"]) == 2
     assert sorted(p.relative_to(cap) for p in cap.rglob("*")) == before
 
 
-def test_a_participant_made_of_geometry_nodes_instances(tmp_path):
+def test_a_participant_made_of_geometry_nodes_instances(blends, tmp_path):
     """Its mesh is empty: its box comes from the instances it makes, and its render alone holds
     them all (the capture refused it before, 'visible but has no objects/N.exr')."""
-    blend = build("gn-instances", tmp_path / "gn.blend")
+    blend = blends["gn-instances"]
     cap = tmp_path / "capture"
     assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0", "--frames", "1:3"]) == 0
     info = json.loads((cap / "capture.json").read_text())
@@ -356,11 +381,11 @@ def test_a_participant_made_of_geometry_nodes_instances(tmp_path):
         assert not (visible & ~amodal).any(), frame          # every visible pixel inside its amodal mask
 
 
-def test_a_marker_camera_and_a_second_view_layer_change_nothing(street, tmp_path):
+def test_a_marker_camera_and_a_second_view_layer_change_nothing(street, blends, tmp_path):
     """A camera bound to a timeline marker would take over the renders, and a view layer other
     than the first crashed the calibration: the capture is the street's, pixel for pixel."""
     _, street_cap, _ = street
-    blend = build("markers-and-layers", tmp_path / "ml.blend")
+    blend = blends["markers-and-layers"]
     cap = tmp_path / "capture"
     assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0", "--frames", "1:3",
                  "--cameras", "Front"]) == 0
@@ -380,7 +405,9 @@ def test_frames_beyond_the_scenes_range_are_rendered_with_a_warning(street, tmp_
     assert json.loads((out / "capture.json").read_text())["frames"] == ["000005", "000006"]
 
 
-def test_capture_is_deterministic(street, tmp_path):
+def test_capture_is_deterministic(street, fresh_blender, tmp_path):
+    """A fresh Blender process repeats the street's capture (made in the module's served one)
+    byte for byte."""
     blend, cap, _ = street
     again = tmp_path / "again"
     assert main(["blender-capture", str(blend), "--out", str(again), "--samples", "2"]) == 0
@@ -389,13 +416,47 @@ def test_capture_is_deterministic(street, tmp_path):
             assert (again / p.relative_to(cap)).read_bytes() == p.read_bytes(), p
 
 
+#: render-sequence --renderer blender of town 7 (clear weather and a moving ego: town 0 creeps, so
+#: frame differences are small and Cycles' denoised noise weighs on the photometric ratio, 0.46 at 8
+#: samples), with a camera model on its RGB frames
+TOWN_SEQUENCE = ["render-sequence", "--renderer", "blender", "--seed", "7", "--frames", "2", "--resolution",
+                 "200x120", "--cameras", "front", "--samples", "4", "--noise", "0.02", "--vignetting", "0.4"]
+
+
 @pytest.fixture(scope="module")
-def town_both():
-    from asdflow_gt.blender.town import render_capture_blender
+def town_sequence(tmp_path_factory):
+    """(exit code, its folder: out/ and cap/, {frame index: Cycles frame after the camera model})
+    of :data:`TOWN_SEQUENCE`; every frame the camera model is applied to must change."""
+    import asdflow_gt.blender.town as blender_town
+    tmp = tmp_path_factory.mktemp("town-sequence")
+    modelled = {}
+    apply_camera_model = blender_town.apply_camera_model
+
+    def spy(rgb, K, cam, seed, frame_index):
+        modelled[frame_index] = out = apply_camera_model(rgb, K, cam, seed, frame_index)
+        assert not np.array_equal(out, rgb)
+        return out
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(blender_town, "apply_camera_model", spy)
+        code = main([*TOWN_SEQUENCE, "--out", str(tmp / "out"), "--capture-dir", str(tmp / "cap")])
+    return code, tmp, modelled
+
+
+@pytest.fixture(scope="module")
+def town_both(town_sequence):
+    """(scene, its Cycles capture, its pyrender rendering): the scene of :data:`TOWN_SEQUENCE` (the
+    same content: its hash is the report's), its capture as render-sequence wrote it, and the
+    same scene rendered by the GL backend in this process."""
     from asdflow_gt.render.gl.capture import render_capture
+    from asdflow_gt.render.scene import scene_hash
     from asdflow_gt.render.town import town_scene
-    scene = town_scene(0, n_frames=3, width=256, height=160).with_overrides(cameras=["front"])
-    return scene, render_capture_blender(scene, samples=1), render_capture(scene)
+    code, tmp, _ = town_sequence
+    assert code == 0
+    scene = town_scene(7, n_frames=2, width=200, height=120).with_overrides(
+        n_frames=2, cameras=["front"], resolution=(200, 120), camera_model={"vignetting": 0.4, "noise": 0.02})
+    report = json.loads((tmp / "out" / "town_0007" / "report.json").read_text())
+    assert scene_hash(scene) == report["scene_hash"]
+    return scene, DirectoryCapture(tmp / "cap"), render_capture(scene)
 
 
 def _at_silhouette(instance: np.ndarray, pixels) -> np.ndarray:
@@ -411,9 +472,11 @@ def _at_silhouette(instance: np.ndarray, pixels) -> np.ndarray:
 
 def test_town_through_cycles_agrees_with_pyrender_except_at_silhouettes(town_both):
     scene, blender, gl = town_both
-    assert blender.capture.info.frames == gl.capture.info.frames
-    for key, cb in blender.capture.frames_by_camera.items():
-        cg = gl.capture.frames_by_camera[key]
+    assert blender.info.frames == gl.capture.info.frames
+    keys = [(f, c) for f in blender.info.frames for c in blender.info.cameras]
+    assert sorted(keys) == sorted(gl.capture.frames_by_camera)
+    for key in keys:
+        cb, cg = blender.camera_frame(*key), gl.capture.frames_by_camera[key]
         differ = np.nonzero(cb.instance != cg.instance)
         assert differ[0].size <= 0.002 * cb.instance.size, key
         assert np.all(_at_silhouette(cb.instance, differ) | _at_silhouette(cg.instance, differ)), key
@@ -432,42 +495,30 @@ def test_town_through_cycles_agrees_with_pyrender_except_at_silhouettes(town_bot
             assert (mb != mg).sum() <= max(3, 0.05 * mg.sum()), (key, oid)
         np.testing.assert_array_equal(np.sort(np.unique(cb.instance)), np.sort(np.unique(cg.instance)))
     # the same objects exist at the same frames, with the same poses (float32 keyframes)
-    for f in blender.capture.info.frames:
-        pb, pg = blender.capture.poses(f), gl.capture.poses(f)
+    for f in blender.info.frames:
+        pb, pg = blender.poses(f), gl.capture.poses(f)
         assert sorted(pb.objects) == sorted(o for o in pg.objects if o in pb.objects)
         for oid, o in pb.objects.items():
             np.testing.assert_allclose(o.world_from_object, pg.objects[oid].world_from_object, atol=2e-5)
 
 
-def test_render_sequence_with_blender_is_consistent(tmp_path, monkeypatch):
-    import asdflow_gt.blender.town as blender_town
+def test_render_sequence_with_blender_is_consistent(town_sequence):
     from asdflow_gt.io import read_png
-    modelled = {}
-
-    def spy(rgb, K, cam, seed, frame_index):
-        modelled[frame_index] = out = apply_camera_model(rgb, K, cam, seed, frame_index)
-        assert not np.array_equal(out, rgb)
-        return out
-    apply_camera_model = blender_town.apply_camera_model
-    monkeypatch.setattr(blender_town, "apply_camera_model", spy)
-    # town 7: clear weather and a moving ego (town 0 creeps, so frame differences are small and
-    # Cycles' denoised noise weighs on the photometric ratio: 0.46 at 8 samples)
-    assert main(["render-sequence", "--renderer", "blender", "--seed", "7", "--frames", "2", "--resolution",
-                 "200x120", "--cameras", "front", "--samples", "4", "--out", str(tmp_path / "out"),
-                 "--capture-dir", str(tmp_path / "cap"), "--noise", "0.02", "--vignetting", "0.4"]) == 0
-    report = json.loads((tmp_path / "out" / "town_0007" / "report.json").read_text())
+    code, tmp, modelled = town_sequence
+    assert code == 0
+    report = json.loads((tmp / "out" / "town_0007" / "report.json").read_text())
     c = report["consistency"]["sequence"]
     assert report["renderer"] == "blender" and c["depth_ok"] and c["photometric_ok"]
     # the camera model is on the Cycles frames too; the photometric check warps them before it
     assert report["camera_model"] == {"front": {"exposure_ev": 0.0, "vignetting": 0.4, "noise": 0.02}}
     assert sorted(modelled) == [0, 1]
-    assert np.array_equal(read_png(tmp_path / "cap" / "frames" / "000001" / "front" / "rgb.png"), modelled[1])
+    assert np.array_equal(read_png(tmp / "cap" / "frames" / "000001" / "front" / "rgb.png"), modelled[1])
     assert c["fraction_within_1e-3"] >= 0.99
     assert len(report["levels"]["objects_per_level"]) >= 3
     agreement = report["render"]["blender_passes_agreement"]
     assert agreement["standard_flow_vs_vector_pass"] >= 0.99 and agreement["depth_vs_depth_pass"] >= 0.99
-    assert (tmp_path / "cap" / "frames" / "000000" / "front" / "rgb.png").is_file()
-    assert main(["check-capture", str(tmp_path / "cap")]) == 0
+    assert (tmp / "cap" / "frames" / "000000" / "front" / "rgb.png").is_file()
+    assert main(["check-capture", str(tmp / "cap")]) == 0
 
 
 def test_bending_person_and_spinning_wheels_carry_next_and_prev(nonrigid):
@@ -531,8 +582,8 @@ def test_a_forked_child_reads_exr_after_blender_and_gl(town_both, tmp_path):
     assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, status
 
 
-def test_class_on_an_animated_empty_with_a_mirrored_child_mesh(tmp_path):
-    blend = build("rig", tmp_path / "rig.blend")
+def test_class_on_an_animated_empty_with_a_mirrored_child_mesh(blends, tmp_path):
+    blend = blends["rig"]
     cap = tmp_path / "capture"
     assert main(["blender-capture", str(blend), "--out", str(cap), "--samples", "0", "--frames", "1:3"]) == 0
     info = json.loads((cap / "capture.json").read_text())
@@ -555,13 +606,13 @@ def test_the_example_script_writes_its_blend_into_a_new_folder(tmp_path):
 
 
 @pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM"])
-def test_the_blender_worker_dies_with_its_parent(tmp_path, sig):
+def test_the_blender_worker_dies_with_its_parent(blends, fresh_blender, tmp_path, sig):
     """kill -9 of a process running blender-capture takes its Blender worker with it at once, and
     leaves no capture; ``kill`` (SIGTERM) also removes the temporary folders and exits 143."""
     import psutil
     import signal
     import time
-    blend = build("street", tmp_path / "street.blend")
+    blend = blends["street"]
     out = tmp_path / "capture"
     tmp = tmp_path / "tmp"                     # its temporary folders (kill -9 leaves them)
     tmp.mkdir()
@@ -575,7 +626,16 @@ def test_the_blender_worker_dies_with_its_parent(tmp_path, sig):
             worker = next((c for c in psutil.Process(parent.pid).children()
                            if any(a.endswith("inside/main.py") for a in c.cmdline())), None)
         assert worker is not None, "the worker did not start"
-        time.sleep(4)        # into the first RGB render (4096 samples: minutes), far from its next progress line
+        # into the first RGB render (4096 samples: minutes), far from its next progress line (sent
+        # after it): the first object-alone render of frame 1 is written (its raw folder is in
+        # TMPDIR), the RGB render follows the last one (tens of ms each)
+        objects = None
+        while not objects and worker.is_running() and time.monotonic() - t0 < 60:
+            time.sleep(0.1)
+            objects = list(tmp.glob("asdflow-blender-raw-*/000001/Front/objects/*.exr"))
+        assert objects, "the worker did not reach frame 1's renders"
+        time.sleep(0.5)
+        assert not list(tmp.glob("asdflow-blender-raw-*/000001/Front/rgb.png"))
         os.kill(parent.pid, getattr(signal, sig))
         code = parent.wait(timeout=30)
         # at once, by the kernel (a write to the closed progress pipe would take minutes)
@@ -592,12 +652,13 @@ def test_the_blender_worker_dies_with_its_parent(tmp_path, sig):
         assert list(tmp.iterdir()) == []
 
 
-def test_the_scenes_compositor_writes_nothing(tmp_path):
-    """Our renders switch the compositor off: its File Output node would write files of its own."""
-    blend = build("compositor", tmp_path / "comp.blend")
+def test_the_scenes_compositor_writes_nothing(blends, tmp_path):
+    """Our renders switch the compositor off: its File Output node would write files of its own
+    (into ``{blend}.compositor/``)."""
+    blend = blends["compositor"]
     assert main(["blender-capture", str(blend), "--out", str(tmp_path / "capture"), "--samples", "1",
-                 "--frames", "1:2"]) == 0
-    assert not (tmp_path / "comp.blend.compositor").exists()
+                 "--frames", "1:2", "--resolution", "64x48"]) == 0
+    assert not Path(f"{blend}.compositor").exists()
     assert (tmp_path / "capture" / "frames" / "000001" / "Front" / "rgb.png").is_file()
 
 
