@@ -23,6 +23,8 @@ from asdflow_gt.geometry import invert_pose
 from asdflow_gt.io.exr import read_channels
 from asdflow_gt.sample import find_samples, read_sample
 
+pytestmark = [pytest.mark.blender, pytest.mark.slow]     # needs .venv-blender; Cycles renders
+
 ROOT = Path(__file__).resolve().parents[1]
 
 try:

@@ -57,13 +57,10 @@ def test_seeds_depend_only_on_split_seed_and_index():
 
 
 def test_shipped_split_files_load():
-    sizes = {}
-    for name in ("train", "val", "test", "mini"):
-        cfg = load_split(REPO / "pipelines" / "splits" / f"{name}.yaml")
-        assert cfg.name == name
-        sizes[name] = cfg.sequences
-    assert (sizes["train"], sizes["val"], sizes["test"]) == (105, 15, 30)
-    paper = [load_split(REPO / "pipelines" / "splits" / f"{n}.yaml") for n in ("train", "val", "test")]
+    cfgs = {name: load_split(REPO / "pipelines" / "splits" / f"{name}.yaml") for name in ("train", "val", "test", "mini")}
+    assert all(cfg.name == name for name, cfg in cfgs.items())
+    assert (cfgs["train"].sequences, cfgs["val"].sequences, cfgs["test"].sequences) == (105, 15, 30)
+    paper = [cfgs[n] for n in ("train", "val", "test")]
     for cfg in paper:                       # the paper's layout: 1080p, four cameras, 100 frames, the town
         assert (cfg.resolution, cfg.cameras, cfg.frames, cfg.source) == \
             ((1920, 1080), ("front", "back", "left", "right"), 100, "town"), cfg.name
