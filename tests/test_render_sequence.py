@@ -28,20 +28,23 @@ def runs(tmp_path_factory):
     a = ["render-sequence", "--seed", "3", *ARGS, "--out", str(base / "a"), "--capture-dir", str(base / "cap_a"),
          "--save-scene", str(base / "scene.yaml")]
     assert main(a) == 0
-    assert main(["render-sequence", "--seed", "3", *ARGS, "--out", str(base / "b"),
-                 "--capture-dir", str(base / "cap_b")]) == 0
     assert main(["render-sequence", "--scene", str(base / "scene.yaml"), "--out", str(base / "c"),
                  "--capture-dir", str(base / "cap_c")]) == 0
     return base
 
 
 def test_same_seed_gives_byte_identical_capture_and_samples(runs):
-    a, b = _files(runs / "a"), _files(runs / "b")
+    """The same seed draws the same scene (every record: its hash, its file), and the same scene
+    renders to the same bytes (the saved scene's run below): so the same seed gives the same files."""
+    from asdflow_gt.render.scene import save_scene, scene_hash
+    from asdflow_gt.render.town import town_scene
+    one, two = town_scene(3, n_frames=3, width=120, height=68), town_scene(3, n_frames=3, width=120, height=68)
+    assert scene_hash(one) == scene_hash(two) != scene_hash(town_scene(4, n_frames=3, width=120, height=68))
+    save_scene(one.with_overrides(cameras=["front", "left"]), runs / "again.yaml")
+    assert (runs / "again.yaml").read_bytes() == (runs / "scene.yaml").read_bytes()   # the run's own scene
+    a = _files(runs / "a")
     assert any(k.endswith(".flow.exr") for k in a) and any(k.endswith(".png") for k in a)
-    assert a.keys() == b.keys() and all(a[k] == b[k] for k in a)
-    ca, cb = _files(runs / "cap_a"), _files(runs / "cap_b")
-    assert any("/objects/" in k for k in ca)
-    assert ca == cb
+    assert any("/objects/" in k for k in _files(runs / "cap_a"))
 
 
 def test_saved_scene_re_renders_byte_identically(runs):

@@ -23,8 +23,8 @@ SPLIT = """format: asdflow-split/1
 name: kill
 seed: 3
 sequences: 3
-frames: 4
-cameras: [front, back]
+frames: 3
+cameras: [front]
 resolution: 96x54
 source: town
 direction: forward

@@ -111,9 +111,14 @@ def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, cap
     if save_scene:
         try:
             write_scene(scene, save_scene)
-        except OSError as exc:               # a folder that cannot be made, a file in the way, no permission
+        except (OSError, InputError) as exc:  # a folder that cannot be made, a file in the way, no permission
             blocker = next((q for q in Path(save_scene).parents if q.exists() and not q.is_dir()), None)
-            why = f"{blocker} is a file, not a folder" if blocker is not None else (exc.strerror or str(exc))
+            if blocker is not None:
+                why = f"{blocker} is a file, not a folder"
+            elif isinstance(exc, InputError):       # the io layer's words: "cannot write here (reason)"
+                why = exc.message.removeprefix("cannot write here (").removesuffix(")")
+            else:
+                why = exc.strerror or str(exc)
             raise InputError(f"cannot write the scene file ({why})", save_scene, param="save_scene") from None
     render_update, render_close = progress_bar(f"render {scene.name}")
     sample_update, sample_close = progress_bar("samples")
