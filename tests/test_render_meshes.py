@@ -184,3 +184,19 @@ def test_truck_cab_leans_back_and_crowns_are_lumpy():
     r = np.linalg.norm(crown.vertices - (0, 0, 2.5 + 1.8 * 0.9), axis=1)
     top = crown.vertices[:, 2] >= 2.5 + 1.8 * 0.9
     assert r[top].min() < 0.9 * 1.8 < 1.1 * 1.8 < r[top].max() <= 1.15 * 1.8 + 1e-9
+
+
+def test_unique_rows_is_numpys_unique_of_rows():
+    """The geometry's row deduplication (hulls, plane groups) gives exactly what np.unique(axis=0)
+    gives: rows, first occurrences, inverse, also for ties of 0.0 and -0.0."""
+    from asdflow_gt.render.shapes import unique_rows
+    rng = np.random.default_rng(0)
+    for trial in range(200):
+        n, k = int(rng.integers(1, 2000)), int(rng.integers(1, 5))
+        a = rng.integers(-3, 3, size=(n, k)).astype(np.int64 if trial % 2 else np.float64)
+        if trial % 4 == 0:
+            a[rng.random(a.shape) < 0.2] = -0.0
+        rows, first, inverse = np.unique(a, axis=0, return_index=True, return_inverse=True)
+        mine = unique_rows(a)
+        assert np.array_equal(mine[0], rows) and np.array_equal(np.signbit(mine[0]), np.signbit(rows)), trial
+        assert np.array_equal(mine[1], first) and np.array_equal(mine[2], inverse.ravel()), trial

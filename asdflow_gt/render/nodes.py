@@ -31,7 +31,7 @@ from ..geometry import invert_pose, transform_points
 from .scene import CLASS_IDS, PARTICIPANT_CLASSES, SKY_ID, Scene
 from .scene.bend import Bend
 from .scene.files import scene_hash
-from .shapes import articulated_parts, bent_parts, hull_points, part_material, shape_parts
+from .shapes import articulated_parts, bent_parts, hull_points, part_material, shape_parts, unique_rows
 
 __all__ = ["MAX_PLANES", "NodeSpec", "PrimitiveSpec", "RenderedSequence", "SceneNodes", "bounding_box", "capture_info", "decode_ids",
            "id_colors", "item_from_piece", "moved_points", "plane_groups", "scene_nodes"]
@@ -128,9 +128,9 @@ def plane_groups(vertices: np.ndarray) -> np.ndarray:
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     d = np.einsum("ij,ij->i", n, tri[:, 0])
     key = np.round(np.column_stack([n, d]) * 1e5).astype(np.int64)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    _, first, inverse = unique_rows(key)
     order = np.argsort(np.argsort(first))      # renumber by first appearance (deterministic)
-    return order[inverse.ravel()]
+    return order[inverse]
 
 
 @dataclass(frozen=True)

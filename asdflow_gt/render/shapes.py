@@ -23,7 +23,7 @@ from .scene.mesh_files import read_mesh
 from .scene.records import Material, Shape
 
 __all__ = ["ROLE_MATERIALS", "Joint", "MeshPart", "Tris", "articulated_parts", "bent_parts", "hull_points",
-           "part_material", "shape_parts"]
+           "part_material", "shape_parts", "unique_rows"]
 
 ROLE_MATERIALS = {
     "glass": Material("glass", (1.0, 1.0, 1.0)),
@@ -513,14 +513,29 @@ def _shape_parts(shape: Shape, material: Material, stamp) -> tuple:
                  for role, meshes in _parts(shape).items())
 
 
+def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.unique(a, axis=0, return_index=True, return_inverse=True)`` of a 2-D array (the same
+    rows in the same order, the first occurrence of each, the inverse as (N,)), by one stable
+    lexsort instead of numpy's structured-row sort (several times faster on small arrays)."""
+    order = np.lexsort(a.T[::-1])
+    s = a[order]
+    new = np.ones(len(a), bool)
+    if len(a) > 1:
+        new[1:] = (s[1:] != s[:-1]).any(axis=1)
+    starts = np.flatnonzero(new)
+    inverse = np.empty(len(a), np.intp)
+    inverse[order] = np.cumsum(new) - 1
+    return s[starts], order[starts], inverse
+
+
 def hull_points(parts) -> tuple[np.ndarray, np.ndarray]:
     """Unique vertices (N, 3) float64 and edges (E, 2) int of all parts: what a projected
     bounding box (clipped at the near plane) is computed from."""
     verts = np.concatenate([p.vertices for p in parts]).astype(np.float64)
-    uniq, inv = np.unique(verts, axis=0, return_inverse=True)
+    uniq, _, inv = unique_rows(verts)
     faces = np.concatenate([p.faces for p in parts]) if len(parts) == 1 else np.concatenate(
         [p.faces + off for p, off in zip(parts, np.cumsum([0] + [len(p.vertices) for p in parts[:-1]]))])
-    f = inv.ravel()[faces]
+    f = inv[faces]
     edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    edges = unique_rows(np.sort(edges, axis=1))[0]
     return uniq, edges
