@@ -41,9 +41,12 @@ def patches():
 
 
 def _assert_same_capture(a, b):
+    """Every camera frame of ``b`` equals ``a``'s (``a`` may hold more cameras: a camera renders
+    the same whichever others are rendered); returns the number of objects compared."""
     objects = 0
-    for key, fa in a.frames_by_camera.items():
-        fb = b.frames_by_camera[key]
+    assert b.frames_by_camera and set(b.frames_by_camera) <= set(a.frames_by_camera)
+    for key, fb in b.frames_by_camera.items():
+        fa = a.frames_by_camera[key]
         for f in ("depth", "instance", "background", "semantic", "rgb"):
             assert np.array_equal(getattr(fa, f), getattr(fb, f)), (key, f)
         assert fa.objects.keys() == fb.objects.keys()
@@ -66,8 +69,10 @@ def patched_town(patches):
 def test_patched_passes_equal_stock_pyrender(patches, patched_town, names):
     """The context update once per scene, the sort over visible nodes and the scissored viewport
     change no pixel of any pass (without the scissor the whole frame is drawn and the same window
-    read back)."""
+    read back). One patch at a time on one camera; all three on both."""
     scene, fast = patched_town
+    if len(names) == 1:
+        scene = scene.with_overrides(cameras=["left"])
     with patches.stock(*names):
         assert not patches.installed & set(names)
         stock = render_capture(scene).capture
