@@ -1,9 +1,18 @@
 """Shared fixtures: small analytic captures (exact ray casting), written once per session."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+
+# Two pytest workers share two cores, as split workers do: each rasterises in its own thread and
+# compresses EXR on one (the split's worker settings, asdflow_gt.splits.WORKER_THREAD_ENV), instead
+# of every process starting a thread per core. A developer's own setting wins.
+from asdflow_gt.splits.schedule import WORKER_THREAD_ENV  # noqa: E402
+
+for _name, _value in WORKER_THREAD_ENV.items():
+    os.environ.setdefault(_name, _value)
 
 from asdflow_gt.analytic import default_capture
 from asdflow_gt.capture import write_capture

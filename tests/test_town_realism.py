@@ -220,9 +220,10 @@ def test_sky_mask_finds_smooth_bright_sky_from_the_top_only():
 
 def test_rgb_looks_leave_every_ground_truth_pass_alone():
     """Shadows, fog and 2x2 supersampling change the RGB only: depth, instance, semantic, the
-    empty-scene depth and every object pass are bit-identical to those of the plain look."""
+    empty-scene depth and every object pass are bit-identical to those of the plain look, and to
+    those of a render without RGB (``RenderOptions(rgb=False)``, what the realism report uses)."""
     import dataclasses
-    from asdflow_gt.render.gl.capture import render_capture
+    from asdflow_gt.render.gl.capture import RenderOptions, render_capture
     from asdflow_gt.render.scene import Lighting
     base = town_scene(1, n_frames=2, width=96, height=54).with_overrides(cameras=["front"])
     plain = dataclasses.replace(base, lighting=Lighting(), rig=dataclasses.replace(
@@ -230,13 +231,18 @@ def test_rgb_looks_leave_every_ground_truth_pass_alone():
     looks = dataclasses.replace(plain, lighting=Lighting(shadows=1, fog_density=0.02, sun_color=(1.0, 0.7, 0.4)),
                                 rig=base.rig)
     a, b = render_capture(plain).capture, render_capture(looks).capture
+    c = render_capture(looks, options=RenderOptions(rgb=False)).capture
     for frame in ("000000", "000001"):
-        fa, fb = a.camera_frame(frame, "front"), b.camera_frame(frame, "front")
+        fa, fb, fc = (x.camera_frame(frame, "front") for x in (a, b, c))
+        assert fc.rgb is None
         for name in ("depth", "instance", "semantic", "background"):
             assert np.array_equal(getattr(fa, name), getattr(fb, name)), name
-        assert fa.objects.keys() == fb.objects.keys()
+            assert np.array_equal(getattr(fa, name), getattr(fc, name)), name
+        assert fa.objects.keys() == fb.objects.keys() == fc.objects.keys()
         for oid in fa.objects:
             assert np.array_equal(fa.objects[oid].depth, fb.objects[oid].depth)
+            assert np.array_equal(fa.objects[oid].depth, fc.objects[oid].depth)
+            assert (fa.objects[oid].x0, fa.objects[oid].y0) == (fc.objects[oid].x0, fc.objects[oid].y0)
         assert fa.rgb.shape == fb.rgb.shape and not np.array_equal(fa.rgb, fb.rgb)
         # the sky is all fog: its colour is the fog colour's (but where a pixel's other samples see
         # an edge: the picture is anti-aliased, the depth is not)

@@ -179,11 +179,11 @@ def _sequence_stats(seed: int, frames: int, town: dict) -> tuple[FlowStats, dict
     """Render one town sequence (kitti rig, front camera) and count its forward samples' standard
     flow (and, apart, the same within the lidar's field of view: :func:`lidar_field_of_view`)."""
     from ..pipeline import compute_samples, sample_pairs
-    from ..render.gl.capture import render_capture
+    from ..render.gl.capture import RenderOptions, render_capture
     from ..render.town import town_scene
     t = time.perf_counter()
     scene = town_scene(seed, n_frames=frames, rig="kitti", **town).with_overrides(cameras=["front"])
-    rendered = render_capture(scene)
+    rendered = render_capture(scene, options=RenderOptions(rgb=False))      # flow statistics need no RGB
     fs, lidar = FlowStats(), FlowStats()
     n = 0
     above = {"pixels": 0, "surface": 0, "valid": 0}

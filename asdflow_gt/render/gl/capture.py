@@ -59,6 +59,7 @@ class RenderOptions:
     znear_max: float = 2.0        # metres
     near_margin: float = 0.9
     compare_full_frame: bool = False   # also render every object of frame 0 at full frame, compare
+    rgb: bool = True              # False: the ground-truth passes only (frames without rgb), for flow statistics
 
     def __post_init__(self):
         if not 0 < self.znear_min <= self.znear_max:
@@ -289,13 +290,16 @@ class _CaptureRun:
         if self.warm:
             r.show(id_keys)
             timer("warm_up", r.ids, view)
-            r.show(vis_keys)
-            timer("warm_up", r.rgb, view)
+            if self.options.rgb:
+                r.show(vis_keys)
+                timer("warm_up", r.rgb, view)
             self.warm = False
         r.show(id_keys)
         sid, depth = timer("full", r.ids, view)
-        r.show(vis_keys)
-        rgb = timer("rgb", lambda v: r.rgb(v, supersampling=supersampling), view)
+        rgb = None
+        if self.options.rgb:
+            r.show(vis_keys)
+            rgb = timer("rgb", lambda v: r.rgb(v, supersampling=supersampling), view)
         r.show(self.bg_ids)
         background = timer("background", r.depth, view)
         return sid, depth, rgb, background
