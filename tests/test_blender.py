@@ -407,15 +407,20 @@ def test_frames_beyond_the_scenes_range_are_rendered_with_a_warning(street, tmp_
     assert json.loads((out / "capture.json").read_text())["frames"] == ["000005", "000006"]
 
 
-def test_capture_is_deterministic(street, fresh_blender, tmp_path):
-    """A fresh Blender process repeats the street's capture (made in the module's served one)
-    byte for byte."""
-    blend, cap, _ = street
-    again = tmp_path / "again"
-    assert main(["blender-capture", str(blend), "--out", str(again), "--samples", "2"]) == 0
-    for p in sorted(cap.rglob("*")):
-        if p.is_file() and p.name != "blender_report.json":
-            assert (again / p.relative_to(cap)).read_bytes() == p.read_bytes(), p
+def test_capture_is_deterministic(blends, tmp_path, monkeypatch):
+    """The street captured in the module's served Blender process and again in a fresh one (two
+    frames at 160x120, RGB included): byte for byte the same files."""
+    from asdflow_gt.blender import runner
+    blend = blends["street"]
+    args = ["--samples", "2", "--frames", "2:3", "--resolution", "160x120"]
+    assert main(["blender-capture", str(blend), "--out", str(tmp_path / "served"), *args]) == 0
+    monkeypatch.setattr(runner, "_serve", None)
+    assert main(["blender-capture", str(blend), "--out", str(tmp_path / "fresh"), *args]) == 0
+    files = sorted(p.relative_to(tmp_path / "served") for p in (tmp_path / "served").rglob("*") if p.is_file())
+    assert any(p.name == "rgb.png" for p in files) and any(p.parent.name == "objects" for p in files)
+    for p in files:
+        if p.name != "blender_report.json":
+            assert (tmp_path / "fresh" / p).read_bytes() == (tmp_path / "served" / p).read_bytes(), p
 
 
 #: render-sequence --renderer blender of town 7 (clear weather and a moving ego: town 0 creeps, so

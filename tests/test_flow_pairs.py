@@ -175,6 +175,13 @@ def test_render_sequence_max_flow_reaches_its_pictures(tmp_path):
     assert r.returncode == 0, r.stderr
     pictures = list((tmp_path / "town_0001" / "pictures").glob("front_*_flow.png"))
     assert len(pictures) == 1
+    # the picture is the sample drawn on the shared scale 2.5 px, not on its own
+    from asdflow_gt.io.files import read_png
+    from asdflow_gt.viz import sample_picture
+    sample = read_sample(tmp_path / "town_0001" / "front" / "000000.flow.exr")
+    drawn = read_png(pictures[0])
+    assert np.array_equal(drawn, sample_picture(sample, max_flow=2.5))
+    assert not np.array_equal(drawn, sample_picture(sample))
     r = subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "render-sequence", "--seed", "1", "--frames", "2",
                         "--resolution", "64x48", "--out", str(tmp_path / "x"), "--max-flow", "-3"],
                        capture_output=True, text=True)
