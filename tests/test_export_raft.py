@@ -22,14 +22,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch", reason="make test installs torch (CPU)")
+from asdflow_gt.dataset import iter_samples
+from asdflow_gt.dataset.export import INDEX, export
+from asdflow_gt.dataset.kitti import MAX_FLOW, MIN_FLOW
+from asdflow_gt.sample import write_sample
 
-from asdflow_gt.dataset import iter_samples                       # noqa: E402
-from asdflow_gt.dataset.export import INDEX, export              # noqa: E402
-from asdflow_gt.dataset.kitti import MAX_FLOW, MIN_FLOW          # noqa: E402
-from asdflow_gt.sample import write_sample                       # noqa: E402
+from dataset_helpers import add_rgb, make_samples
 
-from dataset_helpers import add_rgb, make_samples                # noqa: E402
+
+@pytest.fixture(scope="module")
+def torch():
+    """torch, imported when a test needs it (not at collection: it takes a second)."""
+    return pytest.importorskip("torch", reason="make test installs torch (CPU)")
 
 BIG_KEY = "analytic_0000/back/000000"
 
@@ -134,7 +138,7 @@ def _image(t) -> np.ndarray:
     return a.astype(np.uint8)
 
 
-def test_raft_kitti_reads_the_kitti_export(raft, exports):
+def test_raft_kitti_reads_the_kitti_export(raft, exports, torch):
     ds = raft.KITTI(aug_params=None, split="training", root=str(exports["kitti"]))
     samples = exports["samples"]
     index = json.loads((exports["kitti"] / INDEX).read_text())

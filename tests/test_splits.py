@@ -148,15 +148,14 @@ def test_split_builds_a_data_set_that_every_reader_accepts(tmp_path):
 
 @pytest.mark.slow
 def test_jobs_1_jobs_2_and_dask_give_identical_bytes(tmp_path):
-    """The analytic split with --jobs 1, --jobs 2, a local dask cluster and a running scheduler
-    (--scheduler), and a town split (rendered in the dask workers) with --jobs 1 and on that
-    scheduler: the same bytes."""
+    """The analytic split with --jobs 1, a local dask cluster and a running scheduler (--scheduler),
+    and a town split (rendered in the dask workers) with --jobs 1 and on that scheduler: the same
+    bytes (--jobs 2 on local processes: test_cli_forks_its_workers_and_every_start_method...)."""
     from dask.distributed import LocalCluster
     cfg = load_split(write_split(tmp_path / "s.yaml", sequences=4))
     town = load_split(write_split(tmp_path / "town.yaml", source="town", sequences=2, frames=2, cameras=["front"],
                                   resolution="64x36", scene={}))
     build_split(cfg, tmp_path / "j1", jobs=1)
-    build_split(cfg, tmp_path / "j2", jobs=2)
     build_split(cfg, tmp_path / "dask", jobs=2, cluster="local")
     build_split(town, tmp_path / "town_j1", jobs=1)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
@@ -164,8 +163,8 @@ def test_jobs_1_jobs_2_and_dask_give_identical_bytes(tmp_path):
         assert main(["build-split", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "sched"),
                      "--scheduler", cluster.scheduler_address]) == 0
         build_split(town, tmp_path / "town_sched", scheduler=cluster.scheduler_address)
-    a, b, c, d = (data_digest(tmp_path / n) for n in ("j1", "j2", "dask", "sched"))
-    assert len(a) > 8 and a == b == c == d
+    a, c, d = (data_digest(tmp_path / n) for n in ("j1", "dask", "sched"))
+    assert len(a) > 8 and a == c == d
     report = json.loads(next((tmp_path / "sched" / "run").glob("report-*.json")).read_text())
     assert report["scheduler"].startswith("tcp://127.0.0.1")
     t1, t2 = data_digest(tmp_path / "town_j1"), data_digest(tmp_path / "town_sched")
