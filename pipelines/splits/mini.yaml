@@ -1,4 +1,4 @@
-# A quick check of the whole pipeline: a few short, small sequences (about 30 s on 2 CPU cores with --jobs 2).
+# A quick check of the whole pipeline: a few short, small sequences (about 18 s on 2 CPU cores with --jobs 2).
 format: asdflow-split/1
 name: mini
 seed: 7
