@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # an extra of the package (pyproject.toml): plots (matplotlib), dask (dask.distributed), torch (its CPU
-# build, a 190 MB wheel), test (the other three, pytest, pytest-xdist, hypothesis, psutil, ruff)
+# build, a 190 MB wheel), test (the other three, pytest, pytest-xdist, hypothesis, psutil, ruff, Pillow, networkx)
 $(VENV)/.extra-%: $(STAMP) pyproject.toml
 	$(PY) -m pip install -q -e ".[$*]"
 	touch $@

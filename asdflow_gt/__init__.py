@@ -22,9 +22,10 @@ _PUBLIC = {
     "DirectoryCapture": "capture", "FramePoses": "capture", "InMemoryCapture": "capture",
     "Intrinsics": "capture", "ObjectDepth": "capture", "ObjectPose": "capture",
     "check_camera_frame": "capture", "write_capture": "capture",
-    "default_capture": "analytic",
+    "default_capture": "analytic", "opengl_from_opencv_pose": "geometry",
     "Scene": "render.scene", "load_scene": "render.scene", "save_scene": "render.scene",
-    "town_scene": "render.town", "render_capture": "render.gl.capture", "render_sequence": "render.sequence",
+    "town_scene": "render.town", "render_capture": "render.gl.capture", "RenderOptions": "render.gl.capture",
+    "render_sequence": "render.sequence",
     "blender_capture": "blender",
     # flow and samples
     "FlowOptions": "flow", "SampleBuffers": "flow", "compute_sample": "flow",
@@ -40,10 +41,12 @@ _PUBLIC = {
     "export": "dataset.export",
     # evaluation
     "evaluate_predictions": "eval.report", "report_table": "eval.report", "run_baseline": "eval.baselines",
+    "write_prediction": "eval.predictions", "frame_sums": "eval.afq", "add_sums": "eval.afq", "summarise": "eval.afq",
     # statistics
     "run_stats": "stats", "realism_report": "stats",
     # tracking
-    "TrackOptions": "tracking", "track_samples": "tracking",
+    "TrackOptions": "tracking", "DegradeOptions": "tracking", "track_samples": "tracking",
+    "PanopticTrackingEval": "tracking",
     # pictures
     "flow_to_rgb": "viz", "sample_picture": "viz",
     # errors

@@ -16,8 +16,8 @@ from .errors import InputError
 #: top-level module -> (the extra that installs it, what it is needed for)
 EXTRAS = {
     "matplotlib": ("plots", "plots"),
-    "dask": ("dask", "build-split on a dask.distributed cluster"),
-    "distributed": ("dask", "build-split on a dask.distributed cluster"),
+    "dask": ("dask", "building a split on a dask.distributed cluster"),
+    "distributed": ("dask", "building a split on a dask.distributed cluster"),
     "torch": ("torch", "torch batches (collate_pairs)"),
 }
 

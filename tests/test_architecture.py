@@ -1,6 +1,6 @@
 """The package's import structure: no import cycle between modules, counting imports inside
 functions (only those under ``if TYPE_CHECKING:`` are exempt), and no module imports a private
-name (``_x``) of another package.
+name of another package: one that starts with ``_``, or one its module leaves out of ``__all__``.
 
 The graph is read from the source with :mod:`ast`, so a deferred import that hides a cycle from
 Python's import machinery is still an edge here. The scripts of ``blender/inside/`` (run by
@@ -148,15 +148,41 @@ def test_no_import_cycle_between_modules():
     assert found == [], "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
 
 
+def declared_all(source: str) -> set | None:
+    """The names a module's ``__all__`` lists (None: it has none, or not a literal one)."""
+    for node in ast.parse(source).body:
+        targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) else []
+        if any(isinstance(t, ast.Name) and t.id == "__all__" for t in targets) and node.value is not None:
+            try:
+                return set(ast.literal_eval(node.value))
+            except ValueError:
+                return None
+    return None
+
+
+def private_imports(importer: str, target: str, names: list, target_all: set | None) -> list[str]:
+    """The names of ``names`` that ``importer`` may not take from ``target``: those of another
+    package that start with ``_`` or that ``target``'s ``__all__`` leaves out."""
+    if package_of(target) == package_of(importer):
+        return []
+    return [n for n in names if not n.startswith("__") and
+            (n.startswith("_") or (target_all is not None and n not in target_all))]
+
+
+def test_the_private_name_rule_catches_both_kinds():
+    assert private_imports("asdflow_gt.blender.town", "asdflow_gt.render.nodes", ["_item", "scene_nodes", "hidden"],
+                           {"scene_nodes"}) == ["_item", "hidden"]
+    assert private_imports("asdflow_gt.render.gl.capture", "asdflow_gt.render.gl.backend", ["_x"], set()) == []  # same package
+    assert declared_all("x = 1\n__all__ = ['a', 'b']\n") == {"a", "b"} and declared_all("x = 1\n") is None
+
+
 def test_no_module_imports_a_private_name_of_another_package():
+    alls = {name: declared_all(path.read_text()) for name, path in MODULES.items()}
     bad = []
     for name in MODULES:
         for target, names, line in imports(name):
-            if package_of(target) == package_of(name):
-                continue
-            for n in names:
-                if n.startswith("_") and not n.startswith("__"):
-                    bad.append(f"{MODULES[name].relative_to(ROOT.parent)}:{line} imports {n} from {target}")
+            for n in private_imports(name, target, names, alls[target]):
+                bad.append(f"{MODULES[name].relative_to(ROOT.parent)}:{line} imports {n} from {target}")
     assert bad == []
 
 

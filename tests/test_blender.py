@@ -324,15 +324,18 @@ class TestRefusedScenes:
         assert not out.exists()
 
     def test_one_process_served_every_refusal_and_still_captures(self, refused_blends, blends, tmp_path):
-        """After the refusals, the same Blender process captures a good scene: a refusal leaves
-        nothing behind in it."""
+        """A refusal and then a good scene in the same Blender process: the refusal leaves nothing
+        behind in it (and the refusals above, where they ran first, went to that process too)."""
         import psutil
         from asdflow_gt.blender import runner
+        assert main(["blender-capture", str(refused_blends["ortho"]), "--out", str(tmp_path / "no"), "--samples", "0",
+                     "--frames", "1:2"]) == 2
+        served = runner._serve.current.proc
         blend = blends["street"]
         assert main(["blender-capture", str(blend), "--out", str(tmp_path / "cap"), "--samples", "0",
                      "--frames", "1:2"]) == 0
+        assert runner._serve.current.proc is served and served.poll() is None      # the same process, still up
         assert len(runner._serve.procs) == 1
-        served = runner._serve.procs[0].proc
         assert psutil.Process(served.pid).cmdline()[-1] == "--serve"
         assert list(DirectoryCapture(tmp_path / "cap").info.frames) == ["000001", "000002"]
 

@@ -16,9 +16,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 INDEXES = (ROOT / "README.md", DOCS / "README.md")
-#: pages another branch writes: a link to one may point nowhere until that branch is merged
-#: (once the page exists it is checked like every other)
-WRITTEN_ELSEWHERE = {DOCS / "exports.md"}
+#: pages that may be linked before they exist (none: every linked page must exist)
+WRITTEN_ELSEWHERE: set = set()
 EXAMPLE = DOCS / "examples" / "minimal_capture.py"
 
 _LINK = re.compile(r"(?<!!)\[[^\]]*\]\(([^)\s]+)\)")

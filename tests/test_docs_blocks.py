@@ -27,8 +27,8 @@ pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slo
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
-#: pages other people write and test: their blocks are not run here
-OTHERS = {"blender.md", "testing.md"}
+#: pages whose blocks are not run here (none: every page's blocks run)
+OTHERS: set = set()
 #: what a page folder links from the repository, so that it looks like a clone
 LINKED = ("examples", "docs", "pipelines", "benchmarks", "Makefile", "pyproject.toml", ".venv", ".venv-blender")
 
@@ -126,8 +126,24 @@ def test_the_readme_blocks_run(readme_run):
     assert report["ran"] >= 2
 
 
-@pytest.mark.parametrize("md", doc_pages()[1:], ids=lambda p: p.name)
+def needs_blender(md: Path) -> bool:
+    """Whether a page's runnable blocks start Blender (its environment, or a Blender capture)."""
+    return any(".venv-blender" in b["code"] or "blender_capture" in b["code"] or "blender-capture" in b["code"]
+               for b in blocks(md) if not b["skip"])
+
+
+@pytest.mark.parametrize("md", [pytest.param(p, marks=pytest.mark.blender) if needs_blender(p) else p
+                                for p in doc_pages()[1:]], ids=lambda p: p.name)
 def test_the_blocks_of_each_docs_page_run(md, readme_run, tmp_path):
+    if needs_blender(md):                       # as tests/test_blender.py: skip without Blender, but not in CI
+        from asdflow_gt.blender.runner import blender_python
+        from asdflow_gt.errors import InputError
+        try:
+            blender_python()
+        except InputError as exc:
+            if os.environ.get("CI"):
+                pytest.fail(f"CI needs Blender's environment for {md.name}: {exc}")
+            pytest.skip(f"{md.name} runs Blender, whose environment is missing ({exc})")
     start, _ = readme_run
     report = run_page(md, page_folder(tmp_path / md.stem, start_from=start))
     assert not report["failed"], "\n\n".join(report["failed"])

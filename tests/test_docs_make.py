@@ -5,9 +5,10 @@ clone (test_docs_blocks.page_folder: the code, the Makefile and both environment
 repository), and checked for what it says it makes.
 
 The environments are linked, so their stamps (``.venv/.installed``, ``.venv/.extra-plots``, ...) are
-those of this checkout. A stamp make would remake (``.extra-plots`` is absent where ``make venv``
-installed the test extra, which holds matplotlib) is held as it is (``make -o STAMP``, also in
-recursive makes): no target here installs anything, and a dry run checks that before each target runs.
+those of this checkout. A stamp make would remake (a checkout whose environment was made some other
+way than ``make venv``, which stamps the extras the test extra holds) is held as it is (``make -o
+STAMP``, also in recursive makes): no target here installs anything, and a dry run checks that
+before each target runs.
 """
 from __future__ import annotations
 

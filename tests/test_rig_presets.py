@@ -1,4 +1,4 @@
-"""Rig presets (render/rigs.py): KITTI's camera exactly, presets in scene files, split files and the CLI;
+"""Rig presets (render/scene/rigs.py): KITTI's camera exactly, presets in scene files, split files and the CLI;
 older scene files and split configs read and hash as before."""
 import shutil
 from pathlib import Path

@@ -161,7 +161,7 @@ def test_cli_layout_and_compression(tmp_path, capture_dir):
 
 
 def test_a_sample_of_before_the_greedy_rule_still_verifies(tmp_path):
-    """Samples written before this session's changes: single-part ZIP, meta.json with the
+    """Samples written before the boxed layout and the greedy cycle rule: single-part ZIP, meta.json with the
     ``implied_edges`` key of the old cycle rule. They read and verify."""
     import dataclasses
 

@@ -214,5 +214,5 @@ class DataSet:
         return self.get(self.keys[i])
 
 
-__all__ = ["DataSet", "NO_SAMPLES_HINT", "count_samples", "decode_entry", "iter_records", "iter_samples",
-           "no_samples_error", "to_record"]
+__all__ = ["OTHER_DIRECTION", "DataSet", "NO_SAMPLES_HINT", "count_samples", "decode_entry", "iter_records",
+           "iter_samples", "no_samples_error", "other_direction_error", "to_record"]

@@ -1,7 +1,7 @@
 # A hand-written scene (asdflow-scene/1): a road, a building, a car turning slightly and a
 # mesh-file object that leaves the world after 0.2 s. Render it with
 #   asdflow-gt render-sequence --scene examples/scenes/by_hand.yaml --out out/by_hand
-# Units: metres, seconds, degrees. World: x forward, y left, z up. See asdflow_gt/render/scene.py.
+# Units: metres, seconds, degrees. World: x forward, y left, z up. See docs/rendering.md (asdflow_gt/render/scene/).
 format: asdflow-scene/1
 name: by_hand
 seed: null
