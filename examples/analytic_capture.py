@@ -6,9 +6,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from asdflow_gt.analytic import default_capture
 from asdflow_gt.capture import write_capture
+from asdflow_gt.errors import InputError
 
 
 def main(argv=None):
@@ -18,9 +20,14 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=3)
     a = ap.parse_args(argv)
     w, h = (int(x) for x in a.size.lower().split("x"))
-    path = write_capture(default_capture(w, h, a.frames), a.out)
+    try:
+        path = write_capture(default_capture(w, h, a.frames), a.out)
+    except InputError as exc:              # bad input (a folder of someone else's files): one line, exit 2
+        print(f"analytic_capture.py: error: {exc}", file=sys.stderr)
+        return 2
     print(f"analytic capture written to {path}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -25,7 +25,7 @@ import numpy as np
 from ..capture import DirectoryCapture
 from ..capture.records import (CameraFrame, CaptureInfo, FramePoses, InMemoryCapture, Intrinsics, ObjectDepth,
                                ObjectPose)
-from ..capture.writer import write_capture
+from ..capture.writer import check_capture_target, write_capture
 from ..errors import InputError
 from ..flow import FlowOptions, compute_sample
 from ..io import write_json
@@ -334,6 +334,7 @@ def blender_capture(blend, out, *, cameras=None, frames=None, resolution=None, s
         The report (timings; with ``report``, the agreement figures).
     """
     where = check_blend_file(blend)
+    check_capture_target(out, (BLENDER_FILE, REPORT_FILE))        # before Blender renders for minutes
     if samples < 0:
         raise InputError(f"samples must be 0 or more, got {samples}", param="samples")
     out = Path(out)
@@ -356,5 +357,5 @@ def blender_capture(blend, out, *, cameras=None, frames=None, resolution=None, s
             result.update(_report(folder, raw, seconds) if report else {"seconds": seconds})
             write_json(folder / REPORT_FILE, result)
 
-        write_capture(cap, out, also=finish)
+        write_capture(cap, out, also=finish, also_names=(BLENDER_FILE, REPORT_FILE))
     return result

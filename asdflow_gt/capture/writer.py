@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..io.exr import write_channels
 from ..io import staged_replacement, write_json, write_png
 from ..geometry import pixel_grid, ray_directions
@@ -25,17 +26,77 @@ def _as_depth(z: np.ndarray, x0: int, y0: int, K: np.ndarray, depth: str) -> np.
     return (z * norm).astype(np.float32)
 
 
+#: what a capture folder holds: the files of a camera frame (a frame folder's own: poses.json)
+FRAME_FILES = {"depth.exr", "background.exr", "instance.png", "semantic.png", "rgb.png"}
+
+
+def foreign_entries(root: Path, also_names=()) -> list[Path]:
+    """The files and folders under ``root`` that no capture writer made (what replacing the
+    folder would delete): anything but ``capture.json``, ``frames/{frame}/poses.json``,
+    ``frames/{frame}/{camera}/`` with :data:`FRAME_FILES` and ``objects/{id}.exr``, and the
+    top-level names of ``also_names`` (files a writer adds, e.g. Blender's passes)."""
+    out = []
+    for top in sorted(root.iterdir()):
+        if top.name in ("capture.json", *also_names) and not top.is_symlink():
+            continue
+        if top.name != "frames" or not top.is_dir() or top.is_symlink():
+            out.append(top)
+            continue
+        for frame in sorted(top.iterdir()):
+            if not frame.is_dir() or frame.is_symlink():
+                out.append(frame)
+                continue
+            for entry in sorted(frame.iterdir()):
+                if entry.name == "poses.json" and entry.is_file():
+                    continue
+                if not entry.is_dir() or entry.is_symlink():
+                    out.append(entry)
+                    continue
+                for f in sorted(entry.iterdir()):
+                    if f.name in FRAME_FILES and f.is_file() and not f.is_symlink():
+                        continue
+                    if f.name == "objects" and f.is_dir() and not f.is_symlink():
+                        out += [o for o in sorted(f.iterdir()) if not (o.suffix == ".exr" and o.stem.isdigit()
+                                                                       and o.is_file() and not o.is_symlink())]
+                        continue
+                    out.append(f)
+    return out
+
+
+def check_capture_target(root, also_names=()) -> None:
+    """``root`` may be replaced by a capture: absent, empty, or a capture folder holding nothing
+    but a capture's files; else :class:`InputError` naming the first file we did not write (a
+    capture folder is replaced as a whole, and must never take a user's files with it)."""
+    root = Path(root)
+    if not root.is_dir():
+        return
+    if not any(root.iterdir()):
+        return
+    if not (root / "capture.json").is_file():
+        first = sorted(root.iterdir())[0]
+        raise InputError(f"the capture folder is not empty and holds no capture (capture.json; it holds "
+                         f"{first.name!r}): give a new or empty folder", root)
+    foreign = foreign_entries(root, also_names)
+    if foreign:
+        raise InputError(f"the capture folder holds {len(foreign)} file(s) no capture writer made (first: "
+                         f"{foreign[0].relative_to(root)}), which replacing it would delete: move them, or "
+                         f"give another folder", root)
+
+
 def write_capture(source: CaptureSource, root, compression: str = "zip", depth: str = "z", *,
-                  also=None) -> Path:
+                  also=None, also_names=()) -> Path:
     """Write every frame and camera of ``source`` to ``root``; returns ``root``.
 
     ``depth='range'`` stores Euclidean range along each pixel's ray instead of z-depth.
     ``also(folder)``, when given, runs on the staged capture folder before it is moved into place
-    (a writer's extra files go there; an exception leaves nothing behind).
+    (a writer's extra files go there, at the top, named in ``also_names``; an exception leaves
+    nothing behind). An earlier capture in ``root`` is replaced whole; a folder holding anything
+    else is refused (:func:`check_capture_target`).
     """
     if depth not in ("z", "range"):
         raise ValueError(f"depth must be 'z' or 'range', got {depth!r}")
     root = Path(root)
+    check_capture_target(root, also_names)
     with staged_replacement(root, "capture folder") as tmp:
         _write_frames(source, tmp, compression, depth)
         if also is not None:
@@ -80,4 +141,4 @@ def _write_frames(source: CaptureSource, tmp: Path, compression: str, depth: str
                 write_png(cdir / "rgb.png", cf.rgb)
 
 
-__all__ = ["write_capture"]
+__all__ = ["FRAME_FILES", "check_capture_target", "foreign_entries", "write_capture"]

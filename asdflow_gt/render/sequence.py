@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ..capture import write_capture
+from ..capture.writer import check_capture_target
 from ..errors import InputError
 from ..flow import FlowOptions
 from ..io import check_output_dir, first_missing, swap_folder, write_png
@@ -95,6 +96,7 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
     final, stage = out / scene.name, out / f".{scene.name}.partial"
     if capture_dir is not None:
         _check_apart(Path(capture_dir), out, final, stage)
+        check_capture_target(capture_dir)    # before rendering: a folder of someone else's files is refused
     created = first_missing(out)             # removed again if the run fails
     if stage.exists():
         shutil.rmtree(stage)
