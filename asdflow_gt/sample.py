@@ -26,7 +26,6 @@ move it into place only when the whole run succeeded (:mod:`asdflow_gt.io.stagin
 from __future__ import annotations
 
 import io
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,7 +34,7 @@ import numpy as np
 from .errors import InputError
 from .io.exr import read_parts, write_channels, write_parts
 from .io.files import read_png, write_files
-from .io.jsonio import json_bytes
+from .io.jsonio import json_bytes, parse_json
 from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, SAMPLE_FORMAT, channel_dtype,
                      check_direction, level_channels)
 
@@ -212,10 +211,7 @@ def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str =
         for ext in (flow_ext, meta_ext):
             if ext not in members:
                 raise InputError("member is missing", name_of(ext))
-        try:
-            meta = json.loads(members[meta_ext])
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputError(f"not valid JSON ({exc})", name_of(meta_ext)) from None
+        meta = parse_json(members[meta_ext], name_of(meta_ext))
         if not isinstance(meta, dict):
             raise InputError(f"expected a JSON object, got {type(meta).__name__}", name_of(meta_ext))
         channels, _, parts = read_parts(name_of(flow_ext), stream=io.BytesIO(members[flow_ext]))

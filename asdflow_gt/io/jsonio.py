@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 import re
 from pathlib import Path
 
@@ -31,15 +32,61 @@ def write_json(path, obj, *, inline_number_lists: bool = False) -> Path:
     return write_file(path, json_bytes(obj, inline_number_lists=inline_number_lists))
 
 
-def read_json(path):
-    """The JSON value in ``path``; :class:`InputError` naming the file if it is missing or invalid."""
+#: the environment variable that raises the size ceiling of the text files we parse (MB)
+TEXT_LIMIT_ENV = "ASDFLOW_MAX_TEXT_MB"
+#: the default ceiling: a JSON or YAML file we read (capture.json, poses.json, meta.json, manifests,
+#: scene and split files) larger than this is refused before it is parsed
+TEXT_LIMIT_MB = 64
+
+
+def text_limit() -> int:
+    """The size ceiling of a parsed text file, in bytes (``$ASDFLOW_MAX_TEXT_MB``, default 64)."""
+    value = os.environ.get(TEXT_LIMIT_ENV)
+    try:
+        mb = float(value) if value else TEXT_LIMIT_MB
+    except ValueError:
+        raise InputError(f"${TEXT_LIMIT_ENV} must be a number of megabytes, got {value!r}") from None
+    return int(mb * 1e6)
+
+
+def check_text_size(size: int, where, kind: str = "JSON") -> None:
+    """A text of ``size`` bytes may be parsed: at most :func:`text_limit`; else one line naming it."""
+    limit = text_limit()
+    if size > limit:
+        raise InputError(f"{size / 1e6:.1f} MB of {kind}, more than the {limit / 1e6:g} MB a file we parse may "
+                         f"hold (${TEXT_LIMIT_ENV} raises it)", where)
+
+
+def read_text(path, kind: str = "JSON") -> str:
+    """A text file's content, its size checked first (:func:`check_text_size`); missing, not UTF-8:
+    :class:`InputError` naming it."""
     path = Path(path)
     if not path.is_file():
         raise InputError("file is missing", path)
+    check_text_size(path.stat().st_size, path, kind)
     try:
-        return json.loads(path.read_text())
+        return path.read_text()
+    except UnicodeDecodeError:
+        raise InputError(f"not valid {kind} (not UTF-8 text)", path) from None
+
+
+def parse_json(text, where):
+    """The JSON value of ``text`` (str or bytes, size checked first); invalid JSON, or nesting too
+    deep for the parser: :class:`InputError` naming ``where``."""
+    check_text_size(len(text), where)
+    try:
+        return json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid JSON ({exc})", path) from None
+        raise InputError(f"not valid JSON ({exc})", where) from None
+    except RecursionError:
+        raise InputError("not valid JSON here (nested too deeply)", where) from None
+
+
+def read_json(path):
+    """The JSON value in ``path``; :class:`InputError` naming the file if it is missing, too large
+    (:func:`check_text_size`), nested too deeply or invalid."""
+    path = Path(path)
+    return parse_json(read_text(path), path)
 
 
 def to_dict(record) -> dict:
@@ -70,4 +117,4 @@ def short_hash(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
 
 
-__all__ = ["json_bytes", "read_json", "short_hash", "to_dict", "write_json"]
+__all__ = ["TEXT_LIMIT_ENV", "TEXT_LIMIT_MB", "check_text_size", "parse_json", "read_text", "text_limit", "json_bytes", "read_json", "short_hash", "to_dict", "write_json"]

@@ -9,6 +9,7 @@ import yaml
 from ..errors import InputError
 from ..flow import FlowOptions
 from ..io import short_hash
+from ..io.jsonio import read_text
 from ..io.exr import COMPRESSION
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, LAYOUTS
 from ..schema import check_direction
@@ -131,10 +132,11 @@ _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _n
 def load_yaml(path: Path):
     """A YAML file's content; :class:`InputError` naming the file (one line) when it cannot be read
     as YAML, holds a key twice or is not UTF-8 text."""
+    text = read_text(path, "YAML")
     try:
-        return yaml.load(path.read_text(), Loader=_StrictLoader)
-    except UnicodeDecodeError:
-        raise InputError("not valid YAML (not UTF-8 text)", path) from None
+        return yaml.load(text, Loader=_StrictLoader)
+    except RecursionError:
+        raise InputError("not valid YAML here (nested too deeply)", path) from None
     except yaml.YAMLError as exc:
         where = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]

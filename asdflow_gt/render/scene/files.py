@@ -17,6 +17,7 @@ import yaml
 
 from ...errors import InputError
 from ...io import short_hash, to_dict, write_file
+from ...io.jsonio import read_text
 from .description import Scene
 from .mesh_files import read_mesh
 from .serde import from_dict
@@ -66,13 +67,15 @@ def load_scene(path) -> Scene:
     path = Path(path)
     if not path.is_file():
         raise InputError("scene file is missing", path)
+    kind = "JSON" if path.suffix.lower() == ".json" else "YAML"
+    text = read_text(path, kind)
     try:
-        text = path.read_text()
-        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError, UnicodeDecodeError) as exc:
-        kind = "JSON" if path.suffix.lower() == ".json" else "YAML"
+        data = json.loads(text) if kind == "JSON" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError(f"not valid {kind} ({first})", path) from None
+    except RecursionError:
+        raise InputError(f"not valid {kind} here (nested too deeply)", path) from None
     if not isinstance(data, dict):
         raise InputError(f"expected a mapping at the top level, got {type(data).__name__}", path)
     try:
