@@ -214,11 +214,16 @@ def test_meta_levels_not_matching_channels(base, tmp_path):
 
 
 def test_nothing_to_verify_or_pack_is_an_error(tmp_path, capsys, capture_dir):
+    """A folder that is not a data set is bad input (exit 2, one line on stderr); exit 1 is for a
+    data set that fails verification."""
     (tmp_path / "empty").mkdir()
-    assert main(["verify", str(tmp_path / "empty")]) == 1
-    assert "no samples" in capsys.readouterr().out
-    assert main(["verify", str(capture_dir)]) == 1                   # a capture is not samples
-    assert "a capture (capture.json), not samples; check it with `asdflow-gt check-capture`" in capsys.readouterr().out
+    assert main(["verify", str(tmp_path / "empty")]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and len(out.err.strip().splitlines()) == 1 and "no samples" in out.err
+    assert main(["verify", str(capture_dir)]) == 2                   # a capture is not samples
+    out = capsys.readouterr()
+    assert "a capture (capture.json), not samples; check it with `asdflow-gt check-capture`" in out.err
+    assert out.out == "" and len(out.err.strip().splitlines()) == 1
     assert main(["pack", str(tmp_path / "empty"), "--out", str(tmp_path / "data")]) == 2
     assert not (tmp_path / "data").exists()
 

@@ -432,10 +432,10 @@ def verify(data, *, progress=None) -> VerifyReport:
                                                       f"{len(done)} sequence(s) complete{' (' if done else ''}{', '.join(done[:4])}"
                                                       f"{', ...' if len(done) > 4 else ''}{')' if done else ''}",
                                            step=RESUME_SPLIT))
-        elif not keys and (data / "capture.json").is_file():
-            report.problems.append(Problem(str(data), "a capture (capture.json), not samples", step=MAKE_SAMPLES))
+        elif not keys and (data / "capture.json").is_file():    # not a data set at all: bad input
+            raise InputError("a capture (capture.json), not samples", data, step=MAKE_SAMPLES)
         elif not keys:
-            report.problems.append(Problem(str(data), "no samples ({sequence}/{camera}/{frame}.flow.exr) found"))
+            raise InputError("no samples ({sequence}/{camera}/{frame}.flow.exr) found: not a data set", data)
         report.seconds = time.perf_counter() - t0
         return report
 
