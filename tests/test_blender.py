@@ -15,24 +15,19 @@ import numpy as np
 import pytest
 
 from asdflow_gt.blender.capture import interior_mask
-from asdflow_gt.blender.runner import blender_python
 from asdflow_gt.capture import DirectoryCapture
 from asdflow_gt.cli import main
-from asdflow_gt.errors import InputError
 from asdflow_gt.geometry import invert_pose
 from asdflow_gt.io.exr import read_channels
 from asdflow_gt.sample import find_samples, read_sample
+
+from environments import require_blender
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]     # needs .venv-blender; Cycles renders
 
 ROOT = Path(__file__).resolve().parents[1]
 
-try:
-    BLENDER = blender_python()
-except InputError as exc:
-    if os.environ.get("CI"):
-        raise RuntimeError(f"CI needs Blender's environment: {exc}") from None
-    pytest.skip(f"Blender's environment is missing ({exc})", allow_module_level=True)
+BLENDER = require_blender(module=True)
 
 
 def build_many(paths: dict) -> dict:

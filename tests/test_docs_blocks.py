@@ -23,6 +23,8 @@ from pathlib import Path
 
 import pytest
 
+from environments import require_blender
+
 pytestmark = pytest.mark.slow          # renders towns or runs the docs: the slow part (docs/testing.md)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,15 +137,8 @@ def needs_blender(md: Path) -> bool:
 @pytest.mark.parametrize("md", [pytest.param(p, marks=pytest.mark.blender) if needs_blender(p) else p
                                 for p in doc_pages()[1:]], ids=lambda p: p.name)
 def test_the_blocks_of_each_docs_page_run(md, readme_run, tmp_path):
-    if needs_blender(md):                       # as tests/test_blender.py: skip without Blender, but not in CI
-        from asdflow_gt.blender.runner import blender_python
-        from asdflow_gt.errors import InputError
-        try:
-            blender_python()
-        except InputError as exc:
-            if os.environ.get("CI"):
-                pytest.fail(f"CI needs Blender's environment for {md.name}: {exc}")
-            pytest.skip(f"{md.name} runs Blender, whose environment is missing ({exc})")
+    if needs_blender(md):
+        require_blender()
     start, _ = readme_run
     report = run_page(md, page_folder(tmp_path / md.stem, start_from=start))
     assert not report["failed"], "\n\n".join(report["failed"])

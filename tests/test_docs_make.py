@@ -15,7 +15,6 @@ from __future__ import annotations
 import ast
 import json
 import math
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -23,10 +22,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from environments import require_blender, require_dir
 from test_docs_blocks import ROOT, environment, page_folder
 
-from asdflow_gt.blender.runner import blender_python
-from asdflow_gt.errors import InputError
 from asdflow_gt.sample import find_samples
 
 pytestmark = pytest.mark.slow
@@ -152,11 +150,7 @@ def test_make_bench_smallest_writes_every_stage(tmp_path):
 
 
 def test_make_realism_with_one_sequence_writes_the_table(tmp_path):
-    if not EXTERNAL.is_dir():
-        message = f"make realism needs the external KITTI data at {EXTERNAL} (../shared/external)"
-        if os.environ.get("CI"):
-            pytest.fail(f"CI needs it: {message}")
-        pytest.skip(message)
+    require_dir(EXTERNAL, "make realism (the external KITTI data, ../shared/external)")
     folder = clone(tmp_path)
     make(folder, "realism", "REALISM_SEQUENCES=1", "REALISM_FRAMES=2")
     out = folder / "out" / "realism"
@@ -179,12 +173,7 @@ def test_make_realism_with_one_sequence_writes_the_table(tmp_path):
 
 @pytest.mark.blender
 def test_make_blender_demo_at_a_tiny_size_writes_samples(tmp_path):
-    try:
-        blender_python()
-    except InputError as exc:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI needs Blender's environment: {exc}")
-        pytest.skip(f"Blender's environment is missing ({exc})")
+    require_blender()
     folder = clone(tmp_path)
     make(folder, "blender-demo", "BLENDER_DEMO_ARGS=--resolution 64x48 --samples 1 --frames 1:2")
     out = folder / "out" / "blender"

@@ -7,6 +7,7 @@ so an interrupted write leaves no half capture; an existing capture is replaced 
 """
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -30,36 +31,29 @@ def _as_depth(z: np.ndarray, x0: int, y0: int, K: np.ndarray, depth: str) -> np.
 FRAME_FILES = {"depth.exr", "background.exr", "instance.png", "semantic.png", "rgb.png"}
 
 
+#: the files and folders a capture writer makes, relative to the capture folder
+_OURS_FILE = re.compile(r"capture\.json|frames/[^/]+/poses\.json|frames/[^/]+/[^/]+/(%s|objects/\d+\.exr)"
+                        % "|".join(re.escape(n) for n in sorted(FRAME_FILES)))
+_OURS_DIR = re.compile(r"frames(/[^/]+(/[^/]+(/objects)?)?)?")
+
+
 def foreign_entries(root: Path, also_names=()) -> list[Path]:
     """The files and folders under ``root`` that no capture writer made (what replacing the
     folder would delete): anything but ``capture.json``, ``frames/{frame}/poses.json``,
     ``frames/{frame}/{camera}/`` with :data:`FRAME_FILES` and ``objects/{id}.exr``, and the
-    top-level names of ``also_names`` (files a writer adds, e.g. Blender's passes)."""
+    top-level files of ``also_names`` (a writer's extra files, e.g. Blender's passes). A symbolic
+    link is never ours."""
     out = []
-    for top in sorted(root.iterdir()):
-        if top.name in ("capture.json", *also_names) and not top.is_symlink():
-            continue
-        if top.name != "frames" or not top.is_dir() or top.is_symlink():
-            out.append(top)
-            continue
-        for frame in sorted(top.iterdir()):
-            if not frame.is_dir() or frame.is_symlink():
-                out.append(frame)
-                continue
-            for entry in sorted(frame.iterdir()):
-                if entry.name == "poses.json" and entry.is_file():
-                    continue
-                if not entry.is_dir() or entry.is_symlink():
-                    out.append(entry)
-                    continue
-                for f in sorted(entry.iterdir()):
-                    if f.name in FRAME_FILES and f.is_file() and not f.is_symlink():
-                        continue
-                    if f.name == "objects" and f.is_dir() and not f.is_symlink():
-                        out += [o for o in sorted(f.iterdir()) if not (o.suffix == ".exr" and o.stem.isdigit()
-                                                                       and o.is_file() and not o.is_symlink())]
-                        continue
-                    out.append(f)
+    for p in sorted(root.rglob("*")):
+        rel = p.relative_to(root).as_posix()
+        if p.is_symlink():
+            ours = False
+        elif p.is_dir():
+            ours = _OURS_DIR.fullmatch(rel) is not None
+        else:
+            ours = _OURS_FILE.fullmatch(rel) is not None or rel in also_names
+        if not ours and not any(q in out for q in p.parents):     # a foreign folder, not each file in it
+            out.append(p)
     return out
 
 
