@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import os
 import re
 import tarfile
 from pathlib import Path
@@ -20,6 +21,9 @@ from typing import Iterator
 
 from ..errors import InputError
 from ..io.files import AtomicFile
+from ..io.headers import pixel_limit
+from ..io.jsonio import text_limit
+from ..sample import SAMPLE_EXR
 
 _MEMBER_RE = re.compile(r"^((?:.*/|)[^./]+)\.([^/]+)$")   # webdataset's key / extension split
 #: a pax extended header (name longer than ustar's 99 characters) costs three more 512-byte blocks
@@ -42,6 +46,56 @@ def split_member(name: str) -> tuple[str, str]:
     return m.group(1), m.group(2)
 
 
+_KINDS = {tarfile.SYMTYPE: "a symbolic link", tarfile.LNKTYPE: "a hard link", tarfile.CHRTYPE: "a device",
+          tarfile.BLKTYPE: "a device", tarfile.FIFOTYPE: "a fifo", tarfile.DIRTYPE: "a folder",
+          tarfile.GNUTYPE_SPARSE: "a sparse file", tarfile.CONTTYPE: "a contiguous file"}
+#: uncompressed bytes per pixel a member of each kind may hold at most (a flow EXR: every sample
+#: channel, 4 bytes each; a PNG: 16-bit RGBA)
+_BYTES_PER_PIXEL = {"exr": 4 * len(SAMPLE_EXR.allowed), "png": 8}
+
+
+def member_limit(ext: str) -> int:
+    """The most bytes a member of extension ``ext`` may declare: a JSON member the text ceiling
+    (:func:`~asdflow_gt.io.jsonio.text_limit`), an image what the pixel ceiling
+    (:func:`~asdflow_gt.io.headers.pixel_limit`) allows stored uncompressed, plus 16 MB."""
+    kind = ext.rsplit(".", 1)[-1]
+    if kind == "json":
+        return text_limit()
+    return pixel_limit() * _BYTES_PER_PIXEL.get(kind, 8) + (16 << 20)
+
+
+def check_member(info: tarfile.TarInfo, path: Path, file_size: int | None) -> tuple[str, str]:
+    """``(key, extension)`` of a member that may be read: a plain relative name ``{key}.{ext}``
+    (no absolute path, no '..'), a regular file, a size within :func:`member_limit` and within
+    the tar file (``file_size``, when known). Otherwise an :class:`InputError` naming the tar,
+    raised from the member's header alone, before any of its bytes is read."""
+    name = info.name
+    parts = name.split("/")
+    if name.startswith("/") or "\\" in name or any(p in ("", ".", "..") for p in parts):
+        raise InputError(f"tar member {name!r} is not a plain relative name", path)
+    if info.type not in (tarfile.REGTYPE, tarfile.AREGTYPE):
+        raise InputError(f"tar member {name!r} is {_KINDS.get(info.type, f'of type {info.type!r}')}, "
+                         f"not a regular file", path)
+    try:
+        key, ext = split_member(name)
+    except ValueError as exc:
+        raise InputError(str(exc), path) from None
+    if info.size > member_limit(ext):
+        raise InputError(f"tar member {name!r} declares {info.size} bytes, more than a {ext} member may "
+                         f"hold ({member_limit(ext)})", path)
+    if file_size is not None and info.offset_data + info.size > file_size:
+        raise InputError(f"tar member {name!r} declares {info.size} bytes, past the end of the file "
+                         f"(truncated?)", path)
+    return key, ext
+
+
+def _file_size(path: Path, fileobj) -> int | None:
+    try:
+        return os.fstat(fileobj.fileno()).st_size if fileobj is not None else path.stat().st_size
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
 def _unreadable(path: Path, exc: BaseException) -> InputError:
     return InputError(f"cannot read tar ({exc.__class__.__name__}: {exc})", path)
 
@@ -52,15 +106,11 @@ def iter_tar_entries(path, fileobj=None) -> Iterator[tuple[str, dict[str, bytes]
     path = Path(path)
     seen: set = set()
     key, members = None, {}
+    size = _file_size(path, fileobj)
     try:
         with tarfile.open(path if fileobj is None else None, mode="r|", fileobj=fileobj) as tf:
             for info in tf:
-                if not info.isfile():
-                    raise InputError(f"tar member {info.name!r} is not a regular file", path)
-                try:
-                    k, ext = split_member(info.name)
-                except ValueError as exc:
-                    raise InputError(str(exc), path) from None
+                k, ext = check_member(info, path, size)
                 if k != key:
                     if key is not None:
                         yield key, members
@@ -87,13 +137,11 @@ def iter_tar_members(path) -> Iterator[tuple[str, str, int, int]]:
     """``(key, extension, offset, size)`` of every member of a tar, from its headers alone: the
     member's bytes are ``size`` bytes at ``offset`` of the file (for reads with ``seek``)."""
     path = Path(path)
+    size = _file_size(path, None)
     try:
         with tarfile.open(path, "r:") as tf:
             for info in tf:
-                try:
-                    key, ext = split_member(info.name)
-                except ValueError as exc:
-                    raise InputError(str(exc), path) from None
+                key, ext = check_member(info, path, size)
                 yield key, ext, info.offset_data, info.size
     except (tarfile.TarError, EOFError, OSError) as exc:
         raise _unreadable(path, exc) from None
@@ -172,5 +220,5 @@ class TarWriter:
         self._file.discard()
 
 
-__all__ = ["TarWriter", "check_key", "is_tar", "iter_tar_entries", "iter_tar_members", "iter_tar_names", "member_bytes",
+__all__ = ["TarWriter", "check_key", "check_member", "is_tar", "iter_tar_entries", "iter_tar_members", "iter_tar_names", "member_bytes", "member_limit",
            "split_member", "tar_size"]

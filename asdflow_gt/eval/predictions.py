@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, require_dir
-from ..io.exr import read_channels, write_channels
+from ..io.exr import Expect, read_header, read_parts, write_channels
 from ..io import atomic_path
 from ..schema import DIRECTION_INFIX, DIRECTIONS, NUM_LEVELS, check_direction
 from .afq import mask_value_problem
@@ -36,6 +36,8 @@ __all__ = ["FILE_END", "FILE_ENDS", "Prediction", "find_predictions", "predictio
 FILE_END = ".flow.exr"
 FILE_ENDS = {d: DIRECTION_INFIX[d] + FILE_END for d in DIRECTIONS}
 _LEVEL_CHANNEL = re.compile(r"^M(\d+)\.(u|v|mask)$")
+#: the most parts a prediction EXR may have: one per layer (full, M0 .. M7)
+MAX_PARTS = NUM_LEVELS + 1
 
 
 @dataclass(frozen=True)
@@ -120,14 +122,22 @@ def _key_of(path: Path) -> str:
     return name[: -len(FILE_ENDS["backward"])] if name.endswith(FILE_ENDS["backward"]) else name[: -len(FILE_END)]
 
 
-def read_prediction(path, key: str | None = None, *, masks_only: bool = False) -> Prediction:
+def read_prediction(path, key: str | None = None, *, masks_only: bool = False, shape=None) -> Prediction:
     """Read and check one prediction file; ``masks_only`` needs only the ``M{n}.mask`` channels.
+
+    ``shape`` (H, W): the ground truth's, checked against the file's header before its pixels
+    are decoded (None: the pixel ceiling applies); channels that are not flow or masks are not
+    decoded.
 
     ``key`` names the prediction (default: the file name without its ending). Every problem (a
     missing channel, a wrong dtype, non-finite values, a level beyond M7) is an InputError naming
     the file."""
     path = Path(path)
-    chans, _, _ = read_channels(path, full_frame=True)
+    parts = read_header(path, max_parts=MAX_PARTS)
+    names = {n for part in parts for n in part.channels if n in ("full.u", "full.v") or _LEVEL_CHANNEL.match(n)}
+    _levels(dict.fromkeys(names), path)          # a level beyond M7, from the header alone
+    expect = Expect(size=None if shape is None else (shape[1], shape[0]), read=frozenset(names), max_parts=MAX_PARTS)
+    chans, _, _ = read_parts(path, expect=expect)
     shape = next(iter(chans.values())).shape if chans else (0, 0)
     masks, flows = {}, {}
     for n in _levels(chans, path):

@@ -112,7 +112,7 @@ def evaluate_predictions(samples: Iterable[Sample], pred_root, *, protocol: str 
             missing.append(sample.key)
             counterparts.add(_counterpart_key(sample))
             continue
-        total = add_sums(total, sample_sums(sample, read_prediction(preds[sample.key], sample.key),
+        total = add_sums(total, sample_sums(sample, read_prediction(preds[sample.key], sample.key, shape=sample.shape),
                                             protocol=protocol))
     extra = sorted(set(preds) - seen)
     if n_gt == 0:

@@ -7,13 +7,14 @@ images whose headers hold no time or host.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import OpenEXR
 
 from ..errors import InputError
+from .headers import check_exr_header, read_exr_header
 from .native import native_output_captured
 
 COMPRESSION = {
@@ -149,17 +150,85 @@ def _checked(channels: dict) -> tuple[dict, tuple]:
 _COMPRESSION_NAME = {v: k for k, v in COMPRESSION.items()}
 
 
-def _open(path: Path, stream):
+_DTYPES = {"uint": np.dtype(np.uint32), "half": np.dtype(np.float16), "float": np.dtype(np.float32)}
+#: channels that are not read may be decoded with the rest (and dropped) up to this many bytes;
+#: beyond it a single-part file is read channel by channel, a multi-part one refused
+_UNREAD_DECODE_LIMIT = 16 << 20
+
+
+@dataclass(frozen=True)
+class Expect:
+    """What a caller expects of an EXR, checked against its header before any pixel is decoded.
+
+    ``size`` (width, height): the display window (None: the pixel ceiling of
+    :mod:`~asdflow_gt.io.headers` applies); ``read``: the channels to decode (None: all), the
+    others are skipped; ``allowed``: the only channel names the file may hold (None: any);
+    ``types`` ``{name: 'uint'|'half'|'float' or a tuple of them}``: the pixel type a channel must
+    have where present; ``max_parts``: the most parts the format uses."""
+    size: tuple | None = None
+    read: frozenset | None = None
+    allowed: frozenset | None = None
+    types: dict | None = None
+    max_parts: int = 1
+    required: tuple = ()
+
+
+def _header(path: Path, stream, expect: Expect) -> list:
+    parts = read_header(path, stream=stream, max_parts=expect.max_parts)
+    if expect.allowed is not None:
+        for part in parts:
+            other = sorted(n for n in part.channels if n not in expect.allowed)
+            if other:
+                raise InputError(f"channel(s) {other[:3]}{' ...' if len(other) > 3 else ''} are not part of "
+                                 f"this file's format", path)
+    have = {n for part in parts for n in part.channels}
+    missing = [n for n in expect.required if n not in have]
+    if missing:
+        has = sorted(have)
+        raise InputError(f"missing channel(s) {missing}; has {has[:8]}{' ...' if len(has) > 8 else ''}", path)
+    check_exr_header(parts, path, size=expect.size, channels=expect.types, read=expect.read)
+    return parts
+
+
+def _read_selected(path: Path, stream, part, names) -> dict:
+    """The channels ``names`` of a single-part file, decoded alone (the others are skipped)."""
+    names = [n for n in sorted(part.channels) if n in names]
+    w, h = part.data_size
+    f = OpenEXR.InputFile(str(path) if stream is None else stream)
+    try:
+        data = f.channels(names) if names else []
+    finally:
+        f.close()
+    return {n: np.frombuffer(b, _DTYPES[part.channels[n]]).reshape(h, w) for n, b in zip(names, data)}
+
+
+def _open(path: Path, stream, expect: Expect = Expect()):
+    headers = _header(path, stream, expect)
+    read = expect.read
+    unread = 0 if read is None else sum(
+        p.data_size[0] * p.data_size[1] * sum(4 for n in p.channels if n not in read) for p in headers)
     _use_threads()
     with native_output_captured() as native:
         try:
+            if unread > _UNREAD_DECODE_LIMIT:
+                if len(headers) > 1:
+                    raise InputError(f"{unread >> 20} MB of channels beyond the ones read in a multi-part "
+                                     f"EXR", path)
+                part = headers[0]
+                (x0, y0, x1, y1), (_, _, w1, h1) = part.data_window, part.display_window
+                header = {"dataWindow": ((x0, y0), (x1, y1)), "displayWindow": ((0, 0), (w1, h1)),
+                          "compression": OpenEXR.Compression(part.compression)}
+                return [(None, header, _read_selected(path, stream, part, read))]
             f = OpenEXR.File(str(path) if stream is None else stream, separate_channels=True)
             parts = [(p.name() if len(f.parts) > 1 else None, p.header,
-                      {n: np.asarray(c.pixels) for n, c in p.channels.items()}) for p in f.parts]
+                      {n: np.asarray(c.pixels) for n, c in p.channels.items() if read is None or n in read})
+                     for p in f.parts]
             if parts:
                 return parts
             # a file cut after its magic number: OpenEXR gives no parts at all rather than an error
             error, library = None, _first_line(native(), path)
+        except InputError:
+            raise
         except Exception as exc:  # OpenEXR raises plain Exceptions for truncated/corrupt files
             error = exc
             library = _first_line(native(), path)
@@ -180,8 +249,27 @@ def _window(header, path) -> tuple[tuple, tuple]:
     return (int(dx0), int(dy0), int(dx1), int(dy1)), size
 
 
-def read_parts(path, *, stream=None) -> tuple[dict, tuple[int, int], list[PartInfo]]:
+def read_header(path, *, stream=None, max_parts: int = 64) -> list:
+    """The part headers (:class:`~asdflow_gt.io.headers.ExrPart`) of an EXR, read without
+    decoding a pixel; :class:`InputError` naming the file as for the readers."""
+    path = Path(path)
+    if stream is None and not path.is_file():
+        raise InputError("file is missing", path)
+    if stream is None:
+        with open(path, "rb") as f:
+            return read_exr_header(f.read, path, max_parts=max_parts)
+    start = stream.tell()
+    try:
+        return read_exr_header(stream.read, path, max_parts=max_parts)
+    finally:
+        stream.seek(start)
+
+
+def read_parts(path, *, stream=None, expect: Expect | None = None) -> tuple[dict, tuple[int, int], list[PartInfo]]:
     """Read every part of an EXR (single- or multi-part) into full-frame arrays.
+
+    ``expect`` (:class:`Expect`) is checked against the headers before any pixel is decoded;
+    by default any number of parts (up to 64) of any size up to the pixel ceiling.
 
     Returns ``(channels, (width, height), parts)``: each channel placed at its part's data window
     in a zero-filled display-window array (no copy where the window is the whole image), and what
@@ -191,7 +279,7 @@ def read_parts(path, *, stream=None) -> tuple[dict, tuple[int, int], list[PartIn
     if stream is None and not path.is_file():
         raise InputError("file is missing", path)
     out, size, infos = {}, None, []
-    for name, header, chans in _open(path, stream):
+    for name, header, chans in _open(path, stream, Expect(max_parts=64) if expect is None else expect):
         window, part_size = _window(header, path)
         if size is not None and part_size != size:
             raise InputError(f"part {name}: display window {part_size} differs from {size}", path)
@@ -212,11 +300,16 @@ def read_parts(path, *, stream=None) -> tuple[dict, tuple[int, int], list[PartIn
     return out, size, infos
 
 
-def read_channels(path, names=None, full_frame: bool = False, *, stream=None):
+def read_channels(path, names=None, full_frame: bool = False, *, stream=None, optional=(),
+                  expect: Expect | None = None):
     """Read a single-part EXR; returns ``(channels, (x0, y0), (width, height))``.
 
     With ``stream`` (a binary file object, e.g. a tar member) the image is read from it and
     ``path`` only names it in error messages.
+
+    ``names``: the channels to read, each required (None: every channel); ``optional``: channels
+    read where the file has them. Other channels are not decoded. ``expect`` (:class:`Expect`,
+    its ``read`` set from ``names``) is checked against the header first.
 
     ``channels`` holds the data window only, unless ``full_frame`` is true, in which case each
     channel is placed into a zero-filled display-window array and the offset is (0, 0) (a
@@ -224,13 +317,16 @@ def read_channels(path, names=None, full_frame: bool = False, *, stream=None):
     Raises :class:`InputError` naming the file for a missing, truncated or unreadable file.
     """
     path = Path(path)
+    expect = Expect(max_parts=64 if full_frame else 1) if expect is None else expect
+    if names is not None:
+        expect = replace(expect, read=frozenset(names) | frozenset(optional), required=tuple(names))
     if full_frame:
-        chans, size, _ = read_parts(path, stream=stream)
+        chans, size, _ = read_parts(path, stream=stream, expect=expect)
         x0 = y0 = 0
     else:
         if stream is None and not path.is_file():
             raise InputError("file is missing", path)
-        parts = _open(path, stream)
+        parts = _open(path, stream, replace(expect, max_parts=max(expect.max_parts, 2)))
         if len(parts) != 1:
             raise InputError(f"expected a single-part EXR, got {len(parts)} parts", path)
         _, header, chans = parts[0]
@@ -238,9 +334,10 @@ def read_channels(path, names=None, full_frame: bool = False, *, stream=None):
     if names is not None:
         missing = [n for n in names if n not in chans]
         if missing:
-            raise InputError(f"missing channel(s) {missing}; has {sorted(chans)}", path)
-        chans = {n: chans[n] for n in names}
+            has = sorted(chans)
+            raise InputError(f"missing channel(s) {missing}; has {has[:8]}{' ...' if len(has) > 8 else ''}", path)
+        chans = {n: chans[n] for n in (*names, *optional) if n in chans}
     return chans, (x0, y0), size
 
 
-__all__ = ["COMPRESSION", "PartInfo", "read_channels", "read_parts", "write_channels", "write_parts"]
+__all__ = ["COMPRESSION", "Expect", "PartInfo", "read_channels", "read_header", "read_parts", "write_channels", "write_parts"]
