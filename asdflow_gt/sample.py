@@ -35,8 +35,63 @@ from .errors import InputError
 from .io.exr import read_parts, write_channels, write_parts
 from .io.files import read_png, write_files
 from .io.jsonio import json_bytes, parse_json
-from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, SAMPLE_FORMAT, channel_dtype,
+from .io.schemas import Absent, Any, Bool, Field, Fields, Int, List, Matrix, Nullable, Number, Str, validate
+from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, NUM_LEVELS, SAMPLE_FORMAT, channel_dtype,
                      check_direction, level_channels)
+
+_EDGES = List(Fields({"occluder": Field(Int(1), doc="instance id of the object in front"),
+                      "occluded": Field(Int(1), doc="instance id of the object behind"),
+                      "pixels": Field(Int(0), doc="overlap pixels")}))
+_OBJECT_LEVEL = Int(1, NUM_LEVELS - 1)
+#: a sample's ``meta.json`` (see docs/sample-format.md): what every reader checks right after
+#: parsing it; other keys are allowed (``implied_edges`` of older samples among them)
+META_JSON = Fields({
+    "format": Field(Str(choices=(SAMPLE_FORMAT,)), SAMPLE_FORMAT, doc="the format"),
+    "sequence": Field(Str(nonempty=True), doc="the sample's sequence"),
+    "camera": Field(Str(nonempty=True), doc="its camera"),
+    "frame": Field(Str(nonempty=True), doc="frame t (the pixels)"),
+    "frame_target": Field(Str(nonempty=True), doc="the frame the pixels move to"),
+    "direction": Field(Str(choices=DIRECTIONS), Absent("the stored one"), doc="forward (t -> t+1) or backward"),
+    "image_size": Field(List(Int(1), length=2, about="[W, H], two positive integers"), Absent("the channels'"),
+                        doc="the channels' width and height"),
+    "intrinsics": Field(Fields({"K": Field(Matrix(3, 3), doc="frame t's camera matrix"),
+                                "K_target": Field(Matrix(3, 3), doc="the target frame's")}), {}, doc="the cameras"),
+    "world_from_camera": Field(Fields({"t": Field(Matrix(4, 4), doc="camera pose at frame t"),
+                                       "t_target": Field(Matrix(4, 4), doc="at the target frame")}), {},
+                               doc="the camera poses"),
+    "levels": Field(List(Int(0, NUM_LEVELS - 1), min_len=1, about=f"a non-empty list of integers in 0..{NUM_LEVELS - 1}"), doc="the levels present, 0 first, increasing"),
+    "objects": Field(List(Fields({
+        "instance_id": Field(Int(1), doc="the object's instance id"),
+        "class_id": Field(Int(0), doc="its class id"),
+        "class_name": Field(Str(), "", doc="the capture's name of the class"),
+        "level": Field(Nullable(_OBJECT_LEVEL), doc="its level (null if not stratified)"),
+        "amodal_pixels": Field(Int(0), doc="pixels of its amodal mask"),
+        "visible_pixels": Field(Int(0), doc="pixels of its visible part"),
+        "occluded_pixels": Field(Int(0), doc="amodal - visible"),
+        "valid_pixels": Field(Int(0), Absent("not checked"), doc="pixels with defined flow"),
+        "has_pose_t1": Field(Bool(), Absent("not recorded"), doc="whether it has a pose at the target frame"),
+        "bbox": Field(List(Int(0), length=4, about="[x0, y0, x1, y1), four non-negative integers"),
+                      doc="its amodal box, exclusive ends"),
+        "excluded": Field(Str(), Absent("not excluded"), doc="why it takes no part in the levels"),
+        "dropped_level": Field(Int(1), Absent("not dropped"), doc="the level it would have had, beyond the last"),
+        "motion": Field(Str(choices=("per-pixel",)), Absent("rigid"), doc="`per-pixel` for a non-rigid object"),
+    })), doc="every object with depth in this camera frame"),
+    "occlusion_edges": Field(_EDGES, [], doc="the occlusion graph's edges"),
+    "broken_cycle_edges": Field(_EDGES, [], doc="the edges the greedy cycle rule left out"),
+    "dropped_objects": Field(List(Fields({"instance_id": Field(Int(1), doc="the dropped object"),
+                                          "level": Field(Int(1), doc="the level it would have had")})), [],
+                             doc="objects beyond the last level"),
+    "noc_tolerance": Field(Fields({"relative": Field(Number(lo=0), doc="relative depth tolerance of `full.noc`"),
+                                   "absolute_m": Field(Number(lo=0), doc="absolute, in metres")}), {},
+                           doc="the tolerance of `full.noc`"),
+    "generator": Field(Fields({
+        "name": Field(Str(), "", doc="the program"), "version": Field(Str(), "", doc="its version"),
+        "seed": Field(Any(), None, doc="the capture's seed"),
+        "config_hash": Field(Nullable(Str()), None, doc="hash of the options and the capture's config"),
+        "options": Field(Fields({"levels": Field(Int(2, NUM_LEVELS), NUM_LEVELS, doc="levels kept (`--levels`)")}),
+                         {}, doc="the flow options"),
+    }), {}, doc="what made the sample"),
+})
 
 #: member extensions of a key, in the order they are written
 EXTENSIONS = ("flow.exr", "meta.json", "rgb.png", "rgb1.png", "backward.flow.exr", "backward.meta.json")
@@ -214,6 +269,7 @@ def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str =
         meta = parse_json(members[meta_ext], name_of(meta_ext))
         if not isinstance(meta, dict):
             raise InputError(f"expected a JSON object, got {type(meta).__name__}", name_of(meta_ext))
+        validate(meta, META_JSON, name_of(meta_ext))
         channels, _, parts = read_parts(name_of(flow_ext), stream=io.BytesIO(members[flow_ext]))
         rgb = rgb1 = None
         if direction == "forward":
@@ -348,5 +404,5 @@ def find_samples(root, direction: str = "forward") -> list[Path]:
     return sorted(found)
 
 
-__all__ = ["DEFAULT_COMPRESSION", "DEFAULT_LAYOUT", "EXTENSIONS", "FIRST_PART", "LAYOUTS", "Sample", "exr_parts", "level_box", "decode_entry", "encode_sample", "find_samples", "identity_problems",
+__all__ = ["DEFAULT_COMPRESSION", "DEFAULT_LAYOUT", "EXTENSIONS", "FIRST_PART", "LAYOUTS", "META_JSON", "Sample", "exr_parts", "level_box", "decode_entry", "encode_sample", "find_samples", "identity_problems",
            "member_extensions", "member_path", "read_sample", "sample_paths", "write_sample"]

@@ -112,12 +112,14 @@ CASES = {
 
 #: what the line must say, where Python's own wording would not do
 NEEDLES = {
-    "camera-width-fraction": "cameras.front: width must be an integer, got 48.5",
-    "camera-width-text": "width must be an integer, got '48'",
-    "camera-width-bool": "width must be an integer, got True",
-    "class-id-text": "key 'classes': class id 'car'",
-    "class-name-number": "the name of class 26 must be a non-empty string",
-    "object-class-id-text": "objects.10: class_id must be an integer, got 'car'",
+    "camera-width-fraction": "key 'cameras.front.width': expected a positive integer, got 48.5",
+    "camera-width-text": "key 'cameras.front.width': expected a positive integer, got '48'",
+    "camera-width-bool": "key 'cameras.front.width': expected a positive integer, got True",
+    "class-id-text": "key 'classes.car': expected a decimal string (digits only) as the key",
+    "class-name-number": "key 'classes.26': expected a non-empty string, got 7",
+    "object-class-id-text": "key 'objects.10.class_id': expected a non-negative integer, got 'car'",
+    "frames-a-number": "key 'frames': expected a list, each a decimal string (digits only), got 5",
+    "frame-rate-text": "key 'frame_rate_hz': expected a positive finite number, got 'fast'",
 }
 
 

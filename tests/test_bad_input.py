@@ -203,7 +203,7 @@ def test_frames_must_be_decimal_strings(tmp_path, cap, capsys):
     raw = json.loads(p.read_text())
     raw["frames"] = ["000000", "frame1", "000002"]
     p.write_text(json.dumps(raw))
-    expect_error(capsys, run(cap, tmp_path / "out"), str(p), "key 'frames'", "frame1")
+    expect_error(capsys, run(cap, tmp_path / "out"), str(p), "key 'frames[1]'", "frame1")
 
 
 @pytest.mark.parametrize("args", [["verify", "{x}"], ["stats", "{x}", "--out", "{o}"], ["show", "{x}", "--out", "{o}.png"],

@@ -18,6 +18,36 @@ from ..io.jsonio import read_json
 from ..io.files import read_png
 from .records import CAPTURE_FORMAT, MOTION_CHANNELS, CameraFrame, CaptureInfo, FramePoses, Intrinsics, ObjectDepth, ObjectPose, as_id
 from .rules import check_camera_frame, check_depth
+from ..io.schemas import Field, Fields, Int, List, MapOf, Matrix, Number, Str, validate
+
+#: a frame's name, an id: decimal digits
+_DIGITS = Str(pattern=r"[0-9]+", meaning="a decimal string (digits only)")
+_ID = Str(pattern=r"[0-9]*[1-9][0-9]*", meaning="a positive decimal id")
+#: ``capture.json`` (see docs/capture-format.md); other keys are kept (``CaptureInfo.extra``)
+CAPTURE_JSON = Fields({
+    "format": Field(Str(choices=(CAPTURE_FORMAT,)), doc="the format"),
+    "sequence": Field(Str(nonempty=True), doc="the sequence name; samples are stored under `{sequence}/{camera}/`"),
+    "cameras": Field(MapOf(Fields({
+        "width": Field(Int(1, integral_float=True), doc="image width in pixels (`96.0` reads as 96)"),
+        "height": Field(Int(1, integral_float=True), doc="image height in pixels"),
+        "K": Field(Matrix(3, 3), doc="`[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`, fx, fy > 0 (skew allowed)"),
+    }), placeholder="{camera}", min_len=1), doc="the cameras by name"),
+    "frames": Field(List(_DIGITS), doc="distinct zero-padded decimal strings, in time order"),
+    "depth": Field(Str(choices=("z", "range")), "z", doc="`z`: planar depth; `range`: distance along the ray"),
+    "units": Field(Str(choices=("m",)), "m", doc="the unit of depth and poses"),
+    "frame_rate_hz": Field(Number(positive=True), 10.0, doc="recorded, not used by the flow"),
+    "classes": Field(MapOf(Str(nonempty=True), name=_DIGITS, placeholder="{class_id}"), {},
+                     doc="class id (a decimal string) -> name"),
+})
+#: ``frames/{frame}/poses.json``
+POSES_JSON = Fields({
+    "world_from_camera": Field(MapOf(Matrix(4, 4), placeholder="{camera}"),
+                               doc="each camera's 4 x 4 pose (rigid, last row `[0, 0, 0, 1]`)"),
+    "objects": Field(MapOf(Fields({
+        "world_from_object": Field(Matrix(4, 4), doc="the object's 4 x 4 pose (rigid)"),
+        "class_id": Field(Int(0, integral_float=True), doc="its class (a JSON integer)"),
+    }), name=_ID, placeholder="{id}"), {}, doc="every traffic participant in the world at that frame, by id"),
+})
 
 def _read_png(path: Path, shape, kinds=("uint8", "uint16"), channels=None) -> np.ndarray:
     img = read_png(path, flags="unchanged")
@@ -71,6 +101,7 @@ class DirectoryCapture:
         raw = read_json(path)
         if not isinstance(raw, dict):
             raise InputError(f"expected a JSON object, got {type(raw).__name__}", path)
+        validate(raw, CAPTURE_JSON, path)
         if raw.get("format") != CAPTURE_FORMAT:
             raise InputError(f"key 'format': expected {CAPTURE_FORMAT!r}, got {raw.get('format')!r}", path)
         for key in ("sequence", "cameras", "frames"):
@@ -100,6 +131,7 @@ class DirectoryCapture:
         raw = read_json(path)
         if not isinstance(raw, dict):
             raise InputError(f"expected a JSON object, got {type(raw).__name__}", path)
+        validate(raw, POSES_JSON, path)
         if "world_from_camera" not in raw:
             raise InputError("key 'world_from_camera' is missing", path)
         try:
@@ -193,4 +225,4 @@ class DirectoryCapture:
         return cf
 
 
-__all__ = ["DirectoryCapture"]
+__all__ = ["CAPTURE_JSON", "DirectoryCapture", "POSES_JSON"]

@@ -15,6 +15,7 @@ from typing import Iterable
 
 from ..errors import VERIFY, InputError
 from ..io.jsonio import read_json
+from ..io.schemas import Any, Field, Fields, Int, List, Str, validate
 from ..schema import SAMPLE_FORMAT
 
 FORMAT = "asdflow-shards/1"
@@ -24,6 +25,36 @@ SHARD_RE = re.compile(r"^shard-\d{6}\.tar$")
 #: a shard's name in a manifest: ``shard-NNNNNN.tar``, optionally in sub-folders of the data set
 #: (split data sets keep each sequence's shards in ``sequences/{name}/``)
 SHARD_PATH_RE = re.compile(r"^(?:[A-Za-z0-9_][A-Za-z0-9_.-]*/)*shard-\d{6}\.tar$")
+
+_COUNT = Int(0)
+#: ``manifest.json`` of a data set (see docs/data-sets.md); other keys are allowed
+MANIFEST_JSON = Fields({
+    "format": Field(Str(choices=(FORMAT,)), doc="the format"),
+    "sample_format": Field(Str(choices=(SAMPLE_FORMAT,)), SAMPLE_FORMAT, doc="the samples' format"),
+    "shard_size": Field(Int(1), None, doc="the shard size limit in bytes"),
+    "config": Field(Any(), None, doc="what made the data"),
+    "seed": Field(Any(), None, doc="the samples' common generator seed"),
+    "generators": Field(List(Fields({})), [], doc="every distinct `meta.json` generator block"),
+    "counts": Field(Fields({**{k: Field(_COUNT, doc=f"number of {k}") for k in
+                               ("shards", "keys", "forward", "backward", "bytes")},
+                            "sequences": Field(_COUNT, None, doc="number of sequences (a split)")}),
+                    doc="the totals (`verify` checks them against the shards)"),
+    "shards": Field(List(Fields({
+        "name": Field(Str(pattern=SHARD_PATH_RE.pattern[1:-1], meaning="a shard path `[folder/]shard-NNNNNN.tar`"),
+                      doc="the shard's path in the data set"),
+        "sha256": Field(Str(pattern="[0-9a-f]{64}", meaning="64 lower-case hex digits"), None,
+                        doc="its sha256 (verify hashes the shard)"),
+        "bytes": Field(_COUNT, None, doc="its size (every reader compares it)"),
+        "keys": Field(List(Str(nonempty=True)), doc="the keys it holds, in order"),
+        "count": Field(_COUNT, None, doc="number of keys"),
+        "forward": Field(_COUNT, None, doc="keys with a forward sample"),
+        "backward": Field(_COUNT, None, doc="keys with a backward sample"),
+    })), doc="every shard, in order"),
+    "sequences": Field(List(Fields({"name": Field(Str(nonempty=True), doc="the sequence's folder"),
+                                    "index": Field(Int(0), None, doc="its index in the split"),
+                                    "seed": Field(Any(), None, doc="its seed")})), None,
+                       doc="a split's sequences"),
+})
 
 
 class Generators:
@@ -74,8 +105,10 @@ def read_manifest(data) -> dict:
     """The manifest of the data set ``data``; :class:`InputError` naming it when it is not one."""
     path = Path(data) / MANIFEST
     m = read_json(path)
-    if not isinstance(m, dict) or m.get("format") != FORMAT or not isinstance(m.get("shards"), list):
-        raise InputError(f"not an {FORMAT} manifest (format {m.get('format') if isinstance(m, dict) else None!r})", path)
+    if not isinstance(m, dict) or m.get("format") != FORMAT:
+        raise InputError(f"not an {FORMAT} manifest (key 'format': {m.get('format') if isinstance(m, dict) else None!r})",
+                         path)
+    validate(m, MANIFEST_JSON, path)
     for s in m["shards"]:
         if not isinstance(s, dict) or not SHARD_PATH_RE.match(str(s.get("name", ""))):
             raise InputError(f"bad shard entry {s!r}", path)
@@ -138,6 +171,6 @@ def check_shard_keys(path: Path, entry: dict | None, keys: list) -> None:
                      f"{f' (missing {missing[0]!r} ...)' if missing else ''}", path, step=VERIFY)
 
 
-__all__ = ["FORMAT", "MANIFEST", "SHARD_NAME", "SHARD_PATH_RE", "SHARD_RE", "Generators", "build_manifest",
+__all__ = ["FORMAT", "MANIFEST", "MANIFEST_JSON", "SHARD_NAME", "SHARD_PATH_RE", "SHARD_RE", "Generators", "build_manifest",
            "check_shard_keys", "check_shard_size", "enclosing_entry", "file_sha256", "is_dataset", "read_manifest",
            "shard_matches"]

@@ -172,14 +172,37 @@ def check_scene(cfg: SplitConfig) -> None:
         raise ValueError(f"key '{'cameras' if 'camera' in msg and 'unknown camera' in msg else 'scene'}': {msg}") from None
 
 
+#: the repository's split files (a checkout's ``pipelines/splits/*.yaml``)
+SPLITS_DIR = Path(__file__).resolve().parents[2] / "pipelines" / "splits"
+
+
+def _where_splits_live(path: Path) -> str:
+    """Where split files live, for a split name that is not a file: the repository's
+    ``pipelines/splits/`` folder and the splits it holds (the one of that name first)."""
+    folder = SPLITS_DIR
+    try:
+        shown = folder.relative_to(Path.cwd())
+    except ValueError:
+        shown = folder
+    names = sorted(p.stem for p in folder.glob("*.yaml")) if folder.is_dir() else []
+    if not names:
+        return "a split is a YAML file (the repository's pipelines/splits/ folder holds the project's splits)"
+    if path.stem in names and path.resolve() != (folder / f"{path.stem}.yaml"):
+        return f"did you mean {shown / (path.stem + '.yaml')}? (split files live in {shown}/: {', '.join(names)})"
+    return f"give a split's YAML file: the project's live in {shown}/ ({', '.join(names)})"
+
+
 def load_split(path) -> SplitConfig:
     """Read a split YAML file; errors name the file and the key."""
     path = Path(path)
     if not path.is_file():
-        raise InputError("split file is missing", path)
+        raise InputError(f"split file is missing; {_where_splits_live(path)}", path)
     raw = load_yaml(path)
+    if raw is None:
+        raise InputError("the split file is empty (expected a mapping of split settings: name, seed, sequences, ...)",
+                         path)
     if not isinstance(raw, dict):
-        raise InputError("expected a mapping of split settings", path)
+        raise InputError(f"expected a mapping of split settings, got {type(raw).__name__}", path)
     if raw.get("format", SPLIT_FORMAT) != SPLIT_FORMAT:
         raise InputError(f"key 'format': expected {SPLIT_FORMAT!r}, got {raw.get('format')!r}", path)
     raw.pop("format", None)

@@ -76,6 +76,9 @@ def load_scene(path) -> Scene:
         raise InputError(f"not valid {kind} ({first})", path) from None
     except RecursionError:
         raise InputError(f"not valid {kind} here (nested too deeply)", path) from None
+    if data is None:
+        raise InputError("the scene file is empty (expected a mapping of scene settings: name, rig, "
+                         "objects, ...)", path)
     if not isinstance(data, dict):
         raise InputError(f"expected a mapping at the top level, got {type(data).__name__}", path)
     try:
