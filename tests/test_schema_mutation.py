@@ -17,12 +17,15 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
+import OpenEXR
 import pytest
 
 from asdflow_gt.capture.reader import CAPTURE_JSON, POSES_JSON
 from asdflow_gt.cli import main
 from asdflow_gt.dataset.export import FORMATS
 from asdflow_gt.dataset.manifest import MANIFEST_JSON
+from asdflow_gt.eval.predictions import PREDICTION_CHANNELS
 from asdflow_gt.io.schemas import (Any, Bool, Fields, Int, List, MapOf, Matrix, Nullable, Number, Str,
                                    markdown_table)
 from asdflow_gt.sample import META_JSON
@@ -195,7 +198,9 @@ def world(tmp_path_factory):
     """A tiny capture, its samples, a data set of them and a copy to mutate of each."""
     from asdflow_gt.analytic import default_capture
     from asdflow_gt.capture import write_capture
+    from asdflow_gt.dataset import iter_samples
     from asdflow_gt.dataset.shards import pack
+    from asdflow_gt.eval.predictions import write_prediction
     from asdflow_gt.pipeline import run_capture
     root = tmp_path_factory.mktemp("mutation")
     capture = default_capture(32, 24, 2)
@@ -207,7 +212,11 @@ def world(tmp_path_factory):
     data = root / "data"
     pack(good, data)
     key = sorted(str(p.relative_to(good))[: -len(".meta.json")] for p in good.rglob("*.meta.json"))[0]
-    return {"root": root, "capture": cap, "good": good, "samples": samples, "data": data, "key": key}
+    pred = root / "pred"
+    for s in iter_samples(good):
+        write_prediction(pred, s.key, full=s.flow("full"), flows={n: s.flow(n) for n in s.levels},
+                         masks={n: s.layer(n)["mask"].astype(np.float32) for n in s.levels[1:]})
+    return {"root": root, "capture": cap, "good": good, "samples": samples, "data": data, "key": key, "pred": pred}
 
 
 def data_commands(w, data, out, key_arg):
@@ -306,7 +315,7 @@ def test_mutation_is_one_line_naming_the_key(world, mutated, capsys, name, kind,
     text, bad, path, commands, real_key = mutated(name, key, kind)
     out = world["root"] / "out"
     if kind == "absent":       # every command with every optional key left out: the test below
-        commands = [c for c in commands if c[0] in ("verify", "show", "check-capture", "from-capture")]
+        commands = [c for c in commands if c[0] in ("show", "check-capture")]
     path.write_text(bad)
     try:
         for argv in commands:
@@ -340,7 +349,8 @@ def test_every_optional_key_left_out_at_once_still_works(world, capsys, name):
 
 # ----------------------------------------------------------------------------- the docs
 DOC_TABLES = {"capture.json": ("docs/capture-format.md", CAPTURE_JSON), "poses.json": ("docs/capture-format.md", POSES_JSON),
-              "meta.json": ("docs/sample-format.md", META_JSON), "manifest.json": ("docs/data-sets.md", MANIFEST_JSON)}
+              "meta.json": ("docs/sample-format.md", META_JSON), "manifest.json": ("docs/data-sets.md", MANIFEST_JSON),
+              "prediction channels": ("docs/evaluation.md", PREDICTION_CHANNELS)}
 
 
 @pytest.mark.parametrize("name", sorted(DOC_TABLES))
@@ -351,3 +361,64 @@ def test_docs_list_every_key_the_schema_knows(name):
     assert begin in text and end in text, f"{doc} has no table of the keys of {name}"
     table = text.split(begin, 1)[1].split(end, 1)[0]
     assert table == markdown_table(schema), f"{doc}: the table of {name} must be\n{markdown_table(schema)}"
+
+
+# ----------------------------------------------------------------------------- predictions (EXR channels)
+#: a pixel type outside a channel's choices: flow that is not float32, a mask neither float32 nor uint32
+OTHER_TYPE = {("float32",): np.uint32, ("float32", "uint32"): np.float16}
+
+
+def _channel_cases():
+    out = []
+    for name, f in PREDICTION_CHANNELS.fields.items():
+        if isinstance(f.spec, Str):
+            out.append(("wrong type", name))
+        if f.required:
+            out.append(("missing", name))
+    return out
+
+
+def write_exr(path, chans):
+    OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                 {k: np.ascontiguousarray(v) for k, v in chans.items()}).write(str(path))
+
+
+@pytest.mark.parametrize("kind,channel", _channel_cases(), ids=lambda x: str(x))
+def test_prediction_channel_mutation(world, capsys, kind, channel):
+    from asdflow_gt.io.exr import read_channels
+    path = world["pred"] / f"{world['key']}.flow.exr"
+    data = path.read_bytes()
+    chans = dict(read_channels(path, full_frame=True)[0])
+    spec = PREDICTION_CHANNELS.fields[channel].spec
+    if kind == "wrong type":
+        like = chans.get(channel, chans["full.u"])
+        chans[channel] = like.astype(OTHER_TYPE[spec.choices])
+    else:
+        del chans[channel]
+    write_exr(path, chans)
+    argv = ["evaluate", "--gt", str(world["good"]), "--pred", str(world["pred"])]
+    try:
+        rc, out, err = run(argv, capsys)
+        expect_refused(argv, rc, out, err, channel)
+    finally:
+        path.write_bytes(data)
+
+
+def test_prediction_levels_left_out_are_empty_predictions(world, capsys):
+    """The optional channels a file has (a level's three, M0.mask), left out one level at a time:
+    an empty prediction of that level, read without complaint."""
+    from asdflow_gt.io.exr import read_channels
+    path = world["pred"] / f"{world['key']}.flow.exr"
+    data = path.read_bytes()
+    chans = dict(read_channels(path, full_frame=True)[0])
+    optional = [c for c, f in PREDICTION_CHANNELS.fields.items() if not f.required and c in chans]
+    groups = {c.split(".")[0] for c in optional}
+    assert groups, "the tiny prediction has no optional channel"
+    argv = ["evaluate", "--gt", str(world["good"]), "--pred", str(world["pred"])]
+    try:
+        for group in sorted(groups):
+            write_exr(path, {c: a for c, a in chans.items() if not (c in optional and c.startswith(group + "."))})
+            rc, out, err = run(argv, capsys)
+            assert rc == 0 and "Traceback" not in err, (group, err)
+    finally:
+        path.write_bytes(data)

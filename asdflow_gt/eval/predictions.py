@@ -26,16 +26,40 @@ import numpy as np
 from ..errors import InputError, require_dir
 from ..io.exr import Expect, read_header, read_parts, write_channels
 from ..io import atomic_path
+from ..io.schemas import Absent, Any, Field, Fields, Str, validate
 from ..schema import DIRECTION_INFIX, DIRECTIONS, NUM_LEVELS, check_direction
 from .afq import mask_value_problem
 
-__all__ = ["FILE_END", "FILE_ENDS", "Prediction", "find_predictions", "prediction_path", "read_prediction",
+__all__ = ["FILE_END", "FILE_ENDS", "PREDICTION_CHANNELS", "PREDICTION_MASKS", "Prediction", "find_predictions", "prediction_path", "read_prediction",
            "write_prediction"]
 
 #: a prediction file's name ends in this, after the key's frame and direction infix
 FILE_END = ".flow.exr"
 FILE_ENDS = {d: DIRECTION_INFIX[d] + FILE_END for d in DIRECTIONS}
 _LEVEL_CHANNEL = re.compile(r"^M(\d+)\.(u|v|mask)$")
+
+_FLOW = Str(choices=("float32",))
+_MASK = Str(choices=("float32", "uint32"))
+_EMPTY = Absent("an empty prediction of the level")
+
+
+def _channels(required: bool) -> Fields:
+    flow = {"full.u": "predicted standard flow, px", "full.v": "predicted standard flow, px",
+            "M0.u": "predicted background flow, px", "M0.v": "predicted background flow, px"}
+    fields = {c: Field(_FLOW, doc=what) if required else Field(_FLOW, Absent("not read (masks only)"), doc=what)
+              for c, what in flow.items()}
+    fields["M0.mask"] = Field(Any("any type"), Absent("not used"), doc="not used")
+    for n in range(1, NUM_LEVELS):
+        fields[f"M{n}.u"] = Field(_FLOW, _EMPTY, doc=f"predicted flow of level {n}, px")
+        fields[f"M{n}.v"] = Field(_FLOW, _EMPTY, doc=f"predicted flow of level {n}, px")
+        fields[f"M{n}.mask"] = Field(_MASK, _EMPTY, doc=f"level {n}'s mask: a probability (float32) or 0/1 (uint32)")
+    return Fields(fields)
+
+
+#: the channels of a prediction file, by the type names of their pixels (other channels are ignored)
+PREDICTION_CHANNELS = _channels(True)
+#: the same, for a masks-only reader (``read_prediction(masks_only=True)``)
+PREDICTION_MASKS = _channels(False)
 #: the most parts a prediction EXR may have: one per layer (full, M0 .. M7)
 MAX_PARTS = NUM_LEVELS + 1
 
@@ -138,6 +162,8 @@ def read_prediction(path, key: str | None = None, *, masks_only: bool = False, s
     _levels(dict.fromkeys(names), path)          # a level beyond M7, from the header alone
     expect = Expect(size=None if shape is None else (shape[1], shape[0]), read=frozenset(names), max_parts=MAX_PARTS)
     chans, _, _ = read_parts(path, expect=expect)
+    validate({c: a.dtype.name for c, a in chans.items()}, PREDICTION_MASKS if masks_only else PREDICTION_CHANNELS,
+             path, noun="channel")
     shape = next(iter(chans.values())).shape if chans else (0, 0)
     masks, flows = {}, {}
     for n in _levels(chans, path):

@@ -14,7 +14,8 @@ channels). :func:`rows` and :func:`markdown_table` describe a schema for the doc
 
 Each file's schema lives beside its reader: ``CAPTURE_JSON`` and ``POSES_JSON`` in
 :mod:`asdflow_gt.capture.reader`, ``META_JSON`` in :mod:`asdflow_gt.sample`, ``MANIFEST_JSON`` in
-:mod:`asdflow_gt.dataset.manifest`.
+:mod:`asdflow_gt.dataset.manifest`; and the channels of a prediction EXR, by their type names
+(``PREDICTION_CHANNELS`` in :mod:`asdflow_gt.eval.predictions`).
 """
 from __future__ import annotations
 
@@ -302,16 +303,17 @@ class MapOf(Spec):
         return self.value.children(f"{key}.{self.placeholder}")
 
 
-def validate(value, schema: Spec, path, what: str = "a JSON object"):
+def validate(value, schema: Spec, path, what: str = "a JSON object", noun: str = "key"):
     """``value`` (a parsed file's content) if it is ``schema``'s, else :class:`InputError` naming
-    ``path``, the key and what was expected. ``what`` names the top level's kind in that message."""
+    ``path``, the key and what was expected. ``what`` names the top level's kind in that message,
+    ``noun`` what a key is (``channel`` for the channels of an EXR, by their type names)."""
     if isinstance(schema, Fields) and not isinstance(value, dict):
         raise InputError(f"expected {what}, got {type(value).__name__}", path)
     try:
         schema.check(value, "")
     except _Bad as bad:
-        raise InputError(f"key {bad.key!r}: {bad.text}" if bad.text != "is missing" else f"key {bad.key!r} is missing",
-                         path) from None
+        sep = " " if bad.text == "is missing" else ": "
+        raise InputError(f"{noun} {bad.key!r}{sep}{bad.text}", path) from None
     return value
 
 
