@@ -26,15 +26,16 @@ move it into place only when the whole run succeeded (:mod:`asdflow_gt.io.stagin
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError
-from .io.exr import read_parts, write_channels, write_parts
+from .io.exr import Expect, read_header, read_parts, write_channels, write_parts
 from .io.files import read_png, write_files
-from .io.jsonio import json_bytes, parse_json
+from .io.headers import pixel_limit
+from .io.jsonio import json_bytes, parse_json, text_limit
 from .io.schemas import Absent, Any, Bool, Field, Fields, Int, List, Matrix, Nullable, Number, Str, validate
 from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, NUM_LEVELS, SAMPLE_FORMAT, channel_dtype,
                      check_direction, level_channels)
@@ -248,6 +249,38 @@ def encode_sample(sample: Sample, compression: str = DEFAULT_COMPRESSION,
     return out
 
 
+#: what a sample's EXR may hold, checked from its headers before a pixel is decoded: sample
+#: channels only, of their types, in at most one part per level and the full part
+_ALL_CHANNELS = FULL_CHANNELS + tuple(c for n in range(NUM_LEVELS) for c in level_channels(n))
+SAMPLE_EXR = Expect(allowed=frozenset(_ALL_CHANNELS), max_parts=NUM_LEVELS + 1,
+                    types={c: "float" if channel_dtype(c) == np.float32 else "uint" for c in _ALL_CHANNELS})
+
+
+#: uncompressed bytes per pixel a member of each kind may hold at most (a flow EXR: every sample
+#: channel, 4 bytes each; a PNG: 16-bit RGBA)
+_BYTES_PER_PIXEL = {"exr": 4 * len(_ALL_CHANNELS), "png": 8}
+
+
+def member_limit(ext: str) -> int:
+    """The most bytes a member of extension ``ext`` may declare: a JSON member the text ceiling
+    (:func:`~asdflow_gt.io.jsonio.text_limit`), an image what the pixel ceiling
+    (:func:`~asdflow_gt.io.headers.pixel_limit`) allows stored uncompressed, plus 16 MB."""
+    kind = ext.rsplit(".", 1)[-1]
+    if kind == "json":
+        return text_limit()
+    return pixel_limit() * _BYTES_PER_PIXEL.get(kind, 8) + (16 << 20)
+
+
+def read_member(path, ext: str) -> bytes:
+    """The bytes of the file ``path`` holding member ``ext`` of a sample, after its size is checked
+    against :func:`member_limit` (a sparse file of many GB is refused, not read)."""
+    path = Path(path)
+    size = path.stat().st_size
+    if size > member_limit(ext):
+        raise InputError(f"{size} bytes, more than a {ext} file may hold ({member_limit(ext)})", path)
+    return path.read_bytes()
+
+
 def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str = "",
                    name_of=None) -> list[Sample]:
     """The samples (in ``directions`` order) held by one key's members ``{extension: bytes}``.
@@ -270,13 +303,21 @@ def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str =
         if not isinstance(meta, dict):
             raise InputError(f"expected a JSON object, got {type(meta).__name__}", name_of(meta_ext))
         validate(meta, META_JSON, name_of(meta_ext))
-        channels, _, parts = read_parts(name_of(flow_ext), stream=io.BytesIO(members[flow_ext]))
+        size = tuple(meta["image_size"]) if "image_size" in meta else None
+        stream = io.BytesIO(members[flow_ext])
+        if size is not None:        # the message of identity_problems, from the EXR's header alone
+            shown = read_header(name_of(flow_ext), stream=stream, max_parts=SAMPLE_EXR.max_parts)[0].display_size
+            if shown != size:
+                raise InputError(f"meta image_size {list(size)} but the channels are {shown[0]}x{shown[1]}",
+                                 name_of(flow_ext))
+        channels, _, parts = read_parts(name_of(flow_ext), stream=stream, expect=replace(SAMPLE_EXR, size=size))
+        shape = None if size is None else (size[1], size[0])
         rgb = rgb1 = None
         if direction == "forward":
             if "rgb.png" in members:
-                rgb = read_png(members["rgb.png"], name_of("rgb.png"))
+                rgb = read_png(members["rgb.png"], name_of("rgb.png"), shape=shape)
             if "rgb1.png" in members:
-                rgb1 = read_png(members["rgb1.png"], name_of("rgb1.png"))
+                rgb1 = read_png(members["rgb1.png"], name_of("rgb1.png"), shape=shape)
         try:
             s = Sample(sequence=meta["sequence"], camera=meta["camera"], frame=meta["frame"],
                        channels=channels, meta=meta, direction=direction, rgb=rgb, rgb1=rgb1,
@@ -387,7 +428,7 @@ def read_sample(path, direction: str | None = None) -> Sample:
     for ext in wanted:
         p = member_path(root, name, ext)
         if p.is_file():
-            members[ext] = p.read_bytes()
+            members[ext] = read_member(p, ext)
         elif ext in (flow_ext, meta_ext):
             raise InputError("file is missing", p)
     return decode_entry(name, members, directions=(direction,),
@@ -404,5 +445,5 @@ def find_samples(root, direction: str = "forward") -> list[Path]:
     return sorted(found)
 
 
-__all__ = ["DEFAULT_COMPRESSION", "DEFAULT_LAYOUT", "EXTENSIONS", "FIRST_PART", "LAYOUTS", "META_JSON", "Sample", "exr_parts", "level_box", "decode_entry", "encode_sample", "find_samples", "identity_problems",
+__all__ = ["DEFAULT_COMPRESSION", "DEFAULT_LAYOUT", "EXTENSIONS", "FIRST_PART", "LAYOUTS", "META_JSON", "Sample", "exr_parts", "level_box", "decode_entry", "encode_sample", "find_samples", "identity_problems", "member_limit", "read_member",
            "member_extensions", "member_path", "read_sample", "sample_paths", "write_sample"]

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, require_dir
-from ..io.exr import read_channels
+from ..io.exr import Expect, read_channels
+from ..io.headers import check_pixels
 from ..geometry import check_pose, pixel_grid, range_to_z
 from ..io.jsonio import read_json
 from ..io.files import read_png
@@ -49,8 +50,11 @@ POSES_JSON = Fields({
     }), name=_ID, placeholder="{id}"), {}, doc="every traffic participant in the world at that frame, by id"),
 })
 
+_MOTION_NAMES = tuple(n for names in MOTION_CHANNELS.values() for n in names)
+
+
 def _read_png(path: Path, shape, kinds=("uint8", "uint16"), channels=None) -> np.ndarray:
-    img = read_png(path, flags="unchanged")
+    img = read_png(path, flags="unchanged", shape=shape)
     if img.dtype.name not in kinds:
         raise InputError(f"expected {' or '.join(kinds)} pixels, got {img.dtype}", path)
     want = shape if channels is None else shape + (channels,)
@@ -122,6 +126,14 @@ class DirectoryCapture:
                                     extra={k: v for k, v in raw.items() if k not in known})
         except (TypeError, ValueError) as exc:
             raise InputError(str(exc), path) from None
+        for name, cam in self.info.cameras.items():       # before any image of it is read
+            check_pixels(cam.width, cam.height, path, f"camera {name!r}")
+
+    @staticmethod
+    def _expect(cam: Intrinsics) -> Expect:
+        """What a depth file of camera ``cam`` must be, checked from its header: the camera's size,
+        float32 depth and motion."""
+        return Expect(size=(cam.width, cam.height), types=dict.fromkeys(("Z", *_MOTION_NAMES), "float"))
 
     def frame_dir(self, frame: str) -> Path:
         return self.root / "frames" / frame
@@ -154,7 +166,7 @@ class DirectoryCapture:
 
     def _depth(self, path: Path, cam: Intrinsics, crop_ok: bool, chans=None) -> tuple[np.ndarray, int, int]:
         if chans is None:
-            chans, (x0, y0), size = read_channels(path, names=["Z"])
+            chans, (x0, y0), size = read_channels(path, names=["Z"], expect=self._expect(cam))
         else:
             chans, (x0, y0), size = chans
         if size != (cam.width, cam.height):
@@ -199,9 +211,7 @@ class DirectoryCapture:
         odir = d / "objects"
         files = self.object_files(frame, camera)
         for oid, p in files.items():
-            raw = read_channels(p)
-            if "Z" not in raw[0]:
-                raise InputError(f"missing channel(s) ['Z']; has {sorted(raw[0])}", p)
+            raw = read_channels(p, names=["Z"], optional=_MOTION_NAMES, expect=self._expect(cam))
             motion = _motion(raw[0], p)
             z, x0, y0 = self._depth(p, cam, crop_ok=True, chans=({"Z": raw[0]["Z"]},) + raw[1:])
             od = ObjectDepth(oid, x0, y0, z, motion.get("next"), motion.get("prev")).tight()

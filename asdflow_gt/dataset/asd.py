@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import InputError, Suggestion
 from ..sample import Sample
-from ..io import write_image, write_json, write_png
+from ..io import read_png, write_image, write_json, write_png
 
 MIN_FLOW = -1687.0
 MAX_FLOW = 695.0
@@ -88,8 +88,8 @@ def loader_valid(flow: np.ndarray) -> np.ndarray:
 
 def read_flow_png(path) -> tuple[np.ndarray, np.ndarray]:
     """Read one of the layout's flow PNGs: (flow (H, W, 2) float32 px, B channel (H, W) float32)."""
-    img = cv2.imread(str(path), cv2.IMREAD_ANYDEPTH | cv2.IMREAD_COLOR)
-    if img is None or img.dtype != np.uint16:
+    img = read_png(path, flags="unchanged")        # header checked before decoding; one line if bad
+    if img.dtype != np.uint16 or img.ndim != 3 or img.shape[2] != 3:
         raise InputError("not a 16-bit flow PNG", path)
     return decode(img[..., ::-1])
 

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..io import write_png
+from ..io import read_png, write_png
 
 SCALE = 64.0
 OFFSET = 2 ** 15
@@ -44,11 +43,7 @@ def decode(rgb16: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def read_kitti_flow(path) -> tuple[np.ndarray, np.ndarray]:
     """Read a KITTI flow PNG; returns (flow (H, W, 2) float32 px, valid (H, W) bool)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError("file is missing", path)
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputError("cannot decode PNG", path)
+    img = read_png(path, flags="unchanged")        # header checked before decoding; one line if bad
     if img.dtype != np.uint16 or img.ndim != 3 or img.shape[2] != 3:
         raise InputError(f"expected a 16-bit 3-channel KITTI flow PNG, got {img.shape} {img.dtype}", path)
     return decode(img[..., ::-1])

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Iterator
 
 from ..errors import VERIFY, InputError
-from ..sample import EXTENSIONS, Sample, decode_entry, find_samples, member_extensions, member_path
+from ..sample import EXTENSIONS, Sample, decode_entry, find_samples, member_extensions, member_path, read_member
 from ..schema import DIRECTIONS
 from .manifest import check_shard_keys, check_shard_size, enclosing_entry, is_dataset, read_manifest
 from .tarfiles import is_tar, iter_tar_entries, iter_tar_names
@@ -48,7 +48,7 @@ def directory_entry(root, key: str, extensions=EXTENSIONS) -> dict[str, bytes]:
     for ext in extensions:
         p = member_path(root, key, ext)
         if p.is_file():
-            out[ext] = p.read_bytes()
+            out[ext] = read_member(p, ext)
     return out
 
 

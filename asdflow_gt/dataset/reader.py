@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Iterator
 
 from ..errors import VERIFY, InputError
-from ..sample import EXTENSIONS, Sample, decode_entry, member_path
+from ..sample import EXTENSIONS, Sample, decode_entry, member_path, read_member
 from ..schema import directions_of
 from .layout import directory_entry, layout_of
 from .manifest import check_shard_keys, check_shard_size
@@ -200,7 +200,7 @@ class DataSet:
         if ext not in self.extensions(key):
             raise InputError(f"key {key!r} has no member {ext}", self.data)
         if self.layout.kind == "samples":
-            return str(self.data), member_path(self.data, key, ext).read_bytes()
+            return str(self.data), read_member(member_path(self.data, key, ext), ext)
         path, offs = self._index[key]
         with open(path, "rb") as f:
             f.seek(offs[ext][0])

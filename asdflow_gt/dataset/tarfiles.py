@@ -21,9 +21,7 @@ from typing import Iterator
 
 from ..errors import InputError
 from ..io.files import AtomicFile
-from ..io.headers import pixel_limit
-from ..io.jsonio import text_limit
-from ..sample import SAMPLE_EXR
+from ..sample import member_limit
 
 _MEMBER_RE = re.compile(r"^((?:.*/|)[^./]+)\.([^/]+)$")   # webdataset's key / extension split
 #: a pax extended header (name longer than ustar's 99 characters) costs three more 512-byte blocks
@@ -49,21 +47,6 @@ def split_member(name: str) -> tuple[str, str]:
 _KINDS = {tarfile.SYMTYPE: "a symbolic link", tarfile.LNKTYPE: "a hard link", tarfile.CHRTYPE: "a device",
           tarfile.BLKTYPE: "a device", tarfile.FIFOTYPE: "a fifo", tarfile.DIRTYPE: "a folder",
           tarfile.GNUTYPE_SPARSE: "a sparse file", tarfile.CONTTYPE: "a contiguous file"}
-#: uncompressed bytes per pixel a member of each kind may hold at most (a flow EXR: every sample
-#: channel, 4 bytes each; a PNG: 16-bit RGBA)
-_BYTES_PER_PIXEL = {"exr": 4 * len(SAMPLE_EXR.allowed), "png": 8}
-
-
-def member_limit(ext: str) -> int:
-    """The most bytes a member of extension ``ext`` may declare: a JSON member the text ceiling
-    (:func:`~asdflow_gt.io.jsonio.text_limit`), an image what the pixel ceiling
-    (:func:`~asdflow_gt.io.headers.pixel_limit`) allows stored uncompressed, plus 16 MB."""
-    kind = ext.rsplit(".", 1)[-1]
-    if kind == "json":
-        return text_limit()
-    return pixel_limit() * _BYTES_PER_PIXEL.get(kind, 8) + (16 << 20)
-
-
 def check_member(info: tarfile.TarInfo, path: Path, file_size: int | None) -> tuple[str, str]:
     """``(key, extension)`` of a member that may be read: a plain relative name ``{key}.{ext}``
     (no absolute path, no '..'), a regular file, a size within :func:`member_limit` and within
@@ -220,5 +203,5 @@ class TarWriter:
         self._file.discard()
 
 
-__all__ = ["TarWriter", "check_key", "check_member", "is_tar", "iter_tar_entries", "iter_tar_members", "iter_tar_names", "member_bytes", "member_limit",
+__all__ = ["TarWriter", "check_key", "check_member", "is_tar", "iter_tar_entries", "iter_tar_members", "iter_tar_names", "member_bytes",
            "split_member", "tar_size"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import shutil
 from contextlib import contextmanager
 from pathlib import Path
@@ -19,6 +20,7 @@ from typing import Iterator
 import numpy as np
 
 from ..errors import InputError
+from .headers import check_png_header, read_png_header
 from .native import native_output_captured
 
 
@@ -32,14 +34,76 @@ def make_folder(folder: Path, named=None) -> None:
         blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
         if blocker is not None:
             raise InputError(f"cannot write here ({blocker} is a file, not a folder)", named or folder) from None
-        if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOENT):
+        if exc.errno in (*NOT_WRITABLE, errno.ENOENT):
             raise InputError(f"cannot write here ({exc.strerror})", named or folder) from None
         raise
 
 
+#: errors of a place the caller may not write (no permission, a read-only file system): bad input
+NOT_WRITABLE = (errno.EACCES, errno.EPERM, errno.EROFS)
+
+#: the name of a temporary file (:func:`_temporary`): ``.{stem}.tmp{pid}{suffix}``
+TEMPORARY_RE = re.compile(r"\.(?P<stem>.+)\.tmp(?P<pid>\d+)(?P<suffix>\.[^.]*)?")
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (a process of another user counts as running)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except (OverflowError, ValueError):      # no such pid can exist
+        return False
+    return True
+
+
 def _temporary(path: Path) -> Path:
-    """The temporary name of ``path`` while it is written: hidden, beside it, same extension."""
+    """The temporary name of ``path`` while it is written: hidden, beside it, same extension.
+    A temporary file of ``path`` that a killed process left (its pid no longer runs) is removed."""
+    _remove_dead_temporaries(path)
     return path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+
+
+#: folder -> {(stem, suffix): [names]}: the temporary files found there, listed once per process
+_FOUND_TEMPORARIES: dict[str, dict] = {}
+
+
+def _remove_dead_temporaries(path: Path) -> None:
+    """Remove the temporary files of ``path`` (exactly its stem and suffix) whose process is gone;
+    the folder is listed once per process (a new folder costs nothing after that)."""
+    folder = str(path.parent)
+    found = _FOUND_TEMPORARIES.get(folder)
+    if found is None:
+        found = {}
+        try:
+            with os.scandir(folder) as entries:
+                for e in entries:
+                    m = TEMPORARY_RE.fullmatch(e.name)
+                    if m and int(m["pid"]) != os.getpid():
+                        found.setdefault((m["stem"], m["suffix"] or ""), []).append(e.name)
+        except OSError:
+            pass
+        if len(_FOUND_TEMPORARIES) > 10000:
+            _FOUND_TEMPORARIES.clear()
+        _FOUND_TEMPORARIES[folder] = found
+    for name in found.pop((path.stem, path.suffix), ()):
+        m = TEMPORARY_RE.fullmatch(name)
+        if not pid_alive(int(m["pid"])):
+            (path.parent / name).unlink(missing_ok=True)
+
+
+def _open_temporary(tmp: Path, target: Path):
+    """Open ``tmp`` for writing; a place that may not be written is bad input naming ``target``."""
+    try:
+        return open(tmp, "wb")
+    except OSError as exc:
+        if exc.errno in NOT_WRITABLE:
+            raise InputError(f"cannot write here ({exc.strerror})", target) from None
+        raise
 
 
 @contextmanager
@@ -49,6 +113,7 @@ def atomic_path(path) -> Iterator[Path]:
     path = Path(path)
     make_folder(path.parent, path)
     tmp = _temporary(path)
+    _open_temporary(tmp, path).close()      # a place that may not be written: one line, before any work
     try:
         yield tmp
         os.replace(tmp, path)
@@ -77,8 +142,9 @@ def write_files(files) -> list[Path]:
         make_folder(p.parent, p)
     tmps = [_temporary(p) for p, _ in files]
     try:
-        for tmp, (_, data) in zip(tmps, files):
-            tmp.write_bytes(data)
+        for tmp, (p, data) in zip(tmps, files):
+            with _open_temporary(tmp, p) as f:
+                f.write(data)
         for tmp, (p, _) in zip(tmps, files):
             os.replace(tmp, p)
     finally:
@@ -97,7 +163,7 @@ class AtomicFile:
         self.path = Path(path)
         make_folder(self.path.parent, self.path)
         self._tmp = _temporary(self.path)
-        self._file = open(self._tmp, "wb")
+        self._file = _open_temporary(self._tmp, self.path)
 
     def write(self, data) -> int:
         return self._file.write(data)
@@ -145,19 +211,27 @@ def write_png(path, image: np.ndarray) -> Path:
     return write_image(path, np.ascontiguousarray(image[..., ::-1] if image.ndim == 3 else image))
 
 
-def read_png(source, where=None, *, flags: str = "color") -> np.ndarray:
+def read_png(source, where=None, *, flags: str = "color", shape=None) -> np.ndarray:
     """Decode a PNG from a path or bytes: ``flags='color'`` gives (H, W, 3) uint8 RGB,
-    ``'unchanged'`` the stored array. :class:`InputError` naming ``where`` (or the path) when it
-    is missing or does not decode."""
+    ``'unchanged'`` the stored array. Its header is checked first: ``shape`` (height, width, ...)
+    is the size the caller expects (None: the pixel ceiling of :mod:`.headers`), and a file much
+    larger than its pixels is refused. :class:`InputError` naming ``where`` (or the path) when it
+    is missing, is not what its header says or does not decode."""
     import cv2
     mode = cv2.IMREAD_COLOR if flags == "color" else cv2.IMREAD_UNCHANGED
     if isinstance(source, (bytes, bytearray, memoryview)):
         data, name = bytes(source), where
+        header = read_png_header(data[:33], name)
+        check_png_header(header, name, shape=shape, file_bytes=len(data))
     else:
         name = where or source
         if not Path(source).is_file():
             raise InputError("file is missing", name)
-        data = Path(source).read_bytes()
+        with open(source, "rb") as f:
+            header = read_png_header(f.read(33), name)
+            check_png_header(header, name, shape=shape, file_bytes=os.fstat(f.fileno()).st_size)
+            f.seek(0)
+            data = f.read()
     with native_output_captured():          # libpng's own complaint about a corrupt file
         img = cv2.imdecode(np.frombuffer(data, np.uint8), mode) if data else None
     if img is None:
@@ -171,7 +245,7 @@ def swap_folder(stage: Path, final: Path) -> None:
     """Put the complete folder ``stage`` in the place of ``final`` (replaced as a whole, if it
     exists): ``final`` is renamed aside, ``stage`` renamed into place, the old folder removed."""
     if final.exists():
-        old = final.with_name(f".{final.name}.old{os.getpid()}")
+        old = final.with_name(f".{final.name}.old{os.getpid()}")      # (see staging.OLD_RE)
         shutil.rmtree(old, ignore_errors=True)
         final.rename(old)
         stage.rename(final)
@@ -180,5 +254,5 @@ def swap_folder(stage: Path, final: Path) -> None:
         stage.rename(final)
 
 
-__all__ = ["AtomicFile", "atomic_path", "read_png", "swap_folder", "write_file", "write_files",
-           "write_image", "write_png"]
+__all__ = ["NOT_WRITABLE", "TEMPORARY_RE", "AtomicFile", "atomic_path", "make_folder", "pid_alive", "read_png",
+           "swap_folder", "write_file", "write_files", "write_image", "write_png"]

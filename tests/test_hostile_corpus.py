@@ -1,0 +1,183 @@
+"""The hostile corpus (tests/hostile/make.py) through every command that reads each kind of file.
+
+Every case takes the place of one valid file in a tiny capture, sample directory, lone shard or
+prediction folder; every command that reads that file must answer exit 2 (``verify``: 1 or 2)
+with one line on stderr naming the file, write nothing, and take under 2 s. A few cases run in a
+process of their own to measure peak resident memory against the same command on valid input.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from asdflow_gt.cli import main
+from asdflow_gt.io.exr import read_channels
+from dataset_helpers import add_rgb, make_samples
+
+HERE = Path(__file__).parent
+KEY = "analytic_0000/front/000000"
+_spec = importlib.util.spec_from_file_location("hostile_make", HERE / "hostile" / "make.py")
+corpus_maker = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(corpus_maker)
+
+#: where a role's file stands in the valid input
+CAPTURE_FILES = {"capture.depth": "frames/000000/front/depth.exr",
+                 "capture.object": None,           # the first object file of the frame
+                 "capture.instance": "frames/000000/front/instance.png",
+                 "capture.rgb": "frames/000000/front/rgb.png",
+                 "capture.json": "capture.json"}
+SAMPLE_FILES = {"sample.flow": f"{KEY}.flow.exr", "sample.meta": f"{KEY}.meta.json", "sample.rgb": f"{KEY}.rgb.png"}
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory, capture_dir):
+    """The corpus, and the valid inputs its cases replace a file of."""
+    root = tmp_path_factory.mktemp("hostile")
+    depth = read_channels(capture_dir / CAPTURE_FILES["capture.depth"], names=["Z"])[0]["Z"]
+    cases = corpus_maker.make(root / "corpus", width=96, height=72, key=KEY, depth=depth)
+    cap = root / "capture"
+    shutil.copytree(capture_dir, cap)
+    samples = add_rgb(make_samples(root / "samples", direction="forward"))
+    preds = root / "preds"
+    assert main(["baseline", "mean", "--data", str(samples), "--out", str(preds)]) == 0
+    # the capture must hold what the cases replace: give frame 0 an rgb.png of its own
+    shutil.copy(next(samples.rglob("*.rgb.png")), cap / CAPTURE_FILES["capture.rgb"])
+    return {"cases": cases, "capture": cap, "samples": samples, "preds": preds, "root": root}
+
+
+def _commands(role: str, data: Path, out: Path, world) -> list[list[str]]:
+    """Every command that reads a file of ``role`` from ``data`` (its outputs under ``out``)."""
+    if role.startswith("capture"):
+        return [["check-capture", str(data)], ["from-capture", str(data), "--out", str(out / "s")]]
+    if role == "prediction":
+        return [["evaluate", "--gt", str(world["samples"]), "--pred", str(data), "--out", str(out / "r.json")],
+                ["baseline", "mean", "--data", str(world["samples"]), "--masks", str(data), "--out", str(out / "b")]]
+    cmds = [["verify", str(data)],
+            ["show", str(data), KEY, "--out", str(out / "p.png")],
+            ["stats", str(data), "--out", str(out / "st")],
+            ["pack", str(data), "--out", str(out / "d")],
+            ["track", str(data), "--out", str(out / "t.json")],
+            ["baseline", "mean", "--data", str(data), "--out", str(out / "b")],
+            ["evaluate", "--gt", str(data), "--pred", str(world["preds"]), "--out", str(out / "r.json")]]
+    cmds += [["export", str(data), "--format", f, "--out", str(out / f"e_{f}")] for f in ("kitti", "sintel", "flo", "asd")]
+    return cmds
+
+
+def _place(world, name: str, role: str, path: Path, where: Path) -> tuple[Path, str]:
+    """A copy of the valid input with ``path`` in the place of a file of ``role``; returns (the
+    input, the name the message must carry)."""
+    if role == "shard":
+        return path, path.name                      # a lone shard: the tar is the data
+    if role == "prediction":
+        preds = where / "preds"
+        shutil.copytree(world["preds"], preds)
+        target = preds / f"{KEY}.flow.exr"
+    elif role.startswith("capture"):
+        preds = where / "capture"
+        shutil.copytree(world["capture"], preds)
+        rel = CAPTURE_FILES[role]
+        target = sorted((preds / "frames/000000/front/objects").glob("*.exr"))[0] if rel is None else preds / rel
+    else:
+        preds = where / "samples"
+        shutil.copytree(world["samples"], preds)
+        target = preds / SAMPLE_FILES[role]
+    target.unlink()
+    os.symlink(path, target) if path.stat().st_size > 1 << 24 else shutil.copy(path, target)
+    return preds, target.name
+
+
+CASE_NAMES = sorted(corpus_maker.CASES)
+
+
+@pytest.mark.parametrize("name", CASE_NAMES)
+def test_every_case_through_every_command_that_reads_it(world, name, tmp_path, capsys):
+    role, path = next((r, p) for n, r, p in world["cases"] if n == name)
+    data, shown = _place(world, name, role, path, tmp_path)
+    out = tmp_path / "out"
+    capsys.readouterr()
+    for argv in _commands(role, data, out, world):
+        start = time.perf_counter()
+        rc = main(argv)
+        took = time.perf_counter() - start
+        captured = capsys.readouterr()
+        err = captured.err.strip().splitlines()
+        if name in corpus_maker.READABLE:             # skipped channels: read as the valid input is
+            assert rc == 0 and "error" not in captured.err, (argv, rc, captured.err[-2000:])
+            continue
+        if argv[0] == "verify" and rc == 1:         # data that fails verification: its report names it
+            assert shown in captured.out, (argv, captured.out)
+        else:
+            assert rc == 2, (argv, rc, captured.err[-2000:])
+            assert len(err) == 1 and "Traceback" not in err[0], (argv, err)
+            assert shown in err[0], (argv, err[0])
+        assert took < 2.0, (argv, took)
+        assert not out.exists() or not any(out.iterdir()), (argv, sorted(out.rglob("*")))
+
+
+# ----------------------------------------------------------------------------- memory
+_RUNNER = ("import resource, sys\n"
+           "from asdflow_gt.cli import main\n"
+           "rc = main(sys.argv[2:])\n"
+           "open(sys.argv[1], 'w').write(str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))\n"
+           "sys.exit(rc)\n")
+
+
+def _peak_mb(argv, tmp: Path) -> tuple[int, float]:
+    report = tmp / f"rss-{abs(hash(tuple(argv)))}.txt"
+    proc = subprocess.run([sys.executable, "-c", _RUNNER, str(report), *argv], capture_output=True, text=True,
+                          timeout=120)
+    return proc.returncode, int(report.read_text()) / 1024
+
+
+def test_bombs_cost_no_more_memory_than_valid_input(world, tmp_path):
+    """Peak resident memory of a command given a bomb, against the same command on valid input:
+    at most about 128 MB more (each in a process of its own)."""
+    cases = {n: (r, p) for n, r, p in world["cases"]}
+    runs = {}
+    jobs = []
+    for name, command in (("depth_bomb.exr", "from-capture"), ("rgb_bomb.png", "from-capture"),
+                          ("flow_bomb.exr", "verify"), ("many_channels_flow.exr", "verify"),
+                          ("prediction_bomb.exr", "evaluate"), ("many_channels.exr", "from-capture")):
+        role, path = cases[name]
+        where = tmp_path / name
+        where.mkdir()
+        data, _ = _place(world, name, role, path, where)
+        bad = _commands(role, data, where / "out", world)
+        argv = next(a for a in bad if a[0] == command)
+        valid = {"capture": world["capture"], "sample": world["samples"], "prediction": world["preds"]}[role.split(".")[0]]
+        good = [str(valid) if a == str(data) else a for a in argv]
+        good = [a.replace(str(where / "out"), str(where / "good")) for a in good]
+        jobs += [(name, "bad", argv), (name, "good", good)]
+    with ThreadPoolExecutor(3) as pool:
+        for (name, kind, _), result in zip(jobs, pool.map(lambda j: _peak_mb(j[2], tmp_path), jobs)):
+            runs[name, kind] = result
+    for name in sorted({n for n, _ in runs}):
+        (rc_bad, bad), (rc_good, good) = runs[name, "bad"], runs[name, "good"]
+        assert rc_bad in ((0,) if name in corpus_maker.READABLE else (1, 2)) and rc_good == 0, (name, rc_bad, rc_good)
+        print(f"{name}: {bad:.0f} MB peak, {good:.0f} MB for valid input")
+        assert bad <= good + 128, f"{name}: {bad:.0f} MB peak against {good:.0f} MB for valid input"
+
+
+def test_the_corpus_writer_makes_real_images():
+    """The bombs are real images: small ones of the same writer decode with OpenEXR and OpenCV."""
+    import io
+
+    import cv2
+    import numpy as np
+    import OpenEXR
+    exr = corpus_maker.exr_bytes(40, 37, {"Z": "float", "n": "uint"}, data_window=(3, 4, 30, 33))
+    part = OpenEXR.File(io.BytesIO(exr), separate_channels=True).parts[0]
+    assert part.channels["Z"].pixels.shape == (30, 28) and part.channels["n"].pixels.dtype == np.uint32
+    assert len(OpenEXR.File(io.BytesIO(corpus_maker.exr_bytes(20, 10, {"Z": "float"}, parts=3))).parts) == 3
+    png = cv2.imdecode(np.frombuffer(corpus_maker.png_bytes(3000, 2000, color_type=2), np.uint8), cv2.IMREAD_UNCHANGED)
+    assert png.shape == (2000, 3000, 3) and not png.any()
+    assert json.loads("[]") == []
