@@ -16,6 +16,7 @@ from asdflow_gt.dataset.tarfiles import split_member
 from asdflow_gt.sample import EXTENSIONS
 from asdflow_gt.dataset.verify import verify
 from asdflow_gt.errors import InputError
+from asdflow_gt.io import MARKER
 
 from dataset_helpers import add_rgb, make_samples
 
@@ -133,7 +134,7 @@ def test_writer_rejects_bad_order_and_cleans_up(samples_dir, tmp_path):
 def test_stale_shards_removed_on_rewrite(samples_dir, tmp_path):
     pack(samples_dir, tmp_path / "d", shard_size=1)            # one key per shard: 6 shards
     m = pack(samples_dir, tmp_path / "d", shard_size="1GB")    # rewrite in place: 1 shard
-    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == [MANIFEST, "shard-000000.tar"]
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == [MARKER, MANIFEST, "shard-000000.tar"]
     assert m["counts"]["shards"] == 1 and verify(tmp_path / "d").ok
 
 

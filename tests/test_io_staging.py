@@ -1,10 +1,12 @@
 """Staged output: results appear only when the whole run succeeded; nothing earlier is lost."""
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from asdflow_gt.errors import InputError
-from asdflow_gt.io import staged_output, staged_replacement
+from asdflow_gt.io import MARKER, staged_output, staged_replacement
 
 
 def tree(root):
@@ -59,17 +61,39 @@ def test_a_file_is_no_output_folder(tmp_path):
 
 def test_replacement_swaps_the_whole_folder(tmp_path):
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "stray.txt").write_text("old")
+    with staged_replacement(out, kind="test") as stage:
+        (stage / "stray.txt").write_text("old")
     with pytest.raises(RuntimeError):
-        with staged_replacement(out) as stage:
+        with staged_replacement(out, kind="test") as stage:
             (stage / "new.txt").write_text("new")
             raise RuntimeError
-    assert tree(out) == {"stray.txt": "old"}
-    with staged_replacement(out) as stage:
+    assert tree(out) == {"stray.txt": "old", MARKER: tree(out)[MARKER]}
+    with staged_replacement(out, kind="test") as stage:
         (stage / "new.txt").write_text("new")
-    assert tree(out) == {"new.txt": "new"}
+    assert tree(out) == {"new.txt": "new", MARKER: tree(out)[MARKER]}
+    assert json.loads(tree(out)[MARKER])["entries"] == ["new.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_replacement_refuses_what_it_did_not_write(tmp_path):
+    out = tmp_path / "out"
+    (out / "thesis").mkdir(parents=True)
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match=r"did not write \(notes.txt, thesis\); choose an empty or new folder"):
+        with staged_replacement(out, kind="test"):
+            raise AssertionError("the refusal comes before the run")
+    with pytest.raises(InputError, match=r"did not write \(notes.txt\)"):
+        with staged_replacement(out, kind="test", layout=lambda folder: ["notes.txt"]):
+            pass                              # the writer's layout does not account for notes.txt
+    with staged_replacement(tmp_path / "other", kind="other") as stage:
+        (stage / "a").write_text("a")
+    with pytest.raises(InputError, match=r"output of another command \(other"):
+        with staged_replacement(tmp_path / "other", kind="test"):
+            pass
+    with staged_replacement(out, kind="test", layout=lambda folder: []):
+        pass                                  # recognised by its layout (an output from before the marker)
+    assert sorted(p.name for p in out.iterdir()) == [MARKER]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other", "out"]
 
 
 def test_a_conflict_is_found_before_anything_is_moved(tmp_path):

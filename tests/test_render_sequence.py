@@ -7,6 +7,7 @@ import pytest
 
 from asdflow_gt.capture import DirectoryCapture
 from asdflow_gt.cli import main
+from asdflow_gt.io import MARKER
 from asdflow_gt.pipeline import run_capture
 from asdflow_gt.render.consistency import DEPTH_REL_TOL, MAX_PHOTOMETRIC_RATIO, MIN_FRACTION_WITHIN
 
@@ -17,7 +18,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
 ARGS = ["--frames", "3", "--cameras", "front,left", "--resolution", "120x68"]
 
 
-def _files(root: Path, skip=("report.json",)) -> dict:
+def _files(root: Path, skip=("report.json", MARKER)) -> dict:
     return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*"))
             if p.is_file() and p.name not in skip}
 

@@ -15,6 +15,7 @@ import pytest
 from asdflow_gt.cli import main
 from asdflow_gt.dataset import iter_samples
 from asdflow_gt.errors import InputError
+from asdflow_gt.io import MARKER
 from asdflow_gt.splits import build_split, load_split, sequence_seed
 
 REPO = Path(__file__).resolve().parents[1]
@@ -31,9 +32,10 @@ def write_split(path: Path, **over) -> Path:
 
 
 def data_digest(root: Path) -> dict:
-    """sha256 of every file of a data set, run facts (run/) excluded."""
+    """sha256 of every file of a data set, run facts (run/) and the output marker excluded."""
     return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file() and p.relative_to(root).parts[0] != "run"}
+            for p in sorted(root.rglob("*"))
+            if p.is_file() and p.relative_to(root).parts[0] != "run" and p.name != MARKER}
 
 
 def _die(config, index, out):

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.exr import write_channels
-from ..io import staged_replacement, write_json, write_png
+from ..io import MARKER, staged_replacement, write_json, write_png
 from ..geometry import pixel_grid, ray_directions
 from .records import MOTION_CHANNELS, CaptureSource
 
@@ -32,8 +32,8 @@ FRAME_FILES = {"depth.exr", "background.exr", "instance.png", "semantic.png", "r
 
 
 #: the files and folders a capture writer makes, relative to the capture folder
-_OURS_FILE = re.compile(r"capture\.json|frames/[^/]+/poses\.json|frames/[^/]+/[^/]+/(%s|objects/\d+\.exr)"
-                        % "|".join(re.escape(n) for n in sorted(FRAME_FILES)))
+_OURS_FILE = re.compile(r"capture\.json|%s|frames/[^/]+/poses\.json|frames/[^/]+/[^/]+/(%s|objects/\d+\.exr)"
+                        % (re.escape(MARKER), "|".join(re.escape(n) for n in sorted(FRAME_FILES))))
 _OURS_DIR = re.compile(r"frames(/[^/]+(/[^/]+(/objects)?)?)?")
 
 
@@ -91,7 +91,10 @@ def write_capture(source: CaptureSource, root, compression: str = "zip", depth: 
         raise ValueError(f"depth must be 'z' or 'range', got {depth!r}")
     root = Path(root)
     check_capture_target(root, also_names)
-    with staged_replacement(root, "capture folder") as tmp:
+
+    def layout(folder: Path) -> list[str]:            # a capture written before the marker existed
+        return [p.relative_to(folder).as_posix() for p in foreign_entries(folder, also_names)]
+    with staged_replacement(root, "capture folder", kind="capture", layout=layout, whose="a capture") as tmp:
         _write_frames(source, tmp, compression, depth)
         if also is not None:
             also(tmp)

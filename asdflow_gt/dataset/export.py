@@ -30,8 +30,9 @@ sequence end, or a gap in kitti). A frame without RGB is an error (``missing_rgb
 counted mid-grey placeholder (``'grey'``), in kitti, sintel and asd alike; flo writes no images.
 
 Forward samples only (none of the formats has backward flow). The export is written into a
-temporary directory beside ``DIR`` and renamed onto it when complete; ``DIR`` must not exist or be
-empty. ``DIR/export_report.json`` holds the counts (samples, images, placeholders, valid pixels,
+temporary directory beside ``DIR`` and renamed onto it when complete; ``DIR`` must be new, empty
+or an earlier export of the same format (replaced whole; anything else in it is refused).
+``DIR/export_report.json`` holds the counts (samples, images, placeholders, valid pixels,
 clamped / out-of-range values per layer); the same summary is returned and printed by the command.
 """
 from __future__ import annotations
@@ -46,7 +47,7 @@ from .asd import AsdExporter
 from .flo import write_flo
 from .kitti import MAX_FLOW, MIN_FLOW, write_kitti_flow
 from .reader import iter_samples
-from ..io import staged_replacement, write_json, write_png
+from ..io import read_json, staged_replacement, write_json, write_png
 
 FORMATS = ("kitti", "sintel", "flo", "asd")
 REPORT = "export_report.json"
@@ -257,6 +258,26 @@ def _asd(samples, out: Path, progress, split: str, missing_rgb: str) -> dict:
     return ex.close()
 
 
+#: the top-level entries of an export of each format (besides its report)
+_TOP = {"kitti": {"training", INDEX}, "sintel": {"training", INDEX}, "asd": {"full", "empty", "amsynthdrive.json"}}
+
+
+def _layout(fmt: str):
+    """An export of ``fmt`` written before the ``.asdflow-output`` marker existed: its report names
+    the format; what it does not account for (see :func:`asdflow_gt.io.check_replaceable`)."""
+    def foreign(out: Path) -> list[str]:
+        names = sorted(p.name for p in out.iterdir())
+        try:
+            had = read_json(out / REPORT).get("format")
+        except (InputError, OSError, AttributeError, ValueError):
+            had = None
+        if had != fmt:
+            return names
+        ours = (lambda n: n.endswith(".flo")) if fmt == "flo" else _TOP[fmt].__contains__
+        return [n for n in names if n != REPORT and not ours(n)]
+    return foreign
+
+
 def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "error", progress=None) -> ExportReport:
     """Export the forward samples of ``data`` (any layout :func:`~asdflow_gt.dataset.iter_samples`
     reads) to ``out`` in format ``fmt`` (one of :data:`FORMATS`; layouts in the module doc).
@@ -267,11 +288,9 @@ def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "err
         raise ValueError(f"fmt must be one of {', '.join(FORMATS)}, got {fmt!r}")
     if missing_rgb not in MISSING_RGB:
         raise ValueError(f"missing_rgb must be one of {', '.join(MISSING_RGB)}, got {missing_rgb!r}")
-    out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise InputError("export directory exists and is not empty; remove it or export to another folder", out)
     samples = iter_samples(data, "forward")
-    with staged_replacement(out, "export folder") as tmp:
+    with staged_replacement(out, "export directory", kind=f"export {fmt}", layout=_layout(fmt),
+                            whose=f"an earlier {fmt} export") as tmp:
         if fmt == "kitti":
             counts = _kitti(samples, tmp, progress, missing_rgb)
         elif fmt == "sintel":

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Iterable
 
 from ..errors import InputError
-from ..io import staged_replacement
+from ..io import check_replaceable, make_folder, remove_leftovers, staged_replacement
 from ..io.jsonio import write_json
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, EXTENSIONS, Sample, encode_sample
 from .layout import layout_of
@@ -59,16 +59,19 @@ def parse_size(text) -> int:
 
 
 # ----------------------------------------------------------------------------- writing
+#: the kind of output a data set is (its ``.asdflow-output`` marker, :func:`asdflow_gt.io.check_replaceable`)
+DATASET_KIND = "data set"
+
+
+def _dataset_layout(out: Path) -> list[str]:
+    """What a data set written before the marker existed does not account for: anything but its
+    manifest and shard files."""
+    return sorted(p.name for p in out.iterdir() if p.name != MANIFEST and not SHARD_RE.match(p.name))
+
+
 def check_dataset_out(out) -> Path:
     """``out`` as a Path, if it may receive a data set: new, empty, or a data set (replaced)."""
-    out = Path(out)
-    if out.exists():
-        if not out.is_dir():
-            raise InputError("output exists and is not a directory", out)
-        other = [p.name for p in out.iterdir() if p.name != MANIFEST and not SHARD_RE.match(p.name)]
-        if other:
-            raise InputError(f"output directory is not empty and not a data set (holds {sorted(other)[:3]})", out)
-    return out
+    return check_replaceable(out, DATASET_KIND, _dataset_layout, "output directory", "a data set")
 
 
 @dataclass(frozen=True)
@@ -109,7 +112,8 @@ class ShardWriter:
         self.out = check_dataset_out(out)
         self.shard_size = parse_size(shard_size)
         self.config, self.seed, self.compression, self.layout = config, seed, compression, layout
-        self.out.mkdir(parents=True, exist_ok=True)
+        make_folder(self.out)
+        remove_leftovers(self.out)                      # what a killed writer left (its temporary shard)
         (self.out / MANIFEST).unlink(missing_ok=True)   # the data set is incomplete until close()
         self.shards: list[ShardInfo] = []
         #: the distinct generators of the meta.json members added so far
@@ -234,8 +238,8 @@ def pack(data, out, *, shard_size=DEFAULT_SHARD_SIZE, progress=None) -> dict:
         raise InputError("no samples ({sequence}/{camera}/{frame}.flow.exr) to pack", layout.path)
     source = "sample directory" if layout.kind == "samples" else "shards"
     total = len(keys or ())
-    check_dataset_out(out)
-    with staged_replacement(out, "data set folder") as stage:
+    with staged_replacement(out, "data set folder", kind=DATASET_KIND, layout=_dataset_layout,
+                            whose="a data set") as stage:
         with ShardWriter(stage, shard_size=shard_size, config={"command": "pack", "source": source}) as w:
             for i, (where, key, members) in enumerate(layout.entries(keys=keys)):
                 layout.decode(where, key, members)        # every sample is checked as packed

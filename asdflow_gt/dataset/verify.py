@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MAKE_SAMPLES, RESUME_SPLIT, InputError, Step
+from ..io import find_leftovers
 from ..sample import EXTENSIONS, FIRST_PART, Sample, identity_problems, level_box
 from ..schema import FULL_CHANNELS, NUM_LEVELS, level_channels
 from ..stratify import Edge, greedy_acyclic
@@ -409,10 +410,24 @@ def _check_entry(report: VerifyReport, layout: Layout, where: str, key: str, mem
             report.problems.append(Problem(label, f"{s.direction}: {msg}"))
 
 
+def _check_leftovers(report: "VerifyReport", data: Path) -> None:
+    """What killed runs left in or beside ``data`` (staging folders, temporary files): a problem each."""
+    for p, what in find_leftovers(data):
+        report.problems.append(Problem(str(p), f"{what}; the next run into this output removes it"))
+
+
 def verify(data, *, progress=None) -> VerifyReport:
-    """Check a shard data set or a sample directory; ``progress(done, total)`` after each key."""
-    t0 = time.perf_counter()
+    """Check a shard data set or a sample directory; ``progress(done, total)`` after each key.
+    What killed runs left in or beside it (staging folders, temporary files) is a problem too."""
     layout = layout_of(data)
+    report = _verify(layout, progress)
+    if layout.kind != "tar":
+        _check_leftovers(report, layout.path)
+    return report
+
+
+def _verify(layout: Layout, progress) -> VerifyReport:
+    t0 = time.perf_counter()
     data = layout.path
     if layout.kind == "samples":
         report = VerifyReport(str(data), "samples")

@@ -160,11 +160,23 @@ class BaselineSummary:
                 f"{len(self.unfilled)} without a visible pixel of defined flow (filled with 0), masks {self.masks}")
 
 
-def _check_out(out: Path) -> None:
-    """``out`` must be new, empty, or an earlier baseline output (it holds ``baseline.json``)."""
-    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / SUMMARY).is_file())):
-        raise InputError(f"output exists and is neither empty nor an earlier baseline output (no {SUMMARY}); "
-                         f"remove it or choose another output folder", out)
+#: the kind of output a baseline's predictions are (their ``.asdflow-output`` marker)
+BASELINE_KIND = "baseline"
+
+
+def _baseline_layout(out: Path) -> list[str]:
+    """What a baseline output written before the marker existed does not account for: with its
+    ``baseline.json``, any file but that one at the top, or a folder holding anything but
+    prediction files; without it, everything."""
+    names = sorted(p.name for p in out.iterdir())
+    if not (out / SUMMARY).is_file():
+        return names
+    def ours(p: Path) -> bool:
+        if p.name == SUMMARY:
+            return True
+        return p.is_dir() and not p.is_symlink() and all(
+            q.is_dir() or (q.name.endswith(".flow.exr") and len(q.relative_to(p).parts) == 2) for q in p.rglob("*"))
+    return [p.name for p in sorted(out.iterdir()) if not ours(p)]
 
 
 def run_baseline(samples: Iterable[Sample], out, method: str, *, masks_root=None, direction: str = "forward",
@@ -182,9 +194,8 @@ def run_baseline(samples: Iterable[Sample], out, method: str, *, masks_root=None
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
     if masks_root is not None:
         require_dir(masks_root, "mask")
-    out = Path(out)
-    _check_out(out)
-    with staged_replacement(out, "prediction folder") as tmp:
+    with staged_replacement(out, "output folder", kind=BASELINE_KIND, layout=_baseline_layout,
+                            whose="an earlier baseline output") as tmp:
         return _write_baseline(samples, tmp, method, masks_root=masks_root, direction=direction, data=data)
 
 

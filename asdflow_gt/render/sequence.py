@@ -29,10 +29,11 @@ from ..capture import write_capture
 from ..capture.writer import check_capture_target
 from ..errors import InputError
 from ..flow import FlowOptions
-from ..io import check_output_dir, first_missing, swap_folder, write_png
+from ..io import (check_output_dir, check_replaceable, check_writable, first_missing, make_folder, swap_folder,
+                  write_marker, write_png)
 from ..io.jsonio import write_json
 from ..pipeline import run_capture
-from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, read_sample
+from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, EXTENSIONS, read_sample
 from ..viz import frame_picture, write_picture
 from .gl.backend import gl_info
 from .gl.capture import RenderOptions, render_capture
@@ -97,11 +98,18 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
     if capture_dir is not None:
         _check_apart(Path(capture_dir), out, final, stage)
         check_capture_target(capture_dir)    # before rendering: a folder of someone else's files is refused
+        check_writable(capture_dir, "capture folder")                # and one that cannot be written
+    check_replaceable(final, SEQUENCE_KIND, _sequence_layout, "sequence folder",
+                      "an earlier render of this sequence")      # before rendering, like the capture folder
     created = first_missing(out)             # removed again if the run fails
     if stage.exists():
         shutil.rmtree(stage)
+    make_folder(stage, out)                  # a place that may not be written: one line, before rendering
     try:
         report = _render_sequence(scene, stage, job)
+        write_marker(stage / scene.name, SEQUENCE_KIND)
+        check_replaceable(final, SEQUENCE_KIND, _sequence_layout, "sequence folder",
+                          "an earlier render of this sequence")
         swap_folder(stage / scene.name, final)
         stage.rmdir()
     except BaseException:
@@ -110,6 +118,21 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
             shutil.rmtree(created, ignore_errors=True)
         raise
     return report
+
+
+#: the kind of output a rendered sequence folder is (its ``.asdflow-output`` marker)
+SEQUENCE_KIND = "rendered sequence"
+
+
+def _sequence_layout(folder: Path) -> list[str]:
+    """What a sequence folder written before the marker existed does not account for: anything
+    but ``report.json``, ``pictures/`` and camera folders of sample files."""
+    def ours(p: Path) -> bool:
+        if p.name in ("report.json", "pictures"):
+            return True
+        return p.is_dir() and not p.is_symlink() and all(
+            q.is_file() and q.parent == p and q.name.split(".", 1)[-1] in EXTENSIONS for q in p.rglob("*"))
+    return [p.name for p in sorted(folder.iterdir()) if not ours(p)]
 
 
 def _check_apart(capture_dir: Path, out: Path, final: Path, stage: Path) -> None:

@@ -33,7 +33,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..errors import InputError
-from ..io import first_missing, read_json, write_file, write_json
+from ..io import (check_replaceable, first_missing, make_folder, read_json, remove_leftovers, write_file, write_json,
+                  write_marker)
 from .config import SOURCES, SPLIT_FORMAT, SplitConfig, check_scene, config_digest, load_split
 from .resume import clean_leftovers, sequence_done
 from .schedule import WORKER_THREAD_ENV, sequence_tasks, worker_environment, worker_start_method
@@ -68,17 +69,19 @@ def split_manifest(cfg: SplitConfig, out: Path) -> dict:
 SPLIT_ENTRIES = ("manifest.json", "sequences", "run")
 
 
+#: the kind of output a split's folder is (its ``.asdflow-output`` marker)
+SPLIT_KIND = "split"
+
+
+def _split_layout(out: Path) -> list[str]:
+    """What a split's folder written before the marker existed does not account for."""
+    return sorted(p.name for p in out.iterdir() if p.name not in SPLIT_ENTRIES)
+
+
 def _check_split_out(out: Path) -> Path:
     """A split's folder is new, empty, or a split's (finished or interrupted): anything else is
     refused, so that a rerun never mixes with other files (and ``verify`` finds no strays)."""
-    if out.exists():
-        if not out.is_dir():
-            raise InputError("output exists and is not a folder", out)
-        other = sorted(p.name for p in out.iterdir() if p.name not in SPLIT_ENTRIES)
-        if other:
-            raise InputError(f"output folder is not empty and not a split's (holds {other[:3]}); choose "
-                             f"a new or empty folder", out)
-    return out
+    return check_replaceable(out, SPLIT_KIND, _split_layout, "output folder", "a split's")
 
 
 def _built_from(path: Path) -> dict | None:
@@ -230,13 +233,20 @@ def build_split(cfg: SplitConfig, out, *, jobs: int = 1, scheduler: str | None =
     t0 = time.perf_counter()
     indices = list(range(cfg.sequences)) if only is None else sorted(set(only))
     if out.is_dir():
+        remove_leftovers(out)                 # temporary files and staging folders of killed runs
         clean_leftovers(out, cfg)
     todo = [i for i in indices if not sequence_done(out, sequence_name(cfg, i))]
     summary = SplitSummary(sequences=len(indices), skipped=len(indices) - len(todo))
     facts = []
     if todo:
         created = first_missing(out)          # removed again if the run fails before any sequence is done
-        out.mkdir(parents=True, exist_ok=True)
+        make_folder(out)                      # a place that may not be written: one line, before any work
+        try:
+            write_marker(out, SPLIT_KIND, SPLIT_ENTRIES)
+        except BaseException:
+            if created is not None:
+                shutil.rmtree(created, ignore_errors=True)
+            raise
         (out / "manifest.json").unlink(missing_ok=True)      # complete only once every sequence is
         try:
             facts = _run_tasks(cfg, out, todo, jobs=jobs, scheduler=scheduler, cluster=cluster,

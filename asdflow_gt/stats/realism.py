@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import staged_output, write_file, write_json
+from ..io import check_writable, staged_output, write_file, write_json
 from .compare import js_divergence
 from .histograms import FLOW_BINS, FlowStats
 
@@ -234,6 +234,7 @@ def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0
     if sequences < 1 or frames < 2:
         raise InputError(f"need at least 1 sequence of 2 frames, got {sequences} of {frames}")
     gt = kitti_ground_truth(external)
+    check_writable(out, "report folder")                      # before rendering, not after it
     t = time.perf_counter()
     (k12, k12_above), (k15, k15_above) = _kitti_stats(gt["2012"]), _kitti_stats(gt["2015"])
     kitti = k12.merge(k15)

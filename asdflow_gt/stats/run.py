@@ -80,6 +80,8 @@ def run_stats(data, out, *, kitti=None, direction: str = "forward", n_jobs: int 
     wrap = progress or _identity
     dirs = directions_of(direction)
     kitti_files = kitti_flow_files(kitti) if kitti is not None else []
+    from ..io import check_writable
+    check_writable(out, "report folder")                      # before the counting, not after it
     acc = StatsAccumulator()
     for d in dirs:
         acc = accumulate_samples(wrap(f"{d} samples", iter_samples(data, d)), n_jobs=n_jobs, acc=acc)
