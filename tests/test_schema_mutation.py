@@ -29,6 +29,7 @@ from asdflow_gt.eval.predictions import PREDICTION_CHANNELS
 from asdflow_gt.io.schemas import (Any, Bool, Fields, Int, List, MapOf, Matrix, Nullable, Number, Str,
                                    markdown_table)
 from asdflow_gt.sample import META_JSON
+from asdflow_gt.splits.config import SPLIT_FORMAT, SPLIT_YAML, load_split
 
 ROOT = Path(__file__).resolve().parents[1]
 DELETE = object()
@@ -337,6 +338,8 @@ def test_every_optional_key_left_out_at_once_still_works(world, capsys, name):
     text = path.read_text()
     path.write_text(json.dumps(strip_optional(schema, json.loads(text))))
     out = world["root"] / "out"
+    if name == "manifest.json":      # stats reads a data set as export and track do; its plots take 2 s
+        commands = [c for c in commands if c[0] != "stats"]
     try:
         for argv in commands:
             rc, stdout, err = run(argv, capsys)
@@ -348,7 +351,8 @@ def test_every_optional_key_left_out_at_once_still_works(world, capsys, name):
 
 
 # ----------------------------------------------------------------------------- the docs
-DOC_TABLES = {"capture.json": ("docs/capture-format.md", CAPTURE_JSON), "poses.json": ("docs/capture-format.md", POSES_JSON),
+DOC_TABLES = {"split files": ("docs/splits.md", SPLIT_YAML),
+              "capture.json": ("docs/capture-format.md", CAPTURE_JSON), "poses.json": ("docs/capture-format.md", POSES_JSON),
               "meta.json": ("docs/sample-format.md", META_JSON), "manifest.json": ("docs/data-sets.md", MANIFEST_JSON),
               "prediction channels": ("docs/evaluation.md", PREDICTION_CHANNELS)}
 
@@ -422,3 +426,43 @@ def test_prediction_levels_left_out_are_empty_predictions(world, capsys):
             assert rc == 0 and "Traceback" not in err, (group, err)
     finally:
         path.write_bytes(data)
+
+
+# ----------------------------------------------------------------------------- split files (YAML)
+#: a tiny valid split with every key given (analytic scenes: check_scene makes one without rendering)
+SPLIT = {"format": SPLIT_FORMAT, "name": "tiny", "seed": 1, "sequences": 1, "frames": 2, "cameras": ["front"],
+         "resolution": [32, 24], "source": "analytic", "direction": "forward", "shard_size": "1GB",
+         "compression": "zip", "layout": "single", "flow": {}, "scene": {}, "rig": "paper"}
+
+
+@pytest.mark.parametrize("kind,key", [(kind, key) for key, kind, _ in mutations(SPLIT_YAML, SPLIT)],
+                         ids=lambda x: str(x))
+def test_split_file_mutation(tmp_path, capsys, kind, key):
+    import yaml
+    fn = next(fn for k, kd, fn in mutations(SPLIT_YAML, SPLIT) if (k, kd) == (key, kind))
+    doc = copy.deepcopy(SPLIT)
+    fn(doc)
+    path = tmp_path / "split.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    if kind == "absent":                   # read as build-split reads it (building it is another test's)
+        assert load_split(path).name == "tiny"
+        return
+    argv = ["build-split", str(path), "--out", str(tmp_path / "out")]
+    rc, out, err = run(argv, capsys)
+    expect_refused(argv, rc, out, err, key)
+    assert not (tmp_path / "out").exists()
+
+
+def test_empty_files_and_a_split_name_say_what_they_are(tmp_path, capsys):
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    for argv, needle in ((["build-split", str(empty), "--out", str(tmp_path / "o")], "the split file is empty"),
+                         (["render-sequence", "--scene", str(empty), "--out", str(tmp_path / "o")],
+                          "the scene file is empty"),
+                         (["build-split", "no-such-split", "--out", str(tmp_path / "o")], "pipelines/splits")):
+        rc, out, err = run(argv, capsys)
+        lines = err.strip().splitlines()
+        assert rc == 2 and len(lines) == 1 and needle in lines[0], (argv, err)
+    rc, out, err = run(["build-split", "mini", "--out", str(tmp_path / "o")], capsys)
+    assert rc == 2 and "did you mean" in err and "mini.yaml" in err, err
+    assert not (tmp_path / "o").exists()

@@ -72,11 +72,11 @@ def test_shipped_split_files_load():
 
 
 @pytest.mark.parametrize("text,needle", [("name: x\nseed: 1\nsequences: 1\nbogus: 2\n", "unknown key(s) ['bogus']"),
-                                         ("name: x\nseed: 1\nsequences: 0\n", "sequences must be >= 1"),
+                                         ("name: x\nseed: 1\nsequences: 0\n", "key 'sequences': expected a positive integer, got 0"),
                                          ("name: [x\n", "not valid YAML"),
                                          ("name: x\nseed: 1\nsequences: 1\nresolution: big\n", "key 'resolution'"),
-                                         ("name: x\nseed: 1\nsequences: 1\nsource: unreal\n", "source must be one of"),
-                                         ("name: x\nseed: 1.5\nsequences: 1\n", "key 'seed': expected an integer"),
+                                         ("name: x\nseed: 1\nsequences: 1\nsource: unreal\n", "key 'source': expected 'town' or 'analytic', got 'unreal'"),
+                                         ("name: x\nseed: 1.5\nsequences: 1\n", "key 'seed': expected a non-negative integer, got 1.5"),
                                          ("name: x\nseed: 1\nsequences: 1\ncameras: front\n", "key 'cameras'"),
                                          ("name: x\nname: y\nseed: 1\nsequences: 1\n", "key 'name' is given twice"),
                                          ("seed: 1\nsequences: 1\n", "missing key(s) ['name']"),
@@ -88,7 +88,7 @@ def test_shipped_split_files_load():
                                           "unknown key(s) ['density'] for source 'analytic'"),
                                          ("name: x\nseed: 1\nsequences: 1\nflow: {levels: many}\n",
                                           "key 'flow': levels must be an integer"),
-                                         ("name: x\nseed: 1\nsequences: 1\nresolution: 64x0\n", "key 'resolution'")])
+                                         ("name: x\nseed: 1\nsequences: 1\nresolution: 64x0\n", "key 'resolution[1]'")])
 def test_bad_split_files_name_the_file(tmp_path, text, needle, capsys):
     p = tmp_path / "bad.yaml"
     p.write_text(text)

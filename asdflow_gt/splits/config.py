@@ -11,10 +11,11 @@ from ..flow import FlowOptions
 from ..io import short_hash
 from ..io.jsonio import read_text
 from ..io.exr import COMPRESSION
+from ..io.schemas import Absent, Any, Field, Fields, Int, List, Str, validate
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, LAYOUTS
-from ..schema import check_direction
+from ..schema import DIRECTION_CHOICES, check_direction
 
-__all__ = ["RIGS", "RIG_SIZES", "SOURCES", "SPLIT_FORMAT", "SplitConfig", "check_scene", "config_digest",
+__all__ = ["RIGS", "RIG_SIZES", "SOURCES", "SPLIT_FORMAT", "SPLIT_YAML", "SplitConfig", "check_scene", "config_digest",
            "load_split", "load_yaml"]
 
 SPLIT_FORMAT = "asdflow-split/1"
@@ -23,6 +24,28 @@ SOURCES = ("town", "analytic")
 #: rig presets a split may name (see :mod:`asdflow_gt.render.scene.rigs`) and their image sizes
 RIGS = ("paper", "kitti")
 RIG_SIZES = {"kitti": (1242, 375)}
+
+#: a split file's keys (docs/splits.md); :class:`SplitConfig` checks what a schema cannot say
+#: (a rig and its source, the flow options, the scene's keys for its source)
+SPLIT_YAML = Fields({
+    "format": Field(Str(choices=(SPLIT_FORMAT,)), SPLIT_FORMAT, doc="the format"),
+    "name": Field(Str(pattern=r"(?!\.+$)[^/]+", meaning="a non-empty word (a folder name)"), doc="the split's name"),
+    "seed": Field(Int(0), doc="the split's seed (each sequence's is drawn from it)"),
+    "sequences": Field(Int(1), doc="how many sequences"),
+    "frames": Field(Int(2), 4, doc="frames per sequence"),
+    "cameras": Field(List(Str(nonempty=True), min_len=1), Absent("front and back (rig paper), front (rig kitti)"),
+                     doc="the cameras, distinct names"),
+    "resolution": Field(List(Int(1), length=2, about="WxH, two positive integers"),
+                        Absent("480x270 (rig paper), the preset's own size otherwise"), doc="image size (`WxH` or [W, H])"),
+    "source": Field(Str(choices=SOURCES), "town", doc="where the captures come from"),
+    "direction": Field(Str(choices=DIRECTION_CHOICES), "forward", doc="which samples are written"),
+    "shard_size": Field(Any("a size like 1GB or a number of bytes"), "1GB", doc="the shard size limit"),
+    "compression": Field(Str(choices=tuple(sorted(COMPRESSION))), DEFAULT_COMPRESSION, doc="the EXRs' compression"),
+    "layout": Field(Str(choices=LAYOUTS), DEFAULT_LAYOUT, doc="the EXRs' layout"),
+    "flow": Field(Fields({}), {}, doc="flow options (`FlowOptions` keys)"),
+    "scene": Field(Fields({}), {}, doc="scene options of the source"),
+    "rig": Field(Str(choices=RIGS), "paper", doc="a rig preset (town source only)"),
+})
 
 
 @dataclass(frozen=True)
@@ -215,9 +238,10 @@ def load_split(path) -> SplitConfig:
         raise InputError(f"missing key(s) {missing} (required: name, seed, sequences)", path)
     if isinstance(raw.get("resolution"), str):
         try:
-            raw["resolution"] = tuple(int(x) for x in raw["resolution"].lower().split("x"))
+            raw["resolution"] = [int(x) for x in raw["resolution"].lower().split("x")]
         except ValueError:
             raise InputError(f"key 'resolution': expected WxH, got {raw['resolution']!r}", path) from None
+    validate(raw, SPLIT_YAML, path, what="a mapping of split settings")
     try:
         cfg = SplitConfig(**raw)
         check_scene(cfg)
