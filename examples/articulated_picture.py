@@ -19,7 +19,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from asdflow_gt.errors import InputError  # noqa: E402
 from asdflow_gt.flow import compute_sample  # noqa: E402
+from asdflow_gt.io import check_writable, write_image  # noqa: E402
 from asdflow_gt.render.gl.capture import render_capture  # noqa: E402
 from asdflow_gt.render.town import crossing_scene  # noqa: E402
 from asdflow_gt.viz import flow_to_rgb  # noqa: E402
@@ -45,7 +47,17 @@ def label(img, text):
     return out
 
 
-def main(out: str) -> None:
+def main(out: str) -> int:
+    try:                                   # a place that cannot be written: one line, exit 2, before rendering
+        check_writable(Path(out).parent, "picture folder")
+        _picture(out)
+    except InputError as exc:
+        print(f"articulated_picture.py: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _picture(out: str) -> None:
     cap = render_capture(crossing_scene(width=480, height=270, n_frames=3)).capture
     s = compute_sample(cap, "000001", "000002", "front")
     r = compute_sample(rigid(cap), "000001", "000002", "front")
@@ -67,12 +79,11 @@ def main(out: str) -> None:
     picture = np.concatenate(panels, axis=1)
     scale = max(2, 1100 // picture.shape[1])
     picture = cv2.resize(picture, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(out, picture[..., ::-1])
+    write_image(out, picture[..., ::-1])
     legs = mag[objects]
     print(f"{out}: {picture.shape[1]}x{picture.shape[0]}; |flow - rigid| over the objects' visible pixels: "
           f"median {np.median(legs):.3f} px, max {legs.max():.2f} px")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "docs/images/articulated_flow.png")
+    sys.exit(main(sys.argv[1] if len(sys.argv) > 1 else "docs/images/articulated_flow.png"))

@@ -10,12 +10,14 @@ same for any sample directory) and pictures of the perfect-mask runs, and prints
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from asdflow_gt.analytic import default_capture
 from asdflow_gt.dataset import iter_samples
+from asdflow_gt.errors import InputError
 from asdflow_gt.flow import FlowOptions
 from asdflow_gt.pipeline import run_capture
 from asdflow_gt.tracking import DegradeOptions, TrackOptions, track_samples, write_report
@@ -29,6 +31,15 @@ def main(argv=None):
     ap.add_argument("--seeds", default="0,1,2", help="degradation seeds (the table shows their mean)")
     ap.add_argument("--max-age", type=int, default=0)
     a = ap.parse_args(argv)
+    try:                                   # bad input (an output that cannot be written): one line, exit 2
+        _run(a)
+    except InputError as exc:
+        print(f"panoptic_tracking.py: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _run(a) -> None:
     w, h = (int(x) for x in a.size.lower().split("x"))
     out = Path(a.out)
     scenes = {"occlusion": (occlusion_capture(w, h, 7), 0), "default": (default_capture(w, h, 6), 1)}
@@ -52,4 +63,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -15,7 +15,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from asdflow_gt.errors import InputError
 from asdflow_gt.flow import compute_sample
+from asdflow_gt.io import check_writable, write_image
 from asdflow_gt.render.gl.capture import render_capture
 from asdflow_gt.render.town import town_scene
 from asdflow_gt.viz import flow_to_rgb
@@ -52,14 +54,19 @@ def picture(name: str) -> np.ndarray:
     return img
 
 
-def main(out: str) -> None:
+def main(out: str) -> int:
     out_dir = Path(out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for name in PICTURES:
-        path = out_dir / f"realism_{name}.jpg"
-        cv2.imwrite(str(path), picture(name)[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 85])
-        print(path)
+    try:                                   # a place that cannot be written: one line, exit 2, before rendering
+        check_writable(out_dir, "picture folder")
+        for name in PICTURES:
+            path = out_dir / f"realism_{name}.jpg"
+            write_image(path, picture(name)[..., ::-1], (cv2.IMWRITE_JPEG_QUALITY, 85))
+            print(path)
+    except InputError as exc:
+        print(f"realism_pictures.py: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "docs/images")
+    sys.exit(main(sys.argv[1] if len(sys.argv) > 1 else "docs/images"))

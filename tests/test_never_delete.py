@@ -147,6 +147,22 @@ def test_a_marked_output_is_replaced_and_one_of_another_command_refused(env, tmp
     assert (out / MARKER).is_file() and (out / "notes.txt").read_text() == "mine"
 
 
+def example(name: str):
+    """The module ``examples/{name}.py``."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(f"example_{name}", ROOT / "examples" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_an_example_refuses_a_folder_of_user_files(tmp_path, capsys):
+    put_user_files(tmp_path / "cap")
+    assert example("analytic_capture").main([str(tmp_path / "cap"), "--size", "32x24", "--frames", "2"]) == 2
+    assert str(tmp_path / "cap") in one_error_line(capsys)
+    assert_user_files(tmp_path / "cap")
+
+
 # --- left-overs of killed runs
 
 def dead_pid() -> int:
@@ -261,6 +277,15 @@ def test_an_unwritable_output_is_one_line_of_bad_input(env, locked, capsys, name
     line = one_error_line(capsys)
     assert "Permission denied" in line and str(out) in line, line
     assert list(locked.iterdir()) == []
+
+
+@pytest.mark.parametrize("name", ["articulated_picture", "realism_pictures"])
+def test_an_example_with_an_unwritable_output_is_one_line(locked, capsys, name):
+    out = locked / "out"
+    target = out / "p.png" if name == "articulated_picture" else out
+    assert example(name).main(str(target)) == 2          # before it renders
+    line = one_error_line(capsys)
+    assert "Permission denied" in line and str(out) in line, line
 
 
 def test_a_read_only_folder_for_real(env, tmp_path):

@@ -13,7 +13,7 @@ from .progress import progress_bar
 @click.argument("data", type=click.Path())
 @click.option("--format", "fmt", required=True, type=click.Choice(FORMATS),
               help="output layout (listed above)")
-@click.option("--out", required=True, type=click.Path(file_okay=False), help="directory to write (new or empty)")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="directory to write (new, empty, or an earlier export of this format, which is replaced)")
 @click.option("--split", default="train", show_default=True, type=click.Choice(SPLITS),
               help="asd: split of amsynthdrive.json that lists the sequences")
 @click.option("--missing-rgb", default="error", show_default=True, type=click.Choice(MISSING_RGB),

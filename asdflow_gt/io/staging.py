@@ -129,11 +129,13 @@ def check_replaceable(out, kind: str, layout=None, what: str = "output folder", 
     return out
 
 
-def remove_leftovers(out) -> list[Path]:
+def remove_leftovers(out, inside: bool = True) -> list[Path]:
     """Remove what killed runs into ``out`` left (:func:`find_leftovers`): only our own names, only
-    of processes that no longer run. Returns what was removed."""
+    of processes that no longer run. ``inside=False``: only what lies beside ``out`` (a staged
+    run, whose temporary files lie in its staging folder, never looks into a folder it merges
+    into). Returns what was removed."""
     removed = []
-    for p, _ in find_leftovers(out):
+    for p, _ in find_leftovers(out, inside):
         if p.is_dir():
             shutil.rmtree(p, ignore_errors=True)
         else:
@@ -163,14 +165,14 @@ def _leftovers_beside(out: Path) -> list[tuple[Path, str]]:
 _PARTIAL_RE = re.compile(r"\.(?P<name>.+)\.partial(?P<pid>\d+)")
 
 
-def find_leftovers(data) -> list[tuple[Path, str]]:
+def find_leftovers(data, inside: bool = True) -> list[tuple[Path, str]]:
     """``(path, description)`` of what killed runs (``kill -9``) left in or beside the folder
     ``data``, each of a process that no longer runs: staging folders and replaced folders beside
     it (:data:`STAGING_RE`, :data:`OLD_RE`), temporary files (``.{stem}.tmp{pid}{suffix}``),
     staging folders and a split's partial sequence folders in it."""
     data = Path(data).absolute()
     found = _leftovers_beside(data)
-    if data.is_dir():
+    if inside and data.is_dir():
         for p in sorted(data.rglob(".*")):
             if any(q in p.parents for q, _ in found):
                 continue
@@ -219,7 +221,7 @@ def _merge(stage: Path, out: Path) -> None:
 def _staged(out, what: str, finish) -> Iterator[Path]:
     out = check_output_dir(out, what).absolute()
     created = first_missing(out.parent)
-    remove_leftovers(out)
+    remove_leftovers(out, inside=False)
     stage = out.parent / f".{out.name}.staging-{os.getpid()}"
     shutil.rmtree(stage, ignore_errors=True)
     try:
