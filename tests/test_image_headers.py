@@ -169,3 +169,16 @@ def test_tar_members_checked_from_their_headers(tmp_path, monkeypatch):
             list(iter_tar_entries(path))
         with pytest.raises(InputError, match=message):
             list(iter_tar_members(path))
+
+
+def test_with_no_size_to_compare_the_decode_is_bounded():
+    """A sample whose meta.json has no image_size: its flow EXR may decode at most 16 bytes per
+    pixel of the ceiling (a 6000 x 6000 file of nine channels is refused, a small one read)."""
+    from asdflow_gt.sample import SAMPLE_EXR
+    nine = {c: "float" if c.endswith((".u", ".v")) else "uint" for c in
+            ("full.u", "full.v", "full.valid", "full.noc", "full.instance", "M0.u", "M0.v", "M0.mask", "M0.valid")}
+    bomb = corpus.exr_bytes(6000, 6000, nine)
+    assert len(bomb) < 3 << 20
+    with pytest.raises(InputError, match=r"would decode 1235 MB, more than 16 bytes per pixel"):
+        read_parts("flow.exr", stream=io.BytesIO(bomb), expect=SAMPLE_EXR)
+    assert read_parts("flow.exr", stream=io.BytesIO(corpus.exr_bytes(60, 40, nine)), expect=SAMPLE_EXR)[1] == (60, 40)

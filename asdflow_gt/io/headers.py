@@ -21,6 +21,9 @@ from ..errors import InputError
 PIXEL_LIMIT_ENV = "ASDFLOW_MAX_PIXELS"
 #: the default ceiling on width x height of one image: 8192 x 8192
 PIXEL_LIMIT = 8192 * 8192
+#: where no size is expected, an EXR may decode at most this many bytes per pixel of the ceiling
+#: (four float channels: 1 GiB at the default ceiling)
+DECODE_BYTES_PER_PIXEL = 16
 #: the most header bytes an EXR may have before its pixels (thousands of channels fit easily)
 HEADER_LIMIT = 16 << 20
 #: what the channels of an EXR that are *not* read may add to one decoded chunk of lines
@@ -222,13 +225,21 @@ def read_exr_header(read, where, *, max_parts: int = 1) -> list[ExrPart]:
 def check_exr_header(parts: list[ExrPart], where, *, size=None, channels=None, read=None) -> None:
     """Refuse, from the headers alone, what the caller cannot use.
 
-    ``size`` (width, height): the display window every part must have; None: the pixel ceiling.
+    ``size`` (width, height): the display window every part must have; None: the pixel ceiling,
+    and what is decoded at most :data:`DECODE_BYTES_PER_PIXEL` bytes per pixel of it.
     ``channels`` ``{name: kind or (kinds...)}``: where a channel of that name is stored it must be
     of that pixel type (kinds 'uint', 'half', 'float'); ``read``: the channels that will be decoded
     (None: every channel). The channels that are not read may add at most
     :data:`UNREAD_CHUNK_LIMIT` to a chunk. Windows: the display window starts at (0, 0), the data
     window lies inside it, every part has the same display window."""
     first = parts[0].display_size
+    if size is None:            # nothing to compare with: what may be decoded is bounded instead
+        total = sum(p.display_size[0] * p.display_size[1] *
+                    sum(_PIXEL_BYTES[t] for n, t in p.channels.items() if read is None or n in read) for p in parts)
+        if total > DECODE_BYTES_PER_PIXEL * pixel_limit():
+            raise InputError(f"would decode {total >> 20} MB, more than {DECODE_BYTES_PER_PIXEL} bytes per pixel of the "
+                             f"pixel ceiling ({pixel_limit()} pixels; set {PIXEL_LIMIT_ENV} to read larger images)",
+                             where)
     for p in parts:
         x0, y0, x1, y1 = p.display_window
         if (x0, y0) != (0, 0):
@@ -303,6 +314,6 @@ def check_png_header(header: PngHeader, where, *, shape=None, file_bytes: int | 
                          f"uncompressed pixels)", where)
 
 
-__all__ = ["ExrPart", "HEADER_LIMIT", "PIXEL_LIMIT", "PIXEL_LIMIT_ENV", "PIXEL_TYPES", "PngHeader",
+__all__ = ["DECODE_BYTES_PER_PIXEL", "ExrPart", "HEADER_LIMIT", "PIXEL_LIMIT", "PIXEL_LIMIT_ENV", "PIXEL_TYPES", "PngHeader",
            "UNREAD_CHUNK_LIMIT", "check_exr_header", "check_png_header", "check_pixels", "pixel_limit",
            "read_exr_header", "read_png_header"]
