@@ -81,8 +81,10 @@ def test_many_unread_channels_in_a_multipart_file_are_refused(tmp_path):
                 display_size=(50, 40))
     with pytest.raises(InputError, match="beyond the ones read in a multi-part EXR"):
         read_parts(path, expect=Expect(read=frozenset({"Z"}), max_parts=2))
-    with pytest.raises(InputError, match="more than 1 part"):
+    with pytest.raises(InputError, match="expected a single-part EXR, got a multi-part one"):
         read_parts(path, expect=Expect(max_parts=1))
+    with pytest.raises(InputError, match="expected a single-part EXR"):
+        read_channels(path, names=["Z"])
     assert set(read_parts(path, expect=Expect(max_parts=2))[0]) == {"Z", *(f"x{i:04d}" for i in range(2200))}
 
 

@@ -326,9 +326,7 @@ def read_channels(path, names=None, full_frame: bool = False, *, stream=None, op
     else:
         if stream is None and not path.is_file():
             raise InputError("file is missing", path)
-        parts = _open(path, stream, replace(expect, max_parts=max(expect.max_parts, 2)))
-        if len(parts) != 1:
-            raise InputError(f"expected a single-part EXR, got {len(parts)} parts", path)
+        parts = _open(path, stream, replace(expect, max_parts=1))
         _, header, chans = parts[0]
         (x0, y0, _, _), size = _window(header, path)
     if names is not None:

@@ -208,7 +208,9 @@ def read_exr_header(read, where, *, max_parts: int = 1) -> list[ExrPart]:
             break
         parts.append(part)
         if len(parts) > max_parts:
-            raise InputError(f"more than {max_parts} part(s) in one EXR; this file's format has at most "
+            if max_parts == 1:
+                raise InputError("expected a single-part EXR, got a multi-part one", where)
+            raise InputError(f"more than {max_parts} parts in one EXR; this file's format has at most "
                              f"{max_parts}", where)
         if not multipart:
             break
