@@ -55,7 +55,7 @@ def test_meta_that_disagrees_with_its_file_is_an_error(tmp_path, small_capture):
     good = json.loads(meta_path.read_text())
     for edit, needle in (({"frame": "000001"}, "meta says frame '000001', stored as frame '000000'"),
                          ({"direction": "backward"}, "meta direction 'backward' but stored as forward sample"),
-                         ({"format": "asdflow-sample/9"}, "meta format 'asdflow-sample/9'"),
+                         ({"format": "asdflow-sample/9"}, "key 'format': expected 'asdflow-sample/1', got 'asdflow-sample/9'"),
                          ({"image_size": [10, 10]}, "meta image_size [10, 10] but the channels are 96x72")):
         meta_path.write_text(json.dumps({**good, **edit}))
         with pytest.raises(InputError) as e:
