@@ -308,8 +308,8 @@ def decode_entry(key: str, members: dict, *, directions=DIRECTIONS, where: str =
         if size is not None:        # the message of identity_problems, from the EXR's header alone
             shown = read_header(name_of(flow_ext), stream=stream, max_parts=SAMPLE_EXR.max_parts)[0].display_size
             if shown != size:
-                raise InputError(f"meta image_size {list(size)} but the channels are {shown[0]}x{shown[1]}",
-                                 name_of(flow_ext))
+                raise InputError(f"meta image_size {list(size)} but the channels are {shown[0]}x{shown[1]} "
+                                 f"(in {Path(name_of(flow_ext)).name})", name_of(meta_ext))
         channels, _, parts = read_parts(name_of(flow_ext), stream=stream, expect=replace(SAMPLE_EXR, size=size))
         shape = None if size is None else (size[1], size[0])
         rgb = rgb1 = None

@@ -113,14 +113,21 @@ def test_backward_flow_inverts_forward_on_noc_pixels(small_capture):
 
 def test_failed_write_leaves_nothing(tmp_path, small_capture, monkeypatch):
     s = compute_sample(small_capture, "000000", "000001", "front")
-    from pathlib import Path
-    real = Path.write_bytes
+    import io
 
-    def write_bytes(self, data):          # the disk fills up at meta.json (its temporary name), the last file written
-        if ".meta." in self.name and self.name.endswith(".json"):
+    from asdflow_gt.io import files
+    real = files._open_temporary
+
+    class Full(io.BytesIO):
+        def write(self, data):
             raise OSError("disk full")
-        return real(self, data)
-    monkeypatch.setattr(Path, "write_bytes", write_bytes)
+
+    def open_temporary(tmp, target):      # the disk fills up at meta.json (its temporary name), the last file written
+        if ".meta." in tmp.name and tmp.name.endswith(".json"):
+            real(tmp, target).close()
+            return Full()
+        return real(tmp, target)
+    monkeypatch.setattr(files, "_open_temporary", open_temporary)
     with pytest.raises(OSError, match="disk full"):
         write_sample(s, tmp_path)
     assert [p for p in tmp_path.rglob("*") if p.is_file()] == []

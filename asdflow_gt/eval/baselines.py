@@ -210,7 +210,7 @@ def _write_baseline(samples, out: Path, method: str, *, masks_root, direction: s
             p = prediction_path(masks_root, sample.key, direction)
             if not p.is_file():
                 raise InputError(f"no mask file for ground-truth sample {sample.key}", p)
-            pred = read_prediction(p, sample.key, masks_only=True)
+            pred = read_prediction(p, sample.key, masks_only=True, shape=sample.shape)
             if tuple(pred.shape) != tuple(sample.shape):
                 raise InputError(f"masks are {pred.shape}, ground truth {sample.key} is {sample.shape}", p)
             levels = predicted_level_masks(pred)
