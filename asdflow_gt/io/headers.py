@@ -35,8 +35,9 @@ _TILED, _LONG_NAMES, _DEEP, _MULTIPART = 0x200, 0x400, 0x800, 0x1000
 #: OpenEXR pixel types, by their number in a channel list
 PIXEL_TYPES = {0: "uint", 1: "half", 2: "float"}
 _PIXEL_BYTES = {"uint": 4, "half": 2, "float": 4}
-#: scan lines per compressed chunk, by compression number (none, rle, zips: 1; zip, pxr24: 16; ...)
-_CHUNK_LINES = {0: 1, 1: 1, 2: 1, 3: 16, 4: 32, 5: 16, 6: 32, 7: 32, 8: 32, 9: 256, 10: 32}
+#: scan lines per compressed chunk, by compression number (none, rle, zips: 1; zip, pxr24: 16; ...;
+#: an upper bound where versions differ, 256 for a number not listed)
+_CHUNK_LINES = {0: 1, 1: 1, 2: 1, 3: 16, 4: 32, 5: 16, 6: 32, 7: 32, 8: 32, 9: 256, 10: 256, 11: 32, 12: 256, 13: 32}
 
 
 def pixel_limit() -> int:
