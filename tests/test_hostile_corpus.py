@@ -13,6 +13,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tarfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -31,6 +32,8 @@ _spec.loader.exec_module(corpus_maker)
 
 #: where a role's file stands in the valid input
 CAPTURE_FILES = {"capture.depth": "frames/000000/front/depth.exr",
+                 "capture.background": "frames/000000/front/background.exr",
+                 "capture.semantic": "frames/000000/front/semantic.png",
                  "capture.object": None,           # the first object file of the frame
                  "capture.instance": "frames/000000/front/instance.png",
                  "capture.rgb": "frames/000000/front/rgb.png",
@@ -90,18 +93,32 @@ def _place(world, name: str, role: str, path: Path, where: Path) -> tuple[Path, 
         preds = where / "samples"
         shutil.copytree(world["samples"], preds)
         target = preds / SAMPLE_FILES[role]
-    target.unlink()
+    target.unlink(missing_ok=True)
     os.symlink(path, target) if path.stat().st_size > 1 << 24 else shutil.copy(path, target)
     return preds, target.name
 
 
-CASE_NAMES = sorted(corpus_maker.CASES)
+def _as_shard(samples: Path, where: Path) -> Path:
+    """The sample directory ``samples`` as one tar (members ``{key}.{ext}``, a key's adjacent)."""
+    shard = where / "shard-000000.tar"
+    with tarfile.open(shard, "w", format=tarfile.PAX_FORMAT) as tf:
+        for p in sorted(p for p in samples.rglob("*") if p.is_file() and not p.name.startswith(".")):
+            tf.add(p.resolve(), arcname=p.relative_to(samples).as_posix())
+    return shard
+
+
+#: every case; a sample's file also inside a shard
+CASE_NAMES = sorted(corpus_maker.CASES) + [f"{n} in a shard" for n, r in sorted(corpus_maker.CASES.items())
+                                           if r.startswith("sample.")]
 
 
 @pytest.mark.parametrize("name", CASE_NAMES)
 def test_every_case_through_every_command_that_reads_it(world, name, tmp_path, capsys):
+    name, in_shard = name.removesuffix(" in a shard"), name.endswith(" in a shard")
     role, path = next((r, p) for n, r, p in world["cases"] if n == name)
     data, shown = _place(world, name, role, path, tmp_path)
+    if in_shard:
+        data = _as_shard(data, tmp_path)
     out = tmp_path / "out"
     capsys.readouterr()
     for argv in _commands(role, data, out, world):

@@ -16,16 +16,19 @@ import tarfile
 import zlib
 from pathlib import Path
 
-#: where a case stands in: a capture's depth / object / instance / rgb file, a sample's flow EXR,
+#: where a case stands in: a capture's depth / background / object / instance / semantic / rgb file, a sample's flow EXR,
 #: meta.json or rgb.png (in a sample directory), a whole shard, a prediction EXR
-ROLES = ("capture.depth", "capture.object", "capture.instance", "capture.rgb", "capture.json",
+ROLES = ("capture.depth", "capture.background", "capture.object", "capture.instance", "capture.semantic",
+         "capture.rgb", "capture.json",
          "sample.flow", "sample.meta", "sample.rgb", "shard", "prediction")
 
 #: every case: file name -> role
 CASES = {
     "depth_bomb.exr": "capture.depth",
     "depth_window_bomb.exr": "capture.depth",
+    "background_bomb.exr": "capture.background",
     "object_bomb.exr": "capture.object",
+    "semantic_bomb.png": "capture.semantic",
     "instance_bomb.png": "capture.instance",
     "rgb_bomb.png": "capture.rgb",
     "flow_bomb.exr": "sample.flow",
@@ -191,7 +194,9 @@ def make(out, *, width: int = 96, height: int = 72, key: str = "analytic_0000/fr
         # decompression bombs, one per role: a few kB declaring gigabytes
         ("depth_bomb.exr", "capture.depth"): exr_bytes(big, big, {"Z": "float"}),
         ("depth_window_bomb.exr", "capture.depth"): exr_bytes(big, big, {"Z": "float"}, data_window=(0, 0, 0, 0)),
+        ("background_bomb.exr", "capture.background"): exr_bytes(big, big, {"Z": "float"}),
         ("object_bomb.exr", "capture.object"): exr_bytes(big, big, {"Z": "float"}),
+        ("semantic_bomb.png", "capture.semantic"): png_bytes(big, big),
         ("instance_bomb.png", "capture.instance"): png_bytes(big, big, bit_depth=16),
         ("rgb_bomb.png", "capture.rgb"): png_bytes(big, big, color_type=2),
         ("flow_bomb.exr", "sample.flow"): exr_bytes(big // 2, big // 2, sample_channels),
