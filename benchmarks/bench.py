@@ -14,7 +14,9 @@ Stages (see BENCHMARKS.md for the goals):
 - encode: bytes and ms per sample (EXR, lossless) against raw float32 bytes and np.savez_compressed;
   every layout (boxed, single-part) and compression (ZIP, ZSTD) on the street and on a 1080p town
   sample, each against the flow stage's time on the same sample.
-- decode: the default layout's decode time against the flow stage's (from the encode stage).
+- decode: the default layout's decode time against the flow stage's (from the encode stage), with
+  what the header checks before decoding cost (reading and checking the flow EXR's headers) and
+  OpenEXR's own decode of the same bytes (every part, no checks).
 - render: per-object crop passes against a full-frame render per object; all passes against
   full-scene renders.
 - end_to_end: samples per second on the mini split, --jobs 1 vs --jobs 2; peak memory per worker.
@@ -195,8 +197,17 @@ def codec_figures(sample, flow: float, quick: bool) -> dict:
     """Bytes, encode and decode ms of ``sample``'s flow.exr + meta.json (RGB not included) in
     every layout and compression, with ratios to the flow stage's ``flow`` ms on the same sample."""
     import dataclasses
-    from asdflow_gt.sample import decode_entry, encode_sample
+
+    import OpenEXR
+    from asdflow_gt.io.exr import read_header
+    from asdflow_gt.io.headers import check_exr_header
+    from asdflow_gt.sample import SAMPLE_EXR, decode_entry, encode_sample
     s = dataclasses.replace(sample, rgb=None, rgb1=None)
+
+    def read_parts_header(flow: bytes):
+        """What decode_entry adds before decoding: the flow EXR's headers read and checked."""
+        parts = read_header("flow.exr", stream=io.BytesIO(flow), max_parts=SAMPLE_EXR.max_parts)
+        check_exr_header(parts, "flow.exr", size=s.shape[::-1], channels=SAMPLE_EXR.types)
     raw = sum(a.nbytes for a in s.channels.values())
     out = {}
     for layout in ("boxed", "single"):
@@ -204,8 +215,15 @@ def codec_figures(sample, flow: float, quick: bool) -> dict:
             enc, _, members = timed(lambda: encode_sample(s, comp, layout), 2 if quick else 5)
             dec, _, _ = timed(lambda: decode_entry(s.key, members, directions=("forward",)), 2 if quick else 5)
             size = sum(len(b) for b in members.values())
+            flow_bytes = members["flow.exr"]
+            head, _, _ = timed(lambda: read_parts_header(flow_bytes), 5 if quick else 20)
+            plain, _, _ = timed(lambda: [dict(p.channels) for p in
+                                         OpenEXR.File(io.BytesIO(flow_bytes), separate_channels=True).parts],
+                                2 if quick else 5)
             out[f"{layout}_{comp}"] = {"bytes": size, "fraction_of_raw": round(size / raw, 4),
                                        "encode_ms": round(enc * 1e3, 1), "decode_ms": round(dec * 1e3, 1),
+                                       "header_check_ms": round(head * 1e3, 3),
+                                       "openexr_decode_ms": round(plain * 1e3, 1),
                                        "encode_vs_flow": round(enc * 1e3 / flow, 2),
                                        "decode_vs_flow": round(dec * 1e3 / flow, 2)}
     return {"raw_bytes": raw, "levels": s.levels, "flow_ms": round(flow, 1), "layouts": out}
@@ -265,7 +283,8 @@ def bench_decode(quick: bool, encode: dict | None = None) -> dict:
 
     def figures(name):
         f = encode["samples"][name]["layouts"][key]
-        return {"ms": f["decode_ms"], "ms_vs_flow": f["decode_vs_flow"]}
+        return {"ms": f["decode_ms"], "ms_vs_flow": f["decode_vs_flow"], "header_check_ms": f["header_check_ms"],
+                "openexr_decode_ms": f["openexr_decode_ms"]}
     return {"default": dict(figures("town"), layout=DEFAULT_LAYOUT, compression=DEFAULT_COMPRESSION,
                             sample=encode["default"]["sample"], street=figures("street"),
                             one_level="the OpenEXR binding decodes every part of a file, so one level "

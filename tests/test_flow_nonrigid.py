@@ -205,7 +205,7 @@ def _uint_next(ch):
     (_nan_inside, ["next.X/Y/Z is NaN or infinite at 1 pixel(s)"]),
     (_inf_prev, ["prev.X/Y/Z is NaN or infinite"]),
     (_drop_next_y, ["has next.X, next.Z but not next.Y"]),
-    (_uint_next, ["channel next.Z must be float32, got uint32"]),
+    (_uint_next, ["channel 'next.Z' is uint, expected float"]),
 ])
 @pytest.mark.parametrize("command", ["from-capture", "check-capture"])
 def test_bad_motion_channels_exit_2_naming_the_file(tmp_path, cap, capsys, edit_fn, needles, command):

@@ -108,7 +108,7 @@ def test_split_files_take_a_rig(tmp_path):
     assert k.rig == "kitti" and k.cameras == ("front",) and k.resolution == (1242, 375)
     assert config_digest(k) != config_digest(mini)
     p.write_text(text + "rig: kitty\n")
-    with pytest.raises(InputError, match="k.yaml.*rig must be one of paper, kitti"):
+    with pytest.raises(InputError, match="k.yaml: key 'rig': expected 'paper' or 'kitti'"):
         load_split(p)
 
 

@@ -201,19 +201,21 @@ def test_kill_9_mid_run_then_rerun_gives_identical_output(tmp_path):
     split = write_split(tmp_path / "s.yaml", sequences=6, resolution="128x96", frames=4)
     ref = tmp_path / "ref"
     assert main(["build-split", str(split), "--out", str(ref)]) == 0
+    def finished(out):                  # a sequence moved into place (not one still in its staging folder)
+        return [p for p in out.glob("sequences/*/manifest.json") if not p.parent.name.startswith(".")]
     for attempt in range(3):            # on a loaded machine the poll below may wake after the run ended
         out = tmp_path / f"killed{attempt}"
         cmd = [sys.executable, "-m", "asdflow_gt.cli", "build-split", str(split), "--out", str(out)]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         t0 = time.time()
-        while not list(out.glob("sequences/*/manifest.json")) and time.time() - t0 < 60:
+        while not finished(out) and time.time() - t0 < 60:
             time.sleep(0.005)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         if not (out / "manifest.json").exists():
             break
     assert not (out / "manifest.json").exists(), "the run finished before it could be killed, three times"
-    done = len(list(out.glob("sequences/*/manifest.json")))
+    done = len(finished(out))
     assert 1 <= done < 6
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
