@@ -107,9 +107,10 @@ def _as_shard(samples: Path, where: Path) -> Path:
     return shard
 
 
-#: every case; a sample's file also inside a shard
+#: every case; a sample's file also inside a shard (a member that declares too much is huge_meta.tar,
+#: without writing a gigabyte into a tar)
 CASE_NAMES = sorted(corpus_maker.CASES) + [f"{n} in a shard" for n, r in sorted(corpus_maker.CASES.items())
-                                           if r.startswith("sample.")]
+                                           if r.startswith("sample.") and n != "huge.json"]
 
 
 @pytest.mark.parametrize("name", CASE_NAMES)
