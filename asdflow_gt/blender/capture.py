@@ -29,7 +29,7 @@ from ..capture.writer import check_capture_target, write_capture
 from ..errors import InputError
 from ..flow import FlowOptions, compute_sample
 from ..io import write_json
-from ..io.exr import read_parts, write_channels
+from ..io.exr import Expect, read_parts, write_channels
 from ..io.files import read_png
 from ..render.scene import CLASS_IDS, PARTICIPANT_CLASSES
 from .runner import run_worker
@@ -143,7 +143,7 @@ def sample_offset(path: Path, calibration: dict, width: int, height: int) -> tup
     """Where Cycles' one sample of each pixel lands relative to the pixel centre, (du, dv) in our
     pixel axes, measured on the calibration render (``path``: each pixel's hit point on a plane,
     camera at the origin looking down -Z). None when it is not one offset for every pixel."""
-    chans, _, _ = read_parts(path)
+    chans, _, _ = read_parts(path, expect=Expect(size=(width, height), max_parts=64))
     pos = _aov_points(chans, CALIBRATION_AOV, path).astype(np.float64)
     f = calibration["lens_mm"] / calibration["sensor_mm"] * width
     x, y, z = pos[..., 0], -pos[..., 1], -pos[..., 2]          # Blender camera -> OpenCV axes
@@ -204,8 +204,9 @@ class _Raw:
 
     def camera_frame(self, frame: str, camera: str, intr: Intrinsics) -> CameraFrame:
         folder = self.raw / frame / camera
-        chans, _, _ = read_parts(folder / "passes.exr")
-        bg, _, _ = read_parts(folder / "background.exr")
+        size = Expect(size=(intr.width, intr.height), max_parts=64)    # Blender's files, of the camera's size
+        chans, _, _ = read_parts(folder / "passes.exr", expect=size)
+        bg, _, _ = read_parts(folder / "background.exr", expect=size)
         self.blender_passes[(frame, camera)] = {"depth": _depth(_channel(chans, ".Depth.Z", folder / "passes.exr")),
                                                 **vector_flow(chans, folder / "passes.exr")}
         self.aovs[(frame, camera)] = {a: _channel(chans, f".{a}.X", folder / "passes.exr") for a in self.keep_aovs}
@@ -215,12 +216,12 @@ class _Raw:
             motion = self.info.get("motion_files", {}).get(f"{frame}/{camera}/{oid}", ())
             path = folder / "objects" / name
             if path not in files:                   # participants rendered together share one file
-                files[path] = read_parts(path)[0]
+                files[path] = read_parts(path, expect=size)[0]
             od = _object(files[path], path, int(oid), box, intr.shape, motion)
             if od is not None:
                 objects[int(oid)] = od
         rgb_path = folder / "rgb.png"
-        rgb = read_png(rgb_path) if rgb_path.is_file() else None
+        rgb = read_png(rgb_path, shape=intr.shape) if rgb_path.is_file() else None
         return CameraFrame(camera=camera, frame=frame, intrinsics=intr,
                            depth=self.blender_passes[(frame, camera)]["depth"],
                            instance=_instance(chans, folder / "passes.exr", self.ids),
