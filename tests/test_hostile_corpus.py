@@ -52,15 +52,21 @@ def world(tmp_path_factory, capture_dir):
     samples = add_rgb(make_samples(root / "samples", direction="forward"))
     preds = root / "preds"
     assert main(["baseline", "mean", "--data", str(samples), "--out", str(preds)]) == 0
+    assert main(["pack", str(samples), "--out", str(root / "data")]) == 0
     # the capture must hold what the cases replace: give frame 0 an rgb.png of its own
     shutil.copy(next(samples.rglob("*.rgb.png")), cap / CAPTURE_FILES["capture.rgb"])
-    return {"cases": cases, "capture": cap, "samples": samples, "preds": preds, "root": root}
+    return {"cases": cases, "capture": cap, "samples": samples, "preds": preds, "data": root / "data", "root": root}
 
 
 def _commands(role: str, data: Path, out: Path, world) -> list[list[str]]:
     """Every command that reads a file of ``role`` from ``data`` (its outputs under ``out``)."""
     if role.startswith("capture"):
         return [["check-capture", str(data)], ["from-capture", str(data), "--out", str(out / "s")]]
+    if role == "split.yaml":
+        return [["build-split", str(data), "--out", str(out / "d")]]
+    if role == "scene.yaml":
+        return [["render-sequence", "--scene", str(data), "--out", str(out / "o")],
+                ["render-sequence", "--scene", str(data), "--out", str(out / "o"), "--capture-dir", str(out / "c")]]
     if role == "prediction":
         return [["evaluate", "--gt", str(world["samples"]), "--pred", str(data), "--out", str(out / "r.json")],
                 ["baseline", "mean", "--data", str(world["samples"]), "--masks", str(data), "--out", str(out / "b")]]
@@ -78,8 +84,15 @@ def _commands(role: str, data: Path, out: Path, world) -> list[list[str]]:
 def _place(world, name: str, role: str, path: Path, where: Path) -> tuple[Path, str]:
     """A copy of the valid input with ``path`` in the place of a file of ``role``; returns (the
     input, the name the message must carry)."""
-    if role == "shard":
-        return path, path.name                      # a lone shard: the tar is the data
+    if role in ("shard", "split.yaml", "scene.yaml"):
+        return path, path.name                      # a lone shard, a split or scene file: the file is the input
+    if role == "dataset.manifest":
+        data = where / "data"
+        shutil.copytree(world["data"], data)
+        target = data / "manifest.json"
+        target.unlink()
+        os.symlink(path, target) if path.stat().st_size > 1 << 24 else shutil.copy(path, target)
+        return data, target.name
     if role == "prediction":
         preds = where / "preds"
         shutil.copytree(world["preds"], preds)

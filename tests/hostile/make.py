@@ -20,7 +20,8 @@ from pathlib import Path
 #: meta.json or rgb.png (in a sample directory), a whole shard, a prediction EXR
 ROLES = ("capture.depth", "capture.background", "capture.object", "capture.instance", "capture.semantic",
          "capture.rgb", "capture.json",
-         "sample.flow", "sample.meta", "sample.rgb", "shard", "prediction")
+         "sample.flow", "sample.meta", "sample.rgb", "shard", "dataset.manifest", "prediction", "split.yaml",
+         "scene.yaml")
 
 #: every case: file name -> role
 CASES = {
@@ -54,6 +55,12 @@ CASES = {
     "deep_capture.json": "capture.json",
     "huge.json": "sample.meta",
     "huge_capture.json": "capture.json",
+    "deep_manifest.json": "dataset.manifest",
+    "huge_manifest.json": "dataset.manifest",
+    "deep_split.yaml": "split.yaml",
+    "huge_split.yaml": "split.yaml",
+    "deep_scene.yaml": "scene.yaml",
+    "huge_scene.yaml": "scene.yaml",
 }
 
 _TYPES = {"uint": 0, "half": 1, "float": 2}
@@ -231,17 +238,22 @@ def make(out, *, width: int = 96, height: int = 72, key: str = "analytic_0000/fr
         # text
         ("deep.json", "sample.meta"): ("[" * 100_000 + "]" * 100_000).encode(),
         ("deep_capture.json", "capture.json"): ("[" * 100_000 + "]" * 100_000).encode(),
+        ("deep_manifest.json", "dataset.manifest"): ("[" * 100_000 + "]" * 100_000).encode(),
+        ("deep_split.yaml", "split.yaml"): ("a: " + "[" * 100_000 + "]" * 100_000 + "\n").encode(),
+        ("deep_scene.yaml", "scene.yaml"): ("a: " + "[" * 100_000 + "]" * 100_000 + "\n").encode(),
     }
     written = []
-    assert {n for n, _ in cases} | {"huge.json", "huge_capture.json"} == set(CASES)
+    huge = {"huge.json": "sample.meta", "huge_capture.json": "capture.json", "huge_manifest.json": "dataset.manifest",
+            "huge_split.yaml": "split.yaml", "huge_scene.yaml": "scene.yaml"}
+    assert {n for n, _ in cases} | set(huge) == set(CASES)
     for (name, role), data in cases.items():
         p = out / name
         p.write_bytes(data)
         written.append((name, role, p))
-    for name, role in (("huge.json", "sample.meta"), ("huge_capture.json", "capture.json")):
+    for name, role in huge.items():
         p = out / name                       # 1 GB declared, nothing on disk (a sparse file)
         with open(p, "wb") as f:
-            f.write(b'{"a": "')
+            f.write(b'{"a": "' if name.endswith(".json") else b'a: "')
             f.truncate(1 << 30)
         written.append((name, role, p))
     return written
