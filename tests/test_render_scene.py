@@ -67,7 +67,7 @@ def test_hand_written_scene_loads(tmp_path):
     (HAND_WRITTEN.replace("class_name: car", "class_name: tree"), "objects[0]"),
     (HAND_WRITTEN.replace("kind: car", "kind: spaceship"), "spaceship"),
     (HAND_WRITTEN.replace("{t: 0.4, xyz: [14", "{t: 0.0, xyz: [14"), "increase strictly"),
-    (HAND_WRITTEN.replace("frame_rate_hz: 5.0", "frame_rate: 5.0"), "unknown key(s) frame_rate"),
+    (HAND_WRITTEN.replace("frame_rate_hz: 5.0", "frame_rate: 5.0"), "key 'frame_rate': is not a known key"),
     (HAND_WRITTEN.replace("n_frames: 3", "n_frames: 30"), "rig trajectory must cover"),
     (HAND_WRITTEN.replace("box.obj", "missing.obj"), "missing.obj"),
     (HAND_WRITTEN.replace("instance_id: 9", "instance_id: 7"), "unique"),
@@ -113,15 +113,15 @@ def test_textures_deterministic_and_tiling():
 
 
 @pytest.mark.parametrize("old, new, needle", [
-    ("n_frames: 3", "n_frames: ten", "n_frames: expected an integer, got 'ten'"),
-    ("width: 64", "width: abc", "rig.cameras[0].width: expected an integer"),
-    ("frame_rate_hz: 5.0", "frame_rate_hz: fast", "frame_rate_hz: expected a number, got 'fast'"),
-    ("frame_rate_hz: 5.0", "frame_rate_hz: true", "frame_rate_hz: expected a number, got True"),
-    ("seed: null", "seed: 1.5", "seed: expected an integer or null, got 1.5"),
-    ("hfov_deg: 80", "hfov_deg: [1]", "rig.cameras[0].hfov_deg: expected a number"),
-    ("name: by_hand", "name: 7", "name: expected a string, got 7"),
+    ("n_frames: 3", "n_frames: ten", "key 'n_frames': expected an integer >= 2, got 'ten'"),
+    ("width: 64", "width: abc", "key 'rig.cameras[0].width': expected an integer"),
+    ("frame_rate_hz: 5.0", "frame_rate_hz: fast", "key 'frame_rate_hz': expected a positive finite number, got 'fast'"),
+    ("frame_rate_hz: 5.0", "frame_rate_hz: true", "key 'frame_rate_hz': expected a positive finite number, got True"),
+    ("seed: null", "seed: 1.5", "key 'seed': expected an integer, got 1.5"),
+    ("hfov_deg: 80", "hfov_deg: [1]", "key 'rig.cameras[0].hfov_deg': expected a finite number"),
+    ("name: by_hand", "name: 7", "key 'name': expected a plain file name (no '/', not starting with '.'), got 7"),
     ("xyz: [30, 12, 0]", "xyz: '123'", "background[1]"),
-    ("- instance_id: 7\n  class_name: car\n", "- instance_id: 7\n", "objects[0]: missing key(s) class_name"),
+    ("- instance_id: 7\n  class_name: car\n", "- instance_id: 7\n", "key 'objects[0].class_name' is missing"),
 ])
 def test_scene_file_errors_name_the_key(tmp_path, old, new, needle):
     """A wrong type or a missing key is reported with its key path, not as a Python message."""

@@ -78,7 +78,7 @@ def test_scene_file_with_a_preset_round_trips(tmp_path):
     assert s.rig.cameras == preset_cameras("kitti") and s.rig.preset == "kitti"
     assert s.rig.trajectory.waypoints[1].pitch_deg == 0.5
     (tmp_path / "bad.yaml").write_text((tmp_path / "p.yaml").read_text().replace("kitti", "kitty"))
-    with pytest.raises(InputError, match="bad.yaml.*rig preset 'kitty' is unknown"):
+    with pytest.raises(InputError, match="bad.yaml: key 'rig.preset': expected 'paper' or 'kitti', got 'kitty'"):
         load_scene(tmp_path / "bad.yaml")
     with pytest.raises(ValueError, match="at least one camera"):
         Rig(Trajectory.constant((0, 0, 0), 0, 1, 0, 1))

@@ -2,7 +2,8 @@
 reads the file: exit 2 (``verify``: 1, its problem line) and exactly one line naming the key.
 
 The mutations come from the schemas themselves (:mod:`asdflow_gt.io.schemas`: ``CAPTURE_JSON``,
-``POSES_JSON``, ``META_JSON``, ``MANIFEST_JSON``), never from a hand-written list: per key a value
+``POSES_JSON``, ``META_JSON``, ``MANIFEST_JSON``; ``SPLIT_YAML`` below; ``SCENE_YAML`` in
+test_scene_mutation.py, with this generator), never from a hand-written list: per key a value
 of the wrong type, the key left out (a required key: refused; an optional one: every command still
 works), and a value out of its range or choices where it has one. Each mutation is written into a
 copy of one tiny valid capture / sample directory / data set (the one file changed in place and
@@ -28,6 +29,7 @@ from asdflow_gt.dataset.manifest import MANIFEST_JSON
 from asdflow_gt.eval.predictions import PREDICTION_CHANNELS
 from asdflow_gt.io.schemas import (Any, Bool, Fields, Int, List, MapOf, Matrix, Nullable, Number, Str,
                                    markdown_table)
+from asdflow_gt.render.scene import SCENE_YAML
 from asdflow_gt.sample import META_JSON
 from asdflow_gt.splits.config import SPLIT_FORMAT, SPLIT_YAML, load_split
 
@@ -74,6 +76,8 @@ def bad_values(spec):
         yield "wrong type", "ten"
         if spec.positive or spec.lo is not None:
             yield "out of range", 0 if spec.positive else spec.lo - 1
+        if spec.hi is not None:
+            yield "out of range", spec.hi + 1
     elif isinstance(spec, Str):
         yield "wrong type", 12345
         if spec.choices:
@@ -351,7 +355,7 @@ def test_every_optional_key_left_out_at_once_still_works(world, capsys, name):
 
 
 # ----------------------------------------------------------------------------- the docs
-DOC_TABLES = {"split files": ("docs/splits.md", SPLIT_YAML),
+DOC_TABLES = {"split files": ("docs/splits.md", SPLIT_YAML), "scene files": ("docs/rendering.md", SCENE_YAML),
               "capture.json": ("docs/capture-format.md", CAPTURE_JSON), "poses.json": ("docs/capture-format.md", POSES_JSON),
               "meta.json": ("docs/sample-format.md", META_JSON), "manifest.json": ("docs/data-sets.md", MANIFEST_JSON),
               "prediction channels": ("docs/evaluation.md", PREDICTION_CHANNELS)}

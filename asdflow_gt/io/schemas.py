@@ -14,7 +14,8 @@ channels). :func:`rows` and :func:`markdown_table` describe a schema for the doc
 
 Each file's schema lives beside its reader: ``CAPTURE_JSON`` and ``POSES_JSON`` in
 :mod:`asdflow_gt.capture.reader`, ``META_JSON`` in :mod:`asdflow_gt.sample`, ``MANIFEST_JSON`` in
-:mod:`asdflow_gt.dataset.manifest`; and the channels of a prediction EXR, by their type names
+:mod:`asdflow_gt.dataset.manifest`, ``SPLIT_YAML`` (split files) in :mod:`asdflow_gt.splits.config`,
+``SCENE_YAML`` (scene files, YAML or JSON) in :mod:`asdflow_gt.render.scene.files`; and the channels of a prediction EXR, by their type names
 (``PREDICTION_CHANNELS`` in :mod:`asdflow_gt.eval.predictions`).
 """
 from __future__ import annotations
@@ -129,18 +130,23 @@ class Int(Spec):
 
 @dataclass(frozen=True)
 class Number(Spec):
-    """A finite number (an integer or a float, not true/false); ``positive``: > 0; ``lo``: >= lo."""
+    """A finite number (an integer or a float, not true/false); ``positive``: > 0; ``lo``: >= lo;
+    ``hi``: <= hi."""
     positive: bool = False
     lo: float | None = None
+    hi: float | None = None
 
     @property
     def what(self) -> str:
         if self.positive:
-            return "a positive finite number"
+            return "a positive finite number" if self.hi is None else f"a positive finite number <= {self.hi:g}"
+        if self.hi is not None:
+            return f"a finite number <= {self.hi:g}" if self.lo is None else f"a finite number in {self.lo:g}..{self.hi:g}"
         return "a finite number" if self.lo is None else f"a finite number >= {self.lo:g}"
 
     def check(self, value, key):
-        if not _is_number(value) or (self.positive and value <= 0) or (self.lo is not None and value < self.lo):
+        if not _is_number(value) or (self.positive and value <= 0) or (self.lo is not None and value < self.lo) \
+                or (self.hi is not None and value > self.hi):
             self.fail(value, key)
 
 
@@ -263,7 +269,7 @@ class Fields(Spec):
             elif f.required:
                 raise _Bad(sub, "is missing")
         if not self.extra:
-            unknown = sorted(set(value) - set(self.fields))
+            unknown = sorted(set(value) - set(self.fields), key=str)
             if unknown:
                 raise _Bad(f"{key}.{unknown[0]}" if key else str(unknown[0]),
                            f"is not a known key (known: {', '.join(self.fields)})")

@@ -45,7 +45,8 @@ waypoint's ``t`` and ``xyz``, each item's ``class_name`` and ``shape`` (with ``k
 record below (``frame_rate_hz`` 10, ``n_frames`` 10, ``seed`` null, lighting as above, a plain grey
 material, ``xyz`` 0 and ``yaw_deg`` 0 for background items, cameras at (1.5, 0, 1.6) with 90 degrees
 and 480x270). Numbers must be numbers (an integer where one is expected), names strings; an error
-names the file and the key path (``rig.cameras[0].width: expected an integer, got 'abc'``).
+names the file and the key path (``key 'rig.cameras[0].width': expected an integer >= 2, got 'abc'``;
+every key as :func:`.files.load_scene` checks it, before the records' own rules: ``SCENE_YAML``).
 A saved scene writes mesh paths relative to the file.
 
 An object's ``motion`` is ``rigid`` (the default; the key is then left out of written files, so
@@ -76,7 +77,7 @@ from __future__ import annotations
 
 from .bend import SEGMENT_M, Bend, BentPath
 from .description import SCENE_FORMAT, Rig, Scene
-from .files import load_scene, save_scene, scene_from_dict, scene_hash, scene_to_dict
+from .files import SCENE_YAML, load_scene, save_scene, scene_from_dict, scene_hash, scene_to_dict
 from .mesh_files import read_mesh
 from .records import (CAMERA_MODEL_KEYS, CLASS_IDS, MAX_INSTANCE_ID, MOTIONS, PARTICIPANT_CLASSES, SHAPE_SIZES, SKY_ID,
                       TEXTURE_NAMES, CameraSpec, Lighting, Material, SceneObject, Shape, StaticItem, Trajectory,
@@ -84,7 +85,7 @@ from .records import (CAMERA_MODEL_KEYS, CLASS_IDS, MAX_INSTANCE_ID, MOTIONS, PA
 from .rigs import DEFAULT_RIG, RIG_PRESETS, preset_cameras
 
 __all__ = ["CAMERA_MODEL_KEYS", "CLASS_IDS", "DEFAULT_RIG", "MAX_INSTANCE_ID", "MOTIONS", "PARTICIPANT_CLASSES",
-           "RIG_PRESETS", "SCENE_FORMAT", "SEGMENT_M", "SHAPE_SIZES", "SKY_ID", "TEXTURE_NAMES", "Bend", "BentPath",
+           "RIG_PRESETS", "SCENE_FORMAT", "SCENE_YAML", "SEGMENT_M", "SHAPE_SIZES", "SKY_ID", "TEXTURE_NAMES", "Bend", "BentPath",
            "CameraSpec", "Lighting", "Material", "Rig", "Scene", "SceneObject", "Shape", "StaticItem", "Trajectory",
            "Waypoint", "load_scene", "placement", "preset_cameras", "read_mesh", "save_scene", "scene_from_dict",
            "scene_hash", "scene_to_dict"]
