@@ -176,7 +176,7 @@ def test_motion_key_round_trips_and_old_scene_files_read_as_rigid(tmp_path):
     assert scene_from_dict(old) == rigid
     bad = {**data, "objects": [{**data["objects"][0], "motion": "wobbly"}]}
     (tmp_path / "bad.yaml").write_text(__import__("yaml").safe_dump(bad))
-    with pytest.raises(InputError, match=r"objects\[0\].*motion must be one of rigid, articulated"):
+    with pytest.raises(InputError, match=r"key 'objects\[0\].motion': expected 'rigid' or 'articulated', got 'wobbly'"):
         load_scene(tmp_path / "bad.yaml")
 
 
