@@ -415,8 +415,12 @@ def table(r: dict) -> str:
         st = e["default"]["street"]
         rows.append(f"| sample codec, default ({d['layout']} {d['compression'].upper()}), {d['sample']} | "
                     f"{d['bytes'] / 1e6:.2f} MB = **{100 * d['fraction_of_raw']:.2f}% of raw**; encode {d['ms']} ms = "
-                    f"**{d['ms_vs_flow']}x flow**; decode {dd['ms']} ms = **{dd['ms_vs_flow']}x flow** | flow stage "
-                    f"{t['flow_ms']} ms on the same sample; single-part ZIP (the old default) "
+                    f"**{d['ms_vs_flow']}x flow**; decode {dd['ms']} ms = **{dd['ms_vs_flow']}x flow**"
+                    + (f" (headers read and checked first: {dd['header_check_ms']} ms)" if "header_check_ms" in dd else "")
+                    + f" | flow stage {t['flow_ms']} ms on the same sample; "
+                    + (f"OpenEXR's own decode of the same bytes {dd['openexr_decode_ms']} ms; "
+                       if "openexr_decode_ms" in dd else "")
+                    + f"single-part ZIP (the old default) "
                     f"{t['layouts']['single_zip']['bytes'] / 1e6:.1f} MB, {t['layouts']['single_zip']['encode_ms']} ms, "
                     f"decode {t['layouts']['single_zip']['decode_ms']} ms | <= 1.5% of raw; encode <= 3x flow; "
                     f"decode <= 2x flow | {ok(d['fraction_of_raw'] <= 0.015)}; {ok(d['ms_vs_flow'] <= 3)}; "
