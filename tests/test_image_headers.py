@@ -95,9 +95,11 @@ def test_many_unread_channels_in_a_multipart_file_are_refused(tmp_path):
     (lambda b: b"\x76\x2f\x31\x01" + struct.pack("<i", 3) + b[8:], "version 3"),
     (lambda b: b[:20], "header ends early"),
     (lambda b: b"PK\3\4" + b[4:], "no EXR magic number"),
+    (lambda b: b.replace(b"Y\0\x02\0\0\0", b"Z\0\x02\0\0\0", 1), "channel 'Z' is listed twice"),
 ])
 def test_what_the_header_alone_refuses(tmp_path, edit, message):
-    data = corpus.exr_bytes(8, 8, {"Z": "float"})
+    """A valid file, and one thing wrong with it, found before a pixel is decoded."""
+    data = corpus.exr_bytes(8, 8, {"Y": "float", "Z": "float"})
     assert read_channels("ok.exr", names=["Z"], stream=io.BytesIO(data))[0]["Z"].shape == (8, 8)
     with pytest.raises(InputError, match=message):
         read_channels("bad.exr", names=["Z"], stream=io.BytesIO(edit(data)))
@@ -184,3 +186,12 @@ def test_with_no_size_to_compare_the_decode_is_bounded():
     with pytest.raises(InputError, match=r"would decode 1235 MB, more than 16 bytes per pixel"):
         read_parts("flow.exr", stream=io.BytesIO(bomb), expect=SAMPLE_EXR)
     assert read_parts("flow.exr", stream=io.BytesIO(corpus.exr_bytes(60, 40, nine)), expect=SAMPLE_EXR)[1] == (60, 40)
+
+
+def test_a_channel_list_longer_than_the_ceiling(monkeypatch):
+    from asdflow_gt.io import headers
+    monkeypatch.setattr(headers, "MAX_CHANNELS", 100)
+    data = corpus.exr_bytes(4, 4, {f"c{i:03d}": "float" for i in range(101)})
+    with pytest.raises(InputError, match="more than 100 channels in one part"):
+        read_header("many.exr", stream=io.BytesIO(data))
+    assert len(read_header("ok.exr", stream=io.BytesIO(corpus.exr_bytes(4, 4, {"Z": "float"})))[0].channels) == 1

@@ -26,6 +26,8 @@ PIXEL_LIMIT = 8192 * 8192
 DECODE_BYTES_PER_PIXEL = 16
 #: the most header bytes an EXR may have before its pixels (thousands of channels fit easily)
 HEADER_LIMIT = 16 << 20
+#: the most channels one part may list (thousands of extra channels are skipped, not decoded)
+MAX_CHANNELS = 65536
 #: what the channels of an EXR that are *not* read may add to one decoded chunk of lines
 UNREAD_CHUNK_LIMIT = 64 << 20
 
@@ -143,11 +145,15 @@ def _chlist(value: bytes, where) -> dict:
         ptype, _, xs, ys = struct.unpack("<iB3xii", value[end + 1:end + 17])
         if ptype not in PIXEL_TYPES:
             raise InputError(f"EXR header: channel {name!r} has unknown pixel type {ptype}", where)
+        if name in out:
+            raise InputError(f"EXR header: channel {name!r} is listed twice", where)
         if (xs, ys) != (1, 1):
             raise InputError(f"channel {name!r} is subsampled ({xs}x{ys}); only full-resolution channels "
                              f"are read", where)
         out[name] = PIXEL_TYPES[ptype]
         pos = end + 17
+        if len(out) > MAX_CHANNELS:
+            raise InputError(f"EXR header: more than {MAX_CHANNELS} channels in one part", where)
     return out
 
 
@@ -317,6 +323,6 @@ def check_png_header(header: PngHeader, where, *, shape=None, file_bytes: int | 
                          f"uncompressed pixels)", where)
 
 
-__all__ = ["DECODE_BYTES_PER_PIXEL", "ExrPart", "HEADER_LIMIT", "PIXEL_LIMIT", "PIXEL_LIMIT_ENV", "PIXEL_TYPES", "PngHeader",
+__all__ = ["DECODE_BYTES_PER_PIXEL", "ExrPart", "HEADER_LIMIT", "MAX_CHANNELS", "PIXEL_LIMIT", "PIXEL_LIMIT_ENV", "PIXEL_TYPES", "PngHeader",
            "UNREAD_CHUNK_LIMIT", "check_exr_header", "check_png_header", "check_pixels", "pixel_limit",
            "read_exr_header", "read_png_header"]
