@@ -36,7 +36,7 @@ from .io.exr import Expect, read_header, read_parts, write_channels, write_parts
 from .io.files import read_png, write_files
 from .io.headers import pixel_limit
 from .io.jsonio import json_bytes, parse_json, text_limit
-from .io.schemas import Absent, Any, Bool, Field, Fields, Int, List, Matrix, Nullable, Number, Str, validate
+from .io.schemas import NAME, Absent, Any, Bool, Field, Fields, Int, List, Matrix, Nullable, Number, Str, validate
 from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, NUM_LEVELS, SAMPLE_FORMAT, channel_dtype,
                      check_direction, level_channels)
 
@@ -48,8 +48,8 @@ _OBJECT_LEVEL = Int(1, NUM_LEVELS - 1)
 #: parsing it; other keys are allowed (``implied_edges`` of older samples among them)
 META_JSON = Fields({
     "format": Field(Str(choices=(SAMPLE_FORMAT,)), SAMPLE_FORMAT, doc="the format"),
-    "sequence": Field(Str(nonempty=True), doc="the sample's sequence"),
-    "camera": Field(Str(nonempty=True), doc="its camera"),
+    "sequence": Field(NAME, doc="the sample's sequence"),
+    "camera": Field(NAME, doc="its camera"),
     "frame": Field(Str(nonempty=True), doc="frame t (the pixels)"),
     "frame_target": Field(Str(nonempty=True), doc="the frame the pixels move to"),
     "direction": Field(Str(choices=DIRECTIONS), Absent("the stored one"), doc="forward (t -> t+1) or backward"),

@@ -135,7 +135,10 @@ def test_every_case_through_every_command_that_reads_it(world, name, tmp_path, c
         data = _as_shard(data, tmp_path)
     out = tmp_path / "out"
     capsys.readouterr()
-    for argv in _commands(role, data, out, world):
+    commands = _commands(role, data, out, world)
+    if name in corpus_maker.READABLE and role.startswith("sample"):   # a valid input: the commands that show it
+        commands = [a for a in commands if a[0] in ("verify", "show") or a[-1].endswith("e_kitti")]
+    for argv in commands:
         start = time.perf_counter()
         rc = main(argv)
         took = time.perf_counter() - start
@@ -212,3 +215,26 @@ def test_the_corpus_writer_makes_real_images():
     png = cv2.imdecode(np.frombuffer(corpus_maker.png_bytes(3000, 2000, color_type=2), np.uint8), cv2.IMREAD_UNCHANGED)
     assert png.shape == (2000, 3000, 3) and not png.any()
     assert json.loads("[]") == []
+
+
+@pytest.mark.parametrize("name", ["../../evil", "..", ".", "/tmp/elsewhere", "a\x00b", "a\\b", "line\nbreak"])
+def test_names_that_would_write_outside_the_output_are_refused(world, tmp_path, capsys, name):
+    """A sequence or camera name becomes a folder: one that would climb out of --out (or is no
+    folder name at all) is refused by the schema, naming the key, before anything is written."""
+    for where in ("sequence", "camera"):
+        cap = tmp_path / where / "capture"
+        shutil.copytree(world["capture"], cap)
+        info = json.loads((cap / "capture.json").read_text())
+        if where == "sequence":
+            info["sequence"] = name
+        else:
+            info["cameras"][name] = info["cameras"].pop("front")
+        (cap / "capture.json").write_text(json.dumps(info))
+        before = sorted(p for p in tmp_path.rglob("*"))
+        for argv in (["check-capture", str(cap)], ["from-capture", str(cap), "--out", str(tmp_path / where / "out")]):
+            assert main(argv) == 2, argv
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and "capture.json" in err[0] and "a plain name" in err[0], err
+            assert ("key 'sequence'" in err[0]) if where == "sequence" else ("cameras" in err[0]), err
+        assert sorted(p for p in tmp_path.rglob("*")) == before
+        assert not Path("/tmp/elsewhere").exists()

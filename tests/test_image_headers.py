@@ -195,3 +195,16 @@ def test_a_channel_list_longer_than_the_ceiling(monkeypatch):
     with pytest.raises(InputError, match="more than 100 channels in one part"):
         read_header("many.exr", stream=io.BytesIO(data))
     assert len(read_header("ok.exr", stream=io.BytesIO(corpus.exr_bytes(4, 4, {"Z": "float"})))[0].channels) == 1
+
+
+def test_an_exif_orientation_does_not_turn_the_pixels():
+    """The header's size is the decoded size: an eXIf chunk saying "rotate" is not applied."""
+    png = corpus._with_exif(corpus.png_bytes(96, 72, color_type=2))
+    assert read_png(png, "x.png", shape=(72, 96)).shape == (72, 96, 3)
+    assert read_png(png, "x.png", flags="unchanged").shape == (72, 96, 3)
+
+
+def test_a_number_of_too_many_digits_is_bad_input(tmp_path):
+    from asdflow_gt.io.jsonio import parse_json
+    with pytest.raises(InputError, match=r"not valid JSON \(a number of more than \d+ digits\)"):
+        parse_json(b'{"seed": ' + b"9" * 5000 + b"}", "m.json")

@@ -91,6 +91,8 @@ def bad_values(spec):
     elif isinstance(spec, Matrix):
         yield "wrong type", "eye"
         yield "out of range", [[1.0, 0.0], [0.0, 1.0]]
+        if spec.limit is not None:           # one finite number beyond the matrix's bound
+            yield "out of range", [[10.0 * spec.limit] + [0.0] * (spec.cols - 1)] + example(spec)[1:]
     elif isinstance(spec, List):
         yield "wrong type", "all"
         if spec.length is not None:

@@ -19,7 +19,7 @@ from ..io.jsonio import read_json
 from ..io.files import read_png
 from .records import CAPTURE_FORMAT, MOTION_CHANNELS, CameraFrame, CaptureInfo, FramePoses, Intrinsics, ObjectDepth, ObjectPose, as_id
 from .rules import check_camera_frame, check_depth
-from ..io.schemas import Field, Fields, Int, List, MapOf, Matrix, Number, Str, validate
+from ..io.schemas import NAME, Field, Fields, Int, List, MapOf, Matrix, Number, Str, validate
 
 #: a frame's name, an id: decimal digits
 _DIGITS = Str(pattern=r"[0-9]+", meaning="a decimal string (digits only)")
@@ -27,12 +27,12 @@ _ID = Str(pattern=r"[0-9]*[1-9][0-9]*", meaning="a positive decimal id")
 #: ``capture.json`` (see docs/capture-format.md); other keys are kept (``CaptureInfo.extra``)
 CAPTURE_JSON = Fields({
     "format": Field(Str(choices=(CAPTURE_FORMAT,)), doc="the format"),
-    "sequence": Field(Str(nonempty=True), doc="the sequence name; samples are stored under `{sequence}/{camera}/`"),
+    "sequence": Field(NAME, doc="the sequence name; samples are stored under `{sequence}/{camera}/`"),
     "cameras": Field(MapOf(Fields({
         "width": Field(Int(1, integral_float=True), doc="image width in pixels (`96.0` reads as 96)"),
         "height": Field(Int(1, integral_float=True), doc="image height in pixels"),
-        "K": Field(Matrix(3, 3), doc="`[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`, fx, fy > 0 (skew allowed)"),
-    }), placeholder="{camera}", min_len=1), doc="the cameras by name"),
+        "K": Field(Matrix(3, 3, limit=1e7), doc="`[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`, fx, fy > 0 (skew allowed)"),
+    }), name=NAME, placeholder="{camera}", min_len=1), doc="the cameras by name"),
     "frames": Field(List(_DIGITS), doc="distinct zero-padded decimal strings, in time order"),
     "depth": Field(Str(choices=("z", "range")), "z", doc="`z`: planar depth; `range`: distance along the ray"),
     "units": Field(Str(choices=("m",)), "m", doc="the unit of depth and poses"),
@@ -42,10 +42,10 @@ CAPTURE_JSON = Fields({
 })
 #: ``frames/{frame}/poses.json``
 POSES_JSON = Fields({
-    "world_from_camera": Field(MapOf(Matrix(4, 4), placeholder="{camera}"),
+    "world_from_camera": Field(MapOf(Matrix(4, 4, limit=1e7), placeholder="{camera}"),
                                doc="each camera's 4 x 4 pose (rigid, last row `[0, 0, 0, 1]`)"),
     "objects": Field(MapOf(Fields({
-        "world_from_object": Field(Matrix(4, 4), doc="the object's 4 x 4 pose (rigid)"),
+        "world_from_object": Field(Matrix(4, 4, limit=1e7), doc="the object's 4 x 4 pose (rigid)"),
         "class_id": Field(Int(0, integral_float=True), doc="its class (a JSON integer)"),
     }), name=_ID, placeholder="{id}"), {}, doc="every traffic participant in the world at that frame, by id"),
 })

@@ -15,7 +15,7 @@ from typing import Iterable
 
 from ..errors import VERIFY, InputError
 from ..io.jsonio import read_json
-from ..io.schemas import Any, Field, Fields, Int, List, Str, validate
+from ..io.schemas import NAME, Any, Field, Fields, Int, List, Str, validate
 from ..schema import SAMPLE_FORMAT
 
 FORMAT = "asdflow-shards/1"
@@ -50,7 +50,7 @@ MANIFEST_JSON = Fields({
         "forward": Field(_COUNT, None, doc="keys with a forward sample"),
         "backward": Field(_COUNT, None, doc="keys with a backward sample"),
     })), doc="every shard, in order"),
-    "sequences": Field(List(Fields({"name": Field(Str(nonempty=True), doc="the sequence's folder"),
+    "sequences": Field(List(Fields({"name": Field(NAME, doc="the sequence's folder"),
                                     "index": Field(Int(0), None, doc="its index in the split"),
                                     "seed": Field(Any(), None, doc="its seed")})), None,
                        doc="a split's sequences"),
@@ -71,7 +71,7 @@ class Generators:
         """Add the generator of one raw meta.json (ignored when it does not parse)."""
         try:
             self.add(json.loads(meta_bytes).get("generator"))
-        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+        except (ValueError, AttributeError):      # not JSON (decode errors are ValueErrors)
             pass
 
     def sorted(self) -> list[dict]:

@@ -218,7 +218,8 @@ def read_png(source, where=None, *, flags: str = "color", shape=None) -> np.ndar
     larger than its pixels is refused. :class:`InputError` naming ``where`` (or the path) when it
     is missing, is not what its header says or does not decode."""
     import cv2
-    mode = cv2.IMREAD_COLOR if flags == "color" else cv2.IMREAD_UNCHANGED
+    # the pixels as stored: an EXIF orientation chunk must not turn them after the header was checked
+    mode = (cv2.IMREAD_COLOR if flags == "color" else cv2.IMREAD_UNCHANGED) | cv2.IMREAD_IGNORE_ORIENTATION
     if isinstance(source, (bytes, bytearray, memoryview)):
         data, name = bytes(source), where
         header = read_png_header(data[:33], name)
@@ -236,6 +237,9 @@ def read_png(source, where=None, *, flags: str = "color", shape=None) -> np.ndar
         img = cv2.imdecode(np.frombuffer(data, np.uint8), mode) if data else None
     if img is None:
         raise InputError("cannot decode PNG", name)
+    if img.shape[:2] != (header.height, header.width):
+        raise InputError(f"decodes to {img.shape[1]}x{img.shape[0]} pixels, its header says "
+                         f"{header.width}x{header.height}", name)
     if flags == "color":
         return img[..., ::-1].copy()
     return img

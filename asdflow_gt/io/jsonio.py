@@ -8,6 +8,7 @@ import hashlib
 import json
 import os
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -76,10 +77,19 @@ def parse_json(text, where):
     check_text_size(len(text), where)
     try:
         return json.loads(text)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid JSON ({exc})", where) from None
+    except ValueError as exc:         # JSONDecodeError, UnicodeDecodeError, an integer of too many digits
+        raise InputError(f"not valid JSON ({parse_problem(exc)})", where) from None
     except RecursionError:
         raise InputError("not valid JSON here (nested too deeply)", where) from None
+
+
+def parse_problem(exc: ValueError) -> str:
+    """A parser's complaint in a few words (Python's own for an integer of too many digits is
+    about its settings, not the file)."""
+    text = str(exc)
+    if "integer string conversion" in text:
+        return f"a number of more than {sys.get_int_max_str_digits()} digits"
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def read_json(path):
@@ -117,4 +127,5 @@ def short_hash(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
 
 
-__all__ = ["TEXT_LIMIT_ENV", "TEXT_LIMIT_MB", "check_text_size", "parse_json", "read_text", "text_limit", "json_bytes", "read_json", "short_hash", "to_dict", "write_json"]
+__all__ = ["TEXT_LIMIT_ENV", "TEXT_LIMIT_MB", "check_text_size", "json_bytes", "parse_json", "parse_problem", "read_json", "read_text",
+           "short_hash", "text_limit", "to_dict", "write_json"]

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 from ..errors import InputError
 
-__all__ = ["REQUIRED", "Absent", "Any", "Bool", "Field", "Fields", "Int", "List", "MapOf", "Matrix", "Nullable", "Number",
+__all__ = ["NAME", "REQUIRED", "Absent", "Any", "Bool", "Field", "Fields", "Int", "List", "MapOf", "Matrix", "Nullable", "Number",
            "Spec", "Str", "markdown_table", "rows", "validate"]
 
 
@@ -173,6 +173,11 @@ class Str(Spec):
             self.fail(value, key)
 
 
+#: a name that becomes a folder or file name: no '/', '\\' or control characters, not '.' or '..'
+NAME = Str(pattern=r"(?!\.\.?$)[^/\\\x00-\x1f]+", meaning="a plain name (no '/', '\\' or control characters, "
+                                                          "not '.' or '..')")
+
+
 @dataclass(frozen=True)
 class Nullable(Spec):
     """``spec``'s value, or null."""
@@ -192,17 +197,22 @@ class Nullable(Spec):
 
 @dataclass(frozen=True)
 class Matrix(Spec):
-    """A ``rows`` x ``cols`` matrix: a list of ``rows`` lists of ``cols`` finite numbers."""
+    """A ``rows`` x ``cols`` matrix: a list of ``rows`` lists of ``cols`` finite numbers, each of
+    magnitude at most ``limit`` where one is given."""
     rows: int
     cols: int
+    limit: float | None = None
 
     @property
     def what(self) -> str:
-        return f"a {self.rows} x {self.cols} matrix (a list of {self.rows} lists of {self.cols} finite numbers)"
+        size = f", each within +-{self.limit:g}" if self.limit is not None else ""
+        return f"a {self.rows} x {self.cols} matrix (a list of {self.rows} lists of {self.cols} finite numbers{size})"
 
     def check(self, value, key):
         if not (isinstance(value, list) and len(value) == self.rows
                 and all(isinstance(r, list) and len(r) == self.cols and all(map(_is_number, r)) for r in value)):
+            self.fail(value, key)
+        if self.limit is not None and any(abs(v) > self.limit for r in value for v in r):
             self.fail(value, key)
 
 

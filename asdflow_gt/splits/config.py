@@ -9,7 +9,7 @@ import yaml
 from ..errors import InputError
 from ..flow import FlowOptions
 from ..io import short_hash
-from ..io.jsonio import read_text
+from ..io.jsonio import parse_problem, read_text
 from ..io.exr import COMPRESSION
 from ..io.schemas import Absent, Any, Field, Fields, Int, List, Str, validate
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, LAYOUTS
@@ -160,6 +160,8 @@ def load_yaml(path: Path):
         return yaml.load(text, Loader=_StrictLoader)
     except RecursionError:
         raise InputError("not valid YAML here (nested too deeply)", path) from None
+    except ValueError as exc:                   # an integer of too many digits
+        raise InputError(f"not valid YAML ({parse_problem(exc)})", path) from None
     except yaml.YAMLError as exc:
         where = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]

@@ -55,6 +55,12 @@ CASES = {
     "deep_capture.json": "capture.json",
     "huge.json": "sample.meta",
     "huge_capture.json": "capture.json",
+    "bigint.json": "sample.meta",
+    "bigint_capture.json": "capture.json",
+    "bigint_manifest.json": "dataset.manifest",
+    "bigint_split.yaml": "split.yaml",
+    "bigint_scene.yaml": "scene.yaml",
+    "exif_rgb.png": "sample.rgb",
     "deep_manifest.json": "dataset.manifest",
     "huge_manifest.json": "dataset.manifest",
     "deep_split.yaml": "split.yaml",
@@ -183,9 +189,9 @@ def _file(name: str, data: bytes) -> tuple:
     return info, data
 
 
-#: cases that are valid apart from their size in some dimension that costs nothing to skip: they
-#: must read as the valid input does (thousands of channels nobody reads)
-READABLE = ("many_channels.exr", "many_channels_prediction.exr")
+#: cases that are valid apart from what costs nothing to skip: they must read as the valid input
+#: does (thousands of channels nobody reads; an EXIF orientation that must not turn the pixels)
+READABLE = ("many_channels.exr", "many_channels_prediction.exr", "exif_rgb.png")
 
 
 def make(out, *, width: int = 96, height: int = 72, key: str = "analytic_0000/front/000000", depth=None) -> list:
@@ -238,6 +244,14 @@ def make(out, *, width: int = 96, height: int = 72, key: str = "analytic_0000/fr
         # text
         ("deep.json", "sample.meta"): ("[" * 100_000 + "]" * 100_000).encode(),
         ("deep_capture.json", "capture.json"): ("[" * 100_000 + "]" * 100_000).encode(),
+        # a number of more digits than Python converts by default
+        ("bigint.json", "sample.meta"): b'{"frame": ' + b"9" * 5000 + b"}",
+        ("bigint_capture.json", "capture.json"): b'{"frames": ' + b"9" * 5000 + b"}",
+        ("bigint_manifest.json", "dataset.manifest"): b'{"seed": ' + b"9" * 5000 + b"}",
+        ("bigint_split.yaml", "split.yaml"): b"seed: " + b"9" * 5000 + b"\n",
+        ("bigint_scene.yaml", "scene.yaml"): b"name: x\nseed: " + b"9" * 5000 + b"\n",
+        # an RGB frame of the right size whose EXIF orientation would turn it on decoding
+        ("exif_rgb.png", "sample.rgb"): _with_exif(png_bytes(width, height, color_type=2)),
         ("deep_manifest.json", "dataset.manifest"): ("[" * 100_000 + "]" * 100_000).encode(),
         ("deep_split.yaml", "split.yaml"): ("a: " + "[" * 100_000 + "]" * 100_000 + "\n").encode(),
         ("deep_scene.yaml", "scene.yaml"): ("a: " + "[" * 100_000 + "]" * 100_000 + "\n").encode(),
@@ -270,6 +284,13 @@ def _many_channels(width: int, height: int, depth) -> bytes:
     OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
                  {"Z": np.ascontiguousarray(depth, np.float32), **{f"aov{i:05d}": zeros for i in range(5000)}}).write(buf)
     return buf.getvalue()
+
+
+def _with_exif(png: bytes) -> bytes:
+    """``png`` with an eXIf chunk saying "rotate 90 degrees" (orientation 6) after its IHDR."""
+    exif = b"MM\0*\0\0\0\x08\0\x01\x01\x12\0\x03\0\0\0\x01\0\x06\0\0\0\0\0\0"
+    chunk = struct.pack(">I", len(exif)) + b"eXIf" + exif + struct.pack(">I", zlib.crc32(b"eXIf" + exif))
+    return png[:33] + chunk + png[33:]
 
 
 def _tiled(width: int, height: int) -> bytes:

@@ -17,7 +17,7 @@ import yaml
 
 from ...errors import InputError
 from ...io import short_hash, to_dict, write_file
-from ...io.jsonio import read_text
+from ...io.jsonio import parse_problem, read_text
 from ...io.schemas import Absent, Field, Fields, Int, List, Nullable, Number, Str, validate
 from .description import SCENE_FORMAT, Scene
 from .mesh_files import read_mesh
@@ -170,8 +170,9 @@ def load_scene(path) -> Scene:
     text = read_text(path, kind)
     try:
         data = json.loads(text) if kind == "JSON" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    except (ValueError, yaml.YAMLError) as exc:        # ValueError: JSON's errors, an integer of too many digits
+        first = parse_problem(exc) if isinstance(exc, ValueError) else (str(exc).splitlines()[0] if str(exc)
+                                                                         else type(exc).__name__)
         raise InputError(f"not valid {kind} ({first})", path) from None
     except RecursionError:
         raise InputError(f"not valid {kind} here (nested too deeply)", path) from None
