@@ -81,6 +81,23 @@ def require_dir(path, what: str):
     return path
 
 
+def require_file(path, name=None):
+    """``Path(path)`` if it is a regular file (or a link to one); else :class:`InputError` naming
+    ``name`` (default: the path): "file is missing", or what stands there instead (a folder, a
+    device or fifo)."""
+    import stat
+    from pathlib import Path
+    path = Path(path)
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        raise InputError("file is missing", name or path) from None
+    if not stat.S_ISREG(mode):
+        kind = "a folder" if stat.S_ISDIR(mode) else "a fifo" if stat.S_ISFIFO(mode) else "a device or socket"
+        raise InputError(f"is {kind}, not a file", name or path)
+    return path
+
+
 class LevelOverflowError(InputError):
     """More occlusion levels than the sample format holds, with the overflow policy 'error'."""
 
@@ -91,4 +108,4 @@ class WorkerError(RuntimeError):
 
 
 __all__ = ["MAKE_SAMPLES", "RESUME_SPLIT", "VERIFY", "InputError", "LevelOverflowError", "Step", "Suggestion",
-           "WorkerError", "require_dir"]
+           "WorkerError", "require_dir", "require_file"]

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import OpenEXR
 
-from ..errors import InputError
+from ..errors import InputError, require_file
 from .headers import check_exr_header, read_exr_header
 from .native import native_output_captured
 
@@ -253,8 +253,8 @@ def read_header(path, *, stream=None, max_parts: int = 64) -> list:
     """The part headers (:class:`~asdflow_gt.io.headers.ExrPart`) of an EXR, read without
     decoding a pixel; :class:`InputError` naming the file as for the readers."""
     path = Path(path)
-    if stream is None and not path.is_file():
-        raise InputError("file is missing", path)
+    if stream is None:
+        require_file(path)
     if stream is None:
         with open(path, "rb") as f:
             return read_exr_header(f.read, path, max_parts=max_parts)
@@ -276,8 +276,8 @@ def read_parts(path, *, stream=None, expect: Expect | None = None) -> tuple[dict
     each part held. :class:`InputError` naming the file for a missing, truncated or unreadable
     file, parts of different display windows, or a channel stored twice."""
     path = Path(path)
-    if stream is None and not path.is_file():
-        raise InputError("file is missing", path)
+    if stream is None:
+        require_file(path)
     out, size, infos = {}, None, []
     for name, header, chans in _open(path, stream, Expect(max_parts=64) if expect is None else expect):
         window, part_size = _window(header, path)
@@ -324,8 +324,8 @@ def read_channels(path, names=None, full_frame: bool = False, *, stream=None, op
         chans, size, _ = read_parts(path, stream=stream, expect=expect)
         x0 = y0 = 0
     else:
-        if stream is None and not path.is_file():
-            raise InputError("file is missing", path)
+        if stream is None:
+            require_file(path)
         parts = _open(path, stream, replace(expect, max_parts=1))
         _, header, chans = parts[0]
         (x0, y0, _, _), size = _window(header, path)

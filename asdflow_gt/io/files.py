@@ -19,7 +19,7 @@ from typing import Iterator
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, require_file
 from .headers import check_png_header, read_png_header
 from .native import native_output_captured
 
@@ -226,8 +226,7 @@ def read_png(source, where=None, *, flags: str = "color", shape=None) -> np.ndar
         check_png_header(header, name, shape=shape, file_bytes=len(data))
     else:
         name = where or source
-        if not Path(source).is_file():
-            raise InputError("file is missing", name)
+        require_file(source, name)
         with open(source, "rb") as f:
             header = read_png_header(f.read(33), name)
             check_png_header(header, name, shape=shape, file_bytes=os.fstat(f.fileno()).st_size)

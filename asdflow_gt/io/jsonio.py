@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, require_file
 from .files import write_file
 
 _NUMBER_LIST = re.compile(r"\[\s*((?:-?[0-9.eE+-]+,\s*)*-?[0-9.eE+-]+)\s*\]")
@@ -61,9 +61,7 @@ def check_text_size(size: int, where, kind: str = "JSON") -> None:
 def read_text(path, kind: str = "JSON") -> str:
     """A text file's content, its size checked first (:func:`check_text_size`); missing, not UTF-8:
     :class:`InputError` naming it."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("file is missing", path)
+    path = require_file(path)
     check_text_size(path.stat().st_size, path, kind)
     try:
         return path.read_text()
