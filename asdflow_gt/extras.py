@@ -3,8 +3,9 @@
 The core install renders captures and writes, reads and checks samples. What only some users
 need is an extra of the package: plotting (``[plots]``: matplotlib, for ``stats`` and
 ``realism``), split regeneration on a cluster (``[dask]``: dask.distributed, for
-``build-split --scheduler/--cluster``) and torch (``[torch]``, for
-:func:`asdflow_gt.dataset.collate_pairs`). Those modules are imported only where they are used,
+``build-split --scheduler/--cluster``), torch (``[torch]``, for
+:func:`asdflow_gt.dataset.collate_pairs`) and pycocotools (``[segm]``, for the ``kins`` export and
+``evaluate --task amodal-segm``). Those modules are imported only where they are used,
 through :func:`require`, so that a missing one is one line saying which extra to install.
 """
 from __future__ import annotations
@@ -19,6 +20,7 @@ EXTRAS = {
     "dask": ("dask", "building a split on a dask.distributed cluster"),
     "distributed": ("dask", "building a split on a dask.distributed cluster"),
     "torch": ("torch", "torch batches (collate_pairs)"),
+    "pycocotools": ("segm", "amodal instance segmentation (export --format kins, evaluate --task amodal-segm)"),
 }
 
 

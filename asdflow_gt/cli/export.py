@@ -1,4 +1,5 @@
-"""``asdflow-gt export``: KITTI 2015 or MPI-Sintel layout, .flo files, or the AmodalSynthDrive layout."""
+"""``asdflow-gt export``: KITTI 2015 or MPI-Sintel layout, .flo files, the AmodalSynthDrive layout, or
+amodal instance segmentation in COCO's format with KINS's keys."""
 from __future__ import annotations
 
 import click
@@ -9,7 +10,7 @@ from ..dataset.reader import count_samples
 from .progress import progress_bar
 
 
-@click.command("export", short_help="Export samples as KITTI, Sintel, .flo or ASD files")
+@click.command("export", short_help="Export samples as KITTI, Sintel, .flo, ASD or KINS (amodal COCO) files")
 @click.argument("data", type=click.Path())
 @click.option("--format", "fmt", required=True, type=click.Choice(FORMATS),
               help="output layout (listed above)")
@@ -17,8 +18,13 @@ from .progress import progress_bar
 @click.option("--split", default="train", show_default=True, type=click.Choice(SPLITS),
               help="asd: split of amsynthdrive.json that lists the sequences")
 @click.option("--missing-rgb", default="error", show_default=True, type=click.Choice(MISSING_RGB),
-              help="kitti, sintel, asd: samples without RGB frames are an error, or get counted mid-grey placeholders")
-def export(data, fmt, out, split, missing_rgb):
+              help="kitti, sintel, asd, kins: samples without RGB frames are an error, or get counted mid-grey placeholders")
+@click.option("--polygons", is_flag=True,
+              help="kins: masks as polygons (KINS's files) instead of RLE; holes are lost (the report counts the pixels)")
+@click.option("--include-invisible", is_flag=True,
+              help="kins: also objects with no visible pixel (in samples made with --min-visible-pixels 0), "
+                   "with an empty visible mask")
+def export(data, fmt, out, split, missing_rgb, polygons, include_invisible):
     """Export the forward samples of DATA (data set or sample directory) to --out.
 
     \b
@@ -30,14 +36,16 @@ def export(data, fmt, out, split, missing_rgb):
             index.json
     flo     {sequence}_{camera}_{frame}.flo, one per sample
     asd     the AmodalSynthDrive layout of the paper authors' loader
+    kins    training/image_2/{n:06d}.png (frame t), annotations/{split}.json
+            (COCO instance format with KINS's and aistron's keys), index.json
 
     RAFT's KITTI and MpiSintel data sets read the kitti and sintel exports (root = --out).
     Frame t+1 is the next sample's RGB, or the sample's own rgb1 at a sequence end."""
     total = count_samples(data, "forward")
     update, close = progress_bar(f"export {fmt}")
     try:
-        report = export_data(data, out, fmt, split=split, missing_rgb=missing_rgb,
-                             progress=lambda n: update(n, max(total, n)))
+        report = export_data(data, out, fmt, split=split, missing_rgb=missing_rgb, polygons=polygons,
+                             include_invisible=include_invisible, progress=lambda n: update(n, max(total, n)))
     finally:
         close()
     click.echo(report.line())

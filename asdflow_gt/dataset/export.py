@@ -1,4 +1,4 @@
-"""``asdflow-gt export DATA --format kitti|sintel|flo|asd --out DIR``: samples in the layouts others read.
+"""``asdflow-gt export DATA --format kitti|sintel|flo|asd|kins --out DIR``: samples in the layouts others read.
 
 * ``kitti``: KITTI 2015's ``training/`` layout, one numbered pair per forward sample (n counts the
   forward samples in key order from 0)::
@@ -23,6 +23,8 @@
   sample's ``frame_target``): a gap is an :class:`InputError` naming the sample after it.
 * ``flo``: ``DIR/{sequence}_{camera}_{frame}.flo`` (Middlebury / Sintel, invalid pixels 1e10; :mod:`.flo`).
 * ``asd``: the AmodalSynthDrive layout of the paper's loader (:mod:`.asd`), every level.
+* ``kins``: amodal instance segmentation in COCO's instance format with KINS's and aistron's keys
+  (:mod:`.kins`): ``training/image_2/{n:06d}.png``, ``annotations/{split}.json``, ``index.json``.
 
 Frame t+1 of a sample (kitti, sintel) is the RGB of the next sample when that is its frame t+1
 (same sequence and camera, frame = ``meta['frame_target']``), else the sample's own ``rgb1`` (a
@@ -44,12 +46,14 @@ import numpy as np
 
 from ..errors import InputError, Suggestion
 from .asd import AsdExporter
+from ..extras import require
 from .flo import write_flo
+from .kins import SPLIT as KINS_SPLIT, KinsExporter
 from .kitti import MAX_FLOW, MIN_FLOW, write_kitti_flow
 from .reader import iter_samples
 from ..io import read_json, staged_replacement, write_json, write_png
 
-FORMATS = ("kitti", "sintel", "flo", "asd")
+FORMATS = ("kitti", "sintel", "flo", "asd", "kins")
 REPORT = "export_report.json"
 INDEX = "index.json"
 MISSING_RGB = ("error", "grey")
@@ -78,6 +82,16 @@ class ExportReport:
         elif self.format == "flo":
             where = "one .flo per sample"
             extra = f"{c['invalid_pixels']} invalid pixels written as 1e10, 0 clamped"
+        elif self.format == "kins":
+            where = f"training/image_2, annotations/{c['split']}.json; index.json"
+            extra = (f"{c['annotations']} annotations; objects without a visible pixel: {c['invisible_left_out']} left "
+                     f"out, {c['invisible_exported']} exported; {c['dropped_beyond_last_level']} objects beyond the "
+                     f"last level are not in the samples; {c['placeholder_images']} placeholder images")
+            if c.get("polygon_mask_pixels"):
+                extra += (f"; polygons change {c['polygon_pixels_changed']} of {c['polygon_mask_pixels']} mask pixels "
+                          f"({100 * c['polygon_pixels_changed'] / c['polygon_mask_pixels']:.2f}%)")
+            if c["unmapped_classes"]:
+                extra += f"; classes without a KINS category (written misc): {', '.join(c['unmapped_classes'])}"
         else:
             where = "AmodalSynthDrive layout"
             extra = (f"{c['layers']} object levels; clamped to -1687 .. 695 px: full {c['full_clamped']}, "
@@ -258,8 +272,33 @@ def _asd(samples, out: Path, progress, split: str, missing_rgb: str) -> dict:
     return ex.close()
 
 
+def _kins(samples, out: Path, progress, missing_rgb: str, split: str, polygons: bool, include_invisible: bool) -> dict:
+    counts = {}
+    images = _Images("KINS", missing_rgb, counts)
+    ex = KinsExporter(out, images, split=split, use_polygons=polygons, include_invisible=include_invisible)
+    for s in samples:
+        ex.add(s)
+        if progress:
+            progress(ex.counts["samples"])
+    return dict(ex.close(), split=split, **counts)
+
+
+def _split_name(data) -> str:
+    """The split a data set is (its manifest's ``config.name``), else ``samples``."""
+    from .layout import layout_of
+    from .manifest import read_manifest
+    layout = layout_of(data)
+    if layout.kind == "shards":
+        config = read_manifest(layout.path).get("config")
+        name = config.get("name") if isinstance(config, dict) else None
+        if isinstance(name, str) and name and "/" not in name and not name.startswith("."):
+            return name
+    return KINS_SPLIT
+
+
 #: the top-level entries of an export of each format (besides its report)
-_TOP = {"kitti": {"training", INDEX}, "sintel": {"training", INDEX}, "asd": {"full", "empty", "amsynthdrive.json"}}
+_TOP = {"kitti": {"training", INDEX}, "sintel": {"training", INDEX}, "asd": {"full", "empty", "amsynthdrive.json"},
+        "kins": {"training", "annotations", INDEX}}
 
 
 def _layout(fmt: str):
@@ -278,17 +317,22 @@ def _layout(fmt: str):
     return foreign
 
 
-def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "error", progress=None) -> ExportReport:
+def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "error", polygons: bool = False,
+           include_invisible: bool = False, progress=None) -> ExportReport:
     """Export the forward samples of ``data`` (any layout :func:`~asdflow_gt.dataset.iter_samples`
     reads) to ``out`` in format ``fmt`` (one of :data:`FORMATS`; layouts in the module doc).
 
-    ``missing_rgb``: 'error' or 'grey' (placeholders) for frames without RGB (kitti, sintel, asd);
-    ``split``: asd only (see :mod:`.asd`). ``progress(n_done)`` after each sample."""
+    ``missing_rgb``: 'error' or 'grey' (placeholders) for frames without RGB (kitti, sintel, asd,
+    kins); ``split``: asd only (see :mod:`.asd`); ``polygons``, ``include_invisible``: kins only
+    (see :mod:`.kins`). ``progress(n_done)`` after each sample."""
     if fmt not in FORMATS:
         raise ValueError(f"fmt must be one of {', '.join(FORMATS)}, got {fmt!r}")
     if missing_rgb not in MISSING_RGB:
         raise ValueError(f"missing_rgb must be one of {', '.join(MISSING_RGB)}, got {missing_rgb!r}")
     samples = iter_samples(data, "forward")
+    kins_split = _split_name(data) if fmt == "kins" else None
+    if fmt == "kins":
+        require("pycocotools.mask")               # before anything is written: one line if it is missing
     with staged_replacement(out, "export directory", kind=f"export {fmt}", layout=_layout(fmt),
                             whose=f"an earlier {fmt} export") as tmp:
         if fmt == "kitti":
@@ -297,6 +341,8 @@ def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "err
             counts = _sintel(samples, tmp, progress, missing_rgb)
         elif fmt == "flo":
             counts = _flo(_unique_names(samples), tmp, progress)
+        elif fmt == "kins":
+            counts = _kins(samples, tmp, progress, missing_rgb, kins_split, polygons, include_invisible)
         else:
             counts = _asd(samples, tmp, progress, split, missing_rgb)
         if counts["samples"] == 0:
