@@ -215,6 +215,22 @@ def test_render_sequence_help_states_the_town_defaults():
         (size["width"].default, size["height"].default)
 
 
+def test_min_visible_pixels_0_keeps_hidden_objects_in_the_levels(tmp_path):
+    """--min-visible-pixels 0 gives an object with no visible pixel a level; by default (1) it is
+    excluded (the same capture's samples with the default options: one render)."""
+    assert main(["render-sequence", "--seed", "3", "--frames", "2", "--resolution", "32x18", "--cameras", "front",
+                 "--no-pictures", "--out", str(tmp_path / "keep"), "--capture-dir", str(tmp_path / "cap"),
+                 "--min-visible-pixels", "0"]) == 0
+    run_capture(DirectoryCapture(tmp_path / "cap"), tmp_path / "default")
+    hidden = {}
+    for meta_path in (tmp_path / "keep" / "town_0003", tmp_path / "default" / "town_0003"):
+        meta = json.loads((meta_path / "front" / "000000.meta.json").read_text())
+        hidden[meta_path.parent.name] = [o for o in meta["objects"] if o["visible_pixels"] == 0]
+    assert hidden["default"] and all(o["level"] is None and "excluded" in o for o in hidden["default"])
+    assert any(o["level"] is not None for o in hidden["keep"])
+    assert all("excluded" not in o for o in hidden["keep"])
+
+
 def test_capture_dir_and_save_scene_that_cannot_work_are_bad_input(tmp_path, capsys):
     """A --capture-dir inside the sequence folder (replaced as a whole when the run ends) or one
     that holds --out, and a --save-scene path under a file: one line each, exit 2, nothing written."""

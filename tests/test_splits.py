@@ -88,7 +88,11 @@ def test_shipped_split_files_load():
                                           "unknown key(s) ['density'] for source 'analytic'"),
                                          ("name: x\nseed: 1\nsequences: 1\nflow: {levels: many}\n",
                                           "key 'flow': levels must be an integer"),
-                                         ("name: x\nseed: 1\nsequences: 1\nresolution: 64x0\n", "key 'resolution[1]'")])
+                                         ("name: x\nseed: 1\nsequences: 1\nresolution: 64x0\n", "key 'resolution[1]'"),
+                                         ("name: x\nseed: 1\nsequences: 1\nmin_visible_pixels: -1\n",
+                                          "key 'min_visible_pixels': expected a non-negative integer, got -1"),
+                                         ("name: x\nseed: 1\nsequences: 1\nmin_visible_pixels: 0\n"
+                                          "flow: {min_visible_pixels: 1}\n", "not both")])
 def test_bad_split_files_name_the_file(tmp_path, text, needle, capsys):
     p = tmp_path / "bad.yaml"
     p.write_text(text)
@@ -99,6 +103,29 @@ def test_bad_split_files_name_the_file(tmp_path, text, needle, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and str(p) in err[0], err
     assert not (tmp_path / "o").exists()
+
+
+def test_min_visible_pixels_0_keeps_hidden_objects_and_a_split_without_the_key_its_hash(tmp_path):
+    """``min_visible_pixels: 0`` reaches every sample's flow options: an object with no visible
+    pixel gets a level. Without the key nothing changes: the objects are excluded as before, and
+    the config hash is the one of splits written before the key existed."""
+    from asdflow_gt.flow import FlowOptions
+    from asdflow_gt.splits.config import config_digest
+    assert config_digest(load_split(write_split(tmp_path / "old.yaml"))) == "1ef1f5531d9d3037"
+    small = {"sequences": 1, "frames": 2, "cameras": ["front"], "scene": {"n_objects": 12}}
+    plain = load_split(write_split(tmp_path / "plain.yaml", **small))
+    explicit = load_split(write_split(tmp_path / "one.yaml", min_visible_pixels=1, **small))
+    keep = load_split(write_split(tmp_path / "keep.yaml", min_visible_pixels=0, **small))
+    assert plain.min_visible_pixels == FlowOptions.min_visible_pixels and "min_visible_pixels" not in plain.to_dict()
+    assert config_digest(explicit) == config_digest(plain) != config_digest(keep)
+    assert keep.flow_options().min_visible_pixels == 0 and keep.to_dict()["min_visible_pixels"] == 0
+    hidden = {}
+    for name, cfg in (("plain", plain), ("keep", keep)):
+        build_split(cfg, tmp_path / name)
+        objs = [o for s in iter_samples(tmp_path / name) for o in s.meta["objects"] if o["visible_pixels"] == 0]
+        hidden[name] = objs
+    assert hidden["plain"] and all(o["level"] is None and "excluded" in o for o in hidden["plain"])
+    assert hidden["keep"] and all(o["level"] is not None and "excluded" not in o for o in hidden["keep"])
 
 
 def test_a_finished_split_survives_another_definition_and_bad_files(tmp_path, capsys):

@@ -47,6 +47,8 @@ def _resolution(value: str | None):
               help="forward (t -> t+1), backward (t+1 -> t, {frame}.backward.*) or both samples of every pair")
 @click.option("--levels", default=FlowOptions.levels, show_default=True, type=click.IntRange(2, NUM_LEVELS),
               help="number of occlusion levels: M0 (background) .. M{levels-1}; objects beyond are dropped")
+@click.option("--min-visible-pixels", default=FlowOptions.min_visible_pixels, show_default=True, type=click.IntRange(0),
+              help="an object with fewer visible pixels at t gets no level (listed as excluded in meta.json)")
 @click.option("--compare-full-frame", is_flag=True,
               help="also render every object of frame 0 at full frame and report the comparison with its crop")
 @click.option("--no-pictures", is_flag=True, help="skip the PNG pictures")
@@ -69,7 +71,7 @@ def _resolution(value: str | None):
 @click.option("--noise", type=click.FloatRange(0, 0.5), default=None,
               help="camera model, every camera: sensor noise, std = NOISE * sqrt(I + 0.01) in linear light")
 def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, capture_dir, save_scene, direction,
-                    levels, compare_full_frame, no_pictures, compression, layout, max_flow, renderer, samples,
+                    levels, min_visible_pixels, compare_full_frame, no_pictures, compression, layout, max_flow, renderer, samples,
                     exposure, vignetting, noise):
     """Render a driving sequence (procedural town or scene file) and write its ground-truth samples."""
     from ..render.gl.capture import RenderOptions
@@ -134,7 +136,7 @@ def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, cap
             close("render")
     try:
         report = run(scene, out, capture_dir=capture_dir, direction=direction,
-                     flow_options=FlowOptions(levels=levels),
+                     flow_options=FlowOptions(levels=levels, min_visible_pixels=min_visible_pixels),
                      render_options=RenderOptions(compare_full_frame=compare_full_frame),
                      pictures=not no_pictures, extra_seconds=seconds, compression=compression, layout=layout,
                      max_flow=max_flow, renderer=renderer, samples=samples,

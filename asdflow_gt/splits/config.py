@@ -1,7 +1,7 @@
 """Split files: the :class:`SplitConfig` record, its YAML reader and its digest."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import yaml
@@ -19,6 +19,9 @@ __all__ = ["RIGS", "RIG_SIZES", "SOURCES", "SPLIT_FORMAT", "SPLIT_YAML", "SplitC
            "load_split", "load_yaml"]
 
 SPLIT_FORMAT = "asdflow-split/1"
+#: metadata of a key added after the first split files: left out of :meth:`SplitConfig.to_dict`
+#: (the config hash's input) while it holds its default
+LATER = {"omit_default": True}
 #: where a split's captures come from: the procedural town (rendered) or analytic scenes
 SOURCES = ("town", "analytic")
 #: rig presets a split may name (see :mod:`asdflow_gt.render.scene.rigs`) and their image sizes
@@ -45,6 +48,8 @@ SPLIT_YAML = Fields({
     "flow": Field(Fields({}), {}, doc="flow options (`FlowOptions` keys)"),
     "scene": Field(Fields({}), {}, doc="scene options of the source"),
     "rig": Field(Str(choices=RIGS), "paper", doc="a rig preset (town source only)"),
+    "min_visible_pixels": Field(Int(0), FlowOptions.min_visible_pixels,
+                                doc="an object with fewer visible pixels at t gets no level (every sample)"),
 })
 
 
@@ -64,7 +69,9 @@ class SplitConfig:
     layout: str = DEFAULT_LAYOUT
     flow: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)
-    rig: str = "paper"                 # a rig preset of asdflow_gt.render.scene.rigs (town source only)
+    rig: str = field(default="paper", metadata=LATER)   # a rig preset of asdflow_gt.render.scene.rigs (town only)
+    #: the flow options' min_visible_pixels of every sample (or give it in ``flow``; not both)
+    min_visible_pixels: int = field(default=FlowOptions.min_visible_pixels, metadata=LATER)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or "/" in self.name or self.name.strip(".") == "":
@@ -116,22 +123,34 @@ class SplitConfig:
             object.__setattr__(self, "resolution", (480, 270) if self.rig == "paper" else RIG_SIZES[self.rig])
         object.__setattr__(self, "cameras", tuple(self.cameras))
         object.__setattr__(self, "resolution", tuple(int(x) for x in self.resolution))
+        v = self.min_visible_pixels
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"key 'min_visible_pixels': expected a non-negative integer, got {v!r}")
+        if v != FlowOptions.min_visible_pixels and self.flow.get("min_visible_pixels", v) != v:
+            raise ValueError("give min_visible_pixels once: as the split's key or in 'flow', not both")
         known = sorted(FlowOptions.__dataclass_fields__)
         if set(self.flow) - set(known):
             raise ValueError(f"key 'flow': unknown key(s) {sorted(set(self.flow) - set(known))}; "
                              f"known keys are {known}")
         try:
-            FlowOptions(**self.flow)
+            self.flow_options()
         except (TypeError, ValueError) as exc:
             raise ValueError(f"key 'flow': {exc}") from None
 
+    def flow_options(self) -> FlowOptions:
+        """The flow options of every sample: ``flow``, with ``min_visible_pixels`` where it does not
+        give that key."""
+        return FlowOptions(**{"min_visible_pixels": self.min_visible_pixels, **self.flow})
+
     def to_dict(self) -> dict:
-        """Plain dict (the config hash's input); ``rig`` is left out while it is ``paper``, so
-        splits written before the key existed keep their hash."""
+        """Plain dict (the config hash's input); the keys added later (``rig``,
+        ``min_visible_pixels``) are left out while they hold their default, so splits written
+        before a key existed keep their hash."""
         d = asdict(self)
         d["cameras"], d["resolution"] = list(self.cameras), list(self.resolution)
-        if d["rig"] == "paper":
-            del d["rig"]
+        for f in fields(self):
+            if f.metadata.get("omit_default") and d[f.name] == f.default:
+                del d[f.name]
         return d
 
 
@@ -244,6 +263,8 @@ def load_split(path) -> SplitConfig:
         except ValueError:
             raise InputError(f"key 'resolution': expected WxH, got {raw['resolution']!r}", path) from None
     validate(raw, SPLIT_YAML, path, what="a mapping of split settings")
+    if "min_visible_pixels" in raw and "min_visible_pixels" in raw.get("flow", {}):
+        raise InputError("key 'min_visible_pixels': give it once, as the split's key or in 'flow', not both", path)
     try:
         cfg = SplitConfig(**raw)
         check_scene(cfg)

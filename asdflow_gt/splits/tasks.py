@@ -11,7 +11,6 @@ import shutil
 import time
 from pathlib import Path
 
-from ..flow import FlowOptions
 from ..io import read_json, swap_folder
 from ..pipeline import compute_samples, sample_pairs
 from .config import SplitConfig, config_digest
@@ -64,7 +63,7 @@ def _shard_jobs(source, cfg: SplitConfig, name: str) -> list:
 def _write_shards(work: Path, cfg: SplitConfig, index: int, source, jobs: list, timings: dict) -> int:
     """Compute and shard ``jobs`` into ``work``, adding to ``timings``; returns the samples written."""
     from ..dataset.shards import ShardWriter
-    options = FlowOptions(**cfg.flow)
+    options = cfg.flow_options()
     n_samples = 0
     with ShardWriter(work, shard_size=cfg.shard_size, config=cfg.to_dict(), seed=sequence_seed(cfg.seed, index),
                      compression=cfg.compression, layout=cfg.layout) as w:
