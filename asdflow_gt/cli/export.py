@@ -10,7 +10,7 @@ from ..dataset.reader import count_samples
 from .progress import progress_bar
 
 
-@click.command("export", short_help="Export samples as KITTI, Sintel, .flo, ASD or KINS (amodal COCO) files")
+@click.command("export", short_help="Export samples as KITTI, Sintel, .flo, ASD or KINS files")
 @click.argument("data", type=click.Path())
 @click.option("--format", "fmt", required=True, type=click.Choice(FORMATS),
               help="output layout (listed above)")
