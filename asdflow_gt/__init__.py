@@ -48,7 +48,7 @@ _PUBLIC = {
     "TrackOptions": "tracking", "DegradeOptions": "tracking", "track_samples": "tracking",
     "PanopticTrackingEval": "tracking",
     # pictures
-    "flow_to_rgb": "viz", "sample_picture": "viz",
+    "flow_to_rgb": "viz", "sample_picture": "viz", "amodal_outlines": "viz",
     # errors
     "InputError": "errors",
 }

@@ -379,6 +379,91 @@ def frame_picture(cf) -> np.ndarray:
     return grid
 
 
-__all__ = ["SEMANTIC_COLORS", "WHEEL", "amodal_to_rgb", "depth_bar_geometry", "depth_scale", "depth_ticks",
+# -- amodal instance masks of a sample ---------------------------------------------------------------
+
+def outline_colour(instance_id: int) -> tuple[int, int, int]:
+    """The RGB colour of an object in :func:`amodal_outlines`: a bright, saturated hue drawn from its
+    instance id (golden-ratio steps around the hue circle, so neighbouring ids differ)."""
+    import colorsys
+    r, g, b = colorsys.hsv_to_rgb((int(instance_id) * 0.6180339887498949) % 1.0, 0.85, 1.0)
+    return int(round(r * 255)), int(round(g * 255)), int(round(b * 255))
+
+
+def amodal_outlines(sample: Sample, *, thickness: int | None = None, dash: int | None = None,
+                    labels: bool = True) -> np.ndarray:
+    """(H, W, 3) uint8 RGB picture of the amodal instance masks of a sample: frame t (dimmed to 60%;
+    mid grey without RGB) with the outline of every object in the levels, whole also where it is
+    hidden, in its :func:`outline_colour`.
+
+    An object's amodal mask at its level n is ``(M{n}.mask > 0) & (M{n}.instance == id)``; its
+    outline is the mask's boundary pixels (the contours of :func:`cv2.findContours`, in order). An
+    outline pixel is drawn solid where the object is visible there: where its own visible mask
+    (``full.instance == id``) holds that pixel or one of its 8 neighbours; elsewhere (hidden by a
+    nearer object) dashed, ``dash`` pixels on and ``dash`` off along the outline, each hidden run
+    starting with a dash. Outline pixels on the image's edge (where the frame cuts the object) are
+    not drawn. Deeper levels are drawn first, so a nearer object's outline lies on top.
+
+    ``thickness``: line width in pixels (default ``max(1, H // 240)``); ``dash``: dash length in
+    pixels (default ``max(3, 4 * thickness)``); ``labels``: each object's class name at the top
+    left corner of its box (``bbox`` of meta.json), for boxes at least one and a half text lines
+    tall. Draws on a copy, never on the sample's arrays."""
+    H, W = sample.shape
+    t = max(1, H // 240) if thickness is None else thickness
+    d = max(3, 4 * t) if dash is None else dash
+    for name, v in (("thickness", t), ("dash", d)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    ch = sample.channels
+    rgb = sample.rgb if sample.rgb is not None else np.full((H, W, 3), 128, np.uint8)
+    out = (rgb.astype(np.uint16) * 3 // 5).astype(np.uint8)
+    visible_ids = ch["full.instance"]
+    near = np.ones((3, 3), np.uint8)
+    wide = np.ones((t, t), np.uint8)
+    objects = sorted((o for o in sample.meta.get("objects", []) if o.get("level") is not None),
+                     key=lambda o: (-o["level"], o["instance_id"]))
+    boxes = []
+    for o in objects:
+        oid, n = int(o["instance_id"]), int(o["level"])
+        if f"M{n}.mask" not in ch:
+            continue
+        x0, y0, x1, y1 = o.get("bbox") or (0, 0, W, H)
+        wx0, wy0, wx1, wy1 = max(0, x0 - 1), max(0, y0 - 1), min(W, x1 + 1), min(H, y1 + 1)
+        win = (slice(wy0, wy1), slice(wx0, wx1))
+        amodal = (ch[f"M{n}.mask"][win] > 0) & (ch[f"M{n}.instance"][win] == oid)
+        if not amodal.any():
+            continue
+        seen = cv2.dilate((visible_ids[win] == oid).astype(np.uint8), near) > 0
+        contours, _ = cv2.findContours(np.pad(amodal, 1).astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+        draw = np.zeros(amodal.shape, np.uint8)
+        for contour in contours:
+            run = 0                                    # pixels into the current hidden run
+            for x, y in contour[:, 0, :] - 1:
+                if wx0 + x in (0, W - 1) or wy0 + y in (0, H - 1):
+                    run = 0
+                elif seen[y, x]:
+                    draw[y, x], run = 1, 0
+                else:
+                    draw[y, x] = (run // d) % 2 == 0
+                    run += 1
+        if t > 1:
+            draw = cv2.dilate(draw, wide)
+        out[win][draw > 0] = outline_colour(oid)
+        boxes.append((oid, o.get("class_name") or str(oid), (x0, y0, x1, y1)))
+    if labels:
+        scale = max(0.3, H / 900)
+        for oid, text, (x0, y0, _, y1) in boxes:
+            (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+            if y1 - y0 < 1.5 * (th + base):
+                continue
+            ty = y0 - base - 1 if y0 >= th + base + 2 else y0 + th + 1
+            bx0, bx1 = max(0, x0), min(W, x0 + tw + 2)
+            out[max(0, ty - th - 1):min(H, ty + base), bx0:bx1] //= 3     # a dark backing: readable text
+            cv2.putText(out, text, (x0 + 1, ty), cv2.FONT_HERSHEY_SIMPLEX, scale, outline_colour(oid), 1,
+                        cv2.LINE_AA)
+    return out
+
+
+__all__ = ["SEMANTIC_COLORS", "WHEEL", "amodal_outlines", "amodal_to_rgb", "depth_bar_geometry", "depth_scale", "depth_ticks",
            "depth_to_rgb", "draw_depth_bar", "flow_scale", "flow_to_rgb", "frame_picture", "ids_to_rgb",
-           "layer_scale", "picture_shape", "sample_panels", "sample_picture", "wheel_legend", "write_picture"]
+           "layer_scale", "outline_colour", "picture_shape", "sample_panels", "sample_picture", "wheel_legend",
+           "write_picture"]

@@ -7,8 +7,8 @@ import pytest
 
 from asdflow_gt.cli import main
 from asdflow_gt.dataset import DataSet, pack
-from asdflow_gt.viz import (flow_scale, flow_to_rgb, picture_shape, sample_panels, sample_picture, wheel_legend,
-                            write_picture)
+from asdflow_gt.viz import (amodal_outlines, flow_scale, flow_to_rgb, outline_colour, picture_shape, sample_panels,
+                            sample_picture, wheel_legend, write_picture)
 
 from dataset_helpers import add_rgb, make_samples
 
@@ -127,6 +127,43 @@ def test_levels_over_the_dimmed_frame_and_dark_outlines(data):
     edge &= inst > 0
     comp = panels[f"composite M0..M{s.levels[-1]}"]
     assert edge.any() and (comp[edge] == 0).all()             # black outlines: visible on pale, slow flow
+
+
+def test_amodal_outlines_solid_where_visible_dashed_where_hidden(data):
+    """Object 11 of the analytic street is at level 2, partly behind object 10: its amodal outline
+    is solid (its colour) wherever the object is visible there, and dashed (its colour, and gaps)
+    where it is hidden; nothing of its colour lies off that outline. Without RGB the frame is grey."""
+    import dataclasses
+
+    from asdflow_gt.sample import read_sample
+    s = read_sample(data / "samples" / "analytic_0000" / "front" / "000000.flow.exr")
+    obj = next(o for o in s.meta["objects"] if o["instance_id"] == 11)
+    assert obj["level"] == 2 and 0 < obj["visible_pixels"] < obj["amodal_pixels"]
+    before = {k: v.copy() for k, v in s.channels.items()}
+    img = amodal_outlines(s, dash=2, labels=False)
+    assert img.shape == (*s.shape, 3) and img.dtype == np.uint8
+    assert np.array_equal(img, amodal_outlines(s, dash=2, labels=False))            # deterministic
+    assert all(np.array_equal(v, s.channels[k]) for k, v in before.items())
+    ch = s.channels
+    amodal = (ch["M2.mask"] > 0) & (ch["M2.instance"] == 11)
+    inner = np.pad(amodal, 1)
+    outline = amodal & ~(inner[:-2, 1:-1] & inner[2:, 1:-1] & inner[1:-1, :-2] & inner[1:-1, 2:])
+    seen = cv2.dilate((ch["full.instance"] == 11).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    mine = (img == outline_colour(11)).all(-1)
+    others = [outline_colour(o["instance_id"]) for o in s.meta["objects"] if o["instance_id"] != 11]
+    theirs = np.any([(img == c).all(-1) for c in others], axis=0)
+    visible, hidden = outline & seen, outline & ~seen & ~theirs
+    assert visible.sum() > 10 and hidden.sum() >= 8
+    assert (mine | theirs)[visible].all()                                           # solid
+    assert 0.25 < mine[hidden].mean() < 0.75                                        # dashed: on and off
+    assert not (mine & ~outline).any()
+    plain = ~np.any([(img == outline_colour(o["instance_id"])).all(-1) for o in s.meta["objects"]], axis=0)
+    assert np.array_equal(img[plain], (s.rgb[plain].astype(np.uint16) * 3 // 5).astype(np.uint8))
+    grey = amodal_outlines(dataclasses.replace(s, rgb=None), dash=2, labels=False)
+    assert np.array_equal(grey[~plain], img[~plain]) and (grey[plain] == 128 * 3 // 5).all()
+    assert not np.array_equal(amodal_outlines(s, thickness=2, dash=2, labels=False), img)
+    with pytest.raises(ValueError, match="thickness"):
+        amodal_outlines(s, thickness=0)
 
 
 def test_show_data_without_key_names_a_key(data, tmp_path, capsys):
