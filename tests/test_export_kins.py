@@ -104,7 +104,9 @@ def test_the_occlusion_order_agrees_with_every_kept_edge(exported):
     for img in coco.loadImgs(coco.getImgIds()):
         s = by_key[index[img["file_name"][:-4]]]
         anns = {a["instance_id"]: a for a in coco.loadAnns(coco.getAnnIds(imgIds=[img["id"]]))}
-        kept = [(e["occluder"], e["occluded"]) for e in s.meta["occlusion_edges"]]
+        broken = {(e["occluder"], e["occluded"]) for e in s.meta["broken_cycle_edges"]}
+        kept = [(e["occluder"], e["occluded"]) for e in s.meta["occlusion_edges"]
+                if (e["occluder"], e["occluded"]) not in broken]
         for a, b in kept:
             if a in anns and b in anns:
                 assert anns[a]["oco_id"] == anns[b]["oco_id"] and 0 < anns[a]["ico_id"] < anns[b]["ico_id"]

@@ -151,8 +151,10 @@ class KinsExporter:
         meta = sample.meta
         self.counts["dropped_beyond_last_level"] += len(meta.get("dropped_objects", []))
         objects = [o for o in meta["objects"] if o.get("level") is not None and "dropped_level" not in o]
-        kept = [(e["occluder"], e["occluded"], e["pixels"]) for e in meta.get("occlusion_edges", [])]
+        # occlusion_edges is the whole graph; the cycle rule's broken edges are a part of it
         broken = [(e["occluder"], e["occluded"], e["pixels"]) for e in meta.get("broken_cycle_edges", [])]
+        kept = [(e["occluder"], e["occluded"], e["pixels"]) for e in meta.get("occlusion_edges", [])
+                if (e["occluder"], e["occluded"], e["pixels"]) not in set(broken)]
         ids = [int(o["instance_id"]) for o in objects]
         cluster = clusters(ids, [(a, b) for a, b, _ in kept])
         with_edge = {i for a, b, _ in kept for i in (a, b)}
