@@ -266,3 +266,19 @@ def test_options_of_the_other_task_are_refused(kins, tmp_path, capsys):
     rc, _ = run(tmp_path, root / "rle", as_prediction(gt), "--direction", "backward")
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--direction does not apply to --task amodal-segm" in err[0]
+
+
+def test_a_broken_annotation_file_is_one_line_naming_it(kins, tmp_path, capsys):
+    root, gt = kins
+    good = as_prediction(gt)
+    for n, (content, why) in enumerate([({"images": []}, "not a COCO instance file"),
+                                        (dict(gt, annotations=[{"image_id": 99}]), "annotation 0: needs an image_id"),
+                                        (dict(gt, annotations=[dict(gt["annotations"][0], visible_segm={"counts": "x"})]),
+                                         "annotation 0: RLE size None")]):
+        path = tmp_path / f"k{n}" / "annotations" / "samples.json"
+        path.parent.mkdir(parents=True)
+        path.write_text(json.dumps(content))
+        capsys.readouterr()
+        rc, _ = run(tmp_path, path.parent.parent, good)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and err[0].startswith(f"asdflow-gt: error: {path}: ") and why in err[0], err
