@@ -1,7 +1,7 @@
 """``make bench``: speed and size of each stage against what the machine allows, measured side by
 side in one run. Writes ``benchmarks/results.json`` and the table in ``BENCHMARKS.md``.
 
-    python benchmarks/bench.py [--quick | --smallest] [--only flow,nonrigid,encode,decode,render,end_to_end]
+    python benchmarks/bench.py [--quick | --smallest] [--only flow,nonrigid,encode,decode,render,end_to_end,exports]
 
 ``--smallest`` runs every stage at its smallest settings (160x90 frames, a one-sequence analytic split of
 two frames, one repeat): a check that the benchmark runs, in seconds; its figures mean nothing.
@@ -20,6 +20,8 @@ Stages (see BENCHMARKS.md for the goals):
 - render: per-object crop passes against a full-frame render per object; all passes against
   full-scene renders.
 - end_to_end: samples per second on the mini split, --jobs 1 vs --jobs 2; peak memory per worker.
+- exports: the kins export (amodal instance segmentation) of the mini split against its KITTI flow
+  export.
 """
 from __future__ import annotations
 
@@ -360,9 +362,43 @@ def bench_end_to_end(quick: bool) -> dict:
     return out
 
 
+def bench_exports(quick: bool) -> dict:
+    """``export --format kins`` against ``export --format kitti`` of the same data, the mini split
+    (built once, ``--jobs 2``): the median of 3 runs each (1 with --quick), alternating, in this
+    process (the library call the command makes)."""
+    import subprocess
+    from asdflow_gt.dataset.export import export
+    split = SPLIT
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        if SMALLEST:
+            import yaml
+            config = dict(yaml.safe_load(SPLIT.read_text()), **SMALLEST_SPLIT)
+            split = tmp / "smallest.yaml"
+            split.write_text(yaml.safe_dump(config, sort_keys=False))
+        data = tmp / "data"
+        subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "build-split", str(split), "--out", str(data),
+                        "--jobs", "2"], check=True, capture_output=True, cwd=ROOT)
+        times, reports = {"kitti": [], "kins": []}, {}
+        for rep in range(1 if quick else 3):
+            for fmt in ("kitti", "kins"):
+                t = time.perf_counter()
+                reports[fmt] = export(data, tmp / f"{fmt}-{rep}", fmt, missing_rgb="grey")   # analytic frames have none
+                times[fmt].append(time.perf_counter() - t)
+                shutil.rmtree(tmp / f"{fmt}-{rep}")
+    finally:
+        shutil.rmtree(tmp)
+    med = {f: statistics.median(t) for f, t in times.items()}
+    return {"split": SMALLEST_SPLIT["name"] if SMALLEST else "mini", "samples": reports["kins"].counts["samples"],
+            "annotations": reports["kins"].counts["annotations"],
+            "kitti_seconds": round(med["kitti"], 3), "kins_seconds": round(med["kins"], 3),
+            "runs_seconds": {f: [round(x, 3) for x in t] for f, t in times.items()},
+            "kins_vs_kitti": round(med["kins"] / med["kitti"], 2)}
+
+
 SMALLEST = False
 STAGES = {"flow": bench_flow, "nonrigid": bench_nonrigid, "encode": bench_encode, "decode": bench_decode, "render": bench_render,
-          "end_to_end": bench_end_to_end}
+          "end_to_end": bench_end_to_end, "exports": bench_exports}
 
 
 def versions() -> dict:
@@ -448,6 +484,12 @@ def table(r: dict) -> str:
                     f"peak {mem:.0f} MB per worker | --jobs 1: {j1['samples_per_second']} samples/s ({j1['seconds']} s; runs "
                     f"{', '.join(map(str, j1['runs_seconds']))}): **{ee['scaling_2_jobs']}x** | >= 1.7x | "
                     f"{ok(ee['scaling_2_jobs'] >= 1.7)} |")
+    ex = r.get("exports")
+    if ex:
+        rows.append(f"| kins export (amodal instance segmentation), {ex['split']} split ({ex['samples']} samples, "
+                    f"{ex['annotations']} annotations), median of {len(ex['runs_seconds']['kins'])} runs | "
+                    f"{ex['kins_seconds']} s | KITTI flow export of the same data {ex['kitti_seconds']} s: "
+                    f"**{ex['kins_vs_kitti']}x** | <= 2x | {ok(ex['kins_vs_kitti'] <= 2)} |")
     return "\n".join(rows)
 
 
