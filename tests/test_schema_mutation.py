@@ -438,8 +438,7 @@ def test_prediction_levels_left_out_are_empty_predictions(world, capsys):
 #: a tiny valid split with every key given (analytic scenes: check_scene makes one without rendering)
 SPLIT = {"format": SPLIT_FORMAT, "name": "tiny", "seed": 1, "sequences": 1, "frames": 2, "cameras": ["front"],
          "resolution": [32, 24], "source": "analytic", "direction": "forward", "shard_size": "1GB",
-         "compression": "zip", "layout": "single", "flow": {}, "scene": {}, "rig": "paper",
-         "min_visible_pixels": 1}
+         "compression": "zip", "layout": "single", "flow": {}, "scene": {}, "rig": "paper"}
 
 
 @pytest.mark.parametrize("kind,key", [(kind, key) for key, kind, _ in mutations(SPLIT_YAML, SPLIT)],

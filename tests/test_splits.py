@@ -89,10 +89,10 @@ def test_shipped_split_files_load():
                                          ("name: x\nseed: 1\nsequences: 1\nflow: {levels: many}\n",
                                           "key 'flow': levels must be an integer"),
                                          ("name: x\nseed: 1\nsequences: 1\nresolution: 64x0\n", "key 'resolution[1]'"),
-                                         ("name: x\nseed: 1\nsequences: 1\nmin_visible_pixels: -1\n",
-                                          "key 'min_visible_pixels': expected a non-negative integer, got -1"),
-                                         ("name: x\nseed: 1\nsequences: 1\nmin_visible_pixels: 0\n"
-                                          "flow: {min_visible_pixels: 1}\n", "not both")])
+                                         ("name: x\nseed: 1\nsequences: 1\nflow: {min_visible_pixels: -1}\n",
+                                          "key 'flow': min_visible_pixels must be >= 0"),
+                                         ("name: x\nseed: 1\nsequences: 1\nmin_visible_pixels: 0\n",
+                                          "min_visible_pixels")])
 def test_bad_split_files_name_the_file(tmp_path, text, needle, capsys):
     p = tmp_path / "bad.yaml"
     p.write_text(text)
@@ -105,20 +105,13 @@ def test_bad_split_files_name_the_file(tmp_path, text, needle, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_min_visible_pixels_0_keeps_hidden_objects_and_a_split_without_the_key_its_hash(tmp_path):
-    """``min_visible_pixels: 0`` reaches every sample's flow options: an object with no visible
-    pixel gets a level. Without the key nothing changes: the objects are excluded as before, and
-    the config hash is the one of splits written before the key existed."""
-    from asdflow_gt.flow import FlowOptions
-    from asdflow_gt.splits.config import config_digest
-    assert config_digest(load_split(write_split(tmp_path / "old.yaml"))) == "1ef1f5531d9d3037"
+def test_min_visible_pixels_0_keeps_hidden_objects(tmp_path):
+    """``flow: {min_visible_pixels: 0}`` reaches every sample's flow options: an object with no
+    visible pixel gets a level; by default it is excluded as before."""
     small = {"sequences": 1, "frames": 2, "cameras": ["front"], "scene": {"n_objects": 12}}
     plain = load_split(write_split(tmp_path / "plain.yaml", **small))
-    explicit = load_split(write_split(tmp_path / "one.yaml", min_visible_pixels=1, **small))
-    keep = load_split(write_split(tmp_path / "keep.yaml", min_visible_pixels=0, **small))
-    assert plain.min_visible_pixels == FlowOptions.min_visible_pixels and "min_visible_pixels" not in plain.to_dict()
-    assert config_digest(explicit) == config_digest(plain) != config_digest(keep)
-    assert keep.flow_options().min_visible_pixels == 0 and keep.to_dict()["min_visible_pixels"] == 0
+    keep = load_split(write_split(tmp_path / "keep.yaml", flow={"min_visible_pixels": 0}, **small))
+    assert keep.flow_options().min_visible_pixels == 0 and plain.flow_options().min_visible_pixels == 1
     hidden = {}
     for name, cfg in (("plain", plain), ("keep", keep)):
         build_split(cfg, tmp_path / name)

@@ -48,8 +48,6 @@ SPLIT_YAML = Fields({
     "flow": Field(Fields({}), {}, doc="flow options (`FlowOptions` keys)"),
     "scene": Field(Fields({}), {}, doc="scene options of the source"),
     "rig": Field(Str(choices=RIGS), "paper", doc="a rig preset (town source only)"),
-    "min_visible_pixels": Field(Int(0), FlowOptions.min_visible_pixels,
-                                doc="an object with fewer visible pixels at t gets no level (every sample)"),
 })
 
 
@@ -70,8 +68,6 @@ class SplitConfig:
     flow: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)
     rig: str = field(default="paper", metadata=LATER)   # a rig preset of asdflow_gt.render.scene.rigs (town only)
-    #: the flow options' min_visible_pixels of every sample (or give it in ``flow``; not both)
-    min_visible_pixels: int = field(default=FlowOptions.min_visible_pixels, metadata=LATER)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or "/" in self.name or self.name.strip(".") == "":
@@ -123,11 +119,6 @@ class SplitConfig:
             object.__setattr__(self, "resolution", (480, 270) if self.rig == "paper" else RIG_SIZES[self.rig])
         object.__setattr__(self, "cameras", tuple(self.cameras))
         object.__setattr__(self, "resolution", tuple(int(x) for x in self.resolution))
-        v = self.min_visible_pixels
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ValueError(f"key 'min_visible_pixels': expected a non-negative integer, got {v!r}")
-        if v != FlowOptions.min_visible_pixels and self.flow.get("min_visible_pixels", v) != v:
-            raise ValueError("give min_visible_pixels once: as the split's key or in 'flow', not both")
         known = sorted(FlowOptions.__dataclass_fields__)
         if set(self.flow) - set(known):
             raise ValueError(f"key 'flow': unknown key(s) {sorted(set(self.flow) - set(known))}; "
@@ -138,14 +129,12 @@ class SplitConfig:
             raise ValueError(f"key 'flow': {exc}") from None
 
     def flow_options(self) -> FlowOptions:
-        """The flow options of every sample: ``flow``, with ``min_visible_pixels`` where it does not
-        give that key."""
-        return FlowOptions(**{"min_visible_pixels": self.min_visible_pixels, **self.flow})
+        """The flow options of every sample (``flow``: ``levels``, ``overflow``, ``min_visible_pixels``)."""
+        return FlowOptions(**self.flow)
 
     def to_dict(self) -> dict:
-        """Plain dict (the config hash's input); the keys added later (``rig``,
-        ``min_visible_pixels``) are left out while they hold their default, so splits written
-        before a key existed keep their hash."""
+        """Plain dict (the config hash's input); the keys added later (``rig``) are left out while
+        they hold their default, so splits written before a key existed keep their hash."""
         d = asdict(self)
         d["cameras"], d["resolution"] = list(self.cameras), list(self.resolution)
         for f in fields(self):
@@ -263,8 +252,6 @@ def load_split(path) -> SplitConfig:
         except ValueError:
             raise InputError(f"key 'resolution': expected WxH, got {raw['resolution']!r}", path) from None
     validate(raw, SPLIT_YAML, path, what="a mapping of split settings")
-    if "min_visible_pixels" in raw and "min_visible_pixels" in raw.get("flow", {}):
-        raise InputError("key 'min_visible_pixels': give it once, as the split's key or in 'flow', not both", path)
     try:
         cfg = SplitConfig(**raw)
         check_scene(cfg)
