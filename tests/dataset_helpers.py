@@ -40,3 +40,39 @@ def add_rgb(root: Path) -> Path:
                                 rgb1=synthetic_rgb(cam, s.shape, t1) if last else None)
         write_sample(s, root)
     return root
+
+
+def kins_agrees(export_dir: Path, data: Path, split: str) -> tuple[int, int]:
+    """Read a kins export of ``data`` back with pycocotools: every annotation's amodal and visible
+    masks equal the sample's own, and every kept edge of every occlusion graph is in order (both
+    in one cluster, the occluder's ``ico_id`` lower). Returns (annotations, edges) checked."""
+    import contextlib
+    import io
+    import json
+
+    from pycocotools.coco import COCO
+
+    from asdflow_gt.dataset.reader import iter_samples
+    with contextlib.redirect_stdout(io.StringIO()):
+        coco = COCO(str(export_dir / "annotations" / f"{split}.json"))
+    index = json.loads((export_dir / "index.json").read_text())
+    by_key = {s.key: s for s in iter_samples(data, "forward")}
+    n = edges = 0
+    for img in coco.loadImgs(coco.getImgIds()):
+        s = by_key[index[img["file_name"][:-4]]]
+        anns = {a["instance_id"]: a for a in coco.loadAnns(coco.getAnnIds(imgIds=[img["id"]]))}
+        for i, a in anns.items():
+            lv = a["level"]
+            amodal = (s.channels[f"M{lv}.mask"] > 0) & (s.channels[f"M{lv}.instance"] == i)
+            assert np.array_equal(coco.annToMask(a).astype(bool), amodal), (s.key, i)
+            assert np.array_equal(coco.annToMask(dict(a, segmentation=a["i_segm"])).astype(bool),
+                                  s.channels["full.instance"] == i), (s.key, i)
+            n += 1
+        broken = {(e["occluder"], e["occluded"]) for e in s.meta["broken_cycle_edges"]}
+        for e in s.meta["occlusion_edges"]:
+            a, b = anns.get(e["occluder"]), anns.get(e["occluded"])
+            if (e["occluder"], e["occluded"]) in broken or a is None or b is None:
+                continue
+            assert a["oco_id"] == b["oco_id"] and 0 < a["ico_id"] < b["ico_id"], (s.key, e)
+            edges += 1
+    return n, edges

@@ -17,6 +17,7 @@ from asdflow_gt.dataset import iter_samples
 from asdflow_gt.errors import InputError
 from asdflow_gt.io import MARKER
 from asdflow_gt.splits import build_split, load_split, sequence_seed
+from dataset_helpers import kins_agrees
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -263,6 +264,10 @@ def test_mini_split_end_to_end(tmp_path):
     assert {s.sequence for s in samples} == {f"mini_{i:04d}" for i in range(cfg.sequences)}
     assert max(max(s.levels) for s in samples) >= 3          # occlusions several levels deep
     assert all(s.rgb is not None for s in samples)
+    # its amodal instance segmentation: every object's masks and every kept edge, read by pycocotools
+    assert main(["export", str(out), "--format", "kins", "--out", str(tmp_path / "kins")]) == 0
+    annotations, edges = kins_agrees(tmp_path / "kins", out, "mini")
+    assert annotations > 5 * n and edges > 0
 
 
 @pytest.mark.slow
