@@ -146,15 +146,15 @@ class _Images:
     """Writes RGB frames as 8-bit PNG; a frame without RGB is an error or a mid-grey placeholder
     (``missing_rgb``), counted in ``counts['images']`` / ``counts['placeholder_images']``."""
 
-    def __init__(self, layout: str, missing_rgb: str, counts: dict):
-        self.layout, self.missing_rgb, self.counts = layout, missing_rgb, counts
+    def __init__(self, layout: str, missing_rgb: str, counts: dict, needs: str = "both frames"):
+        self.layout, self.missing_rgb, self.counts, self.needs = layout, missing_rgb, counts, needs
         counts.setdefault("images", 0)
         counts.setdefault("placeholder_images", 0)
 
     def write(self, path: Path, rgb: np.ndarray | None, shape, what: str) -> None:
         if rgb is None:
             if self.missing_rgb == "error":
-                raise InputError(f"{what}: no RGB frame; the {self.layout} layout needs both frames as PNG",
+                raise InputError(f"{what}: no RGB frame; the {self.layout} layout needs {self.needs} as PNG",
                                  suggestion=Suggestion("missing_rgb", "grey", "writes mid-grey placeholders"))
             rgb = np.full(tuple(shape) + (3,), 128, np.uint8)
             self.counts["placeholder_images"] += 1
@@ -274,7 +274,7 @@ def _asd(samples, out: Path, progress, split: str, missing_rgb: str) -> dict:
 
 def _kins(samples, out: Path, progress, missing_rgb: str, split: str, polygons: bool, include_invisible: bool) -> dict:
     counts = {}
-    images = _Images("KINS", missing_rgb, counts)
+    images = _Images("KINS", missing_rgb, counts, needs="frame t")
     ex = KinsExporter(out, images, split=split, use_polygons=polygons, include_invisible=include_invisible)
     for s in samples:
         ex.add(s)
