@@ -30,7 +30,7 @@ USER_FILES = {"notes.txt": "my notes", "thesis/ch1.tex": "\\chapter{One}"}
 #: (command, parameter) of every path the commands read
 READ = {("baseline", "data"), ("blender-capture", "scene"), ("build-split", "split"), ("check-capture", "capture"),
         ("evaluate", "gt"), ("evaluate", "pred"), ("export", "data"), ("from-capture", "capture"),
-        ("pack", "data"), ("realism", "external"), ("render-sequence", "scene_file"),
+        ("pack", "data"), ("point-tracks", "capture"), ("realism", "external"), ("render-sequence", "scene_file"),
         ("stats", "data"), ("stats", "kitti"), ("track", "data"), ("verify", "data")}
 
 SPLIT = """format: asdflow-split/1
@@ -75,6 +75,7 @@ def _cases(e, t):
         ("from-capture", "out"): (["from-capture", e["capture"], "--out", t / "o", "--frames", "0:2",
                                    "--cameras", "front"], t / "o", "kept"),
         ("pack", "out"): (["pack", e["samples"], "--out", t / "o"], t / "o", "refused"),
+        ("point-tracks", "out"): (["point-tracks", e["capture"], "--out", t / "o", "--n", "16"], t / "o", "kept"),
         ("realism", "out"): (["realism", "--external", e["external"], "--out", t / "o"], t / "o", "stopped"),
         # --out is kept as a whole; its folder of the sequence is replaced, and refused before rendering
         ("render-sequence", "out"): (_render("--out", t / "o"), t / "o" / "town_0000", "refused"),
@@ -262,6 +263,7 @@ UNWRITABLE = {
     "track --pictures": lambda e, o: ["track", e["samples"], "--out", o.parent.parent / "r.json", "--pictures", o],
     "export": lambda e, o: ["export", e["samples"], "--format", "flo", "--out", o],
     "pack": lambda e, o: ["pack", e["samples"], "--out", o],
+    "point-tracks": lambda e, o: ["point-tracks", e["capture"], "--out", o, "--n", "16"],
     "baseline": lambda e, o: ["baseline", "mean", "--data", e["samples"], "--out", o],
     "stats": lambda e, o: ["stats", e["samples"], "--out", o],
     "evaluate": lambda e, o: ["evaluate", "--gt", e["samples"], "--pred", e["pred"], "--out", o / "r.json"],

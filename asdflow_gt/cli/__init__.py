@@ -30,6 +30,7 @@ COMMANDS = {
     "export": "asdflow_gt.cli.export:export",
     "show": "asdflow_gt.cli.show:show",
     "track": "asdflow_gt.cli.track:track",
+    "point-tracks": "asdflow_gt.cli.point_tracks:point_tracks_command",
     "render-sequence": "asdflow_gt.cli.render_sequence:render_sequence",
     "blender-capture": "asdflow_gt.cli.blender_capture:blender_capture",
 }
