@@ -167,3 +167,11 @@ def test_the_command_writes_the_tracks_and_refuses_a_bad_capture(capture_dir, tm
     assert main(["point-tracks", str(capture_dir), "--out", str(tmp_path / "o3"), "--cameras", "side"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--cameras" in err[0] and "'side'" in err[0]
+
+
+def test_a_non_rigid_objects_tracks_are_flagged_approximate():
+    from asdflow_gt.analytic import AnalyticCapture
+    from test_flow_nonrigid import twist_scene
+    tr = point_tracks(AnalyticCapture(twist_scene()), "cam", n=200, seed=0)
+    assert (tr.instance_id == 1).any() and (tr.instance_id == 2).any()
+    assert np.array_equal(tr.approximate, tr.instance_id == 1)        # only the twisting sphere
