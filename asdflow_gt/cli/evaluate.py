@@ -1,5 +1,6 @@
 """``asdflow-gt evaluate``: AFQ of a prediction directory against a ground-truth data set
-(``--task afq``), or COCO results against a kins export (``--task amodal-segm``)."""
+(``--task afq``), COCO results against a kins export (``--task amodal-segm``), or point tracks
+against a point-tracks folder (``--task tracks``)."""
 from __future__ import annotations
 
 import inspect
@@ -19,8 +20,10 @@ from .progress import progress_iter
 __all__ = ["evaluate", "sample_count"]
 
 _DEFAULTS = inspect.signature(evaluate_predictions).parameters
-#: what evaluate scores: amodal flow (AFQ) or amodal instance segmentation (COCO AP)
-TASKS = ("afq", "amodal-segm")
+#: what evaluate scores: amodal flow (AFQ), amodal instance segmentation (COCO AP), point tracks (TAP-Vid)
+TASKS = ("afq", "amodal-segm", "tracks")
+#: the options that belong to one task only
+TASK_OPTIONS = {"afq": ("protocol", "direction"), "amodal-segm": ("split",), "tracks": ("query",)}
 
 
 def sample_count(data, direction: str) -> int | None:
@@ -30,12 +33,15 @@ def sample_count(data, direction: str) -> int | None:
 
 @click.command("evaluate", short_help="Score predictions against ground truth (AFQ, mIoU, amodal AP)")
 @click.option("--task", default="afq", show_default=True, type=click.Choice(TASKS),
-              help="afq: amodal flow against samples; amodal-segm: COCO results against a kins export (AP)")
+              help="afq: amodal flow against samples; amodal-segm: COCO results against a kins export (AP); "
+                   "tracks: point tracks against a point-tracks folder (TAP-Vid metrics)")
 @click.option("--gt", "gt", required=True, type=click.Path(),
-              help="ground truth: a data set (sample directory or shards); amodal-segm: a kins export folder")
+              help="ground truth: a data set (sample directory or shards); amodal-segm: a kins export folder; "
+                   "tracks: a point-tracks output folder")
 @click.option("--pred", required=True, type=click.Path(),
               help="prediction directory ({sequence}/{camera}/{frame}.flow.exr; .backward.flow.exr for backward); "
-                   "amodal-segm: a COCO results JSON file")
+                   "amodal-segm: a COCO results JSON file; tracks: a folder of {sequence}/{camera}.npz or "
+                   "{sequence}_{camera}.npz, or one .npz with {sequence}/{camera}/points and .../occluded")
 @click.option("--split", default=None,
               help="amodal-segm: the split of the kins export (annotations/{split}.json; needed where there are several)")
 @click.option("--protocol", default=_DEFAULTS["protocol"].default, show_default=True,
@@ -44,17 +50,22 @@ def sample_count(data, direction: str) -> int | None:
 @click.option("--direction", default=_DEFAULTS["direction"].default, show_default=True,
               type=click.Choice(DIRECTIONS),
               help="evaluate the forward or the backward samples of GT (one report per direction)")
+@click.option("--query", default="first", show_default=True, type=click.Choice(("first", "strided")),
+              help="tracks: TAP-Vid's query sampling (first visible frame, or every 5th frame where visible)")
 @click.option("--out", default=None, type=click.Path(dir_okay=False), help="write the JSON report here")
-def evaluate(task, gt, pred, split, protocol, direction, out):
+def evaluate(task, gt, pred, split, protocol, direction, query, out):
     """AFQ, mWAUC, mIoU (percent) with per-level WAUC, IoU, EPE, 1/3/5 px, and the standard flow's figures;
-    --task amodal-segm: COCO AP, AP50, AP75 and AP by occlusion rate on the amodal and the visible masks."""
+    --task amodal-segm: COCO AP, AP50, AP75 and AP by occlusion rate on the amodal and the visible masks;
+    --task tracks: TAP-Vid's average Jaccard, position and occlusion accuracy, and the amodal position accuracy."""
     ctx = click.get_current_context()
-    given = [f"--{n}" for n in (("protocol", "direction") if task == "amodal-segm" else ("split",))
-             if ctx.get_parameter_source(n) == ParameterSource.COMMANDLINE]
+    others = [n for t, names in TASK_OPTIONS.items() if t != task for n in names]
+    given = [f"--{n}" for n in others if ctx.get_parameter_source(n) == ParameterSource.COMMANDLINE]
     if given:
         raise click.UsageError(f"{', '.join(given)} does not apply to --task {task}")
     if task == "amodal-segm":
         return _amodal_segm(gt, pred, split, out)
+    if task == "tracks":
+        return _tracks(gt, pred, query, out)
     samples = iter_samples(gt, direction)
     bar = progress_iter(samples, f"{direction} samples", sample_count(gt, direction))
     ev = evaluate_predictions(bar, pred, protocol=protocol, direction=direction, gt=gt)
@@ -69,6 +80,14 @@ def _amodal_segm(gt, pred, split, out):
     click.echo(amodal_segm_table(report))
     if out:
         click.echo(f"report -> {write_amodal_segm_report(report, out)}")
+
+
+def _tracks(gt, pred, query, out):
+    from ..eval.tracks import evaluate_tracks, tracks_table, write_tracks_report
+    report = evaluate_tracks(gt, pred, query=query)
+    click.echo(tracks_table(report))
+    if out:
+        click.echo(f"report -> {write_tracks_report(report, out)}")
 
 
 __all__ = ["evaluate", "sample_count"]

@@ -32,6 +32,8 @@ ARRAYS = {
     "approximate": ("b", ("N",)),
 }
 TEXT = ("format", "camera", "sequence")
+#: optional: (height, width) of the camera's images, int32
+IMAGE_SIZE = "image_size"
 
 
 def tracks_path(out, tracks: PointTracks) -> Path:
@@ -46,6 +48,8 @@ def tracks_bytes(tracks: PointTracks) -> bytes:
     members["format"] = np.array(TRACKS_FORMAT)
     members["camera"] = np.array(tracks.camera)
     members["sequence"] = np.array(tracks.sequence)
+    if tracks.image_size is not None:
+        members[IMAGE_SIZE] = np.array(tracks.image_size, dtype=np.int32)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as archive:
         for key in sorted(members):
@@ -93,8 +97,12 @@ def read_tracks(path) -> PointTracks:
             want = "x".join(str(d) for d in dims)
             raise InputError(f"key {key!r}: expected shape ({want}) = {shape} of kind {kind!r}, "
                              f"got {a.shape} {a.dtype}", path)
+    size = data.get(IMAGE_SIZE)
+    if size is not None and (size.shape != (2,) or size.dtype.kind != "i" or (size < 1).any()):
+        raise InputError(f"key {IMAGE_SIZE!r}: expected (height, width), two positive integers, got {size!r}", path)
     return PointTracks(**{k: data[k] for k in ARRAYS}, frames=tuple(frames.tolist()),
-                       camera=str(data["camera"]), sequence=str(data["sequence"]))
+                       camera=str(data["camera"]), sequence=str(data["sequence"]),
+                       image_size=None if size is None else (int(size[0]), int(size[1])))
 
 
 __all__ = ["ARRAYS", "TRACKS_FILE", "TRACKS_FORMAT", "read_tracks", "tracks_bytes", "tracks_path", "write_tracks"]

@@ -42,7 +42,8 @@ class PointTracks:
     (N, T) bool; points_3d (N, T, 3) float32 camera coordinates in metres (NaN where the object
     has no pose); instance_id (N,) int32 (0 = static world); occluder (N, T) int32 (the instance
     id in front, 0 = static world, -1 = none); approximate (N,) bool (a non-rigid object's track,
-    carried rigidly); frames (T,) names; camera, sequence."""
+    carried rigidly); frames (T,) names; camera, sequence; image_size (height, width) of the
+    camera's images (None where a file written without it was read)."""
     query_points: np.ndarray
     target_points: np.ndarray
     occluded: np.ndarray
@@ -55,6 +56,7 @@ class PointTracks:
     frames: tuple
     camera: str
     sequence: str
+    image_size: tuple | None = None
 
     @property
     def n_tracks(self) -> int:
@@ -187,7 +189,8 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
                        occluded=occluded, out_of_frame=out_of_frame, behind_camera=behind,
                        points_3d=pts.astype(np.float32), instance_id=q_id.astype(np.int32),
                        occluder=occluder.astype(np.int32), approximate=q_approx,
-                       frames=tuple(frames), camera=camera, sequence=info.sequence)
+                       frames=tuple(frames), camera=camera, sequence=info.sequence,
+                       image_size=(int(height), int(width)))
 
 
 __all__ = ["MIN_PER_OBJECT", "QUERY_MODES", "RASTER_OFFSET", "PointTracks", "pick_pixels", "point_tracks",
