@@ -1,7 +1,7 @@
 """``make bench``: speed and size of each stage against what the machine allows, measured side by
 side in one run. Writes ``benchmarks/results.json`` and the table in ``BENCHMARKS.md``.
 
-    python benchmarks/bench.py [--quick | --smallest] [--only flow,nonrigid,encode,decode,render,end_to_end,exports]
+    python benchmarks/bench.py [--quick | --smallest] [--only flow,nonrigid,encode,decode,render,end_to_end,exports,tracks]
 
 ``--smallest`` runs every stage at its smallest settings (160x90 frames, a one-sequence analytic split of
 two frames, one repeat): a check that the benchmark runs, in seconds; its figures mean nothing.
@@ -22,6 +22,7 @@ Stages (see BENCHMARKS.md for the goals):
 - end_to_end: samples per second on the mini split, --jobs 1 vs --jobs 2; peak memory per worker.
 - exports: the kins export (amodal instance segmentation) of the mini split against its KITTI flow
   export.
+- tracks: 1024 point tracks over a 24-frame sequence of one camera against its flow ground truth.
 """
 from __future__ import annotations
 
@@ -396,9 +397,41 @@ def bench_exports(quick: bool) -> dict:
             "kins_vs_kitti": round(med["kins"] / med["kitti"], 2)}
 
 
+def bench_tracks(quick: bool) -> dict:
+    """1024 point tracks over a 24-frame town sequence of one camera (480x270, the paper's size)
+    against that sequence's flow ground truth (the flow stage of its 23 forward pairs), on the same
+    rendered capture (the render is in neither), median of 3 runs each (1 with --quick)."""
+    from asdflow_gt.flow import compute_sample
+    from asdflow_gt.points import point_tracks
+    from asdflow_gt.render.gl.capture import render_capture
+    from asdflow_gt.render.town import town_scene
+    frames, (w, h) = (3, (160, 90)) if SMALLEST else (24, (480, 270))
+    if SMALLEST:                       # a check that the stage runs: the exact analytic street, no render
+        from asdflow_gt.analytic import default_capture
+        cap = default_capture(w, h, frames)
+    else:
+        scene = town_scene(3, n_frames=frames, width=w, height=h).with_overrides(cameras=["front"])
+        cap = render_capture(scene).capture
+    names = list(cap.info.frames)
+    cfs = {f: cap.camera_frame(f, "front") for f in names}
+
+    def flow():
+        for a, b in zip(names, names[1:]):
+            compute_sample(cap, a, b, "front", cf0=cfs[a], cf1=cfs[b])
+
+    def tracks():
+        return point_tracks(cap, "front", n=1024, seed=0)
+    repeat = 1 if quick or SMALLEST else 3
+    flow_s, _, _ = timed(flow, repeat)
+    tracks_s, _, tr = timed(tracks, repeat)
+    return {"frames": frames, "size": [w, h], "tracks": int(tr.target_points.shape[0]),
+            "flow_seconds": round(flow_s, 3), "tracks_seconds": round(tracks_s, 3),
+            "tracks_vs_flow": round(tracks_s / flow_s, 2)}
+
+
 SMALLEST = False
 STAGES = {"flow": bench_flow, "nonrigid": bench_nonrigid, "encode": bench_encode, "decode": bench_decode, "render": bench_render,
-          "end_to_end": bench_end_to_end, "exports": bench_exports}
+          "end_to_end": bench_end_to_end, "exports": bench_exports, "tracks": bench_tracks}
 
 
 def versions() -> dict:
@@ -484,6 +517,12 @@ def table(r: dict) -> str:
                     f"peak {mem:.0f} MB per worker | --jobs 1: {j1['samples_per_second']} samples/s ({j1['seconds']} s; runs "
                     f"{', '.join(map(str, j1['runs_seconds']))}): **{ee['scaling_2_jobs']}x** | >= 1.7x | "
                     f"{ok(ee['scaling_2_jobs'] >= 1.7)} |")
+    tk = r.get("tracks")
+    if tk:
+        rows.append(f"| point tracks, {tk['tracks']} tracks over a {tk['frames']}-frame town sequence of one camera, "
+                    f"{tk['size'][0]}x{tk['size'][1]} | {tk['tracks_seconds']} s | that sequence's flow ground truth "
+                    f"({tk['frames'] - 1} forward samples) {tk['flow_seconds']} s: **{tk['tracks_vs_flow']}x** | <= 1x | "
+                    f"{ok(tk['tracks_vs_flow'] <= 1)} |")
     ex = r.get("exports")
     if ex:
         rows.append(f"| kins export (amodal instance segmentation), {ex['split']} split ({ex['samples']} samples, "
