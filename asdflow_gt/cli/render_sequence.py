@@ -70,9 +70,12 @@ def _resolution(value: str | None):
               help="camera model, every camera: strength 0..1 of the cos^4 fall-off towards the corners")
 @click.option("--noise", type=click.FloatRange(0, 0.5), default=None,
               help="camera model, every camera: sensor noise, std = NOISE * sqrt(I + 0.01) in linear light")
+@click.option("--tracks", default=0, show_default=True, type=click.IntRange(0),
+              help="also write this many amodal point tracks per camera ({out}/{sequence}/{camera}/tracks.npz, "
+                   "queries at the first frame, the sequence's seed); 0: none")
 def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, capture_dir, save_scene, direction,
                     levels, min_visible_pixels, compare_full_frame, no_pictures, compression, layout, max_flow, renderer, samples,
-                    exposure, vignetting, noise):
+                    exposure, vignetting, noise, tracks):
     """Render a driving sequence (procedural town or scene file) and write its ground-truth samples."""
     from ..render.gl.capture import RenderOptions
     from ..render.scene import load_scene, save_scene as write_scene
@@ -139,7 +142,7 @@ def render_sequence(seed, scene_file, frames, rig, cameras, resolution, out, cap
                      flow_options=FlowOptions(levels=levels, min_visible_pixels=min_visible_pixels),
                      render_options=RenderOptions(compare_full_frame=compare_full_frame),
                      pictures=not no_pictures, extra_seconds=seconds, compression=compression, layout=layout,
-                     max_flow=max_flow, renderer=renderer, samples=samples,
+                     max_flow=max_flow, renderer=renderer, samples=samples, tracks=tracks,
                      render_progress=on_render, sample_progress=sample_update)
     finally:
         close("render")

@@ -9,6 +9,10 @@ writes the capture (``asdflow-capture/1``), checks the flow against the renderin
 * ``pictures/``: per camera one picture of the first frame's passes and one of its first sample
   (``{camera}_000000_flow.png``; ``{camera}_000001_backward_flow.png`` with ``direction='backward'``).
 
+With ``tracks=N`` (N > 0) every camera also gets N amodal point tracks of the same capture
+(:func:`asdflow_gt.points.point_tracks`, seed = the scene's seed or 0, queries at the first
+frame) in ``{out}/{sequence}/{camera}/tracks.npz``, beside its samples.
+
 Levels and consistency figures are those of the forward samples, or of the backward samples
 where only those are made.
 
@@ -33,6 +37,7 @@ from ..io import (check_output_dir, check_replaceable, check_writable, first_mis
                   write_marker, write_png)
 from ..io.jsonio import write_json
 from ..pipeline import run_capture
+from ..points import TRACKS_FILE, point_tracks, write_tracks
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, EXTENSIONS, read_sample
 from ..viz import frame_picture, write_picture
 from .gl.backend import gl_info
@@ -66,6 +71,7 @@ class _Job:
     max_flow: float | None = None
     renderer: str = "pyrender"
     samples: int = 16
+    tracks: int = 0
 
     @property
     def checked(self) -> str:
@@ -78,12 +84,15 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
                     pictures: bool = True, render_progress=None, sample_progress=None,
                     extra_seconds: dict | None = None, compression: str = DEFAULT_COMPRESSION,
                     layout: str = DEFAULT_LAYOUT, max_flow: float | None = None, renderer: str = "pyrender",
-                    samples: int = 16) -> dict:
+                    samples: int = 16, tracks: int = 0) -> dict:
     """Render ``scene``, write its samples under ``out`` and its report; returns the report dict.
 
     ``renderer``: ``'pyrender'`` (the built-in GL backend) or ``'blender'`` (Cycles in Blender's own
     environment, see :mod:`asdflow_gt.blender.town`: the same geometry and poses, with sun shadows;
     ``samples`` Cycles samples per RGB pixel, denoised).
+
+    ``tracks``: N > 0 writes N point tracks per camera, ``{out}/{sequence}/{camera}/tracks.npz``
+    (see the module doc); 0, the default, none.
 
     ``{out}/{sequence}`` is written in full to ``{out}/.{sequence}.partial`` first, then renamed,
     replacing the folder of an earlier run as a whole: a failed run leaves nothing behind, and no
@@ -91,8 +100,10 @@ def render_sequence(scene: Scene, out, *, capture_dir=None, direction: str = "fo
     had to create for ``out`` are removed again when it fails."""
     if renderer not in RENDERERS:
         raise ValueError(f"renderer must be one of {', '.join(RENDERERS)}, got {renderer!r}")
+    if not isinstance(tracks, int) or isinstance(tracks, bool) or tracks < 0:
+        raise ValueError(f"tracks must be an integer >= 0, got {tracks!r}")
     job = _Job(capture_dir, direction, flow_options, render_options, pictures, render_progress,
-               sample_progress, extra_seconds, compression, layout, max_flow, renderer, samples)
+               sample_progress, extra_seconds, compression, layout, max_flow, renderer, samples, tracks)
     out = check_output_dir(out, "sample folder")
     final, stage = out / scene.name, out / f".{scene.name}.partial"
     if capture_dir is not None:
@@ -131,7 +142,8 @@ def _sequence_layout(folder: Path) -> list[str]:
         if p.name in ("report.json", "pictures"):
             return True
         return p.is_dir() and not p.is_symlink() and all(
-            q.is_file() and q.parent == p and q.name.split(".", 1)[-1] in EXTENSIONS for q in p.rglob("*"))
+            q.is_file() and q.parent == p and (q.name == TRACKS_FILE or q.name.split(".", 1)[-1] in EXTENSIONS)
+            for q in p.rglob("*"))
     return [p.name for p in sorted(folder.iterdir()) if not ours(p)]
 
 
@@ -189,11 +201,21 @@ def _render_and_write(scene: Scene, out: Path, job: _Job, seconds: dict):
                           compression=job.compression, layout=job.layout,
                           progress=job.sample_progress)
     seconds["flow_and_write_samples"] = summary.seconds
+    if job.tracks:
+        t = time.perf_counter()
+        _write_tracks(scene, rendered.capture, out, job.tracks)
+        seconds["tracks"] = time.perf_counter() - t
     if job.capture_dir is not None:
         t = time.perf_counter()
         write_capture(rendered.capture, job.capture_dir)
         seconds["write_capture"] = time.perf_counter() - t
     return rendered, summary
+
+
+def _write_tracks(scene: Scene, capture, out: Path, n: int) -> None:
+    """``n`` point tracks of every camera of ``capture`` into ``{out}/{sequence}/{camera}/tracks.npz``."""
+    for cam in scene.rig.cameras:
+        write_tracks(point_tracks(capture, cam.name, n=n, seed=scene.seed or 0, query="first"), out)
 
 
 class _CheckedSamples:
