@@ -54,6 +54,14 @@ MANIFEST_JSON = Fields({
                                     "index": Field(Int(0), None, doc="its index in the split"),
                                     "seed": Field(Any(), None, doc="its seed")})), None,
                        doc="a split's sequences"),
+    "tracks": Field(List(Fields({
+        "camera": Field(Str(nonempty=True), doc="the camera"),
+        "name": Field(Str(pattern=r"(?:tracks/)?(?!\.\.?$)[^/\\\x00-\x1f]+",
+                                      meaning="a path in the sequence folder (`tracks/{camera}.npz`)"),
+                      doc="the file's path in the sequence folder"),
+        "sha256": Field(Str(pattern="[0-9a-f]{64}", meaning="64 lower-case hex digits"), doc="its sha256"),
+        "bytes": Field(_COUNT, doc="its size"),
+    })), None, doc="a split sequence's point tracks files (`tracks:` of the split file)"),
 })
 
 

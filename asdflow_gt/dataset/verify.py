@@ -21,7 +21,7 @@ from ..sample import EXTENSIONS, FIRST_PART, Sample, identity_problems, level_bo
 from ..schema import FULL_CHANNELS, NUM_LEVELS, level_channels
 from ..stratify import Edge, greedy_acyclic
 from .layout import Layout, layout_of
-from .manifest import MANIFEST, SHARD_RE, enclosing_entry, file_sha256, read_manifest
+from .manifest import MANIFEST, SHARD_RE, enclosing_entry, file_sha256, read_manifest, shard_matches
 from .tarfiles import check_key, iter_tar_entries
 
 BINARY_FIELDS = ("valid", "noc", "mask", "visible")
@@ -525,7 +525,7 @@ def _check_manifest(report: VerifyReport, data: Path, manifest: dict) -> None:
     """Manifest-level checks: no shard listed twice, every ``shard-*.tar`` below DATA listed,
     ``counts`` equal to the sums of the shard entries, and every other manifest below DATA (a
     split's ``sequences/{name}/manifest.json``) agreeing with this one on its shards' sha256,
-    bytes and keys."""
+    bytes and keys, and every point tracks file it lists matching its sha256 and bytes."""
     where = str(data / MANIFEST)
     shards = manifest["shards"]
     names = [s["name"] for s in shards]
@@ -555,6 +555,11 @@ def _check_manifest(report: VerifyReport, data: Path, manifest: dict) -> None:
         except InputError as exc:
             report.problems.append(Problem(str(sub), str(exc)))
             continue
+        for e in read_manifest(sub.parent).get("tracks") or []:
+            path = sub.parent / e["name"]
+            if not shard_matches(path, e):
+                report.problems.append(Problem(str(path), "point tracks file listed in manifest.json is missing "
+                                                          "or differs from its sha256 / bytes"))
         for e in entries:
             top = listed.get(prefix + e["name"])
             if top is None:

@@ -6,6 +6,7 @@ Layout of ``DATA`` (a data set that every reading command accepts)::
     manifest.json                       written last, lists every shard (path, sha256, bytes, keys)
     sequences/{name}/shard-000000.tar   the shards of one sequence
     sequences/{name}/manifest.json      that sequence's own manifest = its "done" record
+    sequences/{name}/tracks/{camera}.npz  point tracks (``tracks: N`` in the split file), listed there
     run/                                run facts (timings, memory, hosts): not part of the data set
 
 A task gets only the split config (a plain dict) and the sequence index; the sequence's seed is

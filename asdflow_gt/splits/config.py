@@ -48,6 +48,8 @@ SPLIT_YAML = Fields({
     "flow": Field(Fields({}), {}, doc="flow options (`FlowOptions` keys)"),
     "scene": Field(Fields({}), {}, doc="scene options of the source"),
     "rig": Field(Str(choices=RIGS), "paper", doc="a rig preset (town source only)"),
+    "tracks": Field(Int(0), 0, doc="point tracks per camera and sequence (0: none), "
+                                   "`sequences/{name}/tracks/{camera}.npz`"),
 })
 
 
@@ -68,16 +70,19 @@ class SplitConfig:
     flow: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)
     rig: str = field(default="paper", metadata=LATER)   # a rig preset of asdflow_gt.render.scene.rigs (town only)
+    tracks: int = field(default=0, metadata=LATER)      # point tracks per camera and sequence (0: none)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or "/" in self.name or self.name.strip(".") == "":
             raise ValueError(f"key 'name': expected a non-empty word (a folder name), got {self.name!r}")
-        for key in ("seed", "sequences", "frames"):
+        for key in ("seed", "sequences", "frames", "tracks"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int):
                 raise ValueError(f"key {key!r}: expected an integer, got {v!r}")
         if self.seed < 0:
             raise ValueError(f"key 'seed': must be >= 0, got {self.seed}")
+        if self.tracks < 0:
+            raise ValueError(f"key 'tracks': must be >= 0, got {self.tracks}")
         if self.sequences < 1 or self.frames < 2:
             raise ValueError("sequences must be >= 1 and frames >= 2")
         for key in ("flow", "scene"):
@@ -133,7 +138,7 @@ class SplitConfig:
         return FlowOptions(**self.flow)
 
     def to_dict(self) -> dict:
-        """Plain dict (the config hash's input); the keys added later (``rig``) are left out while
+        """Plain dict (the config hash's input); the keys added later (``rig``, ``tracks``) are left out while
         they hold their default, so splits written before a key existed keep their hash."""
         d = asdict(self)
         d["cameras"], d["resolution"] = list(self.cameras), list(self.resolution)

@@ -1,7 +1,7 @@
 """Resuming a split: which sequences are done, and what a killed run left behind.
 
 A sequence is done when its own manifest exists (written last, atomically, by the shard writer) and
-every shard it lists still matches its size and sha256; anything else under ``sequences/`` that a
+every shard (and point tracks file) it lists still matches its size and sha256; anything else under ``sequences/`` that a
 run of this split could have left (a hidden partial folder, a sequence folder without manifest) is
 removed before the run and after a failed one.
 """
@@ -24,8 +24,8 @@ def sequence_done(out: Path, name: str) -> bool:
     d = out / "sequences" / name
     try:
         manifest = read_json(d / "manifest.json")
-        return all(shard_matches(d / s["name"], s) for s in manifest["shards"])
-    except (OSError, KeyError, TypeError, ValueError):
+        return all(shard_matches(d / s["name"], s) for s in [*manifest["shards"], *manifest.get("tracks", [])])
+    except (OSError, AttributeError, KeyError, TypeError, ValueError):
         return False
 
 

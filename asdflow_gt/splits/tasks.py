@@ -1,7 +1,11 @@
 """One task of a split, run in a worker: render (or ray-cast), compute and shard one sequence.
 
 A task receives only the split config (a plain dict), the sequence index and the output folder;
-what it writes under ``out/sequences/{name}/`` is a pure function of (config, index).
+what it writes under ``out/sequences/{name}/`` is a pure function of (config, index). With
+``tracks: N`` in the split file it also writes N point tracks of every camera
+(:func:`asdflow_gt.points.point_tracks`, the sequence's seed, queries at the first frame) to
+``tracks/{camera}.npz`` and lists them (``camera``, ``name``, ``sha256``, ``bytes``) under
+``tracks`` in the sequence's manifest.
 """
 from __future__ import annotations
 
@@ -11,7 +15,8 @@ import shutil
 import time
 from pathlib import Path
 
-from ..io import read_json, swap_folder
+from ..io import read_json, swap_folder, write_file
+from ..io.jsonio import write_json
 from ..pipeline import compute_samples, sample_pairs
 from .config import SplitConfig, config_digest
 from .seeding import sequence_name, sequence_seed
@@ -78,6 +83,23 @@ def _write_shards(work: Path, cfg: SplitConfig, index: int, source, jobs: list, 
     return n_samples
 
 
+def _write_tracks(work: Path, cfg: SplitConfig, index: int, source) -> None:
+    """``cfg.tracks`` point tracks of every camera into ``work/tracks/{camera}.npz``, listed in the
+    sequence's manifest (rewritten; the folder is swapped into place only afterwards)."""
+    from ..dataset.manifest import MANIFEST, file_sha256
+    from ..points import point_tracks, tracks_bytes
+    listed = []
+    for cam in cfg.cameras:
+        tracks = point_tracks(source, cam, n=cfg.tracks, seed=sequence_seed(cfg.seed, index), query="first")
+        name = f"tracks/{cam}.npz"
+        write_file(work / name, tracks_bytes(tracks))
+        sha, size = file_sha256(work / name)
+        listed.append({"camera": cam, "name": name, "sha256": sha, "bytes": size})
+    manifest = read_json(work / MANIFEST)
+    manifest["tracks"] = listed
+    write_json(work / MANIFEST, manifest)
+
+
 def build_sequence(config: dict, index: int, out: str) -> dict:
     """One task (run in a worker): render, compute and shard sequence ``index`` of the split.
 
@@ -107,6 +129,10 @@ def build_sequence(config: dict, index: int, out: str) -> dict:
     jobs = _shard_jobs(source, cfg, name)
     timings = {"render": time.perf_counter() - t0, "flow": 0.0, "encode": 0.0}
     n_samples = _write_shards(work, cfg, index, source, jobs, timings)
+    if cfg.tracks:
+        t = time.perf_counter()
+        _write_tracks(work, cfg, index, source)
+        timings["tracks"] = time.perf_counter() - t
     swap_folder(work, final)
     manifest = read_json(final / "manifest.json")
     return {"sequence": name, "index": index, "samples": n_samples,
