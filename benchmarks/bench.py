@@ -322,20 +322,27 @@ def bench_render(quick: bool) -> dict:
             "crop_vs_full_frame": {k: cmp_[k] for k in ("objects", "mask_mismatch_pixels", "max_depth_difference_m")}}
 
 
+def split_file(tmp: Path) -> Path:
+    """The split the split stages build: the mini split, or with --smallest its smallest variant
+    (written into ``tmp``)."""
+    if not SMALLEST:
+        return SPLIT
+    import yaml
+    config = dict(yaml.safe_load(SPLIT.read_text()), **SMALLEST_SPLIT)
+    split = tmp / "smallest.yaml"
+    split.write_text(yaml.safe_dump(config, sort_keys=False))
+    return split
+
+
 def bench_end_to_end(quick: bool) -> dict:
     """The mini split built from scratch by the CLI (a fresh process each, as a user runs it) with
     --jobs 1 and --jobs 2, alternating, 5 times each (1 with --quick) on the same machine in the same
     run; the medians are compared, and the run report of the median run gives the stages."""
     import subprocess
-    split = SPLIT
     runs = {1: [], 2: []}
     tmp = Path(tempfile.mkdtemp())
     try:
-        if SMALLEST:
-            import yaml
-            config = dict(yaml.safe_load(SPLIT.read_text()), **SMALLEST_SPLIT)
-            split = tmp / "smallest.yaml"
-            split.write_text(yaml.safe_dump(config, sort_keys=False))
+        split = split_file(tmp)
         for rep in range(1 if quick else 5):
             for jobs in (1, 2):
                 data = tmp / f"j{jobs}-{rep}"
@@ -369,14 +376,9 @@ def bench_exports(quick: bool) -> dict:
     process (the library call the command makes)."""
     import subprocess
     from asdflow_gt.dataset.export import export
-    split = SPLIT
     tmp = Path(tempfile.mkdtemp())
     try:
-        if SMALLEST:
-            import yaml
-            config = dict(yaml.safe_load(SPLIT.read_text()), **SMALLEST_SPLIT)
-            split = tmp / "smallest.yaml"
-            split.write_text(yaml.safe_dump(config, sort_keys=False))
+        split = split_file(tmp)
         data = tmp / "data"
         subprocess.run([sys.executable, "-m", "asdflow_gt.cli", "build-split", str(split), "--out", str(data),
                         "--jobs", "2"], check=True, capture_output=True, cwd=ROOT)

@@ -9,15 +9,11 @@ Frames in memory (no capture is written); about half a minute on two cores.
 """
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from picture_script import run_picture   # tools/ is the script's folder, so on sys.path
 
-from asdflow_gt.errors import InputError  # noqa: E402
-from asdflow_gt.io import check_writable, write_png  # noqa: E402
+from asdflow_gt.io import write_png  # noqa: E402  (picture_script puts the repository on sys.path)
 
 OUT = "docs/images/point_tracks.png"
 SEED = 3
@@ -25,17 +21,7 @@ FRAMES = 8
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("out", nargs="?", default=OUT, help=f"the PNG to write [default: {OUT}]")
-    ap.add_argument("--seed", type=int, default=SEED, help=f"the town's seed [default: {SEED}]")
-    args = ap.parse_args(argv)
-    try:                                   # a place that cannot be written: one line, exit 2, before rendering
-        check_writable(Path(args.out).parent, "picture folder")
-        _picture(args.out, args.seed)
-    except InputError as exc:
-        print(f"point_tracks_picture.py: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return run_picture(__doc__, "point_tracks_picture.py", OUT, SEED, _picture, argv)
 
 
 def _colour(i: int) -> tuple:

@@ -153,31 +153,26 @@ class KinsExporter:
         objects = [o for o in meta["objects"] if o.get("level") is not None and "dropped_level" not in o]
         # occlusion_edges is the whole graph; the cycle rule's broken edges are a part of it
         broken = [(e["occluder"], e["occluded"], e["pixels"]) for e in meta.get("broken_cycle_edges", [])]
+        broken_set = set(broken)
         kept = [(e["occluder"], e["occluded"], e["pixels"]) for e in meta.get("occlusion_edges", [])
-                if (e["occluder"], e["occluded"], e["pixels"]) not in set(broken)]
+                if (e["occluder"], e["occluded"], e["pixels"]) not in broken_set]
         ids = [int(o["instance_id"]) for o in objects]
         cluster = clusters(ids, [(a, b) for a, b, _ in kept])
         with_edge = {i for a, b, _ in kept for i in (a, b)}
         visible_ids = sample.channels["full.instance"]
-        visible = {i: visible_ids == i for i in ids}
         for o in objects:
             i, level = int(o["instance_id"]), int(o["level"])
-            amodal = (sample.channels[f"M{level}.mask"] > 0) & (sample.channels[f"M{level}.instance"] == i)
-            vis = visible[i]
-            if not vis.any():
+            if int(o["visible_pixels"]) == 0:           # meta counts them (verify checks it): no mask to look at
                 if not self.include_invisible:
                     self.counts["invisible_left_out"] += 1
                     continue
                 self.counts["invisible_exported"] += 1
+            amodal = (sample.channels[f"M{level}.mask"] > 0) & (sample.channels[f"M{level}.instance"] == i)
+            vis = visible_ids == i
             occluders = sorted([{"instance_id": a, "pixels": p, "broken": False} for a, b, p in kept if b == i] +
                                [{"instance_id": a, "pixels": p, "broken": True} for a, b, p in broken if b == i],
                                key=lambda e: (e["instance_id"], e["broken"]))
-            occluder = np.zeros_like(amodal)
-            for e in occluders:
-                if not e["broken"] and e["instance_id"] in visible:
-                    occluder |= visible[e["instance_id"]]
-                elif not e["broken"]:
-                    occluder |= visible_ids == e["instance_id"]
+            occluder = np.isin(visible_ids, [e["instance_id"] for e in occluders if not e["broken"]])
             a_area, v_area = int(amodal.sum()), int(vis.sum())
             a_segm, v_segm = self._segm(amodal), self._segm(vis)
             a_box, v_box = _bbox(amodal), _bbox(vis)

@@ -12,6 +12,7 @@ import sys
 from typing import Iterator
 
 from ..errors import InputError, WorkerError
+from ..io.files import pid_alive
 from .tasks import build_sequence
 
 __all__ = ["WORKER_THREAD_ENV", "die_with_parent", "sequence_tasks", "worker_environment", "worker_start_method"]
@@ -125,18 +126,8 @@ def die_with_parent(parent: int) -> None:
                 time.sleep(0.5)
             os._exit(1)
         threading.Thread(target=watch, name="asdflow-parent-watch", daemon=True).start()
-    if original == 1 or not _alive(parent):
+    if original == 1 or not pid_alive(parent):
         os._exit(1)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _terminate_workers(pool) -> None:
