@@ -48,7 +48,7 @@ def test_paper_preset_is_the_default_rig():
     assert tuple(dataclasses.replace(c, rgb_supersampling=1) for c in town_scene(1, n_frames=2).rig.cameras) == \
         preset_cameras("paper")
     assert [c.name for c in preset_cameras("paper")] == ["front", "back", "left", "right"]
-    assert set(RIG_PRESETS) == {"paper", "kitti"}
+    assert set(RIG_PRESETS) == {"paper", "kitti", "kitti-stereo"}
     with pytest.raises(ValueError, match="unknown; known: paper, kitti"):
         preset_cameras("kitty")
 
@@ -78,7 +78,7 @@ def test_scene_file_with_a_preset_round_trips(tmp_path):
     assert s.rig.cameras == preset_cameras("kitti") and s.rig.preset == "kitti"
     assert s.rig.trajectory.waypoints[1].pitch_deg == 0.5
     (tmp_path / "bad.yaml").write_text((tmp_path / "p.yaml").read_text().replace("kitti", "kitty"))
-    with pytest.raises(InputError, match="bad.yaml: key 'rig.preset': expected 'paper' or 'kitti', got 'kitty'"):
+    with pytest.raises(InputError, match="bad.yaml: key 'rig.preset': expected 'paper' or 'kitti' or 'kitti-stereo', got 'kitty'"):
         load_scene(tmp_path / "bad.yaml")
     with pytest.raises(ValueError, match="at least one camera"):
         Rig(Trajectory.constant((0, 0, 0), 0, 1, 0, 1))

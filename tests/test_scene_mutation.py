@@ -43,7 +43,7 @@ SCENE = {
             "cameras": [{"name": "front", "xyz": [1.5, 0.0, 1.6], "yaw_deg": 0.0, "pitch_deg": 0.0, "hfov_deg": 80.0,
                          "width": 32, "height": 24, "fx": 30.0, "fy": 30.0, "cx": 15.5, "cy": 11.5,
                          "rgb_supersampling": 2, "exposure_ev": 0.5, "vignetting": 0.2, "noise": 0.01}],
-            "preset": "paper"},
+            "preset": "paper", "baseline": 0.5},
     "background": [{"class_name": "road", "shape": {"kind": "slab", "size": [40.0, 10.0, 0.2], "mesh": None},
                     "material": _material("asphalt", [0.5, 0.5, 0.5]),
                     "xyz": [10.0, 0.0, 0.0], "yaw_deg": 0.0, "bend": [30.0, 80.0, 1.0]}],

@@ -32,9 +32,10 @@ def _resolution(value: str | None):
 @click.option("--scene", "scene_file", type=click.Path(dir_okay=False), default=None,
               help="scene file (YAML or JSON, asdflow-scene/1) instead of a generated town")
 @click.option("--frames", type=click.IntRange(2), default=None, help="number of frames [default: 10, or the scene's]")
-@click.option("--rig", "rig", default=None, type=click.Choice(["paper", "kitti"]),
-              help="camera rig preset: paper (four cameras, the default) or kitti (KITTI's left colour camera, "
-                   "1242x375, 10 Hz, named front); with --scene it replaces the scene's cameras")
+@click.option("--rig", "rig", default=None, type=click.Choice(["paper", "kitti", "kitti-stereo"]),
+              help="camera rig preset: paper (four cameras, the default), kitti (KITTI's left colour camera, "
+                   "1242x375, 10 Hz, named front) or kitti-stereo (kitti and KITTI's right colour camera, "
+                   "front_right, 0.54 m to the right); with --scene it replaces the scene's cameras")
 @click.option("--cameras", default=None, help="comma-separated camera names [default: all of the rig]")
 @click.option("--resolution", default=None, help="WIDTHxHEIGHT of every camera [default: 480x270, or the scene's]")
 @click.option("--out", default="out/render", show_default=True, type=click.Path(file_okay=False),

@@ -1,6 +1,7 @@
 """Split files: the :class:`SplitConfig` record, its YAML reader and its digest."""
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -11,11 +12,11 @@ from ..flow import FlowOptions
 from ..io import short_hash
 from ..io.jsonio import parse_problem, read_text
 from ..io.exr import COMPRESSION
-from ..io.schemas import Absent, Any, Field, Fields, Int, List, Str, validate
+from ..io.schemas import Absent, Any, Field, Fields, Int, List, Nullable, Number, Str, validate
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, LAYOUTS
 from ..schema import DIRECTION_CHOICES, check_direction
 
-__all__ = ["RIGS", "RIG_SIZES", "SOURCES", "SPLIT_FORMAT", "SPLIT_YAML", "SplitConfig", "check_scene", "config_digest",
+__all__ = ["RIGS", "RIG_CAMERAS", "RIG_SIZES", "SOURCES", "SPLIT_FORMAT", "SPLIT_YAML", "SplitConfig", "check_scene", "config_digest",
            "load_split", "load_yaml"]
 
 SPLIT_FORMAT = "asdflow-split/1"
@@ -25,8 +26,10 @@ LATER = {"omit_default": True}
 #: where a split's captures come from: the procedural town (rendered) or analytic scenes
 SOURCES = ("town", "analytic")
 #: rig presets a split may name (see :mod:`asdflow_gt.render.scene.rigs`) and their image sizes
-RIGS = ("paper", "kitti")
-RIG_SIZES = {"kitti": (1242, 375)}
+RIGS = ("paper", "kitti", "kitti-stereo")
+RIG_SIZES = {"kitti": (1242, 375), "kitti-stereo": (1242, 375)}
+#: the cameras of a split that names none, per rig (with a ``baseline``, each one's right camera too)
+RIG_CAMERAS = {"paper": ("front", "back"), "kitti": ("front",), "kitti-stereo": ("front", "front_right")}
 
 #: a split file's keys (docs/splits.md); :class:`SplitConfig` checks what a schema cannot say
 #: (a rig and its source, the flow options, the scene's keys for its source)
@@ -36,7 +39,9 @@ SPLIT_YAML = Fields({
     "seed": Field(Int(0), doc="the split's seed (each sequence's is drawn from it)"),
     "sequences": Field(Int(1), doc="how many sequences"),
     "frames": Field(Int(2), 4, doc="frames per sequence"),
-    "cameras": Field(List(Str(nonempty=True), min_len=1), Absent("front and back (rig paper), front (rig kitti)"),
+    "cameras": Field(List(Str(nonempty=True), min_len=1),
+                     Absent("front and back (rig paper), front (rig kitti), front and front_right (rig kitti-stereo); "
+                            "with a baseline, their right cameras too"),
                      doc="the cameras, distinct names"),
     "resolution": Field(List(Int(1), length=2, about="WxH, two positive integers"),
                         Absent("480x270 (rig paper), the preset's own size otherwise"), doc="image size (`WxH` or [W, H])"),
@@ -50,6 +55,9 @@ SPLIT_YAML = Fields({
     "rig": Field(Str(choices=RIGS), "paper", doc="a rig preset (town source only)"),
     "tracks": Field(Int(0), 0, doc="point tracks per camera and sequence (0: none), "
                                    "`sequences/{name}/tracks/{camera}.npz`"),
+    "baseline": Field(Nullable(Number(positive=True)), None,
+                      doc="metres: a stereo rig, a camera `{name}_right` this far along each camera's +x axis "
+                          "(town source only)"),
 })
 
 
@@ -60,7 +68,7 @@ class SplitConfig:
     seed: int
     sequences: int
     frames: int = 4
-    cameras: tuple | None = None       # None: front and back (rig paper), front (rig kitti)
+    cameras: tuple | None = None       # None: RIG_CAMERAS[rig] (with a baseline, their right cameras too)
     resolution: tuple | None = None    # None: 480x270 (rig paper), the preset's own size otherwise
     source: str = "town"
     direction: str = "forward"
@@ -71,6 +79,7 @@ class SplitConfig:
     scene: dict = field(default_factory=dict)
     rig: str = field(default="paper", metadata=LATER)   # a rig preset of asdflow_gt.render.scene.rigs (town only)
     tracks: int = field(default=0, metadata=LATER)      # point tracks per camera and sequence (0: none)
+    baseline: float | None = field(default=None, metadata=LATER)   # metres: a right camera per camera (town only)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or "/" in self.name or self.name.strip(".") == "":
@@ -118,8 +127,17 @@ class SplitConfig:
             raise ValueError(f"rig {self.rig!r} needs source 'town' (analytic scenes have their own cameras)")
         if "rig" in self.scene:
             raise ValueError("give the rig as the split's 'rig' key, not in 'scene'")
+        if self.baseline is not None:
+            b = self.baseline
+            if isinstance(b, bool) or not isinstance(b, (int, float)) or not (math.isfinite(b) and b > 0):
+                raise ValueError(f"key 'baseline': expected a positive finite number of metres, got {b!r}")
+            if self.source != "town":
+                raise ValueError("key 'baseline': needs source 'town' (analytic scenes have their own cameras)")
+            object.__setattr__(self, "baseline", float(b))
         if self.cameras is None:
-            object.__setattr__(self, "cameras", ("front", "back") if self.rig == "paper" else ("front",))
+            cams = RIG_CAMERAS[self.rig]
+            object.__setattr__(self, "cameras", cams if self.baseline is None
+                               else cams + tuple(c + "_right" for c in cams))
         if self.resolution is None:
             object.__setattr__(self, "resolution", (480, 270) if self.rig == "paper" else RIG_SIZES[self.rig])
         object.__setattr__(self, "cameras", tuple(self.cameras))
@@ -138,7 +156,7 @@ class SplitConfig:
         return FlowOptions(**self.flow)
 
     def to_dict(self) -> dict:
-        """Plain dict (the config hash's input); the keys added later (``rig``, ``tracks``) are left out while
+        """Plain dict (the config hash's input); the keys added later (``rig``, ``tracks``, ``baseline``) are left out while
         they hold their default, so splits written before a key existed keep their hash."""
         d = asdict(self)
         d["cameras"], d["resolution"] = list(self.cameras), list(self.resolution)
@@ -203,8 +221,18 @@ def check_scene(cfg: SplitConfig) -> None:
         if cfg.source == "analytic":
             make(seed, w, h, cfg.frames, sequence=sequence_name(cfg, 0), **cfg.scene)
         else:
-            make(seed, n_frames=cfg.frames, width=w, height=h, rig=cfg.rig, **cfg.scene) \
-                .with_overrides(cameras=list(cfg.cameras))
+            scene = make(seed, n_frames=cfg.frames, width=w, height=h, rig=cfg.rig, **cfg.scene)
+    except (TypeError, ValueError) as exc:
+        msg = exc.message if isinstance(exc, InputError) else str(exc)
+        raise ValueError(f"key 'scene': {msg}") from None
+    if cfg.source == "analytic":
+        return
+    try:
+        scene = scene.with_overrides(baseline=cfg.baseline)
+    except ValueError as exc:
+        raise ValueError(f"key 'baseline': {exc}") from None
+    try:
+        scene.with_overrides(cameras=list(cfg.cameras))
     except (TypeError, ValueError) as exc:
         msg = exc.message if isinstance(exc, InputError) else str(exc)
         raise ValueError(f"key '{'cameras' if 'camera' in msg and 'unknown camera' in msg else 'scene'}': {msg}") from None

@@ -38,7 +38,7 @@ def sequence_capture(cfg: SplitConfig, index: int):
         from ..render.gl.capture import render_capture
         from ..render.town import town_scene
         scene = town_scene(seed, n_frames=cfg.frames, width=w, height=h, rig=cfg.rig, **cfg.scene)
-        scene = dataclasses.replace(scene, name=name).with_overrides(cameras=list(cfg.cameras))
+        scene = dataclasses.replace(scene, name=name).with_overrides(baseline=cfg.baseline, cameras=list(cfg.cameras))
         rendered = render_capture(scene)
         cap, seconds = rendered.capture, dict(rendered.seconds)
     cap.info.extra["config_hash"] = config_digest(cfg)

@@ -31,6 +31,7 @@ File layout (every key is listed; ``[]`` = list)::
       cameras: [{name: front, xyz: [1.5, 0, 1.6], yaw_deg: 0, pitch_deg: 0, hfov_deg: 90,
                  width: 480, height: 270}, ...]                               # xyz, yaw in the ego frame
       preset: kitti                  # optional: the cameras of a rig preset where `cameras` is left out
+      baseline: 0.54                 # optional: a stereo rig, a camera {name}_right per camera (metres)
     background: [{class_name: building, shape: SHAPE, material: MATERIAL, xyz: [x, y, z], yaw_deg: 0}, ...]
     objects: [{instance_id: 1, class_name: car, shape: SHAPE, material: MATERIAL,
                trajectory: {waypoints: [...]}, motion: articulated}, ...]   # motion: see MOTIONS
@@ -60,7 +61,9 @@ defaults, so that files written before them read, hash and render as before: a w
 ``pitch_deg`` and ``roll_deg`` (0), a camera's ``fx, fy, cx, cy`` (all four or none; pixels,
 OpenCV convention; they replace ``hfov_deg``) and ``rgb_supersampling`` (1: one sample per
 pixel; 2..4: the RGB picture anti-aliased from s x s samples per pixel), the rig's ``preset``
-(null; ``paper`` or ``kitti``, see :mod:`.rigs`), the lighting's ``sun_color`` ([1, 1, 1]),
+(null; ``paper``, ``kitti`` or ``kitti-stereo``, see :mod:`.rigs`) and ``baseline`` (null; metres:
+each camera gets a right camera ``{name}_right`` that far along its own +x axis, and a saved scene
+lists those cameras instead of the baseline, see :class:`.description.Rig`), the lighting's ``sun_color`` ([1, 1, 1]),
 ``shadows`` (0; 1: the sun casts shadows), ``fog_density`` (0 per metre) and ``fog_color``, a
 camera's ``exposure_ev``, ``vignetting`` and ``noise`` (0: no camera model, :mod:`asdflow_gt.render.finish`),
 a background item's ``bend`` (null; ``[x_end, radius, side]``: a slab or box bent with a curved
@@ -82,10 +85,10 @@ from .mesh_files import read_mesh
 from .records import (CAMERA_MODEL_KEYS, CLASS_IDS, MAX_INSTANCE_ID, MOTIONS, PARTICIPANT_CLASSES, SHAPE_SIZES, SKY_ID,
                       TEXTURE_NAMES, CameraSpec, Lighting, Material, SceneObject, Shape, StaticItem, Trajectory,
                       Waypoint, placement)
-from .rigs import DEFAULT_RIG, RIG_PRESETS, preset_cameras
+from .rigs import DEFAULT_RIG, RIG_PRESETS, preset_cameras, stereo_cameras
 
 __all__ = ["CAMERA_MODEL_KEYS", "CLASS_IDS", "DEFAULT_RIG", "MAX_INSTANCE_ID", "MOTIONS", "PARTICIPANT_CLASSES",
            "RIG_PRESETS", "SCENE_FORMAT", "SCENE_YAML", "SEGMENT_M", "SHAPE_SIZES", "SKY_ID", "TEXTURE_NAMES", "Bend", "BentPath",
            "CameraSpec", "Lighting", "Material", "Rig", "Scene", "SceneObject", "Shape", "StaticItem", "Trajectory",
            "Waypoint", "load_scene", "placement", "preset_cameras", "read_mesh", "save_scene", "scene_from_dict",
-           "scene_hash", "scene_to_dict"]
+           "scene_hash", "scene_to_dict", "stereo_cameras"]

@@ -10,7 +10,7 @@ import numpy as np
 from ...errors import InputError
 from .records import (LATER, CAMERA_MODEL_KEYS, CameraSpec, Lighting, SceneObject, StaticItem, Trajectory,
                       coerce_record)
-from .rigs import preset_cameras
+from .rigs import preset_cameras, stereo_cameras
 
 __all__ = ["SCENE_FORMAT", "Rig", "Scene"]
 
@@ -21,10 +21,17 @@ SCENE_FORMAT = "asdflow-scene/1"
 class Rig:
     """The ego vehicle's trajectory and the cameras it carries: ``cameras`` as listed, or, where the
     list is left out (empty), those of ``preset`` (a name of :data:`.rigs.RIG_PRESETS`: ``paper``,
-    ``kitti``). A rig made from a preset keeps its name; a listed camera set wins over the preset."""
+    ``kitti``, ``kitti-stereo``). A rig made from a preset keeps its name; a listed camera set wins
+    over the preset.
+
+    ``baseline`` (metres, > 0) makes the rig a stereo rig: each of those cameras gets a right camera
+    ``{name}_right`` that far along its own +x axis (:func:`.rigs.stereo_cameras`). It is applied
+    once, when the record is made: the rig then lists the right cameras among its ``cameras`` and
+    its ``baseline`` is None, so a saved scene lists every camera and reads back into an equal rig."""
     trajectory: Trajectory
     cameras: tuple = field(default=(), metadata={"items": CameraSpec})
     preset: str | None = field(default=None, metadata=LATER)
+    baseline: float | None = field(default=None, metadata=LATER)
 
     def __post_init__(self):
         coerce_record(self, "trajectory", Trajectory)
@@ -36,6 +43,9 @@ class Rig:
                 preset_cameras(self.preset)      # the name is checked even where cameras are listed
         if not cams:
             raise ValueError("the rig needs at least one camera (or a preset)")
+        if self.baseline is not None:
+            cams = stereo_cameras(cams, self.baseline)
+            object.__setattr__(self, "baseline", None)
         names = [c.name for c in cams]
         if len(set(names)) != len(names):
             raise ValueError(f"camera names must be unique, got {names}")
@@ -98,10 +108,15 @@ class Scene:
         return self.rig.trajectory.pose(self.time(frame)) @ self.rig.camera(camera).ego_from_camera
 
     def with_overrides(self, *, n_frames: int | None = None, cameras=None,
-                       resolution: tuple[int, int] | None = None, camera_model: dict | None = None) -> "Scene":
+                       resolution: tuple[int, int] | None = None, camera_model: dict | None = None,
+                       baseline: float | None = None) -> "Scene":
         """The same scene with fewer/more frames, a subset of cameras, every camera resized, or
-        every camera's model set (``camera_model``: some of ``exposure_ev``, ``vignetting``, ``noise``)."""
+        every camera's model set (``camera_model``: some of ``exposure_ev``, ``vignetting``, ``noise``);
+        ``baseline`` first adds a right camera to each camera (:class:`Rig`), so that ``cameras``
+        may name them."""
         rig = self.rig
+        if baseline is not None:
+            rig = dataclasses.replace(rig, baseline=baseline)
         if cameras:
             rig = dataclasses.replace(rig, cameras=tuple(rig.camera(c) for c in cameras))
         if resolution:

@@ -118,6 +118,8 @@ SCENE_YAML = Fields({
         "cameras": Field(List(_CAMERA), Absent("the preset's"), doc="the cameras it carries"),
         "preset": Field(Nullable(Str(choices=tuple(RIG_PRESETS))), None,
                         doc="a rig preset, whose cameras are used where `cameras` is left out"),
+        "baseline": Field(Nullable(Number(positive=True)), None,
+                          doc="metres: a stereo rig, a camera `{name}_right` this far along each camera's +x axis"),
     }, extra=False), doc="the ego vehicle and its cameras"),
     "background": Field(List(_BACKGROUND), [], doc="static items"),
     "objects": Field(List(_OBJECT), [], doc="traffic participants"),
