@@ -181,3 +181,22 @@ def test_the_front_camera_renders_as_in_the_kitti_rig():
     cols_left = np.nonzero((a := stereo.camera_frame("000000", "front")).instance == 1)[1]
     cols_right = np.nonzero(r.instance == 1)[1]
     assert cols_left.size and cols_right.size and cols_right.mean() < cols_left.mean()
+
+
+def test_render_sequence_rig_kitti_stereo(tmp_path):
+    """End to end at 32x10: a sample for each camera of the pair, the right one's meta with the
+    same intrinsics and its pose 0.54 m along the left one's x axis."""
+    import json
+    from asdflow_gt.cli import main
+    scene_file = save_scene(_tiny_scene("paper"), tmp_path / "tiny.yaml")
+    out = tmp_path / "o"
+    assert main(["render-sequence", "--scene", str(scene_file), "--rig", "kitti-stereo", "--resolution", "32x10",
+                 "--no-pictures", "--out", str(out), "--save-scene", str(tmp_path / "saved.yaml")]) == 0
+    assert [c.name for c in load_scene(tmp_path / "saved.yaml").rig.cameras] == ["front", "front_right"]
+    meta = {c: json.loads((out / "tiny" / c / "000000.meta.json").read_text()) for c in ("front", "front_right")}
+    assert meta["front"]["intrinsics"] == meta["front_right"]["intrinsics"]
+    assert (out / "tiny" / "front_right" / "000000.flow.exr").is_file()
+    assert meta["front"]["intrinsics"]["K"][0][0] == pytest.approx(721.5 * 32 / 1242)
+    for key in ("t", "t_target"):
+        left, right = (np.array(meta[c]["world_from_camera"][key]) for c in ("front", "front_right"))
+        np.testing.assert_allclose(right, left @ _translation_x(0.54), rtol=0, atol=1e-9)
