@@ -47,6 +47,9 @@ POSES_JSON = Fields({
     "objects": Field(MapOf(Fields({
         "world_from_object": Field(Matrix(4, 4, limit=1e7), doc="the object's 4 x 4 pose (rigid)"),
         "class_id": Field(Int(0, integral_float=True), doc="its class (a JSON integer)"),
+        "parts": Field(List(Matrix(4, 4, limit=1e7)), [],
+                       doc="optional: `object_from_part` (4 x 4, rigid) of each rigid piece that turns relative to the "
+                           "object (piece k at index k - 1), for the `part` channel of its depth files"),
     }), name=_ID, placeholder="{id}"), {}, doc="every traffic participant in the world at that frame, by id"),
 })
 
@@ -133,7 +136,8 @@ class DirectoryCapture:
     def _expect(cam: Intrinsics) -> Expect:
         """What a depth file of camera ``cam`` must be, checked from its header: the camera's size,
         float32 depth and motion."""
-        return Expect(size=(cam.width, cam.height), types=dict.fromkeys(("Z", *_MOTION_NAMES), "float"))
+        return Expect(size=(cam.width, cam.height),
+                      types=dict.fromkeys(("Z", *_MOTION_NAMES), "float") | {"part": "uint"})
 
     def frame_dir(self, frame: str) -> Path:
         return self.root / "frames" / frame
@@ -157,7 +161,8 @@ class DirectoryCapture:
             objs = {}
             for oid, o in _mapping(raw.get("objects", {}), "key 'objects'").items():
                 try:
-                    objs[as_id(oid, "the id")] = ObjectPose(o["world_from_object"], o["class_id"])
+                    objs[as_id(oid, "the id")] = ObjectPose(o["world_from_object"], o["class_id"],
+                                                            tuple(np.asarray(m, np.float64) for m in o.get("parts", ())))
                 except (KeyError, TypeError, ValueError) as exc:
                     raise ValueError(f"objects.{oid}: {_reason(exc)}") from None
             return FramePoses(cams, objs)
@@ -211,10 +216,10 @@ class DirectoryCapture:
         odir = d / "objects"
         files = self.object_files(frame, camera)
         for oid, p in files.items():
-            raw = read_channels(p, names=["Z"], optional=_MOTION_NAMES, expect=self._expect(cam))
+            raw = read_channels(p, names=["Z"], optional=_MOTION_NAMES + ("part",), expect=self._expect(cam))
             motion = _motion(raw[0], p)
             z, x0, y0 = self._depth(p, cam, crop_ok=True, chans=({"Z": raw[0]["Z"]},) + raw[1:])
-            od = ObjectDepth(oid, x0, y0, z, motion.get("next"), motion.get("prev")).tight()
+            od = ObjectDepth(oid, x0, y0, z, motion.get("next"), motion.get("prev"), raw[0].get("part")).tight()
             if od is not None:
                 objects[od.instance_id] = od
         semantic = rgb = None

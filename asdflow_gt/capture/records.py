@@ -65,13 +65,20 @@ class Intrinsics:
 
 @dataclass(frozen=True)
 class ObjectPose:
-    """A traffic participant's pose at one frame: ``world_from_object`` (4, 4) and its class id."""
+    """A traffic participant's pose at one frame: ``world_from_object`` (4, 4) and its class id.
+
+    ``parts``: optional, for an object made of rigid pieces that turn relative to it (limbs,
+    wheels): ``object_from_part`` (4, 4) of piece k = 1, 2, ... at ``parts[k - 1]``, mapping the
+    piece's own coordinates to the object's at this frame; the ``part`` channel of the object's
+    depth file says which piece each pixel shows (see :class:`ObjectDepth`)."""
     world_from_object: np.ndarray
     class_id: int
+    parts: tuple = ()
 
     def __post_init__(self):
         object.__setattr__(self, "world_from_object", check_pose(self.world_from_object, "world_from_object"))
         object.__setattr__(self, "class_id", as_int(self.class_id, "class_id"))
+        object.__setattr__(self, "parts", tuple(check_pose(m, f"parts[{k}]") for k, m in enumerate(self.parts)))
 
 
 @dataclass(frozen=True)
@@ -108,6 +115,11 @@ class ObjectDepth:
     (``object_from_world(t+1) . X_world(t+1)``). None = the object moves rigidly with its pose.
     Only the values inside the amodal mask mean anything (they must be finite there, see
     :func:`asdflow_gt.capture.rules.check_camera_frame`).
+
+    ``part``: optional (h, w) uint32 (the ``part`` channel), for an object of rigid pieces: the
+    piece each pixel of the amodal mask shows, 0 = the object's body (moves with its pose), k = the
+    piece whose ``object_from_part`` is ``ObjectPose.parts[k - 1]``. Point tracks follow a point on
+    a piece exactly through every frame; the flow reads ``next_points``/``prev_points`` only.
     """
     instance_id: int
     x0: int
@@ -115,6 +127,7 @@ class ObjectDepth:
     depth: np.ndarray
     next_points: np.ndarray | None = None
     prev_points: np.ndarray | None = None
+    part: np.ndarray | None = None
 
     def __post_init__(self):
         d = np.asarray(self.depth)
@@ -133,6 +146,11 @@ class ObjectDepth:
             if p is not None and (p.shape != d.shape + (3,) or p.dtype != np.float32):
                 raise ValueError(f"object {self.instance_id}: expected {name} of shape {d.shape + (3,)} float32 "
                                  f"(the depth's window), got {p.shape} {p.dtype}")
+        if self.part is not None and (not isinstance(self.part, np.ndarray) or self.part.shape != d.shape
+                                      or self.part.dtype != np.uint32):
+            got = f"{self.part.shape} {self.part.dtype}" if isinstance(self.part, np.ndarray) else type(self.part).__name__
+            raise ValueError(f"object {self.instance_id}: expected part of shape {d.shape} uint32 (the depth's window), "
+                             f"got {got}")
 
     @property
     def mask(self) -> np.ndarray:
@@ -167,10 +185,11 @@ class ObjectDepth:
         def crop(p):
             if p is None:
                 return None
-            return np.ascontiguousarray(np.where(m[r0:r1, c0:c1, None], p[r0:r1, c0:c1], np.float32(0)))
+            inside = m[r0:r1, c0:c1] if p.ndim == 2 else m[r0:r1, c0:c1, None]
+            return np.ascontiguousarray(np.where(inside, p[r0:r1, c0:c1], p.dtype.type(0)))
         return ObjectDepth(self.instance_id, self.x0 + int(c0), self.y0 + int(r0),
                            np.ascontiguousarray(self.depth[r0:r1, c0:c1]),
-                           crop(self.next_points), crop(self.prev_points))
+                           crop(self.next_points), crop(self.prev_points), crop(self.part))
 
 
 @dataclass(frozen=True)

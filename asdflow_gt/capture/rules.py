@@ -57,6 +57,17 @@ def check_motion(od, path) -> None:
                              f"of its amodal mask", path)
 
 
+def check_parts(od, n_parts: int, path) -> None:
+    """The ``part`` channel of an :class:`~.records.ObjectDepth`, where it has one, names a piece
+    its pose lists (0 = the body, 1..``n_parts``) at every pixel of its amodal mask."""
+    if od.part is None:
+        return
+    bad = int(np.count_nonzero(od.mask & (od.part > n_parts)))
+    if bad:
+        raise InputError(f"object {od.instance_id}: the part channel names a piece beyond the {n_parts} its pose "
+                         f"lists (key 'parts' of poses.json) at {bad} pixel(s) of its amodal mask", path)
+
+
 def check_camera_frame(cf: "CameraFrame", poses: "FramePoses", where) -> None:
     """Cross-file rules of one camera frame. ``where(part)`` names the file of part
     ('instance', 'poses', or an object id) for the message."""
@@ -66,6 +77,7 @@ def check_camera_frame(cf: "CameraFrame", poses: "FramePoses", where) -> None:
         if oid not in poses.objects:
             raise InputError(f"object {oid} has a depth file but is not listed in poses.json", where(oid))
         check_motion(od, where(oid))
+        check_parts(od, len(poses.objects[oid].parts), where(oid))
     ids, counts = np.unique(cf.instance, return_counts=True)
     for oid, count in zip(ids.tolist(), counts.tolist()):
         if oid == 0:
@@ -94,5 +106,5 @@ def check_camera_frame(cf: "CameraFrame", poses: "FramePoses", where) -> None:
 
 
 __all__ = ["DEPTH_ABS_TOL", "DEPTH_REL_TOL", "MISMATCH_ABS", "MISMATCH_FRAC", "check_camera_frame", "check_depth",
-           "check_motion",
+           "check_motion", "check_parts",
            "depth_agrees"]

@@ -113,6 +113,7 @@ def _write_frames(source: CaptureSource, tmp: Path, compression: str, depth: str
         write_json(fdir / "poses.json", {
             "world_from_camera": {k: v.tolist() for k, v in poses.world_from_camera.items()},
             "objects": {str(k): {"world_from_object": o.world_from_object.tolist(), "class_id": o.class_id}
+                        | ({"parts": [m.tolist() for m in o.parts]} if o.parts else {})
                         for k, o in poses.objects.items()},
         })
         for cam_name, cam in info.cameras.items():
@@ -130,6 +131,8 @@ def _write_frames(source: CaptureSource, tmp: Path, compression: str, depth: str
                     points = od.motion(which)
                     if points is not None:
                         channels.update({n: np.ascontiguousarray(points[..., k]) for k, n in enumerate(names)})
+                if od.part is not None:
+                    channels["part"] = od.part
                 write_channels(cdir / "objects" / f"{oid}.exr", channels, compression,
                                data_window=(x0, y0, x1 - 1, y1 - 1), display_size=(cam.width, cam.height))
             if cf.semantic is not None:

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import write_file
-from .tracks import PointTracks
+from .tracks import METHODS, PointTracks
 
 TRACKS_FILE = "tracks.npz"
 TRACKS_FORMAT = "asdflow-point-tracks/1"
@@ -34,6 +34,8 @@ ARRAYS = {
 TEXT = ("format", "camera", "sequence")
 #: optional: (height, width) of the camera's images, int32
 IMAGE_SIZE = "image_size"
+#: optional: (N,) uint8, how each track moves (the index in ``METHODS``: rigid, piece, stepped)
+METHOD = "method"
 
 
 def tracks_path(out, tracks: PointTracks) -> Path:
@@ -50,6 +52,8 @@ def tracks_bytes(tracks: PointTracks) -> bytes:
     members["sequence"] = np.array(tracks.sequence)
     if tracks.image_size is not None:
         members[IMAGE_SIZE] = np.array(tracks.image_size, dtype=np.int32)
+    if tracks.method is not None:
+        members[METHOD] = np.asarray(tracks.method, np.uint8)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as archive:
         for key in sorted(members):
@@ -100,9 +104,14 @@ def read_tracks(path) -> PointTracks:
     size = data.get(IMAGE_SIZE)
     if size is not None and (size.shape != (2,) or size.dtype.kind != "i" or (size < 1).any()):
         raise InputError(f"key {IMAGE_SIZE!r}: expected (height, width), two positive integers, got {size!r}", path)
+    method = data.get(METHOD)
+    if method is not None and (method.shape != (sizes["N"],) or method.dtype != np.uint8
+                               or (method >= len(METHODS)).any()):
+        raise InputError(f"key {METHOD!r}: expected (N,) = ({sizes['N']},) uint8 below {len(METHODS)}, got "
+                         f"{method.shape} {method.dtype}", path)
     return PointTracks(**{k: data[k] for k in ARRAYS}, frames=tuple(frames.tolist()),
                        camera=str(data["camera"]), sequence=str(data["sequence"]),
-                       image_size=None if size is None else (int(size[0]), int(size[1])))
+                       image_size=None if size is None else (int(size[0]), int(size[1])), method=method)
 
 
 __all__ = ["ARRAYS", "TRACKS_FILE", "TRACKS_FORMAT", "read_tracks", "tracks_bytes", "tracks_path", "write_tracks"]

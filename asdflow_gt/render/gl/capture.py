@@ -216,7 +216,8 @@ class _CaptureRun:
                                       fog_density=light.fog_density, fog_color=light.fog_color)
         self.obj_corners = {k: _corners(np.concatenate([v[0]] + _swept(sn, k))) for k, v in sn.hulls.items()}
         self.objects = {ob.instance_id: ob for ob in scene.objects}
-        self.part_poses: dict = {}     # articulated id -> item_from_part of each piece at the current frame
+        self.part_poses: dict = {}     # articulated id -> item_from_piece of each piece at the current frame
+        self.object_parts: dict = {}   # articulated id -> object_from_part of each piece (its rest pose -> now)
         self.class_of = {ob.instance_id: ob.class_id for ob in scene.objects}
         self.bg_vis, self.bg_ids = (["bg"], ["bg_ids"]) if scene.background else ([], [])
         self.timer.seconds["build_scene"] = time.perf_counter() - t0
@@ -232,7 +233,7 @@ class _CaptureRun:
         """Move every object existing at time ``t`` (all its nodes, each moving piece turned by
         the distance travelled); their ``world_from_object``."""
         obj_poses = {}
-        self.part_poses = {}
+        self.part_poses, self.object_parts = {}, {}
         for ob in self.scene.objects:
             pose = ob.trajectory.pose(t)
             if pose is not None:
@@ -244,6 +245,7 @@ class _CaptureRun:
                 if joints:
                     d = ob.trajectory.distance(t)
                     self.part_poses[oid] = [item_from_piece(j, d) for j in joints]
+                    self.object_parts[oid] = tuple(j.item_from_part(d) for j in joints)
                     for k, m in enumerate(self.part_poses[oid], start=1):
                         self.renderer.set_pose(("obj", oid, k), pose @ m)
                         self.renderer.set_pose(("obj_ids", oid, k), pose @ m)
@@ -256,7 +258,8 @@ class _CaptureRun:
 
     def record_poses(self, frame: str, world_from_camera: dict, obj_poses: dict) -> None:
         self.capture.frame_poses[frame] = FramePoses(
-            world_from_camera, {k: ObjectPose(p, self.class_of[k]) for k, p in obj_poses.items()})
+            world_from_camera, {k: ObjectPose(p, self.class_of[k], self.object_parts.get(k, ()))
+                                for k, p in obj_poses.items()})
 
     # -- per view --------------------------------------------------------------------------------
     def view(self, intr, wc: np.ndarray, boxes: np.ndarray) -> View:
@@ -320,7 +323,8 @@ class _CaptureRun:
                 crop, motion = timer("objects", r.depth, view.crop(*box)), {}
             self.stats["crops"] += 1
             self.stats["crop_pixels"] += crop.size
-            od = ObjectDepth(oid, box[0], box[1], crop, motion.get("next"), motion.get("prev")).tight()
+            od = ObjectDepth(oid, box[0], box[1], crop, motion.get("next"), motion.get("prev"),
+                             motion.get("part")).tight()
             if od is None:
                 continue
             _check_inside(od, box, view.width, view.height, where)
@@ -331,10 +335,10 @@ class _CaptureRun:
 
     def piece_motion(self, oid: int, frame: int, pose: np.ndarray, view: View, box, sid: np.ndarray,
                      crop: np.ndarray) -> dict:
-        """``{'next': (h, w, 3) float32, 'prev': ...}`` of an articulated object's crop (0 outside
-        its mask) for the neighbouring frames at which it exists: each pixel's point in the
-        object's frame, moved with its piece (from the plane ids ``sid``) by
-        :func:`moved_points`."""
+        """``{'next': (h, w, 3) float32, 'prev': ..., 'part': (h, w) uint32}`` of an articulated
+        object's crop (0 outside its mask): for the neighbouring frames at which it exists, each
+        pixel's point in the object's frame, moved with its piece (from the plane ids ``sid``) by
+        :func:`moved_points`; and that piece (0 = the body, k = the k-th joint)."""
         ob, scene = self.objects[oid], self.scene
         h, w = crop.shape
         rows, cols = np.nonzero(crop > 0)
@@ -343,7 +347,8 @@ class _CaptureRun:
         points_obj = transform_points(invert_pose(pose) @ view.world_from_camera, points_cam)
         part = self.nodes.part_lut[sid[rows, cols]]
         d0 = ob.trajectory.distance(scene.time(frame))
-        out = {}
+        out = {"part": np.zeros((h, w), np.uint32)}
+        out["part"][rows, cols] = part
         for which, other in (("next", frame + 1), ("prev", frame - 1)):
             if 0 <= other < scene.n_frames and ob.trajectory.pose(scene.time(other)) is not None:
                 moved = moved_points(points_obj, part, self.nodes.joints[oid], d0,
