@@ -10,6 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .points import RASTER_OFFSET
 from .sample import Sample
 from .io import write_png
 
@@ -463,7 +464,57 @@ def amodal_outlines(sample: Sample, *, thickness: int | None = None, dash: int |
     return out
 
 
+def track_colour(i: int) -> tuple[int, int, int]:
+    """A bright RGB colour of track ``i`` (the same in every picture)."""
+    rng = np.random.default_rng(int(i))
+    c = rng.integers(80, 256, 3)
+    c[rng.integers(3)] = 255
+    return tuple(int(x) for x in c)
+
+
+def tracks_coming_back(tracks) -> np.ndarray:
+    """Indices of the tracks of participants that are hidden behind a surface at some frame and
+    seen again later (the ones that show what amodal tracks are)."""
+    xy_ok = np.isfinite(tracks.target_points).all(axis=-1) & ~tracks.out_of_frame & ~tracks.behind_camera
+    hidden = tracks.occluded & xy_ok
+    seen = ~tracks.occluded & xy_ok
+    first_hidden = np.where(hidden.any(axis=1), np.argmax(hidden, axis=1), tracks.n_frames)
+    later_seen = (seen & (np.arange(tracks.n_frames)[None] > first_hidden[:, None])).any(axis=1)
+    return np.flatnonzero((tracks.instance_id > 0) & hidden.any(axis=1) & later_seen)
+
+
+def tracks_strip(tracks, images: dict, shown, picked) -> np.ndarray:
+    """(H, W', 3) uint8 RGB: the frames ``shown`` (indices) side by side, each its image
+    (``images[t]``, (H, W, 3) uint8 RGB, dimmed; mid grey where None) with the tracks ``picked``:
+    a filled dot where the point is seen, a hollow ring where it is hidden (behind a surface), and
+    its path so far. Positions are the tracks' raster ``target_points`` drawn at our pixel centres
+    (``- 0.5``), to a quarter pixel."""
+    if tracks.image_size is None:
+        raise ValueError("the tracks have no image_size: the picture needs the image's size")
+    H, W = tracks.image_size
+    xy = tracks.target_points.astype(np.float64) - RASTER_OFFSET
+    in_frame = ~tracks.out_of_frame & ~tracks.behind_camera & np.isfinite(xy).all(axis=-1)
+    hidden = tracks.occluded & in_frame
+    r = max(2, round(min(H, W) / 90))
+    panels = []
+    for t in shown:
+        rgb = images.get(t)
+        img = np.full((H, W, 3), 128, np.uint8) if rgb is None else rgb
+        img = np.ascontiguousarray((img.astype(np.float32) * 0.7).astype(np.uint8))
+        for i in picked:
+            colour = track_colour(int(i))
+            path = [tuple(np.round(xy[i, k] * 4).astype(int)) for k in range(t + 1) if in_frame[i, k]]
+            for a, b in zip(path, path[1:]):
+                cv2.line(img, a, b, colour, 1, cv2.LINE_AA, shift=2)
+            if in_frame[i, t]:
+                centre = tuple(np.round(xy[i, t] * 4).astype(int))
+                cv2.circle(img, centre, 4 * r, colour, 1 if hidden[i, t] else -1, cv2.LINE_AA, shift=2)
+        panels.append(_label(img, f"frame {tracks.frames[t]}"))
+    strip = np.concatenate([np.pad(p, ((0, 0), (0, 4), (0, 0))) for p in panels], axis=1)[:, :-4]
+    return np.ascontiguousarray(strip)
+
+
 __all__ = ["SEMANTIC_COLORS", "WHEEL", "amodal_outlines", "amodal_to_rgb", "depth_bar_geometry", "depth_scale", "depth_ticks",
            "depth_to_rgb", "draw_depth_bar", "flow_scale", "flow_to_rgb", "frame_picture", "ids_to_rgb",
-           "layer_scale", "outline_colour", "picture_shape", "sample_panels", "sample_picture", "wheel_legend",
-           "write_picture"]
+           "layer_scale", "outline_colour", "picture_shape", "sample_panels", "sample_picture", "track_colour",
+           "tracks_coming_back", "tracks_strip", "wheel_legend", "write_picture"]

@@ -175,3 +175,30 @@ def test_a_non_rigid_objects_tracks_are_flagged_approximate():
     tr = point_tracks(AnalyticCapture(twist_scene()), "cam", n=200, seed=0)
     assert (tr.instance_id == 1).any() and (tr.instance_id == 2).any()
     assert np.array_equal(tr.approximate, tr.instance_id == 1)        # only the twisting sphere
+
+
+def test_show_draws_the_tracks_over_the_frames(capture_dir, tracks, tmp_path, capsys):
+    from asdflow_gt.io.files import read_png
+    from asdflow_gt.viz import track_colour, tracks_strip
+    tr = tracks["front"]
+    path = write_tracks(tr, tmp_path / "t")
+    out = tmp_path / "strip.png"
+    assert main(["show", "--tracks", str(path), str(capture_dir), "--out", str(out), "--frames", "0,2",
+                 "--max-tracks", "400"]) == 0
+    assert "frames 0, 2" in capsys.readouterr().out
+    H, W = tr.image_size
+    img = read_png(out)
+    assert img.shape == (H, 2 * W + 4, 3)
+    # one track drawn alone: a dot of its colour where it is seen, a ring (grey centre) where hidden
+    hidden_then_seen = [i for i in range(tr.n_tracks) if tr.occluded[i].any() and not tr.occluded[i].all()
+                        and not tr.out_of_frame[i].any() and not tr.behind_camera[i].any()]
+    assert hidden_then_seen
+    i = hidden_then_seen[0]
+    strip = tracks_strip(tr, {}, range(tr.n_frames), [i])
+    for t in range(tr.n_frames):
+        x, y = np.round(tr.target_points[i, t] - RASTER_OFFSET).astype(int)
+        pixel = tuple(strip[y, t * (W + 4) + x].tolist())
+        assert (pixel == track_colour(i)) == (not tr.occluded[i, t]), (t, pixel)
+    assert main(["show", "--tracks", str(path), "--out", str(tmp_path / "s2.png"), "--frames", "9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--frames" in err[0]
