@@ -10,6 +10,9 @@ way too: its points pasted into H x W x 3 arrays, every pixel moved by
 ``camera1_from_world @ world_from_object(t1)`` and projected; where its visible pixels' full-scene
 depth disagrees with its own depth, or a visible pixel lies outside its mask, the standard flow is
 invalid (no motion is known there).
+
+Depth: ``depth`` is the capture's depth of each layer's surface (full-scene, empty-scene, the
+object's own), ``depth1`` the z of the moved point in camera t+1, 0 where the flow is not valid.
 """
 from __future__ import annotations
 
@@ -54,8 +57,9 @@ def dense_layers(source: CaptureSource, frame0: str, frame1: str, camera: str, *
     wc0, wc1 = p0.world_from_camera[camera], p1.world_from_camera[camera]
     H, W = cf0.intrinsics.shape
     out = {}
-    du, dv, ok, _, _, _ = _dense_flow(cf0.background, K0, K1, folded_transform(wc0, wc1))
-    out.update({"M0.u": du, "M0.v": dv, "M0.mask": cf0.background > 0, "M0.valid": ok})
+    du, dv, ok, z1, _, _ = _dense_flow(cf0.background, K0, K1, folded_transform(wc0, wc1))
+    out.update({"M0.u": du, "M0.v": dv, "M0.mask": cf0.background > 0, "M0.valid": ok,
+                "M0.depth": cf0.background, "M0.depth1": z1})
 
     transforms = {0: folded_transform(wc0, wc1)}
     frames, moved = {}, {}
@@ -70,17 +74,17 @@ def dense_layers(source: CaptureSource, frame0: str, frame1: str, camera: str, *
             pts = np.zeros((H, W, 3), np.float32)
             pts[y0:y1, x0:x1] = points
             moved[oid] = _dense_points_flow(pts, full > 0, K1, invert_pose(wc1) @ p1.objects[oid].world_from_object)
-            frames[oid] = (full,) + moved[oid][:3]
+            frames[oid] = (full,) + moved[oid][:4]
         elif oid in p1.objects:
             transforms[oid] = folded_transform(wc0, wc1, p0.objects[oid].world_from_object,
                                                p1.objects[oid].world_from_object)
-            frames[oid] = (full,) + _dense_flow(full, K0, K1, transforms[oid])[:3]
+            frames[oid] = (full,) + _dense_flow(full, K0, K1, transforms[oid])[:4]
         else:
-            frames[oid] = (full, np.zeros((H, W)), np.zeros((H, W)), np.zeros((H, W), bool))
+            frames[oid] = (full, np.zeros((H, W)), np.zeros((H, W)), np.zeros((H, W), bool), np.zeros((H, W)))
 
     # full layer: every pixel from the full-scene depth with the motion of its visible surface
     fu, fv = np.zeros((H, W)), np.zeros((H, W))
-    fok, fnoc = np.zeros((H, W), bool), np.zeros((H, W), bool)
+    fok, fnoc, fz1 = np.zeros((H, W), bool), np.zeros((H, W), bool), np.zeros((H, W))
     far = np.where(cf1.depth > 0, cf1.depth, np.inf).astype(np.float64)
     for sid in np.unique(cf0.instance):
         sel = (cf0.instance == sid) & (cf0.depth > 0)
@@ -94,26 +98,29 @@ def dense_layers(source: CaptureSource, frame0: str, frame1: str, camera: str, *
             continue
         else:
             du, dv, ok, z1, u1, v1 = _dense_flow(np.where(sel, cf0.depth, 0), K0, K1, transforms[int(sid)])
-        fu[sel], fv[sel], fok[sel] = du[sel], dv[sel], ok[sel]
+        fu[sel], fv[sel], fok[sel], fz1[sel] = du[sel], dv[sel], ok[sel], z1[sel]
         inside = sel & ok & (u1 >= -0.5) & (u1 < W - 0.5) & (v1 >= -0.5) & (v1 < H - 0.5)
         xa = np.clip(np.floor(np.where(inside, u1, 0)).astype(int), 0, W - 1)
         ya = np.clip(np.floor(np.where(inside, v1, 0)).astype(int), 0, H - 1)
         xb, yb = np.minimum(xa + 1, W - 1), np.minimum(ya + 1, H - 1)
         d = np.maximum.reduce([far[ya, xa], far[ya, xb], far[yb, xa], far[yb, xb]])
         fnoc[inside] = (z1 <= d * (1 + noc_rel_tol) + noc_abs_tol)[inside]
-    out.update({"full.u": fu, "full.v": fv, "full.valid": fok, "full.noc": fnoc, "full.instance": cf0.instance})
+    out.update({"full.u": fu, "full.v": fv, "full.valid": fok, "full.noc": fnoc, "full.instance": cf0.instance,
+                "full.depth": cf0.depth, "full.depth1": fz1})
 
     take = [oid for oid in frames if np.count_nonzero((cf0.instance == oid) & (frames[oid][0] > 0)) >= 1]
     strat = stratify([Footprint(oid, cf0.objects[oid].x0, cf0.objects[oid].y0, cf0.objects[oid].depth)
                       for oid in take], max_level=levels - 1)
     for n in sorted(set(strat.levels.values())):
-        layer = {f: np.zeros((H, W)) for f in ("u", "v", "mask", "valid", "visible", "instance", "class")}
+        layer = {f: np.zeros((H, W)) for f in ("u", "v", "mask", "valid", "visible", "instance", "class",
+                                                "depth", "depth1")}
         for oid, lv in strat.levels.items():
             if lv != n:
                 continue
-            full, du, dv, ok = frames[oid]
+            full, du, dv, ok, z1 = frames[oid]
             m = full > 0
             layer["u"][m], layer["v"][m], layer["valid"][m] = du[m], dv[m], ok[m]
+            layer["depth"][m], layer["depth1"][m] = full[m], z1[m]
             layer["mask"][m] = 1
             layer["visible"][m] = cf0.instance[m] == oid
             layer["instance"][m] = oid

@@ -9,7 +9,8 @@ project (sample directories, shards, splits, exports, verify) goes through them.
 
 Extensions (:data:`EXTENSIONS`, in this order):
 
-* ``flow.exr``  every layer as named channels (flow float32 pixels, masks and ids uint32; lossless,
+* ``flow.exr``  every layer as named channels (flow float32 pixels, depth float32 metres, masks and
+  ids uint32; lossless,
   boxed ZSTD by default, :data:`DEFAULT_COMPRESSION` / :data:`DEFAULT_LAYOUT`); ``meta.json`` (canonical JSON); ``rgb.png`` (frame t, 8-bit RGB) and, at
   a sequence end, ``rgb1.png`` (frame t+1).
 * Backward samples (t+1 -> t, pixels of frame t+1) are stored under the key of frame t+1 as
@@ -37,8 +38,8 @@ from .io.files import read_png, write_files
 from .io.headers import pixel_limit
 from .io.jsonio import json_bytes, parse_json, text_limit
 from .io.schemas import NAME, Absent, Any, Bool, Field, Fields, Int, List, Matrix, Nullable, Number, Str, validate
-from .schema import (DIRECTION_INFIX, DIRECTIONS, FULL_CHANNELS, NUM_LEVELS, SAMPLE_FORMAT, channel_dtype,
-                     check_direction, level_channels)
+from .schema import (DIRECTION_INFIX, DIRECTIONS, NUM_LEVELS, SAMPLE_FORMAT, channel_dtype, check_direction,
+                     full_channels, level_channels)
 
 _EDGES = List(Fields({"occluder": Field(Int(1), doc="instance id of the object in front"),
                       "occluded": Field(Int(1), doc="instance id of the object behind"),
@@ -107,8 +108,10 @@ FIRST_PART = "full"
 @dataclass(frozen=True, eq=False)
 class Sample:
     """One camera, one frame pair. ``channels`` maps the EXR channel names of the sample spec to
-    (H, W) arrays (u, v float32 pixels; masks and ids uint32); ``meta`` is the meta.json dict;
-    ``rgb`` (H, W, 3) uint8 frame t, ``rgb1`` frame t+1 (only at a sequence end).
+    (H, W) arrays (u, v float32 pixels; depth, depth1 float32 metres, 0 = none; masks and ids
+    uint32); ``meta`` is the meta.json dict; ``rgb`` (H, W, 3) uint8 frame t, ``rgb1`` frame t+1
+    (only at a sequence end). Every layer has its ``depth`` and ``depth1`` channels, or none does
+    (a sample written before they were part of the format): :attr:`has_depth`.
 
     Samples compare and hash by identity (they hold arrays): compare two with
     ``a.key == b.key and a.meta == b.meta and all(np.array_equal(a.channels[c], b.channels[c]) ...)``."""
@@ -132,7 +135,8 @@ class Sample:
             if shape is not None and a.shape != shape:
                 raise ValueError(f"channel {name}: shape {a.shape} differs from {shape}")
             shape = a.shape
-        need = list(FULL_CHANNELS) + [c for n in self.levels for c in level_channels(n)]
+        depth = self.has_depth
+        need = list(full_channels(depth)) + [c for n in self.levels for c in level_channels(n, depth)]
         missing = [c for c in need if c not in self.channels]
         if missing:
             raise ValueError(f"missing channels {missing}")
@@ -154,6 +158,12 @@ class Sample:
     def levels(self) -> list[int]:
         """Levels present (0 always, then the object levels with at least one object)."""
         return [int(n) for n in self.meta["levels"]]
+
+    @property
+    def has_depth(self) -> bool:
+        """Whether the sample has its layers' ``depth`` and ``depth1`` channels (samples written
+        before they were part of the format have none)."""
+        return "full.depth" in self.channels
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -216,11 +226,12 @@ def exr_parts(sample: Sample, layout: str = DEFAULT_LAYOUT) -> list:
         return [(None, sample.channels, None)]
     if layout != "boxed":
         raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
-    ch = sample.channels
-    parts = [(FIRST_PART, {c: ch[c] for c in FULL_CHANNELS + level_channels(0)}, None)]
+    ch, depth = sample.channels, sample.has_depth
+    parts = [(FIRST_PART, {c: ch[c] for c in full_channels(depth) + level_channels(0, depth)}, None)]
     for n in sample.levels[1:]:
         x0, y0, x1, y1 = level_box(sample, n)
-        parts.append((f"M{n}", {c: ch[c][y0:y1, x0:x1] for c in level_channels(n)}, (x0, y0, x1 - 1, y1 - 1)))
+        parts.append((f"M{n}", {c: ch[c][y0:y1, x0:x1] for c in level_channels(n, depth)},
+                      (x0, y0, x1 - 1, y1 - 1)))
     return parts
 
 
@@ -250,8 +261,9 @@ def encode_sample(sample: Sample, compression: str = DEFAULT_COMPRESSION,
 
 
 #: what a sample's EXR may hold, checked from its headers before a pixel is decoded: sample
-#: channels only, of their types, in at most one part per level and the full part
-_ALL_CHANNELS = FULL_CHANNELS + tuple(c for n in range(NUM_LEVELS) for c in level_channels(n))
+#: channels only (the depth channels among them: a sample may lack them), of their types, in at
+#: most one part per level and the full part
+_ALL_CHANNELS = full_channels(True) + tuple(c for n in range(NUM_LEVELS) for c in level_channels(n, True))
 SAMPLE_EXR = Expect(allowed=frozenset(_ALL_CHANNELS), max_parts=NUM_LEVELS + 1,
                     types={c: "float" if channel_dtype(c) == np.float32 else "uint" for c in _ALL_CHANNELS})
 

@@ -2,8 +2,10 @@
 overflow policies and the file names that carry a direction.
 
 ``asdflow-sample/1`` (README "Output: samples", ``docs/``): every channel is (H, W); flow
-``*.u``/``*.v`` float32 pixels, every other channel uint32. M0 is the background, M1..M7 the
-occlusion levels of traffic participants.
+``*.u``/``*.v`` float32 pixels, depth ``*.depth``/``*.depth1`` float32 metres, every other channel
+uint32. M0 is the background, M1..M7 the occlusion levels of traffic participants. Every layer
+(``full``, ``M0``, each ``M{n}``) has the two depth channels, or (a sample written before they
+were part of the format) none of them has.
 """
 from __future__ import annotations
 
@@ -16,6 +18,10 @@ FULL_CHANNELS = ("full.u", "full.v", "full.valid", "full.noc", "full.instance")
 M0_CHANNELS = ("M0.u", "M0.v", "M0.mask", "M0.valid")
 #: the channels of an object level M1..M7, in this order
 LEVEL_FIELDS = ("u", "v", "mask", "valid", "visible", "instance", "class")
+#: the depth channels of every layer: z at t in camera t, and z of the moved point at t+1 in camera t+1
+DEPTH_FIELDS = ("depth", "depth1")
+#: the channels whose pixels are float32 (every other channel is uint32)
+FLOAT_FIELDS = ("u", "v") + DEPTH_FIELDS
 
 #: a sample's direction: forward (t -> t+1, pixels of frame t) or backward (t+1 -> t)
 DIRECTIONS = ("forward", "backward")
@@ -27,14 +33,26 @@ OVERFLOW_POLICIES = ("drop", "error")
 DIRECTION_INFIX = {"forward": "", "backward": ".backward"}
 
 
-def level_channels(n: int) -> tuple[str, ...]:
-    """The channel names of level ``n`` (0 = the background's four)."""
-    return M0_CHANNELS if n == 0 else tuple(f"M{n}.{f}" for f in LEVEL_FIELDS)
+def depth_channels(layer: str) -> tuple[str, ...]:
+    """``({layer}.depth, {layer}.depth1)`` of a layer ('full', 'M0', 'M1', ...)."""
+    return tuple(f"{layer}.{f}" for f in DEPTH_FIELDS)
+
+
+def full_channels(depth: bool = False) -> tuple[str, ...]:
+    """The channel names of the standard layer, with its depth channels when ``depth``."""
+    return FULL_CHANNELS + (depth_channels("full") if depth else ())
+
+
+def level_channels(n: int, depth: bool = False) -> tuple[str, ...]:
+    """The channel names of level ``n`` (0 = the background's four), with the level's depth
+    channels when ``depth``."""
+    base = M0_CHANNELS if n == 0 else tuple(f"M{n}.{f}" for f in LEVEL_FIELDS)
+    return base + (depth_channels(f"M{n}") if depth else ())
 
 
 def channel_dtype(name: str) -> np.dtype:
-    """float32 for flow (``*.u``, ``*.v``), uint32 for masks and ids."""
-    return np.dtype(np.float32) if name.endswith((".u", ".v")) else np.dtype(np.uint32)
+    """float32 for flow (``*.u``, ``*.v``) and depth (``*.depth``, ``*.depth1``), uint32 for masks and ids."""
+    return np.dtype(np.float32) if name.rsplit(".", 1)[-1] in FLOAT_FIELDS else np.dtype(np.uint32)
 
 
 def check_direction(direction: str, *, both: bool = False) -> str:
@@ -57,6 +75,6 @@ def check_overflow(policy: str) -> str:
     return policy
 
 
-__all__ = ["DIRECTIONS", "DIRECTION_CHOICES", "DIRECTION_INFIX", "FULL_CHANNELS", "LEVEL_FIELDS",
-           "M0_CHANNELS", "NUM_LEVELS", "OVERFLOW_POLICIES", "SAMPLE_FORMAT", "channel_dtype",
-           "check_direction", "check_overflow", "directions_of", "level_channels"]
+__all__ = ["DEPTH_FIELDS", "DIRECTIONS", "DIRECTION_CHOICES", "DIRECTION_INFIX", "FLOAT_FIELDS", "FULL_CHANNELS",
+           "LEVEL_FIELDS", "M0_CHANNELS", "NUM_LEVELS", "OVERFLOW_POLICIES", "SAMPLE_FORMAT", "channel_dtype",
+           "check_direction", "check_overflow", "depth_channels", "directions_of", "full_channels", "level_channels"]

@@ -207,3 +207,73 @@ def test_analytic_example_matches_closed_form_everywhere(camera):
         assert worst["full"][1] > 1000 and worst["M0"][1] > 1000
         for name, (err, _count) in worst.items():
             assert err < 1e-3, (camera, f0, name, err)
+
+
+def _moved_z(depth, K0, K1, cam1_from_cam0):
+    """z in camera t+1 of every pixel's point (pixel-centre grid, depth (H, W)), point by point."""
+    h, w = depth.shape
+    us, vs = pixel_grid(0, 0, w, h)
+    X0 = np.linalg.inv(K0) @ np.stack([us.ravel(), vs.ravel(), np.ones(us.size)]) * depth.ravel().astype(np.float64)
+    X1 = cam1_from_cam0[:3, :3] @ X0 + cam1_from_cam0[:3, 3:]
+    return (K1 @ X1)[2].reshape(h, w) / K1[2, 2]
+
+
+@pytest.mark.parametrize("f0,f1,direction", [("000000", "000001", "forward"), ("000001", "000000", "backward")])
+def test_depth_channels_are_the_surfaces_z_at_t_and_the_moved_points_z_at_t1(small_capture, f0, f1, direction):
+    """Every layer's ``depth`` is the capture's depth of that surface (full-scene for ``full``,
+    empty-scene for M0, the object's own amodal depth for a level, hidden parts included), 0
+    where the layer has none; ``depth1`` is the z of the point moved with the poses into camera
+    t+1, computed here pose by pose (no folded transform), 0 where ``valid`` is 0. Backward
+    samples: the same with the roles of the frames swapped."""
+    cap, cam = small_capture, "front"
+    s = compute_sample(cap, f0, f1, cam, direction=direction)
+    cf0, p0, p1 = cap.camera_frame(f0, cam), cap.poses(f0), cap.poses(f1)
+    K0, K1 = cf0.intrinsics.K, cap.camera_frame(f1, cam).intrinsics.K
+    cam_from_world1 = np.linalg.inv(p1.world_from_camera[cam])
+    wc0 = p0.world_from_camera[cam]
+
+    def motion(oid):             # camera t -> camera t+1 of a surface: world -> object t -> world at t+1 -> camera t+1
+        if oid == 0:
+            return cam_from_world1 @ wc0
+        return (cam_from_world1 @ p1.objects[oid].world_from_object
+                @ np.linalg.inv(p0.objects[oid].world_from_object) @ wc0)
+
+    def check(layer, depth, z1):
+        ch = s.channels
+        valid = ch[f"{layer}.valid"] > 0
+        assert np.array_equal(ch[f"{layer}.depth"], depth), layer
+        assert valid.any() and not ch[f"{layer}.depth1"][~valid].any(), layer
+        np.testing.assert_allclose(ch[f"{layer}.depth1"][valid], z1[valid], rtol=1e-4, err_msg=layer)
+
+    check("M0", cf0.background, _moved_z(cf0.background, K0, K1, motion(0)))
+    full_z1 = _moved_z(cf0.depth, K0, K1, motion(0))
+    for oid in cf0.objects:
+        if oid in p1.objects:
+            here = cf0.instance == oid
+            full_z1[here] = _moved_z(cf0.depth, K0, K1, motion(oid))[here]
+    check("full", cf0.depth, full_z1)
+    hidden = 0
+    for n in s.levels[1:]:
+        depth, z1 = np.zeros(s.shape, np.float32), np.zeros(s.shape)
+        for oid in np.unique(s.channels[f"M{n}.instance"][s.channels[f"M{n}.mask"] > 0]):
+            od = cf0.objects[int(oid)]
+            x0, y0, x1, y1 = od.window
+            depth[y0:y1, x0:x1][od.mask] = od.depth[od.mask]
+            own = np.zeros(s.shape, np.float32)
+            own[y0:y1, x0:x1] = od.depth
+            if int(oid) in p1.objects:
+                z1 = np.where(own > 0, _moved_z(own, K0, K1, motion(int(oid))), z1)
+        check(f"M{n}", depth, z1)
+        hidden += int(((s.channels[f"M{n}.mask"] > 0) & (s.channels[f"M{n}.visible"] == 0)).sum())
+    assert hidden > 0                     # the occluded parts carry the object's own depth, not the occluder's
+
+
+def test_sky_has_no_depth_in_any_layer():
+    """Above a ground plane's horizon there is no surface: depth and depth1 are 0 in full and M0."""
+    s = sample_of(scene([camera_pose((0, 0, 1.5)), camera_pose((1.0, 0, 1.5))], [Plane((0, 0, 1), 0.0)]))
+    for layer in ("full", "M0"):
+        ch = {f: s.channels[f"{layer}.{f}"] for f in ("depth", "depth1", "valid")}
+        sky = ch["depth"] == 0
+        assert 0 < sky.sum() < sky.size, layer
+        assert not ch["depth1"][sky].any() and not ch["valid"][sky].any(), layer
+        assert (ch["depth1"][~sky] > 0).all(), layer            # the ground stays in front of the camera

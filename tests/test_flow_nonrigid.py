@@ -126,6 +126,8 @@ def _digest(cap) -> str:
     for f0, f1, cam, d in sample_pairs(cap, direction="both"):
         s = compute_sample(cap, f0, f1, cam, direction=d)
         for k in sorted(s.channels):
+            if k.endswith((".depth", ".depth1")):       # channels added later (their own tests hold them)
+                continue
             h.update(k.encode())
             h.update(np.ascontiguousarray(s.channels[k]).tobytes())
         h.update(json.dumps({k: v for k, v in s.meta.items() if k != "generator"}, sort_keys=True).encode())
@@ -134,7 +136,8 @@ def _digest(cap) -> str:
 
 def test_rigid_samples_are_byte_identical_to_before_per_pixel_motion():
     """Digests of every channel and meta.json (less the generator's version) of rigid scenes,
-    both directions, computed with the flow stage as it was before non-rigid objects existed."""
+    both directions, computed with the flow stage as it was before non-rigid objects existed
+    (the depth channels, which came later, left out)."""
     assert _digest(default_capture(96, 72, 3)) == "c095586a4c914540"
     assert _digest(AnalyticCapture(random_street(5, 96, 64, 3))) == "8c89f0a3ea332de7"
 

@@ -208,3 +208,21 @@ def test_a_number_of_too_many_digits_is_bad_input(tmp_path):
     from asdflow_gt.io.jsonio import parse_json
     with pytest.raises(InputError, match=r"not valid JSON \(a number of more than \d+ digits\)"):
         parse_json(b'{"seed": ' + b"9" * 5000 + b"}", "m.json")
+
+
+def test_sample_depth_channels_must_be_float():
+    """The depth channels of a sample EXR are float32 like the flow: read as such, refused as uint
+    or half from the header alone."""
+    from asdflow_gt.sample import SAMPLE_EXR
+    base = {"full.u": "float", "full.v": "float", "full.valid": "uint", "full.noc": "uint", "full.instance": "uint",
+            "M0.u": "float", "M0.v": "float", "M0.mask": "uint", "M0.valid": "uint"}
+    depth = {f"{layer}.{f}": "float" for layer in ("full", "M0") for f in ("depth", "depth1")}
+    ch = read_parts("flow.exr", stream=io.BytesIO(corpus.exr_bytes(8, 6, {**base, **depth})), expect=SAMPLE_EXR)[0]
+    assert ch["M0.depth1"].dtype == np.float32 and ch["full.depth"].shape == (6, 8)
+    for kind in ("uint", "half"):
+        bad = corpus.exr_bytes(8, 6, {**base, **depth, "M0.depth1": kind})
+        with pytest.raises(InputError, match=f"channel 'M0.depth1' is {kind}, expected float"):
+            read_parts("flow.exr", stream=io.BytesIO(bad), expect=SAMPLE_EXR)
+    with pytest.raises(InputError, match="not part of this file's format"):
+        read_parts("flow.exr", stream=io.BytesIO(corpus.exr_bytes(8, 6, {**base, "M0.depth2": "float"})),
+                   expect=SAMPLE_EXR)

@@ -166,6 +166,9 @@ def test_range_depth_gives_the_same_flow_as_z(tmp_path, small_capture):
     for k in sz.channels:
         if k.endswith((".u", ".v")):
             np.testing.assert_allclose(sr.channels[k], sz.channels[k], atol=2e-3)
+        elif k.endswith((".depth", ".depth1")):        # z from range: float32 rounding
+            np.testing.assert_allclose(sr.channels[k], sz.channels[k], rtol=1e-5, err_msg=k)
+            assert ((sr.channels[k] > 0) != (sz.channels[k] > 0)).sum() <= 3, k
         else:
             assert (sr.channels[k] != sz.channels[k]).sum() <= 3, k
 
@@ -247,3 +250,55 @@ def test_the_analytic_demo_refuses_the_town_demos_options(tmp_path, capsys):
         main(["--analytic", "--seed", "3", "--out", str(tmp_path / "d")])
     assert e.value.code == 2 and "--seed: not with --analytic" in capsys.readouterr().err
     assert not (tmp_path / "d").exists()
+
+
+def _without_depth(s):
+    """The sample as written before the format had depth channels."""
+    from asdflow_gt.sample import Sample
+    return Sample(sequence=s.sequence, camera=s.camera, frame=s.frame, meta=s.meta, direction=s.direction,
+                  rgb=s.rgb, rgb1=s.rgb1,
+                  channels={k: a for k, a in s.channels.items() if not k.endswith((".depth", ".depth1"))})
+
+
+@pytest.mark.parametrize("layout", ["boxed", "single"])
+def test_a_sample_without_depth_channels_still_reads(tmp_path, small_capture, layout):
+    """Samples written before the depth channels read, verify and load as before (no depth keys);
+    with them, the readers and loaders carry both channels of every layer; half a set is refused."""
+    from asdflow_gt.dataset import FlowPairs, to_record
+    from asdflow_gt.dataset.verify import check_sample, check_storage
+    s = compute_sample(small_capture, "000000", "000001", "front")
+    assert s.has_depth and {"depth", "depth1"} <= set(s.layer("M0")) and {"depth", "depth1"} <= set(s.layer("M1"))
+    for root, sample in ((tmp_path / "old", _without_depth(s)), (tmp_path / "new", s)):
+        r = read_sample(write_sample(sample, root, layout=layout)["flow"])
+        assert r.has_depth == sample.has_depth and sorted(r.channels) == sorted(sample.channels)
+        assert all(np.array_equal(r.channels[k], a) for k, a in sample.channels.items())
+        assert check_sample(r, r.key) == [] and check_storage(r) == []
+        rec, item = to_record(r), FlowPairs(root, images=False, levels="fixed")[0]
+        if sample.has_depth:
+            assert np.array_equal(rec["full"]["depth1"], s.channels["full.depth1"])
+            assert np.array_equal(rec["layers"][1]["depth"], s.channels["M1.depth"])
+            assert np.array_equal(item["depth"], s.channels["full.depth"])
+            assert np.array_equal(item["layer_depth1"][1], s.channels["M1.depth1"])
+        else:
+            assert "depth" not in rec["full"] and "depth1" not in rec["layers"][0]
+            assert "depth" not in item and "layer_depth" not in item
+    half = {k: a for k, a in s.channels.items() if k != "M1.depth1"}
+    with pytest.raises(ValueError, match=r"missing channels \['M1.depth1'\]"):
+        type(s)(sequence=s.sequence, camera=s.camera, frame=s.frame, meta=s.meta, channels=half)
+
+
+def test_verify_holds_depth1_to_valid_and_depth_to_the_mask(small_capture):
+    from asdflow_gt.dataset.verify import check_sample
+    s = compute_sample(small_capture, "000000", "000001", "front")
+    assert check_sample(s) == []
+    ch = s.channels
+    outside = np.argwhere(ch["M1.mask"] == 0)[0]
+    invalid = np.argwhere((ch["M1.mask"] > 0) & (ch["M1.valid"] == 0))
+    ch["M1.depth"][tuple(outside)] = 5.0
+    ch["full.depth1"][0, 0] = -1.0
+    problems = check_sample(s)
+    assert any("M1.depth is nonzero at 1 pixels outside M1.mask" in p for p in problems), problems
+    assert any("full.depth1 is negative" in p for p in problems), problems
+    if invalid.size:
+        ch["M1.depth1"][tuple(invalid[0])] = 1.0
+        assert any("M1.depth1 is nonzero off M1.valid" in p for p in check_sample(s))

@@ -10,12 +10,19 @@ batch size 1 or, with ``levels="fixed"``, more:
 * ``img1``, ``img2``: (H, W, 3) uint8 RGB of the sample's frame and of the frame its pixels move to
   (forward: t and t+1; backward: t+1 and t);
 * ``flow``: (H, W, 2) float32 standard flow in pixels; ``valid``, ``noc``: (H, W) bool;
+  ``depth``, ``depth1``: (H, W) float32 metres, the visible surface's z at t (camera t) and the z
+  of its moved point (camera t+1), 0 = no surface / not valid;
 * ``layers`` (``levels="list"``, the default): one dict per present level, M0 first, with
-  ``level`` (int), ``flow`` (H, W, 2) float32, ``mask``, ``valid``, ``visible`` (H, W) bool and
-  ``instance``, ``class`` (H, W) int64 (M0 has no visible/instance/class: visible = mask, ids 0);
+  ``level`` (int), ``flow`` (H, W, 2) float32, ``mask``, ``valid``, ``visible`` (H, W) bool,
+  ``instance``, ``class`` (H, W) int64 (M0 has no visible/instance/class: visible = mask, ids 0)
+  and ``depth``, ``depth1`` (H, W) float32 metres, the level's own surface;
 * ``levels="fixed"`` instead gives the paper's fixed-layer layout: ``layer_flow`` (8, H, W, 2)
   float32, ``layer_mask``, ``layer_valid``, ``layer_visible`` (8, H, W) bool, ``layer_instance``,
-  ``layer_class`` (8, H, W) int64, absent levels all zero.
+  ``layer_class`` (8, H, W) int64, ``layer_depth``, ``layer_depth1`` (8, H, W) float32, absent
+  levels all zero.
+
+The depth keys are there when the data has them: samples written before the format carried depth
+have none (every other key is as before), so a batch must not mix the two.
 
 Frame t+1's image is the next key's ``rgb.png`` or, at a sequence end, this key's ``rgb1.png``;
 ``images=False`` leaves img1/img2 out (for data without RGB). A sample whose frames are missing
@@ -37,7 +44,7 @@ import numpy as np
 from ..errors import InputError
 from ..io.files import read_png
 from ..sample import Sample, member_extensions, member_path
-from ..schema import NUM_LEVELS, check_direction
+from ..schema import DEPTH_FIELDS, NUM_LEVELS, check_direction
 from .reader import DataSet
 
 LEVEL_MODES = ("list", "fixed")
@@ -88,6 +95,8 @@ class FlowPairs:
         sample = self.data.get(key, self.direction)[0]
         item = {"key": key, "direction": self.direction, "flow": sample.flow("full"),
                 "valid": sample.channels["full.valid"] > 0, "noc": sample.channels["full.noc"] > 0}
+        if sample.has_depth:
+            item.update({f: sample.channels[f"full.{f}"] for f in DEPTH_FIELDS})
         if self.images:
             item["img1"] = self._image(sample.sequence, sample.camera, sample.frame, key)
             item["img2"] = self._image(sample.sequence, sample.camera, sample.meta["frame_target"], key)
@@ -141,10 +150,13 @@ def _layer_list(sample: Sample) -> list[dict]:
         lay = sample.layer(f"M{n}")
         mask = lay["mask"] > 0
         zeros = np.zeros(mask.shape, np.int64)
-        out.append({"level": n, "flow": sample.flow(f"M{n}"), "mask": mask, "valid": lay["valid"] > 0,
-                    "visible": lay["visible"] > 0 if "visible" in lay else mask,
-                    "instance": lay["instance"].astype(np.int64) if "instance" in lay else zeros,
-                    "class": lay["class"].astype(np.int64) if "class" in lay else zeros})
+        rec = {"level": n, "flow": sample.flow(f"M{n}"), "mask": mask, "valid": lay["valid"] > 0,
+               "visible": lay["visible"] > 0 if "visible" in lay else mask,
+               "instance": lay["instance"].astype(np.int64) if "instance" in lay else zeros,
+               "class": lay["class"].astype(np.int64) if "class" in lay else zeros}
+        if sample.has_depth:
+            rec.update({f: lay[f] for f in DEPTH_FIELDS})
+        out.append(rec)
     return out
 
 
@@ -155,10 +167,15 @@ def _fixed_layers(sample: Sample) -> dict:
         out[f"layer_{f}"] = np.zeros((NUM_LEVELS, H, W), bool)
     for f in ("instance", "class"):
         out[f"layer_{f}"] = np.zeros((NUM_LEVELS, H, W), np.int64)
+    fields = ("mask", "valid", "visible", "instance", "class")
+    if sample.has_depth:
+        fields += DEPTH_FIELDS
+        for f in DEPTH_FIELDS:
+            out[f"layer_{f}"] = np.zeros((NUM_LEVELS, H, W), np.float32)
     for lay in _layer_list(sample):
         n = lay["level"]
         out["layer_flow"][n] = lay["flow"]
-        for f in ("mask", "valid", "visible", "instance", "class"):
+        for f in fields:
             out[f"layer_{f}"][n] = lay[f]
     return out
 

@@ -18,7 +18,7 @@ from typing import Iterator
 
 from ..errors import VERIFY, InputError
 from ..sample import EXTENSIONS, Sample, decode_entry, member_path, read_member
-from ..schema import directions_of
+from ..schema import DEPTH_FIELDS, directions_of
 from .layout import directory_entry, layout_of
 from .manifest import check_shard_keys, check_shard_size
 from .tarfiles import iter_tar_members
@@ -104,15 +104,22 @@ def to_record(sample: Sample) -> dict:
     """A sample as plain numpy data::
 
         {"key", "sequence", "camera", "frame", "direction", "meta",
-         "full":   {"flow" (H, W, 2) float32 px, "valid", "noc" (H, W) bool, "instance" (H, W) uint32},
-         "layers": {0: {"flow", "mask", "valid"}, n: {"flow", "mask", "valid", "visible" bool,
-                        "instance", "class" uint32}, ...},   # levels present, M0 first
+         "full":   {"flow" (H, W, 2) float32 px, "valid", "noc" (H, W) bool, "instance" (H, W) uint32,
+                    "depth", "depth1" (H, W) float32 m},
+         "layers": {0: {"flow", "mask", "valid", "depth", "depth1"}, n: {"flow", "mask", "valid",
+                        "visible" bool, "instance", "class" uint32, "depth", "depth1"}, ...},
+                                                              # levels present, M0 first
          "rgb": (H, W, 3) uint8 or None, "rgb1": ... or None}
 
-    Invalid flow is 0 (as stored)."""
+    Invalid flow is 0 (as stored). ``depth`` (z at t, camera t) and ``depth1`` (z of the moved
+    point, camera t+1) are 0 where the layer has no surface / no valid flow; a sample written
+    before the format had them has neither key."""
     ch = sample.channels
     full = {"flow": sample.flow("full"), "valid": ch["full.valid"] > 0, "noc": ch["full.noc"] > 0,
             "instance": ch["full.instance"]}
+    for f in DEPTH_FIELDS:
+        if f"full.{f}" in ch:
+            full[f] = ch[f"full.{f}"]
     layers = {}
     for n in sample.levels:
         lay = sample.layer(f"M{n}")
@@ -120,7 +127,7 @@ def to_record(sample: Sample) -> dict:
         for f, a in lay.items():
             if f in ("mask", "valid", "visible"):
                 rec[f] = a > 0
-            elif f in ("instance", "class"):
+            elif f in ("instance", "class") + DEPTH_FIELDS:
                 rec[f] = a
         layers[n] = rec
     return {"key": sample.key, "sequence": sample.sequence, "camera": sample.camera, "frame": sample.frame,

@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import MAKE_SAMPLES, RESUME_SPLIT, InputError, Step
 from ..io import find_leftovers
 from ..sample import EXTENSIONS, FIRST_PART, Sample, identity_problems, level_box
-from ..schema import FULL_CHANNELS, NUM_LEVELS, level_channels
+from ..schema import NUM_LEVELS, full_channels, level_channels
 from ..stratify import Edge, greedy_acyclic
 from .layout import Layout, layout_of
 from .manifest import MANIFEST, SHARD_RE, enclosing_entry, file_sha256, read_manifest, shard_matches
@@ -68,7 +68,8 @@ def check_sample(sample: Sample, key: str | None = None) -> list[str]:
     Checked: meta ``format``, key and direction agree with the sample; ``image_size`` is the
     channels' (W, H) and the RGB frames are (H, W, 3); meta ``levels`` starts at 0, increases,
     stays below 8 and equals the levels of the channels and of the stratified objects; 0/1 masks;
-    finite flow; u = v = 0 outside ``valid`` (every layer); ``noc`` within ``valid``; ``valid`` and
+    finite flow; u = v = 0 outside ``valid`` (every layer); where the sample has them, the depth
+    channels (:func:`_check_depth`); ``noc`` within ``valid``; ``valid`` and
     ``visible`` within ``mask``; instance > 0 exactly on the mask; objects of one level do not
     overlap (each object's pixel count in its level equals its meta ``amodal_pixels``, and the
     level's mask is the disjoint union of its objects); per object (:func:`_check_objects`) the
@@ -85,6 +86,9 @@ def check_sample(sample: Sample, key: str | None = None) -> list[str]:
     out.extend(_check_standard_layer(ch))
     for n in meta["levels"]:
         out.extend(_check_level_layer(ch, n, by_level.get(n, [])))
+    if sample.has_depth:
+        for layer in ["full"] + [f"M{n}" for n in meta["levels"]]:
+            out.extend(_check_depth(ch, layer))
     known = {int(o["instance_id"]) for o in meta.get("objects", []) if "instance_id" in o}
     unknown = sorted(set(np.unique(ch["full.instance"]).tolist()) - known - {0})
     if unknown:
@@ -116,7 +120,8 @@ def _check_parts(sample: Sample, parts) -> list[str]:
             [f"single-part EXR with data window {parts[0].window}, not the whole image {whole}"]
     out = []
     first, levels = parts[0], sample.levels[1:]
-    want = tuple(sorted(FULL_CHANNELS + level_channels(0)))
+    depth = sample.has_depth
+    want = tuple(sorted(full_channels(depth) + level_channels(0, depth)))
     if first.name != FIRST_PART or first.channels != want or first.window != whole:
         out.append(f"first part {first.name!r} must be {FIRST_PART!r}, holding exactly full.* and M0.* over the "
                    f"whole image (holds {list(first.channels)[:4]}..., window {first.window})")
@@ -125,7 +130,7 @@ def _check_parts(sample: Sample, parts) -> list[str]:
         out.append(f"level parts {names} must be {[f'M{n}' for n in levels]} (one per present level, in order)")
         return out
     for p, n in zip(parts[1:], levels):
-        if p.channels != tuple(sorted(level_channels(n))):
+        if p.channels != tuple(sorted(level_channels(n, depth))):
             out.append(f"part {p.name} holds {list(p.channels)}, not exactly the channels of level {n}")
         x0, y0, x1, y1 = level_box(sample, n)
         if p.window != (x0, y0, x1 - 1, y1 - 1):
@@ -175,6 +180,28 @@ def _check_values(ch: dict) -> list[str]:
             out.append(f"{name} must be 0/1, has values up to {int(a.max())}")
         if name.endswith((".u", ".v")) and not np.isfinite(a).all():
             out.append(f"{name} has {_count(~np.isfinite(a))} non-finite values")
+    return out
+
+
+def _check_depth(ch: dict, layer: str) -> list[str]:
+    """A layer's depth channels: finite, >= 0; ``depth1`` 0 outside ``valid`` and > 0 on it;
+    ``depth`` > 0 wherever ``valid`` is set and (for M0, M1..M7) 0 outside ``mask``."""
+    out = []
+    d, d1, valid = ch[f"{layer}.depth"], ch[f"{layer}.depth1"], ch[f"{layer}.valid"] > 0
+    for name, a in ((f"{layer}.depth", d), (f"{layer}.depth1", d1)):
+        n = _count(~(a >= 0) | ~np.isfinite(a))
+        if n:
+            out.append(f"{name} is negative or not finite at {n} pixels")
+    n = _count((d1 != 0) != valid)
+    if n:
+        out.append(f"{layer}.depth1 is nonzero off {layer}.valid (or zero on it) at {n} pixels")
+    n = _count(valid & ~(d > 0))
+    if n:
+        out.append(f"{layer}.depth is 0 at {n} pixels of {layer}.valid")
+    if f"{layer}.mask" in ch:
+        n = _count((d != 0) & ~(ch[f"{layer}.mask"] > 0))
+        if n:
+            out.append(f"{layer}.depth is nonzero at {n} pixels outside {layer}.mask")
     return out
 
 

@@ -7,6 +7,11 @@ A rigid object moves with one folded transform (:func:`.kernels.window_flow`); a
 visible pixels in ``full``. A visible pixel of a non-rigid object whose full-scene depth disagrees
 with the object's (or that lies outside its amodal mask) has no known motion: it is invalid in
 ``full`` (a rigid object's is recomputed from the full-scene depth).
+
+Every layer carries its depth channels: ``depth``, the z at t of the layer's surface (the
+capture's full-scene depth for ``full``, the empty scene's for M0, the object's own amodal depth
+for a level), and ``depth1``, the z in camera t+1 of the moved point, which the flow kernels
+compute anyway (their ``z1``): no pass of its own.
 """
 from __future__ import annotations
 
@@ -17,7 +22,7 @@ import numpy as np
 
 from ..capture.records import CameraFrame, FramePoses
 from ..capture.rules import DEPTH_ABS_TOL, DEPTH_REL_TOL, depth_agrees
-from ..schema import LEVEL_FIELDS
+from ..schema import DEPTH_FIELDS, LEVEL_FIELDS, channel_dtype
 from .buffers import BLOCK_PIXELS, SampleBuffers
 from ..errors import InputError
 from ..geometry import invert_pose
@@ -91,12 +96,13 @@ def background_layer(cf0: CameraFrame, poses0, world_from_cam1, K1, buffers: Sam
     shape = cf0.background.shape
     wf = window_flow(cf0.background, 0, 0, cf0.intrinsics.K, K1, T,
                      out=(buffers.empty("M0.u", shape, np.float32), buffers.empty("M0.v", shape, np.float32),
-                          buffers.empty("_bg.ok", shape, bool), buffers.empty("_bg.z1", shape, np.float32)))
+                          buffers.empty("_bg.ok", shape, bool), buffers.empty("M0.depth1", shape, np.float32)))
     mask = buffers.empty("M0.mask", shape, np.uint32)
     np.greater(cf0.background, 0, out=mask, casting="unsafe")
     valid = buffers.empty("M0.valid", shape, np.uint32)
     np.copyto(valid, wf.ok)
-    layer = {"M0.u": wf.du, "M0.v": wf.dv, "M0.mask": mask, "M0.valid": valid}
+    layer = {"M0.u": wf.du, "M0.v": wf.dv, "M0.mask": mask, "M0.valid": valid,
+             "M0.depth": cf0.background, "M0.depth1": wf.z1}
     return layer, wf
 
 
@@ -108,7 +114,7 @@ def full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0,
     pixel is recomputed from the full-scene depth, so ``full`` always follows the visible surface."""
     depth, inst = cf0.depth, cf0.instance
     H, W = depth.shape
-    u, v, z1 = (buffers.empty(n, (H, W), np.float32) for n in ("full.u", "full.v", "_full.z1"))
+    u, v, z1 = (buffers.empty(n, (H, W), np.float32) for n in ("full.u", "full.v", "full.depth1"))
     ok, surface, bad = (buffers.empty(n, (H, W), bool) for n in ("_full.ok", "_surface", "_bad"))
     step = max(1, BLOCK_PIXELS // max(W, 1))
     for r0 in range(0, H, step):                      # row blocks: every temporary stays in cache
@@ -177,15 +183,17 @@ def full_layer(cf0: CameraFrame, background: WindowFlow, objects, dmax1, poses0,
         inst32 = buffers.empty("full.instance", (H, W), np.uint32)
         np.copyto(inst32, inst, casting="unsafe")
         inst = inst32
-    return {"full.u": u, "full.v": v, "full.valid": valid, "full.noc": noc32, "full.instance": inst}
+    return {"full.u": u, "full.v": v, "full.valid": valid, "full.noc": noc32, "full.instance": inst,
+            "full.depth": depth, "full.depth1": z1}
 
 
 def level_layer(objects: list, H: int, W: int, level: int, buffers: SampleBuffers) -> dict:
-    """The seven (H, W) channels of one occlusion level from its objects' crops. Objects of a level
-    never overlap, so a crop whose box meets no other box of the level is copied as a block (its
-    arrays are 0 outside the mask); otherwise only its mask pixels are copied."""
-    layer = {f: buffers.zeros(f"M{level}.{f}", (H, W), np.float32 if f in ("u", "v") else np.uint32)
-             for f in LEVEL_FIELDS}
+    """The nine (H, W) channels of one occlusion level from its objects' crops (the seven of
+    :data:`~asdflow_gt.schema.LEVEL_FIELDS`, then depth and depth1). Objects of a level never
+    overlap, so a crop whose box meets no other box of the level is copied as a block (its arrays
+    are 0 outside the mask); otherwise only its mask pixels are copied."""
+    layer = {f: buffers.zeros(f"M{level}.{f}", (H, W), channel_dtype(f"M{level}.{f}"))
+             for f in LEVEL_FIELDS + DEPTH_FIELDS}
     boxes = [(o.x0, o.y0, o.x0 + o.mask.shape[1], o.y0 + o.mask.shape[0]) for o in objects]
     for i, o in enumerate(objects):
         x0, y0, x1, y1 = boxes[i]
@@ -200,11 +208,14 @@ def level_layer(objects: list, H: int, W: int, level: int, buffers: SampleBuffer
             layer["mask"][win] = m
             layer["valid"][win] = o.flow.ok
             layer["visible"][win] = o.visible
+            layer["depth"][win] = o.depth
+            layer["depth1"][win] = o.flow.z1
             np.multiply(m, o.instance_id, out=layer["instance"][win], casting="unsafe")
             np.multiply(m, o.class_id, out=layer["class"][win], casting="unsafe")
         else:
             for f, src in (("u", o.flow.du), ("v", o.flow.dv), ("mask", m), ("valid", o.flow.ok),
-                           ("visible", o.visible), ("instance", o.instance_id), ("class", o.class_id)):
+                           ("visible", o.visible), ("instance", o.instance_id), ("class", o.class_id),
+                           ("depth", o.depth), ("depth1", o.flow.z1)):
                 np.copyto(layer[f][win], src, where=m, casting="unsafe")
     return layer
 
