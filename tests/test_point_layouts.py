@@ -95,7 +95,7 @@ def test_pointodyssey_folder_reprojects_and_decodes_as_its_readers_do(outs, ctx)
     with np.load(folder / "anno.npz") as npz:
         d = {k: npz[k] for k in npz.files}
     T, N = tr.n_frames, tr.n_tracks
-    shapes = {"trajs_2d": (T, N, 2), "trajs_3d": (T, N, 3), "visibs": (T, N), "valids": (T, N),
+    shapes = {"trajs_2d": (T, N, 2), "trajs_3d": (T, N, 3), "visibs": (T, N), "valids": (T, N), "visibilities": (T, N),
               "intrinsics": (T, 3, 3), "extrinsics": (T, 4, 4)}
     assert {k: d[k].shape for k in d} == shapes
     np.testing.assert_allclose(d["trajs_2d"], finite_or_zero(tr.target_points).transpose(1, 0, 2))
@@ -115,6 +115,14 @@ def test_pointodyssey_folder_reprojects_and_decodes_as_its_readers_do(outs, ctx)
         z = cap.camera_frame(frame, CAMERA).depth
         np.testing.assert_allclose(depth16.astype(np.float32) / 65535.0 * 1000.0, z,
                                    atol=0.5 / POINTODYSSEY_DEPTH_SCALE + 1e-6)
+    # both flags in one, as PIPs++'s full-sequence reader takes them: 1 seen, 0 hidden, 2 not valid
+    vis = d["visibilities"]
+    assert vis.dtype == np.uint8 and np.array_equal(vis < 2, d["valids"]) and np.array_equal(vis == 1, d["visibs"] & d["valids"])
+    with np.load(folder / "info.npz") as info:
+        assert tuple(info["trajs_3d"]) == (T, N, 3)
+    mask = cv2.imread(str(folder / "masks" / "mask_00000.png"), cv2.IMREAD_UNCHANGED)
+    inst = cap.camera_frame(tr.frames[0], CAMERA).instance
+    assert mask.dtype == np.uint8 and mask.min() >= 1 and np.array_equal(mask == 1, inst == 0)
 
 
 def test_cotracker_folder_reads_as_its_kubric_dataset_does(outs, ctx):
@@ -144,3 +152,17 @@ def test_every_layout_is_deterministic(ctx, tmp_path):
         write_layout(layout, cap, [tr], a)
         write_layout(layout, cap, [tr], b)
         assert files(a) and files(a) == files(b), layout
+
+
+def test_pointodyssey_normals_of_a_tilted_plane():
+    from asdflow_gt.points.layouts import pointodyssey_normals
+    K = np.array([[40.0, 0, 16], [0, 40.0, 12], [0, 0, 1]])
+    n_true = np.array([0.3, -0.2, -1.0]) / np.linalg.norm([0.3, -0.2, -1.0])     # faces the camera
+    vs, us = np.mgrid[0:24, 0:32].astype(np.float64)
+    rays = np.stack([(us - 16) / 40, (vs - 12) / 40, np.ones_like(us)], axis=-1)
+    depth = (-6.0 / (rays @ n_true)).astype(np.float32)              # the plane n . X = 6
+    depth[:3, :3] = 0
+    enc = pointodyssey_normals(depth, K)
+    got = enc[5:-1, 5:-1].astype(np.float64) / 127.5 - 1
+    assert np.abs(got - n_true).max() < 0.01
+    assert (enc[:3, :3] == 0).all()

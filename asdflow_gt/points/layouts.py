@@ -44,6 +44,7 @@ class Video:
     world_from_camera: np.ndarray
     K: np.ndarray
     placeholders: int
+    instance: tuple = ()
 
     @property
     def name(self) -> str:
@@ -58,7 +59,7 @@ class Video:
 
 def video_of(capture: CaptureSource, tracks: PointTracks) -> Video:
     """The frames, depth and poses of ``tracks``' camera in ``capture``."""
-    rgb, depth, poses, missing = [], [], [], 0
+    rgb, depth, poses, instance, missing = [], [], [], [], 0
     for frame in tracks.frames:
         cf = capture.camera_frame(frame, tracks.camera)
         if cf.rgb is None:
@@ -67,9 +68,10 @@ def video_of(capture: CaptureSource, tracks: PointTracks) -> Video:
         else:
             rgb.append(cf.rgb)
         depth.append(cf.depth)
+        instance.append(cf.instance)
         poses.append(np.asarray(capture.poses(frame).world_from_camera[tracks.camera], np.float64))
     K = np.asarray(capture.info.cameras[tracks.camera].K, np.float64)
-    return Video(tracks, tuple(rgb), tuple(depth), np.stack(poses), K, missing)
+    return Video(tracks, tuple(rgb), tuple(depth), np.stack(poses), K, missing, tuple(instance))
 
 
 def _finite(a: np.ndarray) -> np.ndarray:
@@ -156,8 +158,35 @@ def pointodyssey_members(v: Video) -> dict:
             "trajs_3d": _finite(world),
             "visibs": ~tr.occluded.T,
             "valids": valid.T.copy(),
+            "visibilities": np.where(valid.T, (~tr.occluded.T).astype(np.uint8), np.uint8(2)).astype(np.uint8),
             "intrinsics": np.repeat(raster_K(v.K)[None], T, axis=0).astype(np.float32),
             "extrinsics": np.stack([invert_pose(p) for p in v.world_from_camera]).astype(np.float32)}
+
+
+def pointodyssey_mask(instance: np.ndarray) -> np.ndarray:
+    """PointOdyssey's 8-bit segmentation PNG (its readers look for edges in it): 1 for the static
+    world and the sky, ``2 + id % 254`` for participant ``id``; never 0, which its readers fill in
+    as fog."""
+    ids = instance.astype(np.int64)
+    return np.where(ids > 0, 2 + ids % 254, 1).astype(np.uint8)
+
+
+def pointodyssey_normals(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 camera-frame surface normals from ``depth`` (the cross product of the
+    unprojected points' differences along rows and columns, turned to face the camera), stored
+    as ``(n + 1) * 127.5``; 0 where there is no surface."""
+    h, w = depth.shape
+    vs, us = np.mgrid[0:h, 0:w].astype(np.float64)
+    z = np.where(np.isfinite(depth) & (depth > 0), depth, 0).astype(np.float64)
+    pts = np.stack([(us - K[0, 2]) * z / K[0, 0], (vs - K[1, 2]) * z / K[1, 1], z], axis=-1)
+    du, dv = np.gradient(pts, axis=1), np.gradient(pts, axis=0)
+    n = np.cross(du, dv)
+    n *= np.where((n * pts).sum(axis=-1, keepdims=True) > 0, -1.0, 1.0)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+    out = np.clip(np.rint((n + 1.0) * 127.5), 0, 255).astype(np.uint8)
+    out[z <= 0] = 0
+    return out
 
 
 def pointodyssey_depth(depth: np.ndarray) -> np.ndarray:
@@ -174,7 +203,11 @@ def write_pointodyssey(videos, out) -> list[Path]:
         for t, (rgb, depth) in enumerate(zip(v.rgb, v.depth)):
             _write_jpeg(folder / "rgbs" / f"rgb_{t:05d}.jpg", rgb)
             write_png(folder / "depths" / f"depth_{t:05d}.png", pointodyssey_depth(depth))
-        paths.append(write_file(folder / "anno.npz", _npz(pointodyssey_members(v))))
+            write_png(folder / "masks" / f"mask_{t:05d}.png", pointodyssey_mask(v.instance[t]))
+            _write_jpeg(folder / "normals" / f"normal_{t:05d}.jpg", pointodyssey_normals(depth, v.K))
+        members = pointodyssey_members(v)
+        paths.append(write_file(folder / "anno.npz", _npz(members)))
+        paths.append(write_file(folder / "info.npz", _npz({"trajs_3d": np.array(members["trajs_3d"].shape, np.int64)})))
     return paths
 
 
@@ -216,6 +249,6 @@ def write_layout(layout: str, capture: CaptureSource, tracks, out) -> dict:
 
 
 __all__ = ["GREY", "JPEG_QUALITY", "LAYOUTS", "POINTODYSSEY_DEPTH_SCALE", "TAPVID_FILE", "Video",
-           "cotracker_annotation", "pointodyssey_depth", "pointodyssey_members", "raster_K", "tapvid3d_members",
+           "cotracker_annotation", "pointodyssey_depth", "pointodyssey_mask", "pointodyssey_normals", "pointodyssey_members", "raster_K", "tapvid3d_members",
            "tapvid_entry", "video_of", "write_cotracker", "write_layout", "write_pointodyssey", "write_tapvid",
            "write_tapvid3d"]
