@@ -41,12 +41,15 @@ def test_split_with_tracks_writes_listed_files_and_verifies(tmp_path):
         assert (hashlib.sha256(data).hexdigest(), len(data)) == (e["sha256"], e["bytes"])
         tracks = read_tracks(seq / e["name"])
         assert (tracks.sequence, tracks.camera, len(tracks.frames)) == ("tiny_0000", e["camera"], 2)
+    top = json.loads((tmp_path / "d" / "manifest.json").read_text())["tracks"]
+    assert top == [dict(e, name=f"sequences/tiny_0000/{e['name']}") for e in listed]
     assert verify(tmp_path / "d").problems == []
     before = _digest(tmp_path / "d")
     assert main(["build-split", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "d")]) == 0   # done: kept
     assert _digest(tmp_path / "d") == before
     (seq / "tracks" / "back.npz").write_bytes(b"x")
-    assert any("point tracks" in p.message for p in verify(tmp_path / "d").problems)
+    problems = [p for p in verify(tmp_path / "d").problems if "point tracks" in p.message]
+    assert {Path(p.where).name for p in problems} == {"back.npz"} and len(problems) == 2   # both manifests list it
 
 
 def test_negative_tracks_is_refused(tmp_path, capsys):

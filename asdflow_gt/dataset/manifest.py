@@ -56,12 +56,14 @@ MANIFEST_JSON = Fields({
                        doc="a split's sequences"),
     "tracks": Field(List(Fields({
         "camera": Field(Str(nonempty=True), doc="the camera"),
-        "name": Field(Str(pattern=r"(?:tracks/)?(?!\.\.?$)[^/\\\x00-\x1f]+",
-                                      meaning="a path in the sequence folder (`tracks/{camera}.npz`)"),
-                      doc="the file's path in the sequence folder"),
+        "name": Field(Str(pattern=r"(?:sequences/(?!\.\.?/)[^/\\\x00-\x1f]+/)?(?:tracks/)?(?!\.\.?$)[^/\\\x00-\x1f]+",
+                          meaning="a path in the sequence folder (`tracks/{camera}.npz`; in DATA's manifest "
+                                  "`sequences/{name}/tracks/{camera}.npz`)"),
+                      doc="the file's path in the sequence folder (in DATA's manifest: in DATA)"),
         "sha256": Field(Str(pattern="[0-9a-f]{64}", meaning="64 lower-case hex digits"), doc="its sha256"),
         "bytes": Field(_COUNT, doc="its size"),
-    })), None, doc="a split sequence's point tracks files (`tracks:` of the split file)"),
+    })), None, doc="a split's point tracks files (`tracks:` of the split file): a sequence's in its manifest, "
+                    "all of them in DATA's"),
 })
 
 
@@ -87,7 +89,7 @@ class Generators:
 
 
 def build_manifest(shards: list[dict], *, shard_size: int, config, seed, generators: Iterable[dict],
-                   sequences: list[dict] | None = None) -> dict:
+                   sequences: list[dict] | None = None, tracks: list[dict] | None = None) -> dict:
     """The manifest of a data set made of ``shards`` (shard entries, in order)."""
     gens = Generators()
     for g in generators:
@@ -101,6 +103,8 @@ def build_manifest(shards: list[dict], *, shard_size: int, config, seed, generat
     if sequences is not None:
         manifest["sequences"] = sequences
         counts["sequences"] = len(sequences)
+    if tracks:
+        manifest["tracks"] = tracks
     return manifest
 
 

@@ -573,6 +573,11 @@ def _check_manifest(report: VerifyReport, data: Path, manifest: dict) -> None:
     if wrong:
         detail = ", ".join(f"{k} {m!r} (entries give {v})" for k, (m, v) in wrong.items())
         report.problems.append(Problem(where, f"counts disagree with the shards listed: {detail}"))
+    top_tracks = {e["name"]: e for e in manifest.get("tracks") or []}
+    for e in top_tracks.values():
+        if not shard_matches(data / e["name"], e):
+            report.problems.append(Problem(str(data / e["name"]), "point tracks file listed in manifest.json is "
+                                                                  "missing or differs from its sha256 / bytes"))
     for sub in sorted(data.rglob(MANIFEST)):
         if sub.parent == data:
             continue
@@ -587,6 +592,10 @@ def _check_manifest(report: VerifyReport, data: Path, manifest: dict) -> None:
             if not shard_matches(path, e):
                 report.problems.append(Problem(str(path), "point tracks file listed in manifest.json is missing "
                                                           "or differs from its sha256 / bytes"))
+            top = top_tracks.get(prefix + e["name"])
+            if top_tracks and (top is None or top["sha256"] != e["sha256"]):
+                report.problems.append(Problem(str(sub), f"lists the point tracks {e['name']}, which {where} "
+                                                         f"{'does not list' if top is None else 'lists with another sha256'}"))
         for e in entries:
             top = listed.get(prefix + e["name"])
             if top is None:

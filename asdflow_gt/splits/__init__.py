@@ -3,10 +3,10 @@ through joblib on a cluster) -> one shard data set, resumable and byte-identical
 
 Layout of ``DATA`` (a data set that every reading command accepts)::
 
-    manifest.json                       written last, lists every shard (path, sha256, bytes, keys)
+    manifest.json                       written last, lists every shard (path, sha256, bytes, keys) and tracks file
     sequences/{name}/shard-000000.tar   the shards of one sequence
     sequences/{name}/manifest.json      that sequence's own manifest = its "done" record
-    sequences/{name}/tracks/{camera}.npz  point tracks (``tracks: N`` in the split file), listed there
+    sequences/{name}/tracks/{camera}.npz  point tracks (``tracks: N`` in the split file), listed there and above
     run/                                run facts (timings, memory, hosts): not part of the data set
 
 A task gets only the split config (a plain dict) and the sequence index; the sequence's seed is
@@ -50,20 +50,22 @@ log = logging.getLogger(__name__)
 
 
 def split_manifest(cfg: SplitConfig, out: Path) -> dict:
-    """The data set manifest: every sequence's shards, in sequence order, paths relative to DATA."""
+    """The data set manifest: every sequence's shards and point tracks files, in sequence order,
+    paths relative to DATA."""
     from ..dataset.manifest import build_manifest
     from ..dataset.shards import parse_size
-    shards, generators = [], []
+    shards, generators, tracks = [], [], []
     for i in range(cfg.sequences):
         name = sequence_name(cfg, i)
         m = read_json(out / "sequences" / name / "manifest.json")
         shards.extend(dict(s, name=f"sequences/{name}/{s['name']}") for s in m["shards"])
+        tracks.extend(dict(t, name=f"sequences/{name}/{t['name']}") for t in m.get("tracks", []))
         generators.extend(m.get("generators", []))
     return build_manifest(
         shards, shard_size=parse_size(cfg.shard_size), seed=cfg.seed, generators=generators,
         config=dict(cfg.to_dict(), split_format=SPLIT_FORMAT, config_hash=config_digest(cfg)),
         sequences=[{"name": sequence_name(cfg, i), "index": i, "seed": sequence_seed(cfg.seed, i)}
-                   for i in range(cfg.sequences)])
+                   for i in range(cfg.sequences)], tracks=tracks)
 
 
 #: what a split's folder holds (a rerun into it resumes)
