@@ -17,7 +17,7 @@ from ..viz import tracks_coming_back, tracks_strip, write_picture
 from ..schema import DIRECTIONS
 
 
-@click.command("show", short_help="Draw a picture of a sample (frames, flow, every level) or of point tracks")
+@click.command("show", short_help="Draw a sample (frames, flow, levels) or point tracks")
 @click.argument("target", nargs=-1, required=False)
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write")
 @click.option("--direction", default="forward", show_default=True, type=click.Choice(DIRECTIONS),
