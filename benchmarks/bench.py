@@ -13,7 +13,8 @@ Stages (see BENCHMARKS.md for the goals):
   extra ns per non-rigid amodal pixel, and the two kernels' ns per pixel.
 - encode: bytes and ms per sample (EXR, lossless) against raw float32 bytes and np.savez_compressed;
   every layout (boxed, single-part) and compression (ZIP, ZSTD) on the street and on a 1080p town
-  sample, each against the flow stage's time on the same sample.
+  sample, each against the flow stage's time on the same sample, and what the layers' depth
+  channels add (the same sample's bytes without them, as samples were written before them).
 - decode: the default layout's decode time against the flow stage's (from the encode stage), with
   what the header checks before decoding cost (reading and checking the flow EXR's headers) and
   OpenEXR's own decode of the same bytes (every part, no checks).
@@ -212,9 +213,11 @@ def codec_figures(sample, flow: float, quick: bool) -> dict:
         parts = read_header("flow.exr", stream=io.BytesIO(flow), max_parts=SAMPLE_EXR.max_parts)
         check_exr_header(parts, "flow.exr", size=s.shape[::-1], channels=SAMPLE_EXR.types)
     raw = sum(a.nbytes for a in s.channels.values())
+    old = dataclasses.replace(s, channels={k: a for k, a in s.channels.items() if not k.endswith((".depth", ".depth1"))})
     out = {}
     for layout in ("boxed", "single"):
         for comp in ("zip", "zstd"):
+            before = sum(len(b) for b in encode_sample(old, comp, layout).values())
             enc, _, members = timed(lambda: encode_sample(s, comp, layout), 2 if quick else 5)
             dec, _, _ = timed(lambda: decode_entry(s.key, members, directions=("forward",)), 2 if quick else 5)
             size = sum(len(b) for b in members.values())
@@ -228,7 +231,8 @@ def codec_figures(sample, flow: float, quick: bool) -> dict:
                                        "header_check_ms": round(head * 1e3, 3),
                                        "openexr_decode_ms": round(plain * 1e3, 1),
                                        "encode_vs_flow": round(enc * 1e3 / flow, 2),
-                                       "decode_vs_flow": round(dec * 1e3 / flow, 2)}
+                                       "decode_vs_flow": round(dec * 1e3 / flow, 2),
+                                       "bytes_without_depth": before, "depth_growth": round(size / before - 1, 4)}
     return {"raw_bytes": raw, "levels": s.levels, "flow_ms": round(flow, 1), "layouts": out}
 
 
@@ -273,8 +277,16 @@ def bench_encode(quick: bool) -> dict:
     def default(name):
         f = out["samples"][name]["layouts"][key]
         return {"layout": DEFAULT_LAYOUT, "compression": DEFAULT_COMPRESSION, "bytes": f["bytes"],
-                "ms": f["encode_ms"], "fraction_of_raw": f["fraction_of_raw"], "ms_vs_flow": f["encode_vs_flow"]}
-    out["default"] = dict(default("town"), sample=f"town 3, front, {SIZE[0]}x{SIZE[1]}, frames 0 -> 1", street=default("street"))
+                "ms": f["encode_ms"], "fraction_of_raw": f["fraction_of_raw"], "ms_vs_flow": f["encode_vs_flow"],
+                "bytes_without_depth": f["bytes_without_depth"], "depth_growth": f["depth_growth"]}
+    png_bytes = out["samples"]["town"]["rgb_png"]["bytes"]
+    town_default = default("town")
+    # the whole sample's files (flow.exr, meta.json, rgb.png) with and without the depth channels
+    sample_bytes = {"bytes": town_default["bytes"] + png_bytes,
+                    "bytes_without_depth": town_default["bytes_without_depth"] + png_bytes}
+    sample_bytes["depth_growth"] = round(sample_bytes["bytes"] / sample_bytes["bytes_without_depth"] - 1, 4)
+    out["default"] = dict(town_default, sample=f"town 3, front, {SIZE[0]}x{SIZE[1]}, frames 0 -> 1",
+                          street=default("street"), with_rgb=sample_bytes)
     return out
 
 
@@ -496,6 +508,13 @@ def table(r: dict) -> str:
                     f"decode {t['layouts']['single_zip']['decode_ms']} ms | <= 1.5% of raw; encode <= 3x flow; "
                     f"decode <= 2x flow | {ok(d['fraction_of_raw'] <= 0.015)}; {ok(d['ms_vs_flow'] <= 3)}; "
                     f"{ok(dd['ms_vs_flow'] <= 2)} |")
+        if "depth_growth" in d:
+            w = d["with_rgb"]
+            rows.append(f"| what the layers' depth channels add to that sample | EXR + meta "
+                        f"{d['bytes_without_depth'] / 1e6:.2f} -> {d['bytes'] / 1e6:.2f} MB (**+{100 * d['depth_growth']:.0f}%**); "
+                        f"with its RGB PNG {w['bytes_without_depth'] / 1e6:.2f} -> {w['bytes'] / 1e6:.2f} MB "
+                        f"(**+{100 * w['depth_growth']:.0f}%**); street +{100 * st['depth_growth']:.0f}% | samples "
+                        f"as written before depth | sample files <= +50% | {ok(w['depth_growth'] <= 0.5)} |")
         rows.append(f"| the same on the flow stage's street (20 objects, levels over 70% of the frame) | "
                     f"{st['bytes'] / 1e6:.2f} MB = **{100 * st['fraction_of_raw']:.2f}%**; encode **{st['ms_vs_flow']}x "
                     f"flow**; decode **{dd['street']['ms_vs_flow']}x flow** | flow {e['samples']['street']['flow_ms']} ms | "
