@@ -94,7 +94,8 @@ def compute_sample(source: CaptureSource, frame0: str, frame1: str, camera: str,
     -------
     Sample
         Channels ``full.*``, ``M0.*`` and ``M{n}.*`` of every level present, each (H, W): flow
-        float32 pixels, masks and ids uint32; ``meta`` the meta.json dict; ``rgb`` frame t
+        float32 pixels, depth (``*.depth`` at t, ``*.depth1`` of the moved point at frame1)
+        float32 metres, masks and ids uint32; ``meta`` the meta.json dict; ``rgb`` frame t
         (forward samples, when the capture has RGB).
     """
     buffers = buffers or SampleBuffers()

@@ -11,7 +11,8 @@ with the object's (or that lies outside its amodal mask) has no known motion: it
 Every layer carries its depth channels: ``depth``, the z at t of the layer's surface (the
 capture's full-scene depth for ``full``, the empty scene's for M0, the object's own amodal depth
 for a level), and ``depth1``, the z in camera t+1 of the moved point, which the flow kernels
-compute anyway (their ``z1``): no pass of its own.
+compute anyway (their ``z1``): no pass of its own. ``full.depth`` and ``M0.depth`` are the camera
+frame's own depth arrays, not copies (as ``full.instance`` is its instance array).
 """
 from __future__ import annotations
 
