@@ -21,6 +21,23 @@ absolute RGB error on noc pixels, versus the unwarped error |I_{t+1}(p) - I_t(p)
 pixels. Shading is nearly Lambertian (view-dependent specular is small) and there are no cast
 shadows, so the warped error is limited by texture filtering and edges: it must be well below the
 unwarped error (ratio <= :data:`MAX_PHOTOMETRIC_RATIO`).
+
+Stereo check (:func:`stereo_consistency`, for every camera ``{name}_right`` beside a camera
+``{name}``, every frame): the pair is rectified (same K, same rotation, the right camera ``B``
+metres along the left one's +x axis, checked from the poses), so a left pixel p = (u, v) at depth
+z shows the same point as the right pixel (u - d, v), d = fx * B / z, at the same depth z. Compared
+are the left pixels inside a planar patch (their 3x3 neighbourhood shows one plane id) whose match
+has four right neighbours on that same plane, is inside the image and is not occluded (the flow's
+rule: z <= D * (1 + 1e-3) + 1e-3 m, D the largest of the four right depths). Depth: the right depth
+interpolated in inverse depth at the match against z, relative error. Photometric: the right RGB
+sampled bilinearly at the match against the left RGB, mean absolute error, versus the unwarped
+error |I_right(p) - I_left(p)|, ratio <= :data:`MAX_STEREO_PHOTOMETRIC_RATIO`. Both images are
+rendered at the same instant, so nothing moves between them and only texture filtering and the
+small view-dependent specular remain: towns 0 .. 3 give ratios of 0.03 .. 0.05 (320x97,
+``kitti-stereo``, two frames), while a baseline 0.06 m off (0.60 or 0.48 m instead of 0.54 m)
+gives 0.19 .. 0.24. The depth check sees a wrong baseline only where depth changes along the row
+(a wall seen at an angle, not the level road or a fronto-parallel facade): its fraction within
+1e-3 falls to 0.70 .. 0.98 in those towns (0.998 in town 0 at 0.48 m).
 """
 from __future__ import annotations
 
@@ -30,12 +47,15 @@ from ..flow import folded_transform, rigid_flow
 from ..geometry import invert_pose, transform_points
 from ..sample import Sample
 
-__all__ = ["DEPTH_REL_TOL", "MAX_PHOTOMETRIC_RATIO", "MIN_FRACTION_WITHIN", "sample_consistency",
-           "sequence_consistency"]
+__all__ = ["DEPTH_REL_TOL", "MAX_PHOTOMETRIC_RATIO", "MAX_STEREO_PHOTOMETRIC_RATIO", "MIN_FRACTION_WITHIN",
+           "planar_interior", "sample_consistency", "sequence_consistency", "stereo_baseline", "stereo_consistency",
+           "stereo_frame_consistency", "stereo_pairs"]
 
 DEPTH_REL_TOL = 1e-3
 MIN_FRACTION_WITHIN = 0.99
 MAX_PHOTOMETRIC_RATIO = 0.5
+MAX_STEREO_PHOTOMETRIC_RATIO = 0.15
+_STEREO_NOC_REL_TOL, _STEREO_NOC_ABS_TOL = 1e-3, 1e-3      # the flow's occlusion tolerances (FlowOptions)
 
 
 def _predicted(sample: Sample, cf0, cf1, poses0, poses1, rows, cols):
@@ -198,4 +218,132 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
     pooled["per_class"] = _per_class(rel, np.concatenate(classes) if classes else empty,
                                      np.concatenate(noc_classes) if noc_classes else empty, cap.info.classes)
     pooled["photometric_ok"] = ratio is not None and ratio <= MAX_PHOTOMETRIC_RATIO
-    return {"direction": direction, "sequence": pooled, "samples": per}
+    out = {"direction": direction, "sequence": pooled, "samples": per}
+    if stereo_pairs(cap.info.cameras):
+        out["stereo"] = stereo_consistency(rendered)
+    return out
+
+
+# -- stereo ----------------------------------------------------------------------------------------
+
+def stereo_pairs(camera_names) -> list[tuple[str, str]]:
+    """(left, right) name pairs of a rig: every camera ``{name}_right`` beside a camera ``{name}``."""
+    names = list(camera_names)
+    return [(n, n + "_right") for n in names if n + "_right" in names]
+
+
+def planar_interior(surface: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels whose 3x3 neighbourhood shows one plane id (``surface``, (H, W) ints,
+    the renderer's plane ids; 0 = no surface is never planar); the image border is False."""
+    H, W = surface.shape
+    out = np.zeros((H, W), bool)
+    if H < 3 or W < 3:
+        return out
+    c = surface[1:-1, 1:-1]
+    inner = c > 0
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            inner &= surface[dy:dy + H - 2, dx:dx + W - 2] == c
+    out[1:-1, 1:-1] = inner
+    return out
+
+
+def stereo_baseline(world_from_left: np.ndarray, world_from_right: np.ndarray) -> float:
+    """Baseline B (metres) of a rectified pair: the right camera is the left one moved B > 0 along
+    its own +x axis (same rotation); ValueError for any other pair."""
+    right_from_left = invert_pose(np.asarray(world_from_right, np.float64)) @ np.asarray(world_from_left, np.float64)
+    t = right_from_left[:3, 3]
+    b = -float(t[0])
+    scale = max(1.0, abs(b))
+    if not (np.allclose(right_from_left[:3, :3], np.eye(3), atol=1e-9)
+            and abs(t[1]) <= 1e-9 * scale and abs(t[2]) <= 1e-9 * scale and b > 0):
+        raise ValueError(f"not a rectified stereo pair: right_from_left translation {t.tolist()}")
+    return b
+
+
+def stereo_frame_consistency(left, right, surface_left: np.ndarray, surface_right: np.ndarray, baseline: float,
+                             rgb_left: np.ndarray | None = None, rgb_right: np.ndarray | None = None) -> dict:
+    """Raw stereo figures of one frame: ``left`` / ``right`` are the pair's
+    :class:`~asdflow_gt.capture.records.CameraFrame` (same K), ``surface_*`` their plane ids,
+    ``baseline`` in metres (a wrong one shows as larger errors). ``rel`` (1-D float64): relative
+    depth errors of the compared pixels; ``photo``: (warped sum, unwarped sum, count) of absolute
+    RGB errors (default: the frames' own RGB), None without RGB."""
+    K = left.intrinsics.K
+    if not np.array_equal(K, right.intrinsics.K) or left.depth.shape != right.depth.shape:
+        raise ValueError("the stereo pair's cameras differ in intrinsics or size")
+    planar = planar_interior(surface_left) & (left.depth > 0)
+    rows, cols = np.nonzero(planar)
+    z = left.depth[rows, cols].astype(np.float64)
+    qx, qy = cols - K[0, 0] * baseline / z, rows.astype(np.float64)
+    H, W = planar.shape
+    x0, y0, fx, fy, inside = _bilinear_setup(qx, qy, W, H)
+    xi, yi = np.where(inside, x0, 0), np.where(inside, y0, 0)
+    corners = [(yi, xi), (yi, xi + 1), (yi + 1, xi), (yi + 1, xi + 1)]
+    weights = [(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy]
+    s0 = surface_left[rows, cols]
+    same, bound = inside.copy(), np.zeros(rows.shape)
+    for r, c in corners:
+        d = right.depth[r, c].astype(np.float64)
+        same &= (surface_right[r, c] == s0) & (d > 0)
+        bound = np.maximum(bound, np.where(d > 0, d, np.inf))
+    visible = inside & (z <= bound * (1 + _STEREO_NOC_REL_TOL) + _STEREO_NOC_ABS_TOL)
+    keep = same & visible
+    inv = sum(w / np.where(keep, right.depth[r, c], 1.0).astype(np.float64) for (r, c), w in zip(corners, weights))
+    z_interp = 1.0 / inv[keep]
+    rel = np.abs(z[keep] - z_interp) / z_interp
+    photo = None
+    rgb_left = left.rgb if rgb_left is None else rgb_left
+    rgb_right = right.rgb if rgb_right is None else rgb_right
+    if rgb_left is not None and rgb_right is not None and keep.any():
+        img0, img1 = rgb_left.astype(np.float64), rgb_right.astype(np.float64)
+        r, c = rows[keep], cols[keep]
+        warped = sum(w[keep][:, None] * img1[a[keep], b[keep]] for (a, b), w in zip(corners, weights))
+        photo = (float(np.abs(warped - img0[r, c]).sum()), float(np.abs(img1[r, c] - img0[r, c]).sum()),
+                 3 * int(keep.sum()))
+    return {"planar": int(planar.sum()), "compared": int(keep.sum()), "occluded": int((inside & ~visible).sum()),
+            "rel": rel, "photo": photo}
+
+
+def _stereo_summary(rel: np.ndarray, planar: int, occluded: int, photo) -> dict:
+    out = {"planar_pixels": planar, "compared_pixels": int(rel.size), "occluded_pixels": occluded}
+    if rel.size:
+        out.update({"median_rel_error": float(np.median(rel)), "p99_rel_error": float(np.quantile(rel, 0.99)),
+                    "fraction_within_1e-3": float(np.mean(rel <= DEPTH_REL_TOL))})
+    if photo and photo[2]:
+        warped, unwarped = photo[0] / photo[2], photo[1] / photo[2]
+        out["photometric"] = {"warped_mae": warped, "unwarped_mae": unwarped,
+                              "ratio": warped / unwarped if unwarped else None}
+    return out
+
+
+def stereo_consistency(rendered, *, baseline: float | None = None) -> dict:
+    """Stereo figures of every pair (:func:`stereo_pairs`) and frame of a
+    :class:`~asdflow_gt.render.nodes.RenderedSequence`, pooled over the sequence with pass/fail
+    flags (as :func:`sequence_consistency`; RGB before any camera model). ``baseline``: metres,
+    instead of the one of the poses (to show that a wrong one fails)."""
+    cap = rendered.capture
+    per, rels, tot, photo_tot = [], [], [0, 0], [0.0, 0.0, 0]
+    pairs = stereo_pairs(cap.info.cameras)
+    for frame in cap.info.frames:
+        poses = cap.poses(frame)
+        for a, b in pairs:
+            B = stereo_baseline(poses.world_from_camera[a], poses.world_from_camera[b]) if baseline is None else baseline
+            left, right = cap.camera_frame(frame, a), cap.camera_frame(frame, b)
+            raw = stereo_frame_consistency(left, right, rendered.surfaces[(frame, a)], rendered.surfaces[(frame, b)],
+                                           B, rendered.scene_rgb.get((frame, a)), rendered.scene_rgb.get((frame, b)))
+            rels.append(raw["rel"])
+            tot = [tot[0] + raw["planar"], tot[1] + raw["occluded"]]
+            if raw["photo"]:
+                photo_tot = [x + y for x, y in zip(photo_tot, raw["photo"])]
+            row = _stereo_summary(raw["rel"], raw["planar"], raw["occluded"], raw["photo"])
+            row.update({"key": f"{a}/{frame}", "right": b, "baseline_m": B})
+            per.append(row)
+    rel = np.concatenate(rels) if rels else np.zeros(0)
+    pooled = _stereo_summary(rel, tot[0], tot[1], tuple(photo_tot))
+    pooled["pairs"] = [list(p) for p in pairs]
+    pooled["depth_ok"] = bool(rel.size) and pooled["fraction_within_1e-3"] >= MIN_FRACTION_WITHIN
+    ratio = pooled.get("photometric", {}).get("ratio")
+    pooled["thresholds"] = {"depth_rel_tol": DEPTH_REL_TOL, "min_fraction_within": MIN_FRACTION_WITHIN,
+                            "max_photometric_ratio": MAX_STEREO_PHOTOMETRIC_RATIO}
+    pooled["photometric_ok"] = ratio is not None and ratio <= MAX_STEREO_PHOTOMETRIC_RATIO
+    return {"sequence": pooled, "frames": per}
