@@ -1,4 +1,4 @@
-"""``asdflow-gt export DATA --format kitti|sintel|flo|asd|kins --out DIR``: samples in the layouts others read.
+"""``asdflow-gt export DATA --format kitti|kitti-sceneflow|sintel|flo|asd|kins --out DIR``: samples in the layouts others read.
 
 * ``kitti``: KITTI 2015's ``training/`` layout, one numbered pair per forward sample (n counts the
   forward samples in key order from 0)::
@@ -10,6 +10,8 @@
       index.json                         {"{n:06d}": "{sequence}/{camera}/{frame}", ...}
 
   Values beyond -512 .. +511.98 px are clamped and counted.
+* ``kitti-sceneflow``: KITTI 2015's scene-flow ``training/`` layout of a stereo pair (disparity at
+  t and t+1, flow, object map, calibration, dense disparity, and the same per level): :mod:`.kitti_sceneflow`.
 * ``sintel``: MPI-Sintel's ``training/`` layout, one scene ``{sequence}_{camera}`` per sequence and
   camera, frames numbered from 1 (k = 1 .. N for N forward samples, frame N + 1 = t+1 of the last)::
 
@@ -53,7 +55,7 @@ from .kitti import MAX_FLOW, MIN_FLOW, write_kitti_flow
 from .reader import iter_samples
 from ..io import read_json, staged_replacement, write_json, write_png
 
-FORMATS = ("kitti", "sintel", "flo", "asd", "kins")
+FORMATS = ("kitti", "kitti-sceneflow", "sintel", "flo", "asd", "kins")
 REPORT = "export_report.json"
 INDEX = "index.json"
 MISSING_RGB = ("error", "grey")
@@ -74,6 +76,11 @@ class ExportReport:
             where = "training/image_2, flow_occ, flow_noc; index.json"
             extra = (f"{c['occ_clamped']} occ / {c['noc_clamped']} noc valid pixels clamped to "
                      f"{MIN_FLOW:g} .. {MAX_FLOW:g} px; {c['placeholder_images']} placeholder images")
+        elif self.format == "kitti-sceneflow":
+            where = "training/image_2, image_3, disp_*, flow_*, obj_map, disp_dense, calib_cam_to_cam, per level; index.json"
+            extra = (f"{c['pairs_left_out']} pairs left out (no right sample at t, or no depth of both cameras at t+1); "
+                     f"{c['disp_clamped']} disparities / {c['flow_clamped']} flows clamped; "
+                     f"{c['placeholder_images']} placeholder images")
         elif self.format == "sintel":
             where = f"{c['sequences']} scenes in training/clean, flow, occlusions, invalid; index.json"
             extra = (f"{c['invalid_pixels']} invalid pixels written as 1e10, 0 clamped; {c['loader_invalid']} valid "
@@ -297,7 +304,7 @@ def _split_name(data) -> str:
 
 
 #: the top-level entries of an export of each format (besides its report)
-_TOP = {"kitti": {"training", INDEX}, "sintel": {"training", INDEX}, "asd": {"full", "empty", "amsynthdrive.json"},
+_TOP = {"kitti": {"training", INDEX}, "kitti-sceneflow": {"training", INDEX}, "sintel": {"training", INDEX}, "asd": {"full", "empty", "amsynthdrive.json"},
         "kins": {"training", "annotations", INDEX}}
 
 
@@ -337,6 +344,13 @@ def export(data, out, fmt: str, *, split: str = "train", missing_rgb: str = "err
                             whose=f"an earlier {fmt} export") as tmp:
         if fmt == "kitti":
             counts = _kitti(samples, tmp, progress, missing_rgb)
+        elif fmt == "kitti-sceneflow":
+            from .kitti_sceneflow import export_kitti_sceneflow
+            from .reader import DataSet
+            counts = {}
+            counts = export_kitti_sceneflow(DataSet(data), tmp, progress,
+                                            _Images("KITTI scene flow", missing_rgb, counts, "the frames of both cameras"),
+                                            counts)
         elif fmt == "sintel":
             counts = _sintel(samples, tmp, progress, missing_rgb)
         elif fmt == "flo":
