@@ -31,7 +31,7 @@ USER_FILES = {"notes.txt": "my notes", "thesis/ch1.tex": "\\chapter{One}"}
 READ = {("baseline", "data"), ("blender-capture", "scene"), ("build-split", "split"), ("check-capture", "capture"),
         ("evaluate", "gt"), ("evaluate", "pred"), ("export", "data"), ("from-capture", "capture"),
         ("pack", "data"), ("point-tracks", "capture"), ("realism", "external"), ("render-sequence", "scene_file"),
-        ("stats", "data"), ("stats", "kitti"), ("track", "data"), ("verify", "data")}
+        ("show", "tracks_file"), ("stats", "data"), ("stats", "kitti"), ("track", "data"), ("verify", "data")}
 
 SPLIT = """format: asdflow-split/1
 name: tiny

@@ -187,7 +187,7 @@ def test_the_scene_package_exports_every_public_name_of_its_modules(tmp_path):
         module = importlib.import_module(f"asdflow_gt.render.scene.{name}")
         for public in module.__all__:
             if public in ("KITTI_FRAME_RATE_HZ", "KITTI_INTRINSICS", "KITTI_SIZE", "kitti_cameras", "paper_cameras",
-                          "MeshTriangles"):
+                          "MeshTriangles", "KITTI_BASELINE_M", "RIGHT_SUFFIX", "kitti_stereo_cameras"):
                 continue              # reached through their module
             assert getattr(scene, public) is getattr(module, public), (name, public)
     with pytest.raises(AttributeError):

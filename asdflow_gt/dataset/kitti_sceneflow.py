@@ -175,6 +175,8 @@ def export_kitti_sceneflow(data, out: Path, progress, images, counts: dict) -> d
     for d in folders:
         (train / d).mkdir(parents=True)
     index = {}
+    if data.keys:
+        data.get(data.keys[0])           # a data set that does not read says so before its cameras are looked at
     cams = {k.split("/")[1] for k in data.keys if k.count("/") == 2}
     lefts = sorted(c for c in cams if c + RIGHT_SUFFIX in cams)
     if not lefts:
