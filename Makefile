@@ -96,14 +96,16 @@ stats: $(VENV)/.extra-plots
 	$(PY) -m asdflow_gt.cli stats $(DATA_ROOT)/$(SPLIT) $(if $(wildcard $(KITTI)/flow_occ),--kitti $(KITTI)) --out $(DATA_ROOT)/$(SPLIT)-stats --jobs $(JOBS)
 
 # the realism report: the town with the KITTI rig (front camera, 1242x375) against every KITTI
-# ground-truth file in ../shared/external, beside KITTI 2015 vs 2012; table and plots in out/realism
+# ground-truth file in ../shared/external, beside KITTI 2015 vs 2012 (sensor-matched: where KITTI's lidar
+# could measure; and dense), and its first frames' RGB against KITTI's pictures; tables and plots in out/realism
 EXTERNAL ?= ../shared/external
-REALISM_SEQUENCES ?= 20
+REALISM_SEEDS ?= 0:20
 REALISM_FRAMES ?= 3
+REALISM_IMAGES ?= --images
 .PHONY: realism
 realism: $(VENV)/.extra-plots
-	$(PY) -m asdflow_gt.cli realism --external $(EXTERNAL) --out out/realism --sequences $(REALISM_SEQUENCES) \
-		--frames $(REALISM_FRAMES) --jobs $(JOBS)
+	$(PY) -m asdflow_gt.cli realism --external $(EXTERNAL) --out out/realism --seeds $(REALISM_SEEDS) \
+		--frames $(REALISM_FRAMES) $(REALISM_IMAGES) --jobs $(JOBS)
 
 # KITTI-comparison statistics of the demo samples, against the shared KITTI 2015 flow_occ
 # files when they are there (beside the repository); the report goes to out/demo/stats.

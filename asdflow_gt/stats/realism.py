@@ -2,22 +2,26 @@
 every KITTI ground-truth file, beside the distance of KITTI 2015 to KITTI 2012 (real against real).
 
 What is measured: the procedural town (:func:`asdflow_gt.render.town.town_scene`) with the ``kitti``
-rig preset (1242x375, 10 Hz), its ``front`` camera, ``sequences`` seeds (``seed0``, ``seed0 + 1``,
-...), ``frames`` frames each, every forward sample's standard flow (``full.u``, ``full.v`` where
+rig preset (1242x375, 10 Hz), its ``front`` camera, the town seeds ``seeds`` (a range: A .. B - 1),
+``frames`` frames each, every forward sample's standard flow (``full.u``, ``full.v`` where
 ``full.valid``), counted on the bins of :mod:`.histograms` (the same as ``asdflow-gt stats``). The
 samples are made by the pipeline in memory (:func:`asdflow_gt.pipeline.compute_samples`), exactly
 as ``render-sequence`` makes them, but not encoded.
+
+The measure is sensor-matched (:func:`lidar_mask`): KITTI's ground truth is where its Velodyne
+HDL-64E measured a point, so ours is kept where that lidar, placed as KITTI's calibration places it
+relative to the left colour camera (:func:`lidar_position`: 0.08 m above, 0.27 m behind), would
+measure the surface point: elevation -24.9 .. +2.0 degrees and at most 120 m (3D distance) from it.
+Occlusion from the lidar's position is not tested (0.3 m of parallax: a point the camera sees is
+taken as seen). Beside it: the same with our vehicles kept whole (KITTI 2015 fitted CAD models to
+its cars, so it is dense on them; :data:`VEHICLE_CLASSES`), and the dense row (all valid pixels:
+our ground truth as it is, not what KITTI measures).
 
 KITTI ground truth (:func:`kitti_ground_truth`): every ``flow_occ`` PNG of a KITTI 2012 or 2015
 training folder under the external folder, plus the two single KITTI 2015 ground-truth files that
 come with devkits (``motion-rcnn_devkit/flow_gt.png``, ``OpticalFlowToolkit/flow_gt.png``).
 Estimated flow (``flow_est.png``, ``est_flow/``) and the 50x50 fixture are not ground truth and are
 left out. Distances: Jensen-Shannon divergence in nats (:func:`.compare.js_divergence`).
-
-One more row, a diagnostic that is not the measure (no target applies to it): the town's pixels
-that KITTI's Velodyne (1.73 m above the road, -24.9 .. +2 degrees elevation) could see
-(:func:`lidar_field_of_view`). KITTI's ground truth comes from that lidar, so it has no flow above
-about 2 degrees; ours is dense. The row shows how much of the distance is that difference.
 
 And what is above the lidar's view (``above_view`` in ``realism.json``; :func:`above_view_rows`): the
 image rows more than :data:`ABOVE_VIEW_DEG` above the optical axis (KITTI's K: rows 0 .. 135 of
@@ -27,10 +31,15 @@ ours from the depth, KITTI's from its left colour images under the external fold
 (:func:`kitti_images`) with a crude sky detector (:func:`sky_mask`), which takes large smooth white
 facades for sky and misses only small holes of sky in crowns, so its figure for KITTI errs low.
 
-Writes ``realism.json`` (``asdflow-realism/1``: the table, the counts, the sources and the
+Image statistics (``images`` in ``realism.json``, unless ``images=False``): the first frame's RGB
+of each sequence (rendered for that frame only) against KITTI's pictures (:func:`kitti_images`) on
+the statistics of :mod:`.images`, beside KITTI's pictures against each other (sorted, the
+even-numbered against the odd-numbered).
+
+Writes ``realism.json`` (``asdflow-realism/2``: the tables, the counts, the sources and the
 settings; byte-identical on a rerun), ``timings.json`` (seconds in all and per sequence),
-``realism.md`` (the table) and ``fig4.png`` / ``histograms.png`` (log histograms of
-direction, du/dx, du/dy and magnitude: ours, KITTI 2015, KITTI 2012).
+``realism.md`` (the tables) and ``fig4.png`` / ``histograms.png`` (log histograms of
+direction, du/dx, du/dy and magnitude: ours sensor-matched and dense, KITTI 2015, KITTI 2012).
 """
 from __future__ import annotations
 
@@ -46,13 +55,14 @@ from ..io import check_writable, staged_output, write_file, write_json
 from .compare import js_divergence
 from .histograms import FLOW_BINS, FlowStats
 
-__all__ = ["ABOVE_VIEW_DEG", "HISTOGRAMS", "KITTI_K", "LIDAR_ELEVATION_DEG", "LIDAR_HEIGHT_M", "REALISM_FORMAT",
-           "TARGETS", "above_view_rows", "kitti_ground_truth", "kitti_images", "lidar_field_of_view", "realism_report",
-           "realism_table", "sky_mask", "town_flow_stats"]
+__all__ = ["ABOVE_VIEW_DEG", "HISTOGRAMS", "KITTI_K", "LIDAR_ABOVE_CAMERA_M", "LIDAR_BEHIND_CAMERA_M",
+           "LIDAR_ELEVATION_DEG", "LIDAR_RANGE_M", "REALISM_FORMAT", "TARGETS", "VEHICLE_CLASSES", "above_view_rows",
+           "kitti_ground_truth", "kitti_images", "lidar_mask", "lidar_position", "lidar_sees", "parse_seeds",
+           "realism_report", "realism_table", "sky_mask", "town_flow_stats"]
 
 log = logging.getLogger(__name__)
 
-REALISM_FORMAT = "asdflow-realism/1"
+REALISM_FORMAT = "asdflow-realism/2"
 HISTOGRAMS = ("direction", "dudx", "dudy", "magnitude")
 #: the realism bar: as close to KITTI as KITTI 2015 is to KITTI 2012 (JS, nats)
 TARGETS = {"direction": 0.04, "dudx": 0.09, "dudy": 0.04, "magnitude": 0.03}
@@ -150,76 +160,129 @@ def _kitti_surface_above_view(paths) -> tuple[int, int]:
     return n, surface
 
 
-#: KITTI's Velodyne HDL-64E: 1.73 m above the road, sees from -24.9 to +2.0 degrees elevation
-LIDAR_HEIGHT_M, LIDAR_ELEVATION_DEG = 1.73, (-24.9, 2.0)
+#: KITTI's Velodyne HDL-64E: it sees from -24.9 to +2.0 degrees of elevation ...
+LIDAR_ELEVATION_DEG = (-24.9, 2.0)
+#: ... up to this distance (metres, 3D: the sensor's range is along its beam)
+LIDAR_RANGE_M = 120.0
+#: where KITTI's calibration puts it: about 0.08 m above and 0.27 m behind the left colour camera
+LIDAR_ABOVE_CAMERA_M, LIDAR_BEHIND_CAMERA_M = 0.08, 0.27
+#: the classes KITTI 2015 fitted CAD models to (dense ground truth on them): kept whole in one row
+VEHICLE_CLASSES = ("car", "truck", "bus", "motorcycle", "bicycle")
 
 
-def lidar_field_of_view(depth: np.ndarray, K: np.ndarray, world_from_camera: np.ndarray,
-                        road_z: float = 0.0) -> np.ndarray:
-    """(H, W) bool: the pixels whose surface point (z-``depth`` (H, W) metres, 0 = none) a Velodyne
-    HDL-64E on the camera's mast, :data:`LIDAR_HEIGHT_M` above the road, sees within its elevation
-    range :data:`LIDAR_ELEVATION_DEG` (KITTI's ground truth comes from it: it has no flow above
-    about 2 degrees). A diagnostic of the report only, never applied to its table's main rows."""
+def lidar_position(world_from_camera: np.ndarray) -> np.ndarray:
+    """(3,) world position of the lidar of a camera pose ``world_from_camera`` (4, 4) (OpenCV
+    camera axes, world z up): the camera's position, :data:`LIDAR_ABOVE_CAMERA_M` up in world z and
+    :data:`LIDAR_BEHIND_CAMERA_M` back along the camera's viewing direction projected to the ground
+    plane (straight up when the camera looks straight up or down: no shift back)."""
+    wc = np.asarray(world_from_camera, np.float64)
+    ahead = np.array([wc[0, 2], wc[1, 2], 0.0])
+    n = np.linalg.norm(ahead)
+    back = -ahead / n if n > 1e-9 else np.zeros(3)
+    return wc[:3, 3] + np.array([0.0, 0.0, LIDAR_ABOVE_CAMERA_M]) + LIDAR_BEHIND_CAMERA_M * back
+
+
+def lidar_sees(points_world: np.ndarray, lidar_xyz) -> np.ndarray:
+    """(N,) bool: which world points (N, 3) lie in the lidar's view from ``lidar_xyz``: elevation
+    (against the world's horizontal plane through the lidar) within :data:`LIDAR_ELEVATION_DEG`,
+    inclusive, and 3D distance at most :data:`LIDAR_RANGE_M`. Occlusion is not tested here."""
+    d = np.asarray(points_world, np.float64).reshape(-1, 3) - np.asarray(lidar_xyz, np.float64)
+    elev = np.degrees(np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1])))
+    return ((elev >= LIDAR_ELEVATION_DEG[0]) & (elev <= LIDAR_ELEVATION_DEG[1])
+            & (np.linalg.norm(d, axis=1) <= LIDAR_RANGE_M))
+
+
+def lidar_mask(depth: np.ndarray, K: np.ndarray, world_from_camera: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the pixels whose surface point (z-``depth`` (H, W) metres, 0 = none) KITTI's
+    lidar, placed by :func:`lidar_position`, could measure (:func:`lidar_sees`): the sensor-matched
+    mask of the report's headline. A point the camera sees is taken as seen by the lidar too (its
+    0.3 m of parallax is not tested for occlusion)."""
     from ..geometry import transform_points, unproject
     h, w = depth.shape
     vs, us = np.mgrid[0:h, 0:w]
     hit = depth > 0
     pts = transform_points(world_from_camera, unproject(us[hit].astype(np.float64), vs[hit].astype(np.float64),
                                                         depth[hit].astype(np.float64), K))
-    origin = world_from_camera[:3, 3]
-    dz = pts[:, 2] - (road_z + LIDAR_HEIGHT_M)
-    dist = np.hypot(pts[:, 0] - origin[0], pts[:, 1] - origin[1])
-    elev = np.degrees(np.arctan2(dz, dist))
     out = np.zeros((h, w), bool)
-    out[hit] = (elev >= LIDAR_ELEVATION_DEG[0]) & (elev <= LIDAR_ELEVATION_DEG[1])
+    out[hit] = lidar_sees(pts, lidar_position(world_from_camera))
     return out
 
 
-def _sequence_stats(seed: int, frames: int, town: dict) -> tuple[FlowStats, dict]:
+def parse_seeds(text: str) -> range:
+    """``"A:B"`` -> ``range(A, B)``: the town seeds A .. B - 1 (0 <= A < B). Raises
+    :class:`InputError` (``--seeds``) for anything else."""
+    a, sep, b = str(text).partition(":")
+    try:
+        lo, hi = int(a), int(b)
+    except ValueError:
+        lo = hi = None
+    if not sep or lo is None or not 0 <= lo < hi:
+        raise InputError(f"must be A:B with 0 <= A < B (the seeds A .. B-1), got {text!r}", param="--seeds")
+    return range(lo, hi)
+
+
+def _sequence_stats(seed: int, frames: int, town: dict, images: bool) -> tuple:
     """Render one town sequence (kitti rig, front camera) and count its forward samples' standard
-    flow (and, apart, the same within the lidar's field of view: :func:`lidar_field_of_view`)."""
+    flow: dense, sensor-matched (:func:`lidar_mask`), sensor-matched with the vehicles whole;
+    the first frame's pixels above the lidar's view; with ``images``, the first frame's RGB
+    statistics (:class:`.images.ImageStats`; RGB is rendered for that frame only)."""
     from ..pipeline import compute_samples, sample_pairs
     from ..render.gl.capture import RenderOptions, render_capture
+    from ..render.scene import CLASS_IDS
     from ..render.town import town_scene
+    from .images import ImageStats
     t = time.perf_counter()
     scene = town_scene(seed, n_frames=frames, rig="kitti", **town).with_overrides(cameras=["front"])
-    rendered = render_capture(scene, options=RenderOptions(rgb=False))      # flow statistics need no RGB
-    fs, lidar = FlowStats(), FlowStats()
+    options = RenderOptions(rgb=True, rgb_frames=1) if images else RenderOptions(rgb=False)
+    rendered = render_capture(scene, options=options)
+    dense, sensor, whole = FlowStats(), FlowStats(), FlowStats()
+    vehicle_ids = [CLASS_IDS[c] for c in VEHICLE_CLASSES]
     n = 0
     above = {"pixels": 0, "surface": 0, "valid": 0}
+    image_stats = ImageStats()
     for s in compute_samples(rendered.capture, sample_pairs(rendered.capture, ["front"], None, "forward")):
         ch = s.channels
-        fs.add(ch["full.u"], ch["full.v"], ch["full.valid"])
+        valid = ch["full.valid"].astype(bool)
         cf = rendered.capture.camera_frame(s.frame, "front")
-        wc = scene.world_from_camera("front", int(s.frame))
-        seen = lidar_field_of_view(cf.depth, cf.intrinsics.K, wc)
-        lidar.add(ch["full.u"], ch["full.v"], ch["full.valid"].astype(bool) & seen)
+        seen = lidar_mask(cf.depth, cf.intrinsics.K, scene.world_from_camera("front", int(s.frame)))
+        vehicles = np.isin(cf.semantic, vehicle_ids)
+        dense.add(ch["full.u"], ch["full.v"], valid)
+        sensor.add(ch["full.u"], ch["full.v"], valid & seen)
+        whole.add(ch["full.u"], ch["full.v"], valid & (seen | vehicles))
         rows = above_view_rows(cf.intrinsics.K)
         above["pixels"] += int(cf.depth[:rows].size)
         above["surface"] += int(np.count_nonzero(cf.depth[:rows] > 0))
-        above["valid"] += int(np.count_nonzero(ch["full.valid"][:rows]))
+        above["valid"] += int(np.count_nonzero(valid[:rows]))
+        if images and n == 0:
+            image_stats.add(cf.rgb)
         n += 1
-    return (fs, lidar, above), {"seed": seed, "samples": n, "seconds": round(time.perf_counter() - t, 2)}
+    return (dense, sensor, whole, above, image_stats), {"seed": seed, "samples": n,
+                                                        "seconds": round(time.perf_counter() - t, 2)}
 
 
-def town_flow_stats(seeds, frames: int, *, n_jobs: int = 1, town: dict | None = None) -> tuple:
+def town_flow_stats(seeds, frames: int, *, n_jobs: int = 1, town: dict | None = None, images: bool = False) -> dict:
     """Standard-flow statistics of the town sequences of ``seeds`` (see the module doc), counted in
-    ``n_jobs`` joblib workers (exact sums: the same counts for any ``n_jobs``): ``(all valid pixels,
-    those within the lidar's field of view, {pixels, surface, valid}: counts of the first frames'
-    pixels above the lidar's view (:func:`above_view_rows`), of those with a surface and of those
-    with valid flow, [{seed, samples, seconds} per sequence])``."""
+    ``n_jobs`` joblib workers (exact sums: the same counts for any ``n_jobs``): ``{"dense": all
+    valid pixels, "sensor": those the lidar could measure, "vehicles_whole": those and every
+    vehicle pixel, "above": {pixels, surface, valid}: counts of the sample frames' pixels above the
+    lidar's view (:func:`above_view_rows`), of those with a surface and of those with valid flow,
+    "images": the first frames' :class:`.images.ImageStats` (empty without ``images``),
+    "per_sequence": [{seed, samples, seconds}]}``."""
+    from .images import ImageStats
     town = dict(town or {})
     if n_jobs == 1:
-        parts = [_sequence_stats(s, frames, town) for s in seeds]
+        parts = [_sequence_stats(s, frames, town, images) for s in seeds]
     else:
         from joblib import Parallel, delayed
-        parts = Parallel(n_jobs=n_jobs)(delayed(_sequence_stats)(s, frames, town) for s in seeds)
-    total, lidar = FlowStats(), FlowStats()
+        parts = Parallel(n_jobs=n_jobs)(delayed(_sequence_stats)(s, frames, town, images) for s in seeds)
+    dense, sensor, whole, image_stats = FlowStats(), FlowStats(), FlowStats(), ImageStats()
     above = {"pixels": 0, "surface": 0, "valid": 0}
-    for (fs, ls, ab), _ in parts:
-        total, lidar = total.merge(fs), lidar.merge(ls)
+    for (d, s, v, ab, im), _ in parts:
+        dense, sensor, whole = dense.merge(d), sensor.merge(s), whole.merge(v)
+        image_stats = image_stats.merge(im)
         above = {k: above[k] + ab[k] for k in above}
-    return total, lidar, above, [info for _, info in parts]
+    return {"dense": dense, "sensor": sensor, "vehicles_whole": whole, "above": above, "images": image_stats,
+            "per_sequence": [info for _, info in parts]}
 
 
 def _js_row(a: FlowStats, b: FlowStats) -> dict:
@@ -227,51 +290,91 @@ def _js_row(a: FlowStats, b: FlowStats) -> dict:
     return {h: round(js_divergence(a.hist[h].clipped(), b.hist[h].clipped()), 6) for h in HISTOGRAMS}
 
 
-def realism_report(out, *, external, sequences: int = 20, frames: int = 3, seed0: int = 0, n_jobs: int = 1,
-                   town: dict | None = None) -> dict:
+def realism_report(out, *, external, seeds=None, sequences: int = 20, frames: int = 3, seed0: int = 0,
+                   n_jobs: int = 1, town: dict | None = None, images: bool = True) -> dict:
     """Measure the town against KITTI and write the report into ``out`` (see the module doc);
-    returns the ``realism.json`` document with ``seconds`` and ``per_sequence`` (timings.json) added."""
-    if sequences < 1 or frames < 2:
-        raise InputError(f"need at least 1 sequence of 2 frames, got {sequences} of {frames}")
+    returns the ``realism.json`` document with ``seconds`` and ``per_sequence`` (timings.json) added.
+    ``seeds`` (a ``range``, e.g. from :func:`parse_seeds`) gives the town seeds; without it they are
+    ``seed0 .. seed0 + sequences - 1``. ``images``: also compare the first frames' RGB with KITTI's
+    pictures (:mod:`.images`; renders RGB of one frame per sequence)."""
+    seeds = range(seed0, seed0 + sequences) if seeds is None else seeds
+    if not isinstance(seeds, range) or seeds.step != 1 or len(seeds) < 1 or seeds.start < 0 or frames < 2:
+        raise InputError(f"need at least 1 sequence of 2 frames, got seeds {seeds} of {frames} frames")
     gt = kitti_ground_truth(external)
     check_writable(out, "report folder")                      # before rendering, not after it
     t = time.perf_counter()
     (k12, k12_above), (k15, k15_above) = _kitti_stats(gt["2012"]), _kitti_stats(gt["2015"])
     kitti = k12.merge(k15)
-    images = kitti_images(external)
-    image_pixels, image_surface = _kitti_surface_above_view(images)
-    ours, ours_lidar, above, per_sequence = town_flow_stats(range(seed0, seed0 + sequences), frames, n_jobs=n_jobs,
-                                                            town=town)
+    pictures = kitti_images(external)
+    image_pixels, image_surface = _kitti_surface_above_view(pictures)
+    town_stats = town_flow_stats(seeds, frames, n_jobs=n_jobs, town=town, images=images)
+    ours, dense, whole = town_stats["sensor"], town_stats["dense"], town_stats["vehicles_whole"]
+    above, per_sequence = town_stats["above"], town_stats["per_sequence"]
+    image_doc = _image_table(town_stats["images"], pictures, external) if images else None
     seconds = time.perf_counter() - t
     rows = {"real_2015_vs_2012": _js_row(k15, k12), "town_vs_kitti": _js_row(ours, kitti),
             "town_vs_kitti_2015": _js_row(ours, k15), "town_vs_kitti_2012": _js_row(ours, k12),
-            "diagnostic_town_in_lidar_view_vs_kitti": _js_row(ours_lidar, kitti)}
+            "town_vehicles_whole_vs_kitti": _js_row(whole, kitti),
+            "town_vehicles_whole_vs_kitti_2015": _js_row(whole, k15),
+            "dense_town_vs_kitti": _js_row(dense, kitti), "dense_town_vs_kitti_2015": _js_row(dense, k15),
+            "dense_town_vs_kitti_2012": _js_row(dense, k12)}
     doc = {"format": REALISM_FORMAT,
-           "settings": {"rig": "kitti", "camera": "front", "sequences": sequences, "frames": frames,
-                        "seed0": seed0, "town": dict(town or {}), "source": "full (standard flow)"},
+           "settings": {"rig": "kitti", "camera": "front", "seeds": [seeds.start, seeds.stop],
+                        "sequences": len(seeds), "seed0": seeds.start, "frames": frames,
+                        "town": dict(town or {}), "source": "full (standard flow)", "images": bool(images)},
+           "lidar": {"elevation_deg": list(LIDAR_ELEVATION_DEG), "range_m": LIDAR_RANGE_M, "range": "3D distance",
+                     "above_camera_m": LIDAR_ABOVE_CAMERA_M, "behind_camera_m": LIDAR_BEHIND_CAMERA_M,
+                     "occlusion": "not tested: a point the camera sees is taken as seen by the lidar",
+                     "vehicle_classes": list(VEHICLE_CLASSES)},
            "kitti_files": {y: [str(Path(p).relative_to(Path(external))) for p in ps] for y, ps in gt.items()},
            "samples": sum(s["samples"] for s in per_sequence),
-           "valid_pixels": {"town": ours.pixels, "town_in_lidar_view": ours_lidar.pixels,
-                            "kitti_2012": k12.pixels, "kitti_2015": k15.pixels},
+           "valid_pixels": {"town_sensor_matched": ours.pixels, "town_vehicles_whole": whole.pixels,
+                            "town_dense": dense.pixels, "kitti_2012": k12.pixels, "kitti_2015": k15.pixels},
            "js_nats": rows, "targets": dict(TARGETS),
            "meets_targets": {h: rows["town_vs_kitti"][h] <= TARGETS[h] for h in HISTOGRAMS},
            "above_view": {"elevation_deg": ABOVE_VIEW_DEG, "rows": above_view_rows(KITTI_K),
-                          "valid_share": {"town": _share(above["valid"], ours.pixels),
+                          "valid_share": {"town": _share(above["valid"], dense.pixels),
                                           "kitti_2012": _share(k12_above, k12.pixels),
                                           "kitti_2015": _share(k15_above, k15.pixels)},
                           "surface_share": {"town": _share(above["surface"], above["pixels"]),
                                             "kitti_images_at_least": _share(image_surface, image_pixels)},
-                          "kitti_images": [str(Path(p).relative_to(Path(external))) for p in images]},
+                          "kitti_images": [str(Path(p).relative_to(Path(external))) for p in pictures]},
+           "images": image_doc,
            "samples_per_sequence": {str(p["seed"]): p["samples"] for p in per_sequence},
            "counts": {name: {h: fs.hist[h].cells.tolist() for h in HISTOGRAMS}
-                      for name, fs in (("town", ours), ("kitti_2012", k12), ("kitti_2015", k15))}}
+                      for name, fs in (("town_sensor_matched", ours), ("town_vehicles_whole", whole),
+                                       ("town_dense", dense), ("kitti_2012", k12), ("kitti_2015", k15))}}
     with staged_output(out, "report folder") as stage:        # nothing in ``out`` unless all is written
         write_json(stage / "realism.json", doc, inline_number_lists=True)
         write_json(stage / "timings.json", {"seconds": round(seconds, 1), "per_sequence": per_sequence})
         write_file(stage / "realism.md", realism_table(doc))
-        _plots(stage, {"town (kitti rig, front)": ours, "KITTI 2015": k15, "KITTI 2012": k12})
+        _plots(stage, {"town, sensor-matched": ours, "town, dense (all valid pixels)": dense,
+                       "KITTI 2015": k15, "KITTI 2012": k12})
     log.info("realism: %s -> %s", rows["town_vs_kitti"], out)
     return {**doc, "seconds": round(seconds, 1), "per_sequence": per_sequence}
+
+
+def _image_table(ours, pictures, external) -> dict:
+    """The image statistics' document: ours (first frames) against all KITTI pictures, and KITTI's
+    pictures against each other (sorted, the even-numbered against the odd-numbered)."""
+    from ..io.files import read_png
+    from .images import IMAGE_STATISTICS, ImageStats, image_distances
+    halves = ImageStats(), ImageStats()
+    for k, p in enumerate(pictures):
+        halves[k % 2].add(read_png(p))
+    kitti = halves[0].merge(halves[1])
+    r6 = lambda d: {k: round(v, 6) for k, v in d.items()}
+    doc = {"statistics": list(IMAGE_STATISTICS), "town_images": ours.images, "kitti_images": kitti.images,
+           "mean_spectrum_slope": {"town": None if ours.mean_slope is None else round(ours.mean_slope, 6),
+                                   "kitti": None if kitti.mean_slope is None else round(kitti.mean_slope, 6)},
+           "rows": {}}
+    if halves[0].images and halves[1].images:
+        doc["rows"]["kitti_even_vs_odd"] = r6(image_distances(halves[0], halves[1]))
+    if ours.images and kitti.images:
+        doc["rows"]["town_vs_kitti"] = r6(image_distances(ours, kitti))
+    doc["counts"] = {"town": {h: ours.counts[h].tolist() for h in ours.counts},
+                     "kitti": {h: kitti.counts[h].tolist() for h in kitti.counts}}
+    return doc
 
 
 def _share(part: int, whole: int) -> float | None:
@@ -279,24 +382,49 @@ def _share(part: int, whole: int) -> float | None:
 
 
 def realism_table(doc: dict) -> str:
-    """The report's table (Markdown)."""
-    s, rows = doc["settings"], doc["js_nats"]
+    """The report's tables (Markdown): the sensor-matched measure with the dense row beside it,
+    what is above the lidar's view, and the image statistics."""
+    s, rows, lidar = doc["settings"], doc["js_nats"], doc["lidar"]
     n12, n15 = len(doc["kitti_files"]["2012"]), len(doc["kitti_files"]["2015"])
     head = "| source | direction | du/dx | du/dy | magnitude |\n|---|---|---|---|---|\n"
+    seeds = f"seeds {s['seeds'][0]} .. {s['seeds'][1] - 1}"
+    n = s["sequences"]
 
     def line(label, r):
         return f"| {label} | " + " | ".join(f"{r[h]:.3f}" for h in HISTOGRAMS) + " |\n"
-    return (head + line(f"KITTI 2015 ({n15} files) vs KITTI 2012 ({n12} files): real against real",
-                        rows["real_2015_vs_2012"])
-            + line(f"town, kitti rig, front camera, {s['sequences']} sequence{'s' * (s['sequences'] != 1)} "
-                   f"({doc['samples']} sample{'s' * (doc['samples'] != 1)}) "
+    return (f"Sensor-matched: the town's flow kept where KITTI's lidar (elevation {lidar['elevation_deg'][0]:g} .. "
+            f"+{lidar['elevation_deg'][1]:g} deg, at most {lidar['range_m']:g} m, {lidar['above_camera_m']:g} m above "
+            f"and {lidar['behind_camera_m']:g} m behind the camera) could measure the surface\n\n"
+            + head + line(f"KITTI 2015 ({n15} files) vs KITTI 2012 ({n12} files): real against real",
+                          rows["real_2015_vs_2012"])
+            + line(f"town, kitti rig, front camera, {n} sequence{'s' * (n != 1)} ({seeds}; "
+                   f"{doc['samples']} sample{'s' * (doc['samples'] != 1)}), sensor-matched, "
                    f"vs all {n12 + n15} KITTI files", rows["town_vs_kitti"])
             + line("the same vs KITTI 2015 only", rows["town_vs_kitti_2015"])
             + line("the same vs KITTI 2012 only", rows["town_vs_kitti_2012"])
+            + line("sensor-matched, vehicles whole (as KITTI 2015's CAD models), vs all KITTI",
+                   rows["town_vehicles_whole_vs_kitti"])
             + "| target | " + " | ".join(f"<= {doc['targets'][h]}" for h in HISTOGRAMS) + " |\n"
-            + line("diagnostic, not the measure: the town's pixels a Velodyne at 1.73 m could see "
-                   "(<= +2 deg elevation) vs all KITTI", rows["diagnostic_town_in_lidar_view_vs_kitti"])
-            + _above_view_table(doc["above_view"]))
+            + line("dense ground truth, not what KITTI measures: all valid pixels vs all KITTI",
+                   rows["dense_town_vs_kitti"])
+            + _above_view_table(doc["above_view"]) + _images_table(doc.get("images")))
+
+
+def _images_table(im: dict | None) -> str:
+    """The third table: our first frames' RGB against KITTI's pictures."""
+    if im is None:
+        return "\nImage statistics: not measured (--no-images)\n"
+    head = (f"\nImage statistics (town: the first frame of each sequence, {im['town_images']} image"
+            f"{'s' * (im['town_images'] != 1)}; KITTI: "
+            f"{im['kitti_images']} pictures; JS nats, and the power spectrum's slope as ours minus theirs)\n\n"
+            "| source | gradient magnitude | power spectrum slope | saturation | brightness |\n|---|---|---|---|---|\n")
+    labels = {"kitti_even_vs_odd": "KITTI's pictures, even vs odd (sorted): real against real",
+              "town_vs_kitti": "town vs all KITTI pictures"}
+    body = "".join(f"| {labels[k]} | {r['gradient']:.3f} | {r['spectrum_slope']:+.3f} | {r['saturation']:.3f} | "
+                   f"{r['brightness']:.3f} |\n" for k, r in im["rows"].items())
+    slope = im["mean_spectrum_slope"]
+    fmt = lambda x: "n/a" if x is None else f"{x:.3f}"
+    return head + body + f"\nMean power spectrum slope: town {fmt(slope['town'])}, KITTI {fmt(slope['kitti'])}\n"
 
 
 def _above_view_table(ab: dict) -> str:
@@ -311,8 +439,14 @@ def _above_view_table(ab: dict) -> str:
             + (f"at least {pct(ab['surface_share']['kitti_images_at_least'])} ({n} images) |\n" if n else "no images |\n"))
 
 
+#: line style, width and colour of the plots' sources, in order: the measure (sensor-matched),
+#: the dense ground truth (thin, grey), KITTI 2015, KITTI 2012
+_STYLES = (("-", 1.4, "C0"), ("-", 0.8, "0.6"), ("--", 1.2, "C1"), (":", 1.4, "C2"))
+
+
 def _plots(out: Path, sources: dict) -> None:
-    """``fig4.png`` (direction and du/dx, as the paper's Fig. 4) and ``histograms.png`` (all four)."""
+    """``fig4.png`` (direction and du/dx, as the paper's Fig. 4) and ``histograms.png`` (all four),
+    one line per source ``{label: FlowStats}`` (at most four, styled by :data:`_STYLES`)."""
     from ..extras import require
     matplotlib = require("matplotlib")
     matplotlib.use("Agg")
@@ -324,9 +458,10 @@ def _plots(out: Path, sources: dict) -> None:
         for ax, h in zip(np.atleast_1d(axes), hists):
             bins = FLOW_BINS[h]
             x = np.degrees(bins.centres) if h == "direction" else bins.centres
-            for (label, fs), style in zip(sources.items(), ("-", "--", ":")):
+            for (label, fs), (style, lw, colour) in zip(sources.items(), _STYLES):
                 c = fs.hist[h].clipped().astype(np.float64)
-                ax.semilogy(x, np.where(c > 0, c / max(c.sum(), 1), np.nan), style, label=label, lw=1.2)
+                ax.semilogy(x, np.where(c > 0, c / max(c.sum(), 1), np.nan), style, label=label, lw=lw,
+                            color=colour)
             if h in ("dudx", "dudy"):
                 ax.set_xlim(-1.5, 1.5)
             if h == "magnitude":

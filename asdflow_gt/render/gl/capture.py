@@ -60,12 +60,15 @@ class RenderOptions:
     near_margin: float = 0.9
     compare_full_frame: bool = False   # also render every object of frame 0 at full frame, compare
     rgb: bool = True              # False: the ground-truth passes only (frames without rgb), for flow statistics
+    rgb_frames: int | None = None  # with rgb: only the first this many frames get RGB (None: every frame)
 
     def __post_init__(self):
         if not 0 < self.znear_min <= self.znear_max:
             raise ValueError("need 0 < znear_min <= znear_max")
         if not 0 < self.near_margin <= 1:
             raise ValueError("near_margin must be in (0, 1]")
+        if self.rgb_frames is not None and self.rgb_frames < 1:
+            raise ValueError("rgb_frames must be at least 1 (or None: every frame)")
 
 
 # -- geometry helpers ------------------------------------------------------------------------------
@@ -283,9 +286,9 @@ class _CaptureRun:
                               max(b[3] for b in found))
         return boxes
 
-    def scene_passes(self, view: View, in_view: dict, supersampling: int = 1) -> tuple:
-        """Plane ids (H, W) uint32 and depth of the id pass, rgb, empty-scene depth (the objects
-        out of view hidden in all)."""
+    def scene_passes(self, view: View, in_view: dict, supersampling: int = 1, with_rgb: bool = True) -> tuple:
+        """Plane ids (H, W) uint32 and depth of the id pass, rgb (None unless ``options.rgb`` and
+        ``with_rgb``), empty-scene depth (the objects out of view hidden in all)."""
         r, timer = self.renderer, self.timer
         keys = self.nodes.object_keys
         id_keys = self.bg_ids + [key for k in in_view for key in keys[k][1]]
@@ -300,7 +303,7 @@ class _CaptureRun:
         r.show(id_keys)
         sid, depth = timer("full", r.ids, view)
         rgb = None
-        if self.options.rgb:
+        if self.options.rgb and with_rgb:
             r.show(vis_keys)
             rgb = timer("rgb", lambda v: r.rgb(v, supersampling=supersampling), view)
         r.show(self.bg_ids)
@@ -365,7 +368,9 @@ class _CaptureRun:
         intr = cam.intrinsics
         view = self.view(intr, wc, boxes)
         in_view = self.in_view(view, obj_poses)
-        sid, depth, rgb, background = self.scene_passes(view, in_view, cam.rgb_supersampling)
+        frames = self.options.rgb_frames
+        sid, depth, rgb, background = self.scene_passes(view, in_view, cam.rgb_supersampling,
+                                                        with_rgb=frames is None or i < frames)
         if rgb is not None and has_camera_model(cam):
             self.scene_rgb[(frame, cam.name)] = rgb
             rgb = apply_camera_model(rgb, intr.K, cam, self.scene.seed, i)
