@@ -173,10 +173,15 @@ def test_town_scenes_are_those_of_the_seed_forever():
     # to rigid the scenes hash as the crossing town before them did (adfb9a37cbbd7593, f38e6aba7ea23697): same draws
     import dataclasses
     rigid = lambda s: dataclasses.replace(s, objects=tuple(dataclasses.replace(o, motion="rigid") for o in s.objects))
-    a = town_scene(7, n_frames=7, width=100, height=60)
-    b = town_scene(3466196061, n_frames=7, width=100, height=60, density=0.3)
+    # facade relief and street furniture changed them again; without them (detail=False) the towns
+    # are those before, hash for hash: their draws come from generators of their own
+    a = town_scene(7, n_frames=7, width=100, height=60, detail=False)
+    b = town_scene(3466196061, n_frames=7, width=100, height=60, density=0.3, detail=False)
     assert scene_hash(rigid(a)) == "adfb9a37cbbd7593" and scene_hash(rigid(b)) == "f38e6aba7ea23697"
     assert scene_hash(a) == "967cfc4b98747714" and scene_hash(b) == "04b9a07eb6bcee18"
+    a = town_scene(7, n_frames=7, width=100, height=60)
+    b = town_scene(3466196061, n_frames=7, width=100, height=60, density=0.3)
+    assert scene_hash(a) == "4462504764d9a326" and scene_hash(b) == "894041ec3d93697f"
 
 
 def test_the_scene_package_exports_every_public_name_of_its_modules(tmp_path):

@@ -98,12 +98,14 @@ def test_a_curved_town_bends_its_main_street_only_and_draws_as_a_straight_one():
            [(i.class_name, i.shape, i.material) for i in straight.background]
     assert [(o.instance_id, o.class_name, o.shape, o.material, o.motion) for o in curved.objects] == \
            [(o.instance_id, o.class_name, o.shape, o.material, o.motion) for o in straight.objects]
-    # the cross street (items turned by 90 degrees) and everything from x_end on stay where they were
+    # the cross street (items turned by 90 or 270 degrees) and everything from x_end on stay where they
+    # were; balconies stand on their building's wall and move with it
     for c, s in zip(curved.background, straight.background):
-        if s.yaw_deg == 90.0 or s.xyz[0] >= x_end + 1.0 and c.bend is None:
+        if s.yaw_deg in (90.0, 270.0) or s.xyz[0] >= x_end + 1.0 and c.bend is None and s.shape.kind != "balconies":
             assert c.xyz == s.xyz and c.yaw_deg == s.yaw_deg
     moved = [c for c, s in zip(curved.background, straight.background) if c.bend is None and c.xyz != s.xyz]
-    assert moved and all(s.xyz[0] < x_end for c, s in zip(curved.background, straight.background) if c in moved)
+    assert moved and all(s.xyz[0] < x_end or s.shape.kind == "balconies"
+                         for c, s in zip(curved.background, straight.background) if c in moved)
     # nobody comes within 2.5 m of the ego, on the curve too
     ego = np.array([w.xyz[:2] for w in curved.rig.trajectory.waypoints])
     for o in curved.objects:

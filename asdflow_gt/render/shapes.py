@@ -22,7 +22,7 @@ from .scene.bend import SEGMENT_M
 from .scene.mesh_files import read_mesh
 from .scene.records import Material, Shape
 
-__all__ = ["ROLE_MATERIALS", "Joint", "MeshPart", "Tris", "articulated_parts", "bent_parts", "hull_points",
+__all__ = ["ROLE_MATERIALS", "Joint", "MeshPart", "Tris", "articulated_parts", "bent_parts", "facade_bays", "hull_points",
            "part_material", "shape_parts", "unique_rows"]
 
 ROLE_MATERIALS = {
@@ -33,6 +33,10 @@ ROLE_MATERIALS = {
     "metal": Material("metal", (1.0, 1.0, 1.0)),
     "bark": Material("bark", (1.0, 1.0, 1.0), uv_scale=(0.5, 1.0)),
     "light": Material("plain", (0.95, 0.9, 0.6)),
+    "door": Material("paint", (0.33, 0.22, 0.14)),
+    "shop_sign": Material("paint", (0.8, 0.78, 0.72)),
+    "stone": Material("concrete", (0.85, 0.83, 0.8)),
+    "leaves": Material("foliage", (1.0, 1.0, 1.0)),
 }
 
 
@@ -323,6 +327,126 @@ def _tree(trunk_h, crown_r):
     return {"bark": [trunk], "body": [crown]}
 
 
+def _wall_layer(length, y0, y1, height, openings) -> list:
+    """Boxes filling the slab ``-length/2 <= x <= length/2``, ``y0 <= y <= y1``, ``0 <= z <= height``
+    but for the rectangular ``openings`` ``(x0, x1, z0, z1)``: the slab cut into horizontal bands
+    at every opening's bottom and top, each band into the runs between the openings it crosses."""
+    zs = sorted({0.0, float(height)} | {z for o in openings for z in o[2:] if 0.0 < z < height})
+    out = []
+    for za, zb in zip(zs[:-1], zs[1:]):
+        cut = sorted((o[0], o[1]) for o in openings if o[2] <= za + 1e-9 and o[3] >= zb - 1e-9)
+        for a, b in _runs(-length / 2, length / 2, cut):
+            out.append(_box((b - a, y1 - y0, zb - za), ((a + b) / 2, (y0 + y1) / 2, (za + zb) / 2)))
+    return out
+
+
+def _runs(x0, x1, cuts) -> list:
+    """``[x0, x1]`` without the intervals ``cuts`` (sorted), pieces under 1 mm dropped."""
+    out, a = [], x0
+    for c0, c1 in cuts:
+        if c0 > a:
+            out.append((a, c0))
+        a = max(a, c1)
+    if a < x1:
+        out.append((a, x1))
+    return [(p, q) for p, q in out if q - p > 1e-3]
+
+
+def facade_bays(length, height, floor_h) -> tuple[int, float, int]:
+    """(bays, bay width, floors) of a facade: bays of about 3.6 m, floors of ``floor_h`` up to
+    0.6 m under the top (the parapet)."""
+    n_b = max(1, int(round(length / 3.6)))
+    return n_b, length / n_b, max(1, int((height - 0.6) // floor_h))
+
+
+def _relief_building(l, w, h, floor_h, reveal, shop: bool) -> dict:
+    """A building whose front (-y face) has relief: a core box set back by ``reveal``, in front
+    of it a wall layer ``reveal`` thick with the openings cut out (windows 0.9 m over each
+    floor, a door in the middle bay of the ground floor; a storefront's ground floor has shop
+    windows instead of windows), a glass pane (door leaf) at the back of each opening, a sill
+    under each window, a string course over the ground floor, a cornice at the top and a
+    drainpipe at the right end; a storefront also has a sign band over its shop windows and a
+    blade sign standing out from the wall. No random state: the layout follows the size."""
+    n_b, b, n_f = facade_bays(l, h, floor_h)
+    front, back = -w / 2, -w / 2 + reveal
+    win_w, win_h = min(1.5, 0.45 * b), min(1.6, floor_h - 1.4)
+    door_bay = n_b // 2
+    openings, panes, doors, stone = [], [], [], []
+    for f in range(n_f):
+        for k in range(n_b):
+            xc = -l / 2 + (k + 0.5) * b
+            if f == 0 and k == door_bay:
+                o = (xc - 0.6, xc + 0.6, 0.0, min(2.4, floor_h - 0.5))
+                doors.append(o)
+            elif f == 0 and shop:
+                o = (xc - b / 2 + 0.4, xc + b / 2 - 0.4, 0.5, floor_h - 0.85)
+                panes.append(o)
+            else:
+                o = (xc - win_w / 2, xc + win_w / 2, f * floor_h + 0.9, f * floor_h + 0.9 + win_h)
+                panes.append(o)
+                stone.append(_box((win_w + 0.12, 0.08, 0.05), (xc, front - 0.04, o[2] - 0.025)))
+            openings.append(o)
+    pane_d = 0.03
+    leaf = lambda o: _box((o[1] - o[0], pane_d, o[3] - o[2]), ((o[0] + o[1]) / 2, back - pane_d / 2, (o[2] + o[3]) / 2))
+    body = [_box((l, w - reveal, h), (0.0, reveal / 2, h / 2))] + _wall_layer(l, front, back, h, openings)
+    stone.append(_box((l + 0.3, 0.35, 0.35), (0.0, front - 0.175, h - 0.175)))                 # cornice
+    if n_f > 1:
+        stone.append(_box((l, 0.1, 0.18), (0.0, front - 0.05, floor_h - 0.09)))               # string course
+    parts = {"body": body, "glass": [leaf(o) for o in panes], "door": [leaf(o) for o in doors], "stone": stone,
+             "metal": [_box((0.1, 0.1, h - 0.35), (l / 2 - 0.2, front - 0.07, (h - 0.35) / 2))]}
+    if shop:
+        parts["shop_sign"] = [_box((0.9 * l, 0.12, 0.45), (0.0, front - 0.06, floor_h - 0.5)),
+                              _box((0.06, 0.7, 0.6), (-l / 2 + min(1.0, b / 2 - 0.2), front - 0.4, floor_h + 0.6))]
+    return parts
+
+
+def _balconies(l, d, floor_h, floors):
+    """A stack of ``floors`` balconies ``floor_h`` apart (its origin at the foot of the lowest, on
+    the wall; the balconies stand out along -y): a slab 0.15 m thick, a railing 1 m high
+    along the front and both sides."""
+    slabs, rails = [], []
+    for k in range(max(1, int(round(floors)))):
+        z = k * floor_h
+        slabs.append(_box((l, d, 0.15), (0.0, -d / 2, z - 0.075)))
+        rails += [_box((l, 0.05, 1.0), (0.0, -d + 0.025, z + 0.5)),
+                  _box((0.05, d - 0.05, 1.0), (-l / 2 + 0.025, -d / 2 + 0.025, z + 0.5)),
+                  _box((0.05, d - 0.05, 1.0), (l / 2 - 0.025, -d / 2 + 0.025, z + 0.5))]
+    return {"body": slabs, "metal": rails}
+
+
+def _bench(l):
+    """A bench: a seat 0.45 m high and a backrest (its back at +y) on two legs."""
+    seat = _box((l, 0.42, 0.06), (0.0, 0.0, 0.45))
+    backrest = _box((l, 0.05, 0.4), (0.0, 0.2, 0.72))
+    legs = [_box((0.06, 0.42, 0.42), (s * (l / 2 - 0.15), 0.0, 0.21)) for s in (-1, 1)]
+    return {"body": [seat, backrest], "metal": legs}
+
+
+def _planter(l, w, h):
+    """A concrete planter box with a shrub on it."""
+    r = 0.45 * min(l, w)
+    shrub = _crown(r, (0.0, 0.0, h + 0.6 * r))
+    return {"body": [_box((l, w, h), (0.0, 0.0, h / 2))], "leaves": [shrub]}
+
+
+def _hedge(l, w, h):
+    """A hedge along x: a closed loft through rounded cross-sections every 0.5 m or less, its
+    height and width waving by a few per cent along it (a fixed smooth pattern)."""
+    n = max(2, int(np.ceil(l / 0.5)) + 1)
+    xs = np.linspace(-l / 2, l / 2, n)
+    lower = ((0.0, 0.85), (0.5, 1.0), (1.0, 1.0))
+    upper = ((0.6, 0.85), (1.0, 0.45))
+    rings = []
+    for x in xs:
+        hh = h * (1.0 + 0.06 * np.sin(2.1 * x + 0.4) + 0.04 * np.sin(5.3 * x + 1.1))
+        half = w / 2 * (1.0 + 0.05 * np.sin(3.7 * x + 2.0))
+        belt = 0.75 * hh
+        side = [(half * f, t * belt) for t, f in lower] + [(half * f, belt + t * (hh - belt)) for t, f in upper]
+        ring = [(0.0, 0.0)] + side + [(0.0, hh)] + [(-y, z) for y, z in reversed(side)]
+        rings.append([(x, y, z) for y, z in ring])
+    return _loft(np.array(rings, np.float64), lambda s, p: "body", 0.0)
+
+
 def _parts(shape: Shape) -> dict:
     k, s = shape.kind, shape.size
     if k == "box":
@@ -343,7 +467,11 @@ def _parts(shape: Shape) -> dict:
         return {"body": [_cyl(0.07, s[0], (0, 0, s[0] / 2), sections=10)]}
     if k == "mesh":
         return {"body": [read_mesh(shape.mesh)]}
-    return {"car": _car, "truck": _truck, "bus": _bus, "person": _person, "rider": _rider,
+    if k in ("townhouse", "storefront"):
+        return _relief_building(*s, shop=k == "storefront")
+    if k == "bollard":
+        return {"body": [_cyl(0.08, s[0], (0, 0, s[0] / 2), sections=8)]}
+    return {"balconies": _balconies, "bench": _bench, "planter": _planter, "hedge": _hedge, "car": _car, "truck": _truck, "bus": _bus, "person": _person, "rider": _rider,
             "bicycle": _bicycle, "motorcycle": _motorcycle, "tree": _tree}[k](*s)
 
 

@@ -46,13 +46,22 @@ SHAPE_SIZES = {
     "tree": ("trunk_height", "crown_radius"),
     "pole": ("height",),
     "mesh": (),
+    # facade relief and street furniture (towns generated since these kinds exist; the front of a
+    # townhouse, storefront and balcony stack is its -y face)
+    "townhouse": ("length", "width", "height", "floor_height", "reveal"),
+    "storefront": ("length", "width", "height", "floor_height", "reveal"),
+    "balconies": ("length", "depth", "floor_height", "floors"),
+    "bench": ("length",),
+    "bollard": ("height",),
+    "planter": ("length", "width", "height"),
+    "hedge": ("length", "width", "height"),
 }
 
 MAX_INSTANCE_ID = 65535      # instance.png is uint16
 
 #: the procedural textures a material may name (drawn by :mod:`asdflow_gt.render.town.textures`)
 TEXTURE_NAMES = ("asphalt", "road", "crosswalk", "sidewalk", "facade", "brick", "concrete", "grass", "foliage",
-                 "bark", "paint", "glass", "tyre", "cloth", "skin", "metal", "sign", "plain")
+                 "bark", "paint", "glass", "tyre", "cloth", "skin", "metal", "sign", "plain", "plaster")
 
 #: the CameraSpec fields of the optional camera model (:mod:`asdflow_gt.render.finish`), and the
 #: value that leaves an image unchanged

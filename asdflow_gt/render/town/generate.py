@@ -4,7 +4,9 @@ A main street along world +x (x = -60 .. 160 m) and a cross street along +y (-12
 meeting at ``x_int`` (45 .. 70 m): roads of :data:`textures.ROAD_WIDTH_M` (parking strips, two lanes
 each way, right-hand traffic: +x lanes at y < 0), raised sidewalks cut at the crossing, a zebra and
 traffic lights before it, buildings (set back by the district's front yards), walls between them,
-street lights, signs, trees and bushes, grass around. A district (:data:`DISTRICTS`: ``city``,
+street lights, signs, trees and bushes, grass around; the buildings' facades in relief (recessed
+windows, sills, doors, cornices, drainpipes, shop fronts, balconies), benches, bollards and
+planters in the curb strips, hedges, parked bicycles (``detail``). A district (:data:`DISTRICTS`: ``city``,
 ``residential``, ``road``) sets setbacks, heights, gaps, trees and the share of trucks and buses.
 
 The ego car (rig preset ``paper``'s four cameras, or ``kitti``'s one: :mod:`asdflow_gt.render.scene.rigs`) drives a
@@ -36,6 +38,7 @@ from ..scene import (CameraSpec, Lighting, Material, Rig, Scene, SceneObject, Sh
 from ..scene.bend import Bend, BentPath
 from .drive import MANOEUVRES, body_angles, manoeuvre
 from ..scene.rigs import paper_cameras, preset_cameras
+from ..shapes import facade_bays
 from .textures import LANE_M, N_LANES, PARKING_M, ROAD_TILE_M, ROAD_WIDTH_M
 
 X_MIN, X_MAX = -60.0, 160.0
@@ -123,9 +126,12 @@ def _free(x: float, length: float, gaps, margin: float = 0.0) -> bool:
     return all(x + length + margin <= g0 or x - margin >= g1 for g0, g1 in gaps)
 
 
-def _buildings(rng, x0: float, x1: float, gaps, district: dict) -> list:
+def _buildings(rng, x0: float, x1: float, gaps, district: dict, detail=None) -> list:
     """Rows of buildings along both sides (set back by the district's front yards), with gaps;
-    walls in some gaps; none in ``gaps``."""
+    walls in some gaps; none in ``gaps``. With ``detail`` (a generator of its own, so that the
+    draws of ``rng`` stay those of a town without it) each building is a ``townhouse`` or, in
+    the city, mostly a ``storefront`` (facade relief), its front to the street, and some carry
+    stacks of balconies (:func:`_balcony_stacks`); without it, plain ``building`` boxes."""
     bg = []
     for side in (-1, 1):
         x = x0
@@ -148,12 +154,58 @@ def _buildings(rng, x0: float, x1: float, gaps, district: dict) -> list:
             tint = tuple(_r(v, 2) for v in rng.uniform(0.75, 1.0, 3))
             seed_b = int(rng.integers(8))
             if _free(x, length_b, gaps) and rng.random() < district["built"]:
-                bg.append(StaticItem("building", Shape("building", (length_b, depth_b, height_b)),
-                                     Material("facade", tint, seed_b, (4.0, 3.5)),
-                                     (_r(x + length_b / 2),
-                                      _r(side * (HALF_ROAD + SIDEWALK_M + 0.2 + setback + depth_b / 2)), -0.2)))
+                xyz = (_r(x + length_b / 2), _r(side * (HALF_ROAD + SIDEWALK_M + 0.2 + setback + depth_b / 2)), -0.2)
+                if detail is None:
+                    bg.append(StaticItem("building", Shape("building", (length_b, depth_b, height_b)),
+                                         Material("facade", tint, seed_b, (4.0, 3.5)), xyz))
+                else:
+                    bg.append(_relief_building(detail, (length_b, depth_b, height_b), tint, seed_b, xyz, side,
+                                               district))
             x += length_b
     return bg
+
+
+def _relief_building(detail, size, tint, seed_b: int, xyz, side: int, district: dict) -> StaticItem:
+    """A building with facade relief (shape ``townhouse`` or ``storefront``, its -y front turned
+    to the street): storey height and window reveal depth drawn from ``detail``."""
+    shop = district["shops"] > 0 and detail.random() < district["shops"]
+    floor_h = _r(detail.uniform(3.4, 3.9) if shop else detail.uniform(2.8, 3.3), 2)
+    reveal = _r(detail.uniform(0.12, 0.25), 2)
+    wall = str(detail.choice(["plaster", "plaster", "brick"]))
+    return StaticItem("building", Shape("storefront" if shop else "townhouse", (*size, floor_h, reveal)),
+                      Material(wall, tint, seed_b, (2.0, 2.0) if wall == "plaster" else (1.0, 1.0)), xyz,
+                      0.0 if side > 0 else 180.0)
+
+
+def _balcony_stacks(detail, buildings, district: dict) -> list:
+    """Balconies on some of the relief ``buildings`` (placed items): a stack from the first floor
+    up in front of every other bay, 1 .. 1.5 m deep, placed in each building's own frame (so
+    they sit on its wall wherever the building stands)."""
+    out = []
+    for b in buildings:
+        if b.shape.kind not in ("townhouse", "storefront") or detail.random() >= district["balconies"]:
+            continue
+        l, w, h, floor_h, _ = b.shape.size
+        n_b, bay, n_f = facade_bays(l, h, floor_h)
+        if n_f < 2:
+            continue
+        depth = _r(detail.uniform(1.0, 1.5), 2)
+        first = int(detail.integers(2))
+        seed = int(detail.integers(8))
+        for k in range(first, n_b, 2):
+            local = (-l / 2 + (k + 0.5) * bay, -w / 2, floor_h)
+            out.append(_attached(b, local, Shape("balconies", (_r(bay - 0.5, 2), depth, floor_h, n_f - 1)),
+                                 Material("concrete", (0.9, 0.9, 0.88), seed)))
+    return out
+
+
+def _attached(parent: StaticItem, local, shape: Shape, material: Material) -> StaticItem:
+    """A building item at ``local`` (metres) in ``parent``'s frame, turned as it is."""
+    c, s = np.cos(np.deg2rad(parent.yaw_deg)), np.sin(np.deg2rad(parent.yaw_deg))
+    x, y, z = parent.xyz
+    return StaticItem("building", shape, material,
+                      (_r(x + c * local[0] - s * local[1], 4), _r(y + s * local[0] + c * local[1], 4), _r(z + local[2])),
+                      parent.yaw_deg)
 
 
 def _street_furniture(rng, x0: float, x1: float, gaps, district: dict) -> list:
@@ -199,6 +251,79 @@ def _street_furniture(rng, x0: float, x1: float, gaps, district: dict) -> list:
                                          Material("foliage", (1.0, 1.0, 1.0), seed_t), (_r(x), _r(y), 0.0)))
                 x += rng.uniform(4.0, 14.0) / district["trees"]
     return bg
+
+
+def _curb_furniture(detail, x0: float, x1: float, gaps, district: dict, taken) -> list:
+    """Benches, bollards and planters in the curb strip of both sidewalks (between the curb and
+    where people walk), clear of ``gaps`` and of the street lights, trees and sign poles at
+    ``taken`` (street-frame x of each side: {side: [x, ...]}), and hedges along the front yards'
+    edge where the district has front yards."""
+    bg = []
+    for side in (-1, 1):
+        used = list(taken.get(side, []))
+        x = x0 + detail.uniform(2.0, 10.0)
+        while x < x1:
+            kind = str(detail.choice(["bench", "bollards", "planter"], p=district["furniture"]))
+            seed = int(detail.integers(8))
+            length = 1.8 if kind == "bench" else (2.4 if kind == "bollards" else 1.2)
+            if _free(x, length, gaps, 2.0) and all(abs(u - (x + length / 2)) > length / 2 + 1.2 for u in used):
+                xc = x + length / 2
+                if kind == "bench":
+                    bg.append(StaticItem("fence", Shape("bench", (1.8,)), Material("paint", (0.45, 0.3, 0.18), seed),
+                                         (_r(xc), _r(side * (HALF_ROAD + 0.6)), CURB_M), 0.0 if side > 0 else 180.0))
+                elif kind == "bollards":
+                    for k in range(4):
+                        bg.append(StaticItem("pole", Shape("bollard", (0.9,)), Material("metal", (0.25, 0.25, 0.27)),
+                                             (_r(x + 0.3 + 0.6 * k), _r(side * (HALF_ROAD + 0.35)), CURB_M)))
+                else:
+                    bg.append(StaticItem("vegetation", Shape("planter", (1.2, 0.8, 0.5)),
+                                         Material("concrete", (0.8, 0.8, 0.78), seed),
+                                         (_r(xc), _r(side * (HALF_ROAD + 0.65)), CURB_M)))
+                used.append(xc)
+            x += length + detail.uniform(6.0, 18.0) / district["furniture_density"]
+        if district["setback"][0] >= 3.0:       # hedges along the front yards' edge, with openings
+            x = x0 + detail.uniform(0.0, 4.0)
+            while x < x1:
+                length = _r(detail.uniform(4.0, 12.0), 1)
+                height = _r(detail.uniform(0.8, 1.5), 2)
+                width = _r(detail.uniform(0.6, 0.9), 2)
+                if _free(x, length, gaps, 3.0):
+                    bg.append(StaticItem("vegetation", Shape("hedge", (length, width, height)),
+                                         Material("foliage", (0.85, 0.95, 0.8), int(detail.integers(8))),
+                                         (_r(x + length / 2), _r(side * (HALF_ROAD + SIDEWALK_M + 0.2 + width / 2)), 0.0)))
+                x += length + detail.uniform(1.5, 8.0)
+    return bg
+
+
+def _parked_bicycles(detail, ids, x0: float, x1: float, gaps, t1: float, district: dict, taken) -> list:
+    """Groups of two to four bicycles parked side by side in the curb strip (standing
+    participants, rigid), clear of ``gaps`` and of the street furniture at ``taken``."""
+    objects = []
+    for side in (-1, 1):
+        used = list(taken.get(side, []))
+        x = x0 + detail.uniform(0.0, 20.0)
+        while x < x1:
+            n = int(detail.integers(2, 5))
+            span = 0.7 * (n - 1)
+            paints = [_paint(detail) for _ in range(n)]
+            if _free(x, span, gaps, 3.0) and all(abs(u - (x + span / 2)) > span / 2 + 1.6 for u in used):
+                for k in range(n):
+                    # across the strip, front wheel to the curb, handlebars 0.7 m apart
+                    objects.append(_mover(ids, "bicycle", Shape("bicycle", (1.75, 1.05)), paints[k],
+                                          (x + 0.7 * k, side * (HALF_ROAD + 1.0), CURB_M),
+                                          -90.0 * side + detail.uniform(-6, 6), 0.0, t1, motion="rigid"))
+                used.append(x + span / 2)
+            x += span + detail.uniform(15.0, 45.0) / district["bicycles"]
+    return objects
+
+
+def _curb_x(items) -> dict:
+    """{side: [street-frame x, ...]} of the ``items`` standing in a curb strip (street frame)."""
+    out: dict = {-1: [], 1: []}
+    for it in items:
+        if abs(it.xyz[1]) <= HALF_ROAD + 2.0:
+            out[1 if it.xyz[1] > 0 else -1].append(float(it.xyz[0]))
+    return out
 
 
 def _crossing(x_cw: float) -> list:
@@ -471,7 +596,9 @@ def _lead_car(rng, ids, drive, t_off: float, n_frames: int, frame_rate_hz: float
 
 #: the kinds of street (KITTI's own categories are city, residential and road): building setback
 #: (front yards, m), heights (m), gaps between buildings (x), the share of building plots built on,
-#: trees (x density), and the share of trucks and buses in moving traffic
+#: trees (x density), the share of trucks and buses in moving traffic; and for the detail: the
+#: share of storefronts among the buildings and of buildings with balconies, the shares of benches,
+#: bollards and planters in the curb strips and how densely they stand (x), parked bicycles (x density)
 #: weather -> its share of sequences
 WEATHER = {"clear": 0.45, "dusk": 0.15, "overcast": 0.25, "fog": 0.15}
 
@@ -498,11 +625,14 @@ def _weather(rng) -> Lighting:
 
 
 DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1.0, "built": 1.0, "trees": 1.0,
-                      "heavy": 0.25},
+                      "heavy": 0.25, "shops": 0.8, "balconies": 0.35, "furniture": (0.3, 0.4, 0.3),
+                      "furniture_density": 1.5, "bicycles": 1.5},
              "residential": {"setback": (4.0, 12.0), "height": (5.0, 10.0), "spacing": 1.6, "built": 0.8,
-                             "trees": 1.6, "heavy": 0.1},
+                             "trees": 1.6, "heavy": 0.1, "shops": 0.0, "balconies": 0.4, "furniture": (0.4, 0.3, 0.3),
+                             "furniture_density": 0.6, "bicycles": 0.8},
              "road": {"setback": (6.0, 25.0), "height": (4.0, 8.0), "spacing": 3.0, "built": 0.25, "trees": 1.5,
-                      "heavy": 0.12}}
+                      "heavy": 0.12, "shops": 0.0, "balconies": 0.25, "furniture": (0.3, 0.5, 0.2),
+                      "furniture_density": 0.4, "bicycles": 0.4}}
 
 
 def _check_town_args(*, density, curve, manoeuvre_kind, hfov_deg, frame_rate_hz, camera_model) -> None:
@@ -532,18 +662,21 @@ def _check_town_args(*, density, curve, manoeuvre_kind, hfov_deg, frame_rate_hz,
 def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0, width: int | None = None,
                height: int | None = None, hfov_deg: float = 90.0, density: float = 0.7,
                rig: str = "paper", manoeuvre_kind: str | None = None, camera_model: dict | None = None,
-               curve: bool | None = None) -> Scene:
+               curve: bool | None = None, detail: bool = True) -> Scene:
     """The town of ``seed`` (see the module docstring); ``density`` scales the traffic.
     ``rig`` names a rig preset (:mod:`asdflow_gt.render.scene.rigs`); ``width`` x ``height`` resize its cameras (default:
     480x270 for ``paper``, the preset's own size otherwise); ``hfov_deg`` is the ``paper`` rig's.
     ``manoeuvre_kind`` forces the ego's manoeuvre (:data:`.drive.MANOEUVRES`; default: drawn).
     ``camera_model`` sets every camera's RGB camera model (:mod:`asdflow_gt.render.finish`; default: none).
     ``curve`` forces (True) or forbids (False) the curve of the main street's approach (default:
-    drawn, :func:`_curve`).
+    drawn, :func:`_curve`). ``detail`` (default True): facade relief (``townhouse`` and
+    ``storefront`` buildings, balconies), curb furniture (benches, bollards, planters), hedges and
+    parked bicycles; False gives the town of the same seed as it was before they existed (plain
+    ``building`` boxes, none of the rest).
 
     The steps below draw from one generator in a fixed order; reordering them changes every scene.
     The curve draws from a second one, so a town without it is the town of the same seed before
-    curves existed."""
+    curves existed; the detail from two more (one per street), likewise."""
     _check_town_args(density=density, curve=curve, manoeuvre_kind=manoeuvre_kind, hfov_deg=hfov_deg,
                      frame_rate_hz=frame_rate_hz, camera_model=camera_model)
     rng = np.random.default_rng(int(seed))
@@ -573,10 +706,22 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
     background = curved(_ground(rng, X_MIN, X_MAX, (), [(x_int - HALF_ROAD, x_int + HALF_ROAD)]))
     background += [_place_item(b, cross) for b in _ground(rng, -120.0, 140.0, [(-HALF_ROAD, HALF_ROAD)],
                                                            [(-walk, walk)])]
-    background += curved(_buildings(rng, X_MIN, X_MAX, main_gap, district))
-    background += [_place_item(b, cross) for b in _buildings(rng, -120.0, 140.0, cross_gap, district)]
-    background += curved(_street_furniture(rng, X_MIN, X_MAX, main_gap, district))
-    background += [_place_item(b, cross) for b in _street_furniture(rng, -120.0, 140.0, cross_gap, district)]
+    # facade relief and street furniture draw from generators of their own (one per street)
+    details = (np.random.default_rng((int(seed), 23, 0)), np.random.default_rng((int(seed), 23, 1))) if detail \
+        else (None, None)
+    main_houses = curved(_buildings(rng, X_MIN, X_MAX, main_gap, district, details[0]))
+    cross_houses = [_place_item(b, cross) for b in _buildings(rng, -120.0, 140.0, cross_gap, district, details[1])]
+    background += main_houses + cross_houses
+    main_furniture = _street_furniture(rng, X_MIN, X_MAX, main_gap, district)
+    cross_furniture = _street_furniture(rng, -120.0, 140.0, cross_gap, district)
+    background += curved(main_furniture)
+    background += [_place_item(b, cross) for b in cross_furniture]
+    if detail:
+        background += _balcony_stacks(details[0], main_houses, district)
+        background += _balcony_stacks(details[1], cross_houses, district)
+        main_curb = _curb_furniture(details[0], X_MIN, X_MAX, main_gap, district, _curb_x(main_furniture))
+        cross_curb = _curb_furniture(details[1], -120.0, 140.0, cross_gap, district, _curb_x(cross_furniture))
+        background += curved(main_curb) + [_place_item(b, cross) for b in cross_curb]
     background.append(StaticItem("terrain", Shape("slab", (600.0, 600.0, 0.5)),
                                  Material("grass", (0.9, 0.95, 0.85), 0, (4.0, 4.0)), (50.0, 0.0, -0.05)))
     background += curved(_crossing(x_cw))
@@ -613,6 +758,12 @@ def town_scene(seed: int = 0, *, n_frames: int = 10, frame_rate_hz: float = 10.0
         if all(_keep(lead, times, _positions(o, times), [], 1.0) for o in objects
                if o.class_name in ("car", "truck", "bus")):
             objects.append(lead)
+    if detail:       # bicycles parked in the curb strips, clear of everything standing there
+        bikes = curved(_parked_bicycles(details[0], ids, X_MIN, X_MAX, main_gap, t1, district,
+                                        _curb_x(main_furniture + main_curb)))
+        bikes += [_place_object(o, cross) for o in _parked_bicycles(details[1], ids, -120.0, 140.0, cross_gap, t1,
+                                                                    district, _curb_x(cross_furniture + cross_curb))]
+        objects += [o for o in bikes if _keep(o, times, ego_xy, [], 2.5)]
     lighting = _weather(rng)
     cams = tuple(dataclasses.replace(c, rgb_supersampling=2) for c in _rig_cameras(rig, width, height, hfov_deg))
     scene = Scene(name=f"town_{int(seed):04d}", rig=Rig(rig_traj, cams, None if rig == "paper" else rig),

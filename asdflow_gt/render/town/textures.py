@@ -135,6 +135,12 @@ def _facade(seed: int) -> np.ndarray:
     return img
 
 
+def _plaster(seed: int) -> np.ndarray:
+    """Rendered wall (tile 2 m): fine grain over blotches, no painted windows (the walls of
+    buildings whose windows are geometry)."""
+    return _two_scale("plaster", seed, (1.2, 2.8), (0.6, 0.4), 170, 60, (1.0, 0.93, 0.84))
+
+
 def _brick(seed: int) -> np.ndarray:
     """Bricks 0.25 x 0.0625 m in running bond (tile 1 m)."""
     rng = _rng("brick", seed)
@@ -234,7 +240,8 @@ def _plain(seed: int) -> np.ndarray:
 TEXTURES = {"asphalt": _asphalt, "road": _road, "crosswalk": _crosswalk, "sidewalk": _sidewalk,
             "facade": _facade, "brick": _brick, "concrete": _concrete, "grass": _grass,
             "foliage": _foliage, "bark": _bark, "paint": _paint, "glass": _glass, "tyre": _tyre,
-            "cloth": _cloth, "skin": _skin, "metal": _metal, "sign": _sign, "plain": _plain}
+            "cloth": _cloth, "skin": _skin, "metal": _metal, "sign": _sign, "plain": _plain,
+            "plaster": _plaster}
 if tuple(TEXTURES) != TEXTURE_NAMES:       # the scene's vocabulary and what is drawn are one list
     raise RuntimeError(f"textures drawn {tuple(TEXTURES)} differ from the scene's TEXTURE_NAMES {TEXTURE_NAMES}")
 
