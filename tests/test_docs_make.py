@@ -152,20 +152,23 @@ def test_make_bench_smallest_writes_every_stage(tmp_path):
 def test_make_realism_with_one_sequence_writes_the_table(tmp_path):
     require_dir(EXTERNAL, "make realism (the external KITTI data, ../shared/external)")
     folder = clone(tmp_path)
-    make(folder, "realism", "REALISM_SEQUENCES=1", "REALISM_FRAMES=2")
+    make(folder, "realism", "REALISM_SEEDS=4:5", "REALISM_FRAMES=2")
     out = folder / "out" / "realism"
     doc = json.loads((out / "realism.json").read_text())
-    assert doc["format"] == "asdflow-realism/1"
-    assert doc["settings"]["sequences"] == 1 and doc["settings"]["frames"] == 2 and doc["samples"] == 1
+    assert doc["format"] == "asdflow-realism/2"
+    assert doc["settings"]["seeds"] == [4, 5] and doc["settings"]["frames"] == 2 and doc["samples"] == 1
+    assert doc["settings"]["images"] and doc["images"]["rows"]["town_vs_kitti"]          # on for make realism
     assert doc["kitti_files"]["2012"] and doc["kitti_files"]["2015"]
-    for row in ("real_2015_vs_2012", "town_vs_kitti", "town_vs_kitti_2015", "town_vs_kitti_2012"):
+    for row in ("real_2015_vs_2012", "town_vs_kitti", "town_vs_kitti_2015", "town_vs_kitti_2012",
+                "town_vehicles_whole_vs_kitti", "dense_town_vs_kitti"):
         values = doc["js_nats"][row]
         assert set(values) == {"direction", "dudx", "dudy", "magnitude"}, row
         assert all(math.isfinite(v) and 0 <= v <= math.log(2) for v in values.values()), (row, values)
-    assert doc["valid_pixels"]["town"] > 0 and set(doc["meets_targets"]) == set(doc["targets"])
+    assert doc["valid_pixels"]["town_sensor_matched"] > 0 and set(doc["meets_targets"]) == set(doc["targets"])
     table = (out / "realism.md").read_text()
     assert "| source | direction | du/dx | du/dy | magnitude |" in table
-    assert "1 sequence (1 sample)" in table and f"{doc['js_nats']['town_vs_kitti']['dudx']:.3f}" in table
+    assert "1 sequence (seeds 4 .. 4; 1 sample)" in table and "dense ground truth, not what KITTI measures" in table
+    assert f"{doc['js_nats']['town_vs_kitti']['dudx']:.3f}" in table
     for png in ("fig4.png", "histograms.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
     assert json.loads((out / "timings.json").read_text())["per_sequence"][0]["samples"] == 1

@@ -159,13 +159,26 @@ def test_realism_report(tmp_path):
     from asdflow_gt.stats.realism import kitti_ground_truth, realism_report
     gt = kitti_ground_truth(EXTERNAL)
     assert len(gt["2012"]) == 5 and len(gt["2015"]) == 5
-    doc = realism_report(tmp_path / "r", external=EXTERNAL, sequences=1, frames=2, seed0=4)
+    doc = realism_report(tmp_path / "r", external=EXTERNAL, seeds=range(4, 5), frames=2)
     assert (tmp_path / "r" / "fig4.png").is_file() and (tmp_path / "r" / "histograms.png").is_file()
     first = (tmp_path / "r" / "realism.json").read_bytes()
     realism_report(tmp_path / "r2", external=EXTERNAL, sequences=1, frames=2, seed0=4, n_jobs=2)
     assert (tmp_path / "r2" / "realism.json").read_bytes() == first          # deterministic, any --jobs
     assert "real against real" in (tmp_path / "r" / "realism.md").read_text()
-    assert doc["samples"] == 1 and doc["valid_pixels"]["town"] > 100_000
+    assert doc["samples"] == 1 and doc["settings"]["seeds"] == [4, 5]
+    px = doc["valid_pixels"]
+    assert 100_000 < px["town_sensor_matched"] <= px["town_vehicles_whole"] <= px["town_dense"]
+    assert px["town_sensor_matched"] < px["town_dense"]                    # the lidar misses the facades up there
+    # the sensor-matched counts are the dense ones less what the lidar cannot see: never more in any bin
+    counts = doc["counts"]
+    assert all(np.all(np.array(counts["town_sensor_matched"][h]) <= np.array(counts["town_dense"][h]))
+               for h in counts["town_dense"])
+    # image statistics: one first frame of ours against KITTI's 6 pictures, and KITTI's halves
+    im = doc["images"]
+    assert im["town_images"] == 1 and im["kitti_images"] == 6 and set(im["rows"]) == {"kitti_even_vs_odd", "town_vs_kitti"}
+    assert im["rows"]["town_vs_kitti"]["spectrum_slope"] == pytest.approx(
+        im["mean_spectrum_slope"]["town"] - im["mean_spectrum_slope"]["kitti"], abs=2e-6)
+    assert -4 < im["mean_spectrum_slope"]["kitti"] < -1.5 and "Image statistics" in (tmp_path / "r" / "realism.md").read_text()
     # the real-against-real direction JS, recomputed here with numpy alone on the documented bins
     def direction_hist(paths):
         h = np.zeros(72)
