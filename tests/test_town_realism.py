@@ -1,5 +1,6 @@
 """The ego's drive (render/town/drive.py: paths, speed profiles, pitch and roll; analytic checks), the town's
 manoeuvres and determinism, the flat id colours of the FLAT shaders, and the realism report."""
+import json
 from pathlib import Path
 
 import numpy as np
@@ -161,9 +162,13 @@ def test_realism_report(tmp_path):
     assert len(gt["2012"]) == 5 and len(gt["2015"]) == 5
     doc = realism_report(tmp_path / "r", external=EXTERNAL, seeds=range(4, 5), frames=2)
     assert (tmp_path / "r" / "fig4.png").is_file() and (tmp_path / "r" / "histograms.png").is_file()
-    first = (tmp_path / "r" / "realism.json").read_bytes()
-    realism_report(tmp_path / "r2", external=EXTERNAL, sequences=1, frames=2, seed0=4, n_jobs=2)
-    assert (tmp_path / "r2" / "realism.json").read_bytes() == first          # deterministic, any --jobs
+    first = json.loads((tmp_path / "r" / "realism.json").read_text())
+    # deterministic, any --jobs (the second run without the image statistics, to save a render of RGB)
+    realism_report(tmp_path / "r2", external=EXTERNAL, sequences=1, frames=2, seed0=4, n_jobs=2, images=False)
+    again = json.loads((tmp_path / "r2" / "realism.json").read_text())
+    assert again.pop("images") is None and again["settings"].pop("images") is False
+    first.pop("images"), first["settings"].pop("images")
+    assert again == first
     assert "real against real" in (tmp_path / "r" / "realism.md").read_text()
     assert doc["samples"] == 1 and doc["settings"]["seeds"] == [4, 5]
     px = doc["valid_pixels"]
@@ -234,7 +239,8 @@ def test_sky_mask_finds_smooth_bright_sky_from_the_top_only():
 def test_rgb_looks_leave_every_ground_truth_pass_alone():
     """Shadows, fog and 2x2 supersampling change the RGB only: depth, instance, semantic, the
     empty-scene depth and every object pass are bit-identical to those of the plain look, and to
-    those of a render without RGB (``RenderOptions(rgb=False)``, what the realism report uses)."""
+    those of a render with RGB of the first frame only (``RenderOptions(rgb_frames=1)``, what the
+    realism report uses; its second frame is drawn as with ``RenderOptions(rgb=False)``)."""
     import dataclasses
     from asdflow_gt.render.gl.capture import RenderOptions, render_capture
     from asdflow_gt.render.scene import Lighting
@@ -244,10 +250,14 @@ def test_rgb_looks_leave_every_ground_truth_pass_alone():
     looks = dataclasses.replace(plain, lighting=Lighting(shadows=1, fog_density=0.02, sun_color=(1.0, 0.7, 0.4)),
                                 rig=base.rig)
     a, b = render_capture(plain).capture, render_capture(looks).capture
-    c = render_capture(looks, options=RenderOptions(rgb=False)).capture
+    # RGB of the first frame only (the realism report's image statistics): frame 1 is drawn without RGB
+    c = render_capture(looks, options=RenderOptions(rgb_frames=1)).capture
+    assert np.array_equal(c.camera_frame("000000", "front").rgb, b.camera_frame("000000", "front").rgb)
+    with pytest.raises(ValueError, match="rgb_frames"):
+        RenderOptions(rgb_frames=0)
     for frame in ("000000", "000001"):
         fa, fb, fc = (x.camera_frame(frame, "front") for x in (a, b, c))
-        assert fc.rgb is None
+        assert (fc.rgb is None) == (frame == "000001")
         for name in ("depth", "instance", "semantic", "background"):
             assert np.array_equal(getattr(fa, name), getattr(fb, name)), name
             assert np.array_equal(getattr(fa, name), getattr(fc, name)), name
