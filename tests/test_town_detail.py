@@ -25,15 +25,18 @@ def test_new_shapes_are_closed_outward_and_not_degenerate(shape):
         t = part.vertices.astype(np.float64)[part.faces]
         area = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1) / 2
         assert area.min() > 1e-6, (shape.kind, part.role)
+        n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        assert (np.einsum("ij,ij->i", n, part.normals[::3]) > 0).all()        # normals agree with the winding
+        if part.role in ("glass", "door"):       # panes: quads at the back of the openings, facing the street
+            assert (part.normals[:, 1] < -0.999).all()
+            continue
         # closed and consistently wound: every directed edge is matched by its reverse
         key = {tuple(v): i for i, v in enumerate(np.unique(np.round(t.reshape(-1, 3), 5), axis=0).tolist())}
         idx = np.array([key[tuple(v)] for v in np.round(t.reshape(-1, 3), 5).tolist()]).reshape(-1, 3)
         edges = np.concatenate([idx[:, [0, 1]], idx[:, [1, 2]], idx[:, [2, 0]]])
         fwd = {tuple(e) for e in edges.tolist()}
         assert all((b, a) in fwd for a, b in fwd), (shape.kind, part.role)
-        # stored normals agree with the winding, and the winding encloses a positive volume
-        n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
-        assert (np.einsum("ij,ij->i", n, part.normals[::3]) > 0).all()
+        # the winding encloses a positive volume (outward normals)
         assert _signed_volume(part) > 0, (shape.kind, part.role)
 
 
@@ -49,7 +52,10 @@ def test_relief_building_volume_is_the_box_less_its_openings():
     assert _signed_volume(body) == pytest.approx(l * (w - reveal) * h + reveal * (l * h - openings), rel=1e-5)
     # the panes sit at the back of the openings, the front wall at y = -w / 2
     parts = {p.role: p for p in shape_parts(Shape("townhouse", (l, w, h, floor_h, reveal)), Material())}
-    assert parts["glass"].vertices[:, 1].max() == pytest.approx(-w / 2 + reveal, abs=1e-5)
+    assert parts["glass"].vertices[:, 1].max() == pytest.approx(-w / 2 + reveal - 0.01, abs=1e-5)
+    glass = parts["glass"].vertices.astype(np.float64)[parts["glass"].faces]
+    area = np.linalg.norm(np.cross(glass[:, 1] - glass[:, 0], glass[:, 2] - glass[:, 0]), axis=1).sum() / 2
+    assert area == pytest.approx((n_b * n_f - 1) * win, rel=1e-5)
     assert body.vertices[:, 1].min() == pytest.approx(-w / 2, abs=1e-5)
 
 

@@ -309,10 +309,10 @@ def _motorcycle(l, h):
     return {"tyre": wheels, "body": body, "metal": [_box((0.5, 0.1, 0.1), (-0.4, 0.18, 0.35))]}
 
 
-def _crown(radius, centre):
-    """A tree's crown: an icosphere (2 subdivisions, 320 faces) whose surface is lumpy (the radius
-    varies by +-15 % with the direction, a fixed smooth pattern) and whose underside is flattened."""
-    t = _sphere(1.0, (0, 0, 0), subdivisions=2)
+def _crown(radius, centre, subdivisions=2):
+    """A tree's crown: an icosphere (2 subdivisions, 320 faces; 1: 80) whose surface is lumpy (the
+    radius varies by +-15 % with the direction, a fixed smooth pattern) and whose underside is flattened."""
+    t = _sphere(1.0, (0, 0, 0), subdivisions=subdivisions)
     d = t.vertices
     lump = (0.5 * np.sin(4.3 * d[:, 0] + 1.7 * d[:, 2] + 0.3) + 0.35 * np.sin(5.9 * d[:, 1] - 2.2 * d[:, 0] + 0.5)
             + 0.25 * np.sin(7.7 * d[:, 2] + 3.1 * d[:, 1] + 1.9))
@@ -363,7 +363,7 @@ def _relief_building(l, w, h, floor_h, reveal, shop: bool) -> dict:
     """A building whose front (-y face) has relief: a core box set back by ``reveal``, in front
     of it a wall layer ``reveal`` thick with the openings cut out (windows 0.9 m over each
     floor, a door in the middle bay of the ground floor; a storefront's ground floor has shop
-    windows instead of windows), a glass pane (door leaf) at the back of each opening, a sill
+    windows instead of windows), a glass pane (door leaf; one quad) at the back of each opening, a sill
     under each window, a string course over the ground floor, a cornice at the top and a
     drainpipe at the right end; a storefront also has a sign band over its shop windows and a
     blade sign standing out from the wall. No random state: the layout follows the size."""
@@ -386,8 +386,10 @@ def _relief_building(l, w, h, floor_h, reveal, shop: bool) -> dict:
                 panes.append(o)
                 stone.append(_box((win_w + 0.12, 0.08, 0.05), (xc, front - 0.04, o[2] - 0.025)))
             openings.append(o)
-    pane_d = 0.03
-    leaf = lambda o: _box((o[1] - o[0], pane_d, o[3] - o[2]), ((o[0] + o[1]) / 2, back - pane_d / 2, (o[2] + o[3]) / 2))
+    def leaf(o):            # a quad facing -y, 1 cm in front of the core's face
+        y = back - 0.01
+        v = np.array([[o[0], y, o[2]], [o[1], y, o[2]], [o[1], y, o[3]], [o[0], y, o[3]]], np.float64)
+        return Tris(v, np.array([[0, 1, 2], [0, 2, 3]]))
     body = [_box((l, w - reveal, h), (0.0, reveal / 2, h / 2))] + _wall_layer(l, front, back, h, openings)
     stone.append(_box((l + 0.3, 0.35, 0.35), (0.0, front - 0.175, h - 0.175)))                 # cornice
     if n_f > 1:
@@ -425,7 +427,7 @@ def _bench(l):
 def _planter(l, w, h):
     """A concrete planter box with a shrub on it."""
     r = 0.45 * min(l, w)
-    shrub = _crown(r, (0.0, 0.0, h + 0.6 * r))
+    shrub = _crown(r, (0.0, 0.0, h + 0.6 * r), subdivisions=1)
     return {"body": [_box((l, w, h), (0.0, 0.0, h / 2))], "leaves": [shrub]}
 
 
