@@ -73,6 +73,14 @@ def test_bad_seeds_are_refused(text):
         parse_seeds(text)
 
 
+def test_realism_report_refuses_seeds_that_are_not_a_range(tmp_path):
+    from asdflow_gt.stats.realism import realism_report
+    for seeds in ([1, 2], range(3, 3), range(0, 6, 2)):
+        with pytest.raises(InputError, match="seeds"):
+            realism_report(tmp_path / "r", external=tmp_path, seeds=seeds)
+    assert not (tmp_path / "r").exists()
+
+
 @pytest.mark.parametrize("args", [["--seeds", "9:3"], ["--seeds", "0:2", "--sequences", "3"]])
 def test_realism_refuses_bad_seeds_in_one_line(tmp_path, capsys, args):
     from asdflow_gt.cli import main

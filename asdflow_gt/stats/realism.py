@@ -298,8 +298,10 @@ def realism_report(out, *, external, seeds=None, sequences: int = 20, frames: in
     ``seed0 .. seed0 + sequences - 1``. ``images``: also compare the first frames' RGB with KITTI's
     pictures (:mod:`.images`; renders RGB of one frame per sequence)."""
     seeds = range(seed0, seed0 + sequences) if seeds is None else seeds
-    if not isinstance(seeds, range) or seeds.step != 1 or len(seeds) < 1 or seeds.start < 0 or frames < 2:
-        raise InputError(f"need at least 1 sequence of 2 frames, got seeds {seeds} of {frames} frames")
+    if not isinstance(seeds, range) or seeds.step != 1 or len(seeds) < 1 or seeds.start < 0:
+        raise InputError(f"seeds must be a non-empty range(A, B) with 0 <= A, got {seeds!r}", param="seeds")
+    if frames < 2:
+        raise InputError(f"need sequences of at least 2 frames, got {frames}", param="frames")
     gt = kitti_ground_truth(external)
     check_writable(out, "report folder")                      # before rendering, not after it
     t = time.perf_counter()
