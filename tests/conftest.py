@@ -37,3 +37,18 @@ def small_capture():
 def capture_dir(tmp_path_factory, small_capture):
     """The same scene written as an asdflow-capture/1 directory (read-only for tests: copy to change)."""
     return write_capture(small_capture, tmp_path_factory.mktemp("cap") / "capture")
+
+
+#: the files that take longest (measured, docs/testing.md), longest first: they are handed out
+#: first, so that with --dist loadfile the two workers fill the rest with quick files and finish
+#: together, instead of one waiting while the other runs a long file that came last alphabetically
+SLOW_FIRST = ("test_docs_make.py", "test_docs_blocks.py", "test_splits.py", "test_blender.py",
+              "test_render_patches.py", "test_split_parent_death.py", "test_render_sequence.py",
+              "test_flow_pairs.py", "test_town_realism.py", "test_camera_model.py", "test_stats.py",
+              "test_rig_presets.py", "test_failed_runs_write_nothing.py", "test_town_curve.py",
+              "test_render_scene.py", "test_schema_mutation.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(Path(str(item.fspath)).name, len(SLOW_FIRST)))
