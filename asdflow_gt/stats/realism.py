@@ -65,7 +65,10 @@ log = logging.getLogger(__name__)
 REALISM_FORMAT = "asdflow-realism/2"
 HISTOGRAMS = ("direction", "dudx", "dudy", "magnitude")
 #: the realism bar: as close to KITTI as KITTI 2015 is to KITTI 2012 (JS, nats)
-TARGETS = {"direction": 0.04, "dudx": 0.09, "dudy": 0.04, "magnitude": 0.03}
+#: what the sensor-matched row must reach: at most the distance between two real driving data
+#: sets, KITTI 2015 and KITTI 2012 (the report's ``real_2015_vs_2012`` row, recomputed each run;
+#: these are its values on the files of ../shared/external, for code that has no report at hand)
+TARGETS = {"direction": 0.020, "dudx": 0.091, "dudy": 0.029, "magnitude": 0.027}
 
 
 def kitti_ground_truth(external) -> dict[str, list[Path]]:
@@ -332,8 +335,8 @@ def realism_report(out, *, external, seeds=None, sequences: int = 20, frames: in
            "samples": sum(s["samples"] for s in per_sequence),
            "valid_pixels": {"town_sensor_matched": ours.pixels, "town_vehicles_whole": whole.pixels,
                             "town_dense": dense.pixels, "kitti_2012": k12.pixels, "kitti_2015": k15.pixels},
-           "js_nats": rows, "targets": dict(TARGETS),
-           "meets_targets": {h: rows["town_vs_kitti"][h] <= TARGETS[h] for h in HISTOGRAMS},
+           "js_nats": rows, "targets": {h: rows["real_2015_vs_2012"][h] for h in HISTOGRAMS},
+           "meets_targets": {h: rows["town_vs_kitti"][h] <= rows["real_2015_vs_2012"][h] for h in HISTOGRAMS},
            "above_view": {"elevation_deg": ABOVE_VIEW_DEG, "rows": above_view_rows(KITTI_K),
                           "valid_share": {"town": _share(above["valid"], dense.pixels),
                                           "kitti_2012": _share(k12_above, k12.pixels),
@@ -406,7 +409,7 @@ def realism_table(doc: dict) -> str:
             + line("the same vs KITTI 2012 only", rows["town_vs_kitti_2012"])
             + line("sensor-matched, vehicles whole (as KITTI 2015's CAD models), vs all KITTI",
                    rows["town_vehicles_whole_vs_kitti"])
-            + "| target | " + " | ".join(f"<= {doc['targets'][h]}" for h in HISTOGRAMS) + " |\n"
+            + "| target (real against real) | " + " | ".join(f"<= {doc['targets'][h]:.3f}" for h in HISTOGRAMS) + " |\n"
             + line("dense ground truth, not what KITTI measures: all valid pixels vs all KITTI",
                    rows["dense_town_vs_kitti"])
             + _above_view_table(doc["above_view"]) + _images_table(doc.get("images")))
