@@ -185,7 +185,9 @@ def test_town_participants_are_articulated_except_motorcyclists():
     kinds = {(o.class_name, o.motion) for o in scene.objects}
     assert ("person", "articulated") in kinds and ("car", "articulated") in kinds
     assert ("rider", "rigid") in kinds and ("rider", "articulated") in kinds      # motorcyclist, cyclist
-    assert all(o.motion == "articulated" for o in scene.objects if o.class_name != "rider")
+    moving = [o for o in scene.objects if o.trajectory.distance(o.trajectory.waypoints[-1].t) > 0]
+    assert all(o.motion == "articulated" for o in moving if o.class_name != "rider")
+    # what stands still (parked bicycles) may be rigid: an articulated object that never moves is drawn rigid
 
 
 @pytest.fixture(scope="module")

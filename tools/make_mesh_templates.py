@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-CYLINDER_SECTIONS = (10, 16, 20, 48)
-ICOSPHERE_SUBDIVISIONS = (2, 4)
+CYLINDER_SECTIONS = (8, 10, 16, 20, 48)
+ICOSPHERE_SUBDIVISIONS = (1, 2, 4)
 OUT = Path(__file__).resolve().parents[1] / "asdflow_gt" / "render" / "mesh_templates.npz"
 
 
