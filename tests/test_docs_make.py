@@ -152,12 +152,16 @@ def test_make_bench_smallest_writes_every_stage(tmp_path):
 def test_make_realism_with_one_sequence_writes_the_table(tmp_path):
     require_dir(EXTERNAL, "make realism (the external KITTI data, ../shared/external)")
     folder = clone(tmp_path)
-    make(folder, "realism", "REALISM_SEEDS=4:5", "REALISM_FRAMES=2")
+    # the image statistics are on for make realism (its command line), and measured in
+    # test_town_realism; here they are left out, which saves a render of RGB
+    dry = subprocess.run(["make", "-n", "realism"], cwd=folder, env=environment(), capture_output=True, text=True)
+    assert " --images " in dry.stdout + " " and "--no-images" not in dry.stdout, dry.stdout
+    make(folder, "realism", "REALISM_SEEDS=4:5", "REALISM_FRAMES=2", "REALISM_IMAGES=--no-images")
     out = folder / "out" / "realism"
     doc = json.loads((out / "realism.json").read_text())
     assert doc["format"] == "asdflow-realism/2"
     assert doc["settings"]["seeds"] == [4, 5] and doc["settings"]["frames"] == 2 and doc["samples"] == 1
-    assert doc["settings"]["images"] and doc["images"]["rows"]["town_vs_kitti"]          # on for make realism
+    assert doc["settings"]["images"] is False
     assert doc["kitti_files"]["2012"] and doc["kitti_files"]["2015"]
     for row in ("real_2015_vs_2012", "town_vs_kitti", "town_vs_kitti_2015", "town_vs_kitti_2012",
                 "town_vehicles_whole_vs_kitti", "dense_town_vs_kitti"):

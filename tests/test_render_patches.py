@@ -19,7 +19,7 @@ from asdflow_gt.analytic import camera_pose
 from asdflow_gt.render.gl import backend
 from asdflow_gt.render.gl import patches as pyrender_patches
 from asdflow_gt.render.gl.backend import SceneRenderer, View
-from asdflow_gt.render.gl.capture import render_capture
+from asdflow_gt.render.gl.capture import RenderOptions, render_capture
 from asdflow_gt.render.nodes import NodeSpec, PrimitiveSpec, id_colors, scene_nodes
 from asdflow_gt.render.shapes import shape_parts
 from asdflow_gt.render.gl.patches import PATCHED_METHODS, PYRENDER_VERSION, check_pyrender, import_pyrender
@@ -283,7 +283,7 @@ def test_object_passes_give_exactly_the_full_scene_depth_where_visible():
     compared = 0
     for seed, density in ((3466196061, 0.3), (5, 1.0)):
         scene = town_scene(seed, n_frames=2, width=160, height=90, density=density)
-        cap = render_capture(scene).capture
+        cap = render_capture(scene, options=RenderOptions(rgb=False)).capture       # depth passes only
         for (frame, cam), cf in cap.frames_by_camera.items():
             for oid, od in cf.objects.items():
                 x0, y0, x1, y1 = od.window

@@ -27,6 +27,7 @@ frames: 3
 cameras: [front]
 resolution: 96x54
 source: town
+scene: {detail: false}
 direction: forward
 shard_size: 64MB
 """

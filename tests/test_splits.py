@@ -177,7 +177,7 @@ def test_jobs_1_jobs_2_and_dask_give_identical_bytes(tmp_path):
     from dask.distributed import LocalCluster
     cfg = load_split(write_split(tmp_path / "s.yaml", sequences=4))
     town = load_split(write_split(tmp_path / "town.yaml", source="town", sequences=2, frames=2, cameras=["front"],
-                                  resolution="64x36", scene={}))
+                                  resolution="64x36", scene={"detail": False}))    # the detail costs time, not bytes checked
     build_split(cfg, tmp_path / "j1", jobs=1)
     build_split(cfg, tmp_path / "dask", jobs=2, cluster="local")
     build_split(town, tmp_path / "town_j1", jobs=1)
