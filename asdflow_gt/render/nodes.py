@@ -21,6 +21,8 @@ from __future__ import annotations
 import dataclasses
 from collections import defaultdict
 from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -35,6 +37,12 @@ from .shapes import articulated_parts, bent_parts, hull_points, part_material, s
 
 __all__ = ["MAX_PLANES", "NodeSpec", "PrimitiveSpec", "RenderedSequence", "SceneNodes", "bounding_box", "capture_info", "decode_ids",
            "id_colors", "item_from_piece", "moved_points", "plane_groups", "scene_nodes"]
+
+class _Items(NamedTuple):
+    """What :func:`scene_nodes` reads of a scene."""
+    background: tuple
+    objects: tuple
+
 
 #: plane ids are 24-bit colours of the id pass
 MAX_PLANES = (1 << 24) - 1
@@ -266,7 +274,16 @@ def moved_points(points_obj: np.ndarray, part: np.ndarray, joints: tuple, distan
 
 def scene_nodes(scene: Scene) -> SceneNodes:
     """Everything the renderer draws of ``scene`` (see :class:`SceneNodes`); plane ids number the
-    background items first, then the objects in scene order."""
+    background items first, then the objects in scene order. They depend on the scene's items
+    only (not on its cameras, frames or lighting), and the last scene's are kept: rendering the
+    same town again in a process (another camera set, both renderers) builds them once. The
+    result is shared: treat it as read-only."""
+    return _scene_nodes(scene.background, scene.objects)
+
+
+@lru_cache(maxsize=1)
+def _scene_nodes(background: tuple, objects: tuple) -> SceneNodes:
+    scene = _Items(background, objects)
     planes = _PlaneIds()
     nodes, boxes = _background_nodes(scene, planes)
     hulls, keys, joints, part_hulls = {}, {}, {}, {}
