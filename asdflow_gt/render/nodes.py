@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 from collections import defaultdict
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -277,13 +276,22 @@ def scene_nodes(scene: Scene) -> SceneNodes:
     background items first, then the objects in scene order. They depend on the scene's items
     only (not on its cameras, frames or lighting), and the last scene's are kept: rendering the
     same town again in a process (another camera set, both renderers) builds them once. The
-    result is shared: treat it as read-only."""
-    return _scene_nodes(scene.background, scene.objects)
+    result is shared: treat it as read-only. A new scene's are built after the last one's are let
+    go, so that two towns' geometry is never held at once."""
+    key = _Items(scene.background, scene.objects)
+    if _LAST and _LAST[0] == key:
+        return _LAST[1]
+    _LAST.clear()
+    nodes = _scene_nodes(key)
+    _LAST[:] = [key, nodes]
+    return nodes
 
 
-@lru_cache(maxsize=1)
-def _scene_nodes(background: tuple, objects: tuple) -> SceneNodes:
-    scene = _Items(background, objects)
+#: [the items, their SceneNodes] of the last scene_nodes call (empty before the first)
+_LAST: list = []
+
+
+def _scene_nodes(scene: "_Items") -> SceneNodes:
     planes = _PlaneIds()
     nodes, boxes = _background_nodes(scene, planes)
     hulls, keys, joints, part_hulls = {}, {}, {}, {}
