@@ -140,3 +140,27 @@ def test_bad_options(tmp_path, cap, capsys, args, needle):
 
 def test_missing_capture(tmp_path, capsys):
     expect_error(*check(tmp_path, tmp_path / "absent", capsys), "capture directory is missing")
+
+
+def test_a_part_channel_names_only_pieces_its_pose_lists(tmp_path, cap, capsys):
+    """An object's ``part`` channel and its pose's ``parts`` read back as written; a piece beyond
+    those listed is refused, naming the object's depth file."""
+    from asdflow_gt.capture import DirectoryCapture
+    p = cap / "frames/000002/front/objects/20.exr"
+    ch, (x0, y0), size = read_channels(p)
+    h, w = ch["Z"].shape
+    part = np.where(ch["Z"] > 0, 2, 0).astype(np.uint32)
+    write_channels(p, {**ch, "part": part}, data_window=(x0, y0, x0 + w - 1, y0 + h - 1), display_size=size)
+    poses_path = cap / "frames/000002/poses.json"
+    poses = json.loads(poses_path.read_text())
+    turn = [[0.0, -1.0, 0.0, 0.5], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    poses["objects"]["20"]["parts"] = [np.eye(4).tolist()]          # one piece: the channel names a second
+    poses_path.write_text(json.dumps(poses))
+    expect_error(*check(tmp_path, cap, capsys), str(p), "beyond the 1 its pose lists")
+    poses["objects"]["20"]["parts"].append(turn)
+    poses_path.write_text(json.dumps(poses))
+    assert check(tmp_path, cap, capsys)[0] == 0
+    c = DirectoryCapture(cap)
+    od = c.camera_frame("000002", "front").objects[20]
+    assert np.array_equal(od.part[od.mask], np.full(int(od.mask.sum()), 2, np.uint32))
+    assert np.array_equal(c.poses("000002").objects[20].parts[1], np.array(turn))
