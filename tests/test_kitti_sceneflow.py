@@ -94,6 +94,12 @@ def test_the_export_reads_back_as_the_samples_to_kittis_quantisation(exported):
         assert np.abs(dense[dv] - fB / z_next[dv]).max() <= 0.5 / 256 + 1e-5
 
 
+def test_the_right_camera_is_named_as_the_rigs_name_it():
+    from asdflow_gt.dataset.kitti_sceneflow import RIGHT_SUFFIX
+    from asdflow_gt.render.scene.rigs import RIGHT_SUFFIX as RIG_SUFFIX
+    assert RIGHT_SUFFIX == RIG_SUFFIX
+
+
 def test_the_calibration_reads_as_raft3d_reads_it(exported):
     scene, root = exported
     K = scene.cameras["front"].K
@@ -142,7 +148,13 @@ def test_ground_truth_scores_zero_and_an_offset_scores_what_it_should(exported, 
     assert report["occ"]["SF"]["all"] > 0
     assert main(["evaluate", "--task", "sceneflow", "--gt", str(gt), "--pred", str(tmp_path / "off")]) == 0
     assert "D1-all" in capsys.readouterr().out
+    small = np.zeros((8, 8, 3), np.uint16)              # a flow of the wrong size: refused from its header
+    cv2.imwrite(str(tmp_path / "off" / "flow" / "000000_10.png"), small)
+    assert main(["evaluate", "--task", "sceneflow", "--gt", str(gt), "--pred", str(tmp_path / "off")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "000000_10.png" in err[0] and "(8, 8)" in err[0]
     (tmp_path / "off" / "flow" / "000001_10.png").unlink()
+    shutil.copy(gt / "training" / "flow_occ" / "000000_10.png", tmp_path / "off" / "flow" / "000000_10.png")
     assert main(["evaluate", "--task", "sceneflow", "--gt", str(gt), "--pred", str(tmp_path / "off")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "000001_10.png" in err[0]

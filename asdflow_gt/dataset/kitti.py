@@ -40,10 +40,11 @@ def decode(rgb16: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return flow, valid
 
 
-def read_kitti_flow(path) -> tuple[np.ndarray, np.ndarray]:
-    """Read a KITTI flow PNG; returns (flow (H, W, 2) float32 px, valid (H, W) bool)."""
+def read_kitti_flow(path, shape=None) -> tuple[np.ndarray, np.ndarray]:
+    """Read a KITTI flow PNG; returns (flow (H, W, 2) float32 px, valid (H, W) bool). ``shape``
+    (height, width): the size it must have, checked from its header before decoding."""
     path = Path(path)
-    img = read_png(path, flags="unchanged")        # header checked before decoding; one line if bad
+    img = read_png(path, flags="unchanged", shape=None if shape is None else tuple(shape) + (3,))
     if img.dtype != np.uint16 or img.ndim != 3 or img.shape[2] != 3:
         raise InputError(f"expected a 16-bit 3-channel KITTI flow PNG, got {img.shape} {img.dtype}", path)
     return decode(img[..., ::-1])

@@ -147,14 +147,23 @@ def calib_text(K: np.ndarray, B: float, size: tuple[int, int]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _depth_at(data, key: str):
-    """Full-scene depth and RGB of the sample(s) keyed ``key`` (forward first), or (None, None)."""
-    if key not in data._keyset:
-        return None, None, None
-    for s in data.get(key, "both"):
-        if "full.depth" in s.channels:
-            return s.channels["full.depth"], s.rgb, s
-    return None, None, None
+class _Samples:
+    """The forward (else backward) sample of a key of a data set, the last few kept: a pair's frame
+    t+1 is the next pair's frame t, so each sample is decoded once."""
+
+    def __init__(self, data, keep: int = 4):
+        self.data, self.keep, self.held = data, keep, {}
+
+    def get(self, key: str, direction: str = "both"):
+        """The key's first sample of ``direction`` with depth channels, or None."""
+        if (key, direction) not in self.held:
+            found = None
+            if key in self.data:
+                found = next((s for s in self.data.get(key, direction) if "full.depth" in s.channels), None)
+            if len(self.held) >= self.keep:
+                self.held.pop(next(iter(self.held)))
+            self.held[(key, direction)] = found
+        return self.held[(key, direction)]
 
 
 def _disparity(fB: float, z: np.ndarray) -> np.ndarray:
@@ -175,6 +184,7 @@ def export_kitti_sceneflow(data, out: Path, progress, images, counts: dict) -> d
     for d in folders:
         (train / d).mkdir(parents=True)
     index = {}
+    samples = _Samples(data)
     if data.keys:
         data.get(data.keys[0])           # a data set that does not read says so before its cameras are looked at
     cams = {k.split("/")[1] for k in data.keys if k.count("/") == 2}
@@ -187,18 +197,19 @@ def export_kitti_sceneflow(data, out: Path, progress, images, counts: dict) -> d
         seq, cam, frame = key.split("/")
         if cam not in lefts or "meta.json" not in data.extensions(key):
             continue
-        s = data.get(key, "forward")[0]
-        if "full.depth" not in s.channels:
+        s = samples.get(key, "forward")
+        if s is None:
             raise InputError("the sample has no depth channels (written by an older release): the scene-flow "
                              "layout needs full.depth and full.depth1; rebuild the data set", key)
         t1 = str(s.meta.get("frame_target"))
         right_key, right1_key = f"{seq}/{cam}{RIGHT_SUFFIX}/{frame}", f"{seq}/{cam}{RIGHT_SUFFIX}/{t1}"
-        right = next(iter(data.get(right_key, "forward")), None) if right_key in data._keyset else None
-        left_d1, left_rgb1, _ = _depth_at(data, f"{seq}/{cam}/{t1}")
-        right_d1, right_rgb1, _ = _depth_at(data, right1_key)
-        if right is None or "full.depth" not in right.channels or left_d1 is None or right_d1 is None:
+        right, left1, right1 = (samples.get(right_key, "forward"), samples.get(f"{seq}/{cam}/{t1}"),
+                                samples.get(right1_key))
+        if right is None or left1 is None or right1 is None:
             counts["pairs_left_out"] += 1
             continue
+        left_d1, left_rgb1, right_d1, right_rgb1 = (left1.channels["full.depth"], left1.rgb,
+                                                    right1.channels["full.depth"], right1.rgb)
         n = counts["samples"]
         if n >= KITTI_MAX_PAIRS:
             raise InputError(f"more than {KITTI_MAX_PAIRS} pairs: KITTI's 6-digit names would not sort in order", key)

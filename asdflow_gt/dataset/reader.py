@@ -178,6 +178,9 @@ class DataSet:
     def __len__(self) -> int:
         return len(self.keys)
 
+    def __contains__(self, key) -> bool:
+        return key in self._keyset
+
     def members(self, key: str) -> tuple[str, dict]:
         """``(where, {extension: bytes})`` of one key."""
         if key not in self._keyset:

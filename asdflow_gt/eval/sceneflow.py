@@ -52,12 +52,11 @@ def interpolate_background(values: np.ndarray, valid: np.ndarray) -> tuple[np.nd
         if idx.size == 0:
             continue
         # gaps between two valid pixels, neither at the row's ends: the smaller neighbour
-        gaps = np.flatnonzero(np.diff(idx) > 1)
-        for g in gaps:
+        # (the devkit's condition, first gap pixel > 0 and last < W - 1, always holds between two)
+        for g in np.flatnonzero(np.diff(idx) > 1):
             a, b = idx[g], idx[g + 1]                 # valid at a and b, invalid a+1 .. b-1
-            if a + 1 > 0 and b - 1 < W - 1:
-                row[a + 1:b] = np.minimum(row[a], row[b])
-                good[a + 1:b] = True
+            row[a + 1:b] = np.minimum(row[a], row[b])
+            good[a + 1:b] = True
         first, last = idx[0], idx[-1]
         row[:first] = row[first]
         good[:first] = True
@@ -118,11 +117,7 @@ def _pred_disp(path: Path, shape):
 
 
 def _pred_flow(path: Path, shape):
-    img = read_png(path, flags="unchanged", shape=shape)
-    if img.dtype != np.uint16 or img.ndim != 3 or img.shape[2] != 3:
-        raise InputError(f"expected a 16-bit 3-channel KITTI flow PNG of {shape[1]}x{shape[0]}, got "
-                         f"{img.shape} {img.dtype}", path)
-    flow, valid = read_kitti_flow(path)
+    flow, valid = read_kitti_flow(path, shape)           # the ground truth's size, from the header
     filled, _ = interpolate_background(flow, valid)
     return filled, valid
 
