@@ -189,3 +189,10 @@ def test_the_static_world_baseline_is_exact_on_the_background(exported, tmp_path
     assert np.abs(d1_sw - d1_gt)[both & ~obj].max() < 0.02
     assert np.abs(d1_sw - d1_gt)[both & obj].max() > 0.1
     assert main(["baseline", "static-world", "--data", str(gt), "--out", str(tmp_path / "x"), "--masks", "gt"]) == 2
+    capsys.readouterr()
+    broken = tmp_path / "broken"
+    shutil.copytree(gt, broken)
+    (broken / "training" / "ego_motion" / "000001.txt").unlink()
+    assert main(["baseline", "static-world", "--data", str(broken), "--out", str(tmp_path / "y")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "000001.txt" in err[0] and not (tmp_path / "y").exists()

@@ -41,6 +41,7 @@ from ..flow.kernels import max_depth_2x2
 from ..geometry import invert_pose
 from ..io import read_png, write_png
 from ..io.files import write_file
+from ..io.jsonio import read_text
 from .kitti import write_kitti_flow
 
 #: KITTI's disparity PNG: uint16 ``round(d * 256)``, 0 = invalid
@@ -287,7 +288,7 @@ def read_calib(path) -> tuple[np.ndarray, float]:
     file when a key is missing or not 12 numbers."""
     path = Path(path)
     rows = {}
-    for line in path.read_text(errors="replace").splitlines():
+    for line in read_text(path, "calibration").splitlines():
         key, _, rest = line.partition(":")
         rows[key.strip()] = rest.split()
     try:
@@ -300,7 +301,7 @@ def read_calib(path) -> tuple[np.ndarray, float]:
 def read_ego_motion(path) -> np.ndarray:
     """(4, 4) camera t+1 from camera t of an ``ego_motion`` file; :class:`InputError` naming it."""
     path = Path(path)
-    parts = path.read_text(errors="replace").split()
+    parts = read_text(path, "ego-motion").split()
     if len(parts) != 13 or parts[0] != EGO_KEY:
         raise InputError(f"expected {EGO_KEY} and 12 numbers", path)
     try:
