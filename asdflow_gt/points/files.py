@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import write_file
-from .tracks import METHODS, PointTracks
+from .tracks import METHODS, STEPPED, PointTracks
 
 TRACKS_FILE = "tracks.npz"
 TRACKS_FORMAT = "asdflow-point-tracks/1"
@@ -75,6 +75,8 @@ def read_tracks(path) -> PointTracks:
     """The tracks of a ``tracks.npz``; :class:`InputError` naming the file for a missing key, a
     wrong shape or type, or a file that is not such an archive."""
     path = Path(path)
+    if path.is_file() and not zipfile.is_zipfile(path):
+        raise InputError("not a point tracks archive (not a zip file)", path)
     try:
         with np.load(path, allow_pickle=False) as npz:
             data = {k: npz[k] for k in npz.files}
@@ -109,6 +111,8 @@ def read_tracks(path) -> PointTracks:
                                or (method >= len(METHODS)).any()):
         raise InputError(f"key {METHOD!r}: expected (N,) = ({sizes['N']},) uint8 below {len(METHODS)}, got "
                          f"{method.shape} {method.dtype}", path)
+    if method is not None and not np.array_equal(data["approximate"], method == STEPPED):
+        raise InputError(f"key 'approximate' disagrees with key {METHOD!r} (approximate = method is 'stepped')", path)
     return PointTracks(**{k: data[k] for k in ARRAYS}, frames=tuple(frames.tolist()),
                        camera=str(data["camera"]), sequence=str(data["sequence"]),
                        image_size=None if size is None else (int(size[0]), int(size[1])), method=method)

@@ -47,6 +47,8 @@ METHODS = ("rigid", "piece", "stepped")
 #: a stepped track's neighbour pixel carries its motion when its surface point is within this many
 #: pixel footprints (z / fx) of the track's point
 STEP_RADIUS = 3.0
+#: the indices in :data:`METHODS`
+RIGID, PIECE, STEPPED = range(len(METHODS))
 
 
 @dataclass(frozen=True)
@@ -59,9 +61,10 @@ class PointTracks:
     (N, T) bool; points_3d (N, T, 3) float32 camera coordinates in metres (NaN where the object
     has no pose); instance_id (N,) int32 (0 = static world); occluder (N, T) int32 (the instance
     id in front, 0 = static world, -1 = none); approximate (N,) bool (a track followed frame by
-    frame, ``method`` 2); frames (T,) names; camera, sequence; image_size (height, width) of the
-    camera's images (None where a file written without it was read); method (N,) uint8, the index
-    in :data:`METHODS` (None where a file written without it was read)."""
+    frame: ``method == STEPPED``, always derived from it); frames (T,) names; camera, sequence;
+    image_size (height, width) of the camera's images (None where a file written without it was
+    read); method (N,) uint8, the index in :data:`METHODS` (None where a file written without it
+    was read)."""
     query_points: np.ndarray
     target_points: np.ndarray
     occluded: np.ndarray
@@ -193,7 +196,7 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
         ids = cf.instance.ravel()[flat].astype(np.int64)
         local = x_world.copy()
         piece = np.zeros(flat.size, np.int64)
-        method = np.zeros(flat.size, np.uint8)
+        method = np.full(flat.size, RIGID, np.uint8)
         for oid in np.unique(ids[ids > 0]).tolist():
             if oid not in poses.objects:
                 raise InputError(f"object {oid} is visible in camera {camera!r} but has no pose",
@@ -204,14 +207,14 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
             if od is None or od.rigid:
                 continue
             if od.part is None:
-                method[m] = 2
+                method[m] = STEPPED
                 continue
             k = od.part[vs[m].astype(np.int64) - od.y0, us[m].astype(np.int64) - od.x0].astype(np.int64)
             piece[m] = k
             for kk in np.unique(k[k > 0]).tolist():
                 sel = m[k == kk]
                 local[sel] = transform_points(invert_pose(poses.objects[oid].parts[kk - 1]), local[sel])
-            method[m] = np.where(k > 0, 1, 0)
+            method[m] = np.where(k > 0, PIECE, RIGID)
         q_t.append(np.full(flat.size, qi))
         q_uv.append(np.stack([us, vs], axis=1))
         q_local.append(local)
@@ -221,7 +224,7 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
     q_t, q_uv, q_local = np.concatenate(q_t), np.concatenate(q_uv), np.concatenate(q_local)
     q_id, q_piece, q_method = np.concatenate(q_id), np.concatenate(q_piece), np.concatenate(q_method)
     N = q_t.size
-    stepped = _stepped_positions(capture, camera, frames, poses_at, q_t, q_local, q_id, q_method == 2, K)
+    stepped = _stepped_positions(capture, camera, frames, poses_at, q_t, q_local, q_id, q_method == STEPPED, K)
 
     pts = np.full((N, T, 3), np.nan)
     uv = np.full((N, T, 2), np.nan)
@@ -241,15 +244,15 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
             m = q_id == oid
             x_obj = q_local[m].copy()
             pieces, meth = q_piece[m], q_method[m]
-            for kk in np.unique(pieces[meth == 1]).tolist():
+            for kk in np.unique(pieces[meth == PIECE]).tolist():
                 if kk > len(pose.parts):
                     raise InputError(f"object {oid} has a track on its piece {kk}, but its pose lists "
                                      f"{len(pose.parts)} piece(s) (key 'parts')",
                                      f"{info.sequence}/frames/{frames[t]}/poses.json")
-                sel = (meth == 1) & (pieces == kk)
+                sel = (meth == PIECE) & (pieces == kk)
                 x_obj[sel] = transform_points(pose.parts[kk - 1], x_obj[sel])
-            if (meth == 2).any():
-                x_obj[meth == 2] = stepped[np.flatnonzero(m)[meth == 2], t]
+            if (meth == STEPPED).any():
+                x_obj[meth == STEPPED] = stepped[np.flatnonzero(m)[meth == STEPPED], t]
             x_world[m] = transform_points(pose.world_from_object, x_obj)
         x_cam = transform_points(invert_pose(poses.world_from_camera[camera]), x_world)
         pts[:, t] = x_cam
@@ -278,7 +281,7 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
                        target_points=(uv + RASTER_OFFSET).astype(np.float32),
                        occluded=occluded, out_of_frame=out_of_frame, behind_camera=behind,
                        points_3d=pts.astype(np.float32), instance_id=q_id.astype(np.int32),
-                       occluder=occluder.astype(np.int32), approximate=q_method == 2,
+                       occluder=occluder.astype(np.int32), approximate=q_method == STEPPED,
                        frames=tuple(frames), camera=camera, sequence=info.sequence,
                        image_size=(int(height), int(width)), method=q_method)
 
