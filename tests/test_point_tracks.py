@@ -202,3 +202,29 @@ def test_show_draws_the_tracks_over_the_frames(capture_dir, tracks, tmp_path, ca
     assert main(["show", "--tracks", str(path), "--out", str(tmp_path / "s2.png"), "--frames", "9"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--frames" in err[0]
+
+
+def test_the_reader_refuses_approximate_that_disagrees_with_method(tracks, tmp_path):
+    import dataclasses
+    tr = tracks["front"]
+    assert tr.method is not None and np.array_equal(tr.approximate, tr.method == 2)
+    flipped = dataclasses.replace(tr, approximate=~tr.approximate)
+    path = tmp_path / "tracks.npz"
+    path.write_bytes(tracks_bytes(flipped))
+    with pytest.raises(InputError, match="'approximate' disagrees with key 'method'") as exc:
+        read_tracks(path)
+    assert exc.value.path == str(path)
+
+
+def test_show_refuses_a_bad_tracks_file_or_target_and_writes_nothing(tracks, tmp_path, capsys):
+    path = write_tracks(tracks["front"], tmp_path / "t")
+    garbage = tmp_path / "garbage.npz"
+    garbage.write_bytes(b"not a zip")
+    (tmp_path / "empty").mkdir()
+    for args, named in ((["--tracks", str(garbage)], garbage), (["--tracks", str(path), str(tmp_path / "empty")],
+                                                                tmp_path / "empty")):
+        out = tmp_path / "strip.png"
+        assert main(["show", *args, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(named) in err[0], err
+        assert not out.exists()

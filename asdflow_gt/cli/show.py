@@ -96,17 +96,21 @@ def _track_images(source, tracks, shown) -> dict:
                 images[t] = read_png(path, shape=(H, W, 3))
         return images
     data = DataSet(source)
+    prefix = f"{tracks.sequence}/{tracks.camera}/"
+    keys = set(data.keys)
+    if not any(k.startswith(prefix) for k in keys):
+        raise InputError(f"neither a capture (no capture.json) nor a data set with samples of {prefix}*", source)
     for t in shown:
-        key = f"{tracks.sequence}/{tracks.camera}/{tracks.frames[t]}"
-        if key in data.keys:
-            for sample in data.get(key, "both"):
-                if sample.rgb is not None:
-                    images[t] = sample.rgb
-                    break
-        elif t > 0 and f"{tracks.sequence}/{tracks.camera}/{tracks.frames[t - 1]}" in data.keys:
-            before = data.get(f"{tracks.sequence}/{tracks.camera}/{tracks.frames[t - 1]}", "forward")
-            if before and before[0].rgb1 is not None:
-                images[t] = before[0].rgb1
+        key = prefix + tracks.frames[t]
+        before = prefix + tracks.frames[t - 1] if t > 0 else None
+        if key in keys:
+            images[t] = next((s.rgb for s in data.get(key, "both") if s.rgb is not None), None)
+        elif before in keys:
+            first = data.get(before, "forward")
+            images[t] = first[0].rgb1 if first else None
+        if images[t] is not None and images[t].shape != (H, W, 3):
+            raise InputError(f"the RGB frame of {key} is {images[t].shape}, the tracks' camera is ({H}, {W}, 3)",
+                             source)
     return images
 
 
