@@ -149,22 +149,23 @@ def calib_text(K: np.ndarray, B: float, size: tuple[int, int]) -> str:
 
 
 class _Samples:
-    """The forward (else backward) sample of a key of a data set, the last few kept: a pair's frame
-    t+1 is the next pair's frame t, so each sample is decoded once."""
+    """The forward (else the backward) sample with depth channels of a key of a data set, the
+    last few kept: a pair's frame t+1 is the next pair's frame t, so each is decoded once."""
 
     def __init__(self, data, keep: int = 4):
         self.data, self.keep, self.held = data, keep, {}
 
-    def get(self, key: str, direction: str = "both"):
-        """The key's first sample of ``direction`` with depth channels, or None."""
-        if (key, direction) not in self.held:
+    def get(self, key: str):
+        """The key's forward sample with depth channels, else its backward one, else None."""
+        if key not in self.held:
             found = None
-            if key in self.data:
-                found = next((s for s in self.data.get(key, direction) if "full.depth" in s.channels), None)
+            for direction in ("forward", "backward"):
+                if found is None and key in self.data:
+                    found = next((s for s in self.data.get(key, direction) if "full.depth" in s.channels), None)
             if len(self.held) >= self.keep:
                 self.held.pop(next(iter(self.held)))
-            self.held[(key, direction)] = found
-        return self.held[(key, direction)]
+            self.held[key] = found
+        return self.held[key]
 
 
 def _disparity(fB: float, z: np.ndarray) -> np.ndarray:
@@ -198,15 +199,14 @@ def export_kitti_sceneflow(data, out: Path, progress, images, counts: dict) -> d
         seq, cam, frame = key.split("/")
         if cam not in lefts or "meta.json" not in data.extensions(key):
             continue
-        s = samples.get(key, "forward")
-        if s is None:
+        s = samples.get(key)
+        if s is None or s.direction != "forward":
             raise InputError("the sample has no depth channels (written by an older release): the scene-flow "
                              "layout needs full.depth and full.depth1; rebuild the data set", key)
         t1 = str(s.meta.get("frame_target"))
         right_key, right1_key = f"{seq}/{cam}{RIGHT_SUFFIX}/{frame}", f"{seq}/{cam}{RIGHT_SUFFIX}/{t1}"
-        right, left1, right1 = (samples.get(right_key, "forward"), samples.get(f"{seq}/{cam}/{t1}"),
-                                samples.get(right1_key))
-        if right is None or left1 is None or right1 is None:
+        right, left1, right1 = samples.get(right_key), samples.get(f"{seq}/{cam}/{t1}"), samples.get(right1_key)
+        if right is None or right.direction != "forward" or left1 is None or right1 is None:
             counts["pairs_left_out"] += 1
             continue
         left_d1, left_rgb1, right_d1, right_rgb1 = (left1.channels["full.depth"], left1.rgb,
