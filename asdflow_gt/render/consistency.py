@@ -46,6 +46,7 @@ import numpy as np
 from ..flow import folded_transform, rigid_flow
 from ..geometry import invert_pose, transform_points
 from ..sample import Sample
+from .scene.rigs import RIGHT_SUFFIX
 
 __all__ = ["DEPTH_REL_TOL", "MAX_PHOTOMETRIC_RATIO", "MAX_STEREO_PHOTOMETRIC_RATIO", "MIN_FRACTION_WITHIN",
            "planar_interior", "sample_consistency", "sequence_consistency", "stereo_baseline", "stereo_consistency",
@@ -94,6 +95,22 @@ def _bilinear_setup(qx, qy, W, H):
     return x0, y0, qx - x0, qy - y0, inside
 
 
+def _photometric(rgb0, rgb1, rows, cols, yi, xi, fx, fy, mask):
+    """(warped sum, unwarped sum, count) of absolute RGB errors at the pixels ``(rows, cols)[mask]``:
+    ``rgb1`` sampled bilinearly at ``(xi + fx, yi + fy)`` (corner ``(yi, xi)`` and its fractions, as
+    :func:`_bilinear_setup`) against ``rgb0`` at the pixel, and ``rgb1`` at the pixel itself against
+    ``rgb0``; summed in float64 over the three channels. None without either image or pixel."""
+    if rgb0 is None or rgb1 is None or not mask.any():
+        return None
+    img0, img1 = rgb0.astype(np.float64), rgb1.astype(np.float64)
+    r, c = rows[mask], cols[mask]
+    a, b, wx, wy = yi[mask], xi[mask], fx[mask][:, None], fy[mask][:, None]
+    warped = ((1 - wx) * (1 - wy) * img1[a, b] + wx * (1 - wy) * img1[a, b + 1] +
+              (1 - wx) * wy * img1[a + 1, b] + wx * wy * img1[a + 1, b + 1])
+    return (float(np.abs(warped - img0[r, c]).sum()), float(np.abs(img1[r, c] - img0[r, c]).sum()),
+            3 * int(mask.sum()))
+
+
 def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.ndarray,
                        surface1: np.ndarray, rgb0: np.ndarray | None = None, rgb1: np.ndarray | None = None) -> dict:
     """Raw figures of one forward sample: relative depth errors (1-D float64) and counts. The
@@ -128,17 +145,8 @@ def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.nd
     agree = cf1.instance[yr[land], xr[land]] == cf0.instance[rows[land], cols[land]]
 
     # photometric: warp t+1 back to t
-    photo = None
-    rgb0 = cf0.rgb if rgb0 is None else rgb0
-    rgb1 = cf1.rgb if rgb1 is None else rgb1
-    if rgb0 is not None and rgb1 is not None and inside.any():
-        img0, img1 = rgb0.astype(np.float64), rgb1.astype(np.float64)
-        r, c = rows[inside], cols[inside]
-        a, b, wx, wy = yi[inside], xi[inside], fx[inside][:, None], fy[inside][:, None]
-        warped = ((1 - wx) * (1 - wy) * img1[a, b] + wx * (1 - wy) * img1[a, b + 1] +
-                  (1 - wx) * wy * img1[a + 1, b] + wx * wy * img1[a + 1, b + 1])
-        photo = (float(np.abs(warped - img0[r, c]).sum()), float(np.abs(img1[r, c] - img0[r, c]).sum()),
-                 3 * int(inside.sum()))
+    photo = _photometric(cf0.rgb if rgb0 is None else rgb0, cf1.rgb if rgb1 is None else rgb1,
+                         rows, cols, yi, xi, fx, fy, inside)
     return {"noc": int(noc.sum()), "compared": int(same.sum()), "rel": rel, "classes": classes,
             "noc_classes": noc_classes,
             "landed": int(land.sum()), "agree": int(agree.sum()), "photo": photo}
@@ -229,7 +237,7 @@ def sequence_consistency(rendered, samples, *, direction: str = "forward") -> di
 def stereo_pairs(camera_names) -> list[tuple[str, str]]:
     """(left, right) name pairs of a rig: every camera ``{name}_right`` beside a camera ``{name}``."""
     names = list(camera_names)
-    return [(n, n + "_right") for n in names if n + "_right" in names]
+    return [(n, n + RIGHT_SUFFIX) for n in names if n + RIGHT_SUFFIX in names]
 
 
 def planar_interior(surface: np.ndarray) -> np.ndarray:
@@ -291,15 +299,8 @@ def stereo_frame_consistency(left, right, surface_left: np.ndarray, surface_righ
     inv = sum(w / np.where(keep, right.depth[r, c], 1.0).astype(np.float64) for (r, c), w in zip(corners, weights))
     z_interp = 1.0 / inv[keep]
     rel = np.abs(z[keep] - z_interp) / z_interp
-    photo = None
-    rgb_left = left.rgb if rgb_left is None else rgb_left
-    rgb_right = right.rgb if rgb_right is None else rgb_right
-    if rgb_left is not None and rgb_right is not None and keep.any():
-        img0, img1 = rgb_left.astype(np.float64), rgb_right.astype(np.float64)
-        r, c = rows[keep], cols[keep]
-        warped = sum(w[keep][:, None] * img1[a[keep], b[keep]] for (a, b), w in zip(corners, weights))
-        photo = (float(np.abs(warped - img0[r, c]).sum()), float(np.abs(img1[r, c] - img0[r, c]).sum()),
-                 3 * int(keep.sum()))
+    photo = _photometric(left.rgb if rgb_left is None else rgb_left, right.rgb if rgb_right is None else rgb_right,
+                         rows, cols, yi, xi, fx, fy, keep)
     return {"planar": int(planar.sum()), "compared": int(keep.sum()), "occluded": int((inside & ~visible).sum()),
             "rel": rel, "photo": photo}
 
