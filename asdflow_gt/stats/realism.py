@@ -152,15 +152,22 @@ def _kitti_stats(paths) -> tuple[FlowStats, int]:
     return fs, above
 
 
-def _kitti_surface_above_view(paths) -> tuple[int, int]:
-    """(pixels of the KITTI images ``paths`` above the lidar's view, those of them not sky by :func:`sky_mask`)."""
+def _kitti_pictures(paths, images: bool) -> tuple[int, int, tuple | None]:
+    """One read of each KITTI picture of ``paths``: (pixels above the lidar's view, those of them not
+    sky by :func:`sky_mask`, and with ``images`` the pictures' :class:`.images.ImageStats` split in
+    the sorted even-numbered and odd-numbered ones, else None)."""
     from ..io.files import read_png
+    from .images import ImageStats
     rows = above_view_rows(KITTI_K)
     n = surface = 0
-    for p in paths:
-        top = ~sky_mask(read_png(p))[:rows]
+    halves = (ImageStats(), ImageStats()) if images else None
+    for k, p in enumerate(paths):
+        picture = read_png(p)
+        top = ~sky_mask(picture)[:rows]
         n, surface = n + top.size, surface + int(np.count_nonzero(top))
-    return n, surface
+        if halves:
+            halves[k % 2].add(picture)
+    return n, surface, halves
 
 
 #: KITTI's Velodyne HDL-64E: it sees from -24.9 to +2.0 degrees of elevation ...
@@ -311,11 +318,11 @@ def realism_report(out, *, external, seeds=None, sequences: int = 20, frames: in
     (k12, k12_above), (k15, k15_above) = _kitti_stats(gt["2012"]), _kitti_stats(gt["2015"])
     kitti = k12.merge(k15)
     pictures = kitti_images(external)
-    image_pixels, image_surface = _kitti_surface_above_view(pictures)
+    image_pixels, image_surface, halves = _kitti_pictures(pictures, images)
     town_stats = town_flow_stats(seeds, frames, n_jobs=n_jobs, town=town, images=images)
     ours, dense, whole = town_stats["sensor"], town_stats["dense"], town_stats["vehicles_whole"]
     above, per_sequence = town_stats["above"], town_stats["per_sequence"]
-    image_doc = _image_table(town_stats["images"], pictures, external) if images else None
+    image_doc = _image_table(town_stats["images"], halves) if images else None
     seconds = time.perf_counter() - t
     rows = {"real_2015_vs_2012": _js_row(k15, k12), "town_vs_kitti": _js_row(ours, kitti),
             "town_vs_kitti_2015": _js_row(ours, k15), "town_vs_kitti_2012": _js_row(ours, k12),
@@ -359,14 +366,10 @@ def realism_report(out, *, external, seeds=None, sequences: int = 20, frames: in
     return {**doc, "seconds": round(seconds, 1), "per_sequence": per_sequence}
 
 
-def _image_table(ours, pictures, external) -> dict:
+def _image_table(ours, halves) -> dict:
     """The image statistics' document: ours (first frames) against all KITTI pictures, and KITTI's
-    pictures against each other (sorted, the even-numbered against the odd-numbered)."""
-    from ..io.files import read_png
-    from .images import IMAGE_STATISTICS, ImageStats, image_distances
-    halves = ImageStats(), ImageStats()
-    for k, p in enumerate(pictures):
-        halves[k % 2].add(read_png(p))
+    pictures against each other (``halves``: the sorted even-numbered and odd-numbered ones)."""
+    from .images import IMAGE_STATISTICS, image_distances
     kitti = halves[0].merge(halves[1])
     r6 = lambda d: {k: round(v, 6) for k, v in d.items()}
     doc = {"statistics": list(IMAGE_STATISTICS), "town_images": ours.images, "kitti_images": kitti.images,
