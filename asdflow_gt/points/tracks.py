@@ -136,7 +136,7 @@ def _bilinear_step(x_obj: np.ndarray, od, cam_from_object: np.ndarray, K: np.nda
     wgts, disps, gaps, dists = [], [], [], []
     for dc, dr in ((0, 0), (1, 0), (0, 1), (1, 1)):
         c, r = c0 + dc, r0 + dr
-        ok = np.isfinite(z) & (z > 0) & (c >= 0) & (c < w) & (r >= 0) & (r < h)
+        ok = (z > 0) & (c >= 0) & (c < w) & (r >= 0) & (r < h)
         ci, ri = np.where(ok, c, 0).astype(np.int64), np.where(ok, r, 0).astype(np.int64)
         d = od.depth[ri, ci].astype(np.float64)
         ok &= d > 0
@@ -224,7 +224,8 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
     q_t, q_uv, q_local = np.concatenate(q_t), np.concatenate(q_uv), np.concatenate(q_local)
     q_id, q_piece, q_method = np.concatenate(q_id), np.concatenate(q_piece), np.concatenate(q_method)
     N = q_t.size
-    stepped = _stepped_positions(capture, camera, frames, poses_at, q_t, q_local, q_id, q_method == STEPPED, K)
+    is_stepped = q_method == STEPPED
+    stepped = _stepped_start(capture, camera, frames, poses_at, q_t, q_local, q_id, is_stepped, K)
 
     pts = np.full((N, T, 3), np.nan)
     uv = np.full((N, T, 2), np.nan)
@@ -263,9 +264,14 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
         uv[front, t, 0], uv[front, t, 1] = u[front], v[front]
         inside = front & (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
         out_of_frame[:, t] = front & ~inside
+        forward = stepped is not None and t < T - 1 and (is_stepped & (q_t <= t)).any()
+        if not (inside.any() or forward):
+            continue
+        cf = capture.camera_frame(frames[t], camera)   # read once: the occlusion at t, the steps to t + 1
+        if forward:
+            _step(stepped, is_stepped & (q_t <= t), q_id, t, 1, cf, poses_at, camera, K)
         if not inside.any():
             continue
-        cf = capture.camera_frame(frames[t], camera)
         dmax = max_depth_2x2(cf.depth)
         xi = np.clip(np.floor(u[inside]).astype(np.int64), 0, width - 1)
         yi = np.clip(np.floor(v[inside]).astype(np.int64), 0, height - 1)
@@ -286,34 +292,36 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
                        image_size=(int(height), int(width)), method=q_method)
 
 
-def _stepped_positions(capture, camera, frames, poses_at, q_t, q_local, q_id, stepped, K) -> np.ndarray | None:
-    """(N, T, 3) object coordinates of the stepped tracks at every frame (NaN elsewhere, and
-    beyond a frame where the object has no pose), followed from their query frame forward with
-    ``next.*`` and backward with ``prev.*`` (see :func:`_bilinear_step`); None when none is."""
+def _stepped_start(capture, camera, frames, poses_at, q_t, q_local, q_id, stepped, K) -> np.ndarray | None:
+    """(N, T, 3) object coordinates of the stepped tracks: at their query frame, and at every
+    earlier frame, followed backward with ``prev.*`` (see :func:`_step`); NaN elsewhere, and
+    beyond a frame where the object has no pose. The frames after the query frame are filled
+    forward by the caller, one :func:`_step` with ``next.*`` per frame. None when none is."""
     if not stepped.any():
         return None
-    T = len(frames)
-    out = np.full((q_t.size, T, 3), np.nan)
+    out = np.full((q_t.size, len(frames), 3), np.nan)
     rows = np.flatnonzero(stepped)
     out[rows, q_t[rows]] = q_local[rows]
-    oids = np.unique(q_id[rows]).tolist()
-    for order, which, step in ((range(T - 1), "next", 1), (range(T - 1, 0, -1), "prev", -1)):
-        for t in order:
-            later = q_t[rows] <= t if step == 1 else q_t[rows] >= t
-            if not later.any():
-                continue
-            cf = capture.camera_frame(frames[t], camera)
-            cam_from_world = invert_pose(poses_at[t].world_from_camera[camera])
-            for oid in oids:
-                sel = rows[later & (q_id[rows] == oid)]
-                here, there = poses_at[t].objects.get(oid), poses_at[t + step].objects.get(oid)
-                if sel.size == 0 or here is None or there is None:
-                    continue
-                x = out[sel, t]
-                ok = np.isfinite(x[:, 0])
-                out[sel[ok], t + step] = _bilinear_step(x[ok], cf.objects.get(oid),
-                                                        cam_from_world @ here.world_from_object, K, which)
+    for t in range(int(q_t[rows].max()), 0, -1):
+        _step(out, stepped & (q_t >= t), q_id, t, -1, capture.camera_frame(frames[t], camera), poses_at,
+              camera, K)
     return out
+
+
+def _step(out, tracks, q_id, t, step, cf, poses_at, camera, K) -> None:
+    """Move the ``tracks`` (N,) bool of ``out`` from frame ``t`` to ``t + step`` (1: by the
+    ``next.*`` channels of the camera frame ``cf`` at t; -1: by its ``prev.*``)."""
+    which = "next" if step == 1 else "prev"
+    cam_from_world = invert_pose(poses_at[t].world_from_camera[camera])
+    for oid in np.unique(q_id[tracks]).tolist():
+        here, there = poses_at[t].objects.get(oid), poses_at[t + step].objects.get(oid)
+        if here is None or there is None:
+            continue
+        sel = np.flatnonzero(tracks & (q_id == oid))
+        x = out[sel, t]
+        ok = np.isfinite(x[:, 0])
+        out[sel[ok], t + step] = _bilinear_step(x[ok], cf.objects.get(oid),
+                                                cam_from_world @ here.world_from_object, K, which)
 
 
 __all__ = ["METHODS", "MIN_PER_OBJECT", "QUERY_MODES", "RASTER_OFFSET", "STEP_RADIUS", "PointTracks",
