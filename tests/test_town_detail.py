@@ -97,3 +97,7 @@ def test_detail_is_deterministic_and_adds_to_the_old_town(towns):
     assert [b.shape.size[:3] for b in relief] == [b.shape.size for b in boxes]
     assert [b.xyz for b in relief] == [b.xyz for b in boxes]
     assert scene.objects[:len(old.objects)] == old.objects
+    added = {"townhouse", "storefront", "balconies", "bench", "bollard", "planter", "hedge"}
+    assert [b for b in scene.background if b.shape.kind not in added] == \
+        [b for b in old.background if b.shape.kind != "building"]
+    assert scene.lighting == old.lighting and scene.rig == old.rig

@@ -594,11 +594,6 @@ def _lead_car(rng, ids, drive, t_off: float, n_frames: int, frame_rate_hz: float
     return SceneObject(ids(), "car", _vehicle(rng, "car"), traj, _paint(rng), "articulated")
 
 
-#: the kinds of street (KITTI's own categories are city, residential and road): building setback
-#: (front yards, m), heights (m), gaps between buildings (x), the share of building plots built on,
-#: trees (x density), the share of trucks and buses in moving traffic; and for the detail: the
-#: share of storefronts among the buildings and of buildings with balconies, the shares of benches,
-#: bollards and planters in the curb strips and how densely they stand (x), parked bicycles (x density)
 #: weather -> its share of sequences
 WEATHER = {"clear": 0.45, "dusk": 0.15, "overcast": 0.25, "fog": 0.15}
 
@@ -624,6 +619,11 @@ def _weather(rng) -> Lighting:
                     fog_density=_r(rng.uniform(0.008, 0.02), 4), fog_color=(0.78, 0.79, 0.8))
 
 
+#: the kinds of street (KITTI's own categories are city, residential and road): building setback
+#: (front yards, m), heights (m), gaps between buildings (x), the share of building plots built on,
+#: trees (x density), the share of trucks and buses in moving traffic; and for the detail: the
+#: share of storefronts among the buildings and of buildings with balconies, the shares of benches,
+#: bollards and planters in the curb strips and how densely they stand (x), parked bicycles (x density)
 DISTRICTS = {"city": {"setback": (0.0, 0.5), "height": (6.0, 24.0), "spacing": 1.0, "built": 1.0, "trees": 1.0,
                       "heavy": 0.25, "shops": 0.8, "balconies": 0.35, "furniture": (0.3, 0.4, 0.3),
                       "furniture_density": 1.5, "bicycles": 1.5},
