@@ -43,6 +43,22 @@ def tracks_path(out, tracks: PointTracks) -> Path:
     return Path(out) / tracks.sequence / tracks.camera / TRACKS_FILE
 
 
+def npz_bytes(members: dict, *, pickle_objects: bool = False) -> bytes:
+    """A ``.npz`` of ``members`` (name -> array) with a fixed time stamp and member order;
+    object arrays are pickled only with ``pickle_objects``."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as archive:
+        for key in sorted(members):
+            one = io.BytesIO()
+            a = np.asarray(members[key], order="C")
+            np.lib.format.write_array(one, a, allow_pickle=pickle_objects and a.dtype.kind == "O")
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=_STAMP)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            archive.writestr(info, one.getvalue())
+    return buf.getvalue()
+
+
 def tracks_bytes(tracks: PointTracks) -> bytes:
     """The ``.npz`` archive of ``tracks`` (deterministic bytes, no pickled objects)."""
     members = {k: getattr(tracks, k) for k in ARRAYS}
@@ -54,16 +70,7 @@ def tracks_bytes(tracks: PointTracks) -> bytes:
         members[IMAGE_SIZE] = np.array(tracks.image_size, dtype=np.int32)
     if tracks.method is not None:
         members[METHOD] = np.asarray(tracks.method, np.uint8)
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as archive:
-        for key in sorted(members):
-            one = io.BytesIO()
-            np.lib.format.write_array(one, np.asarray(members[key], order="C"), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{key}.npy", date_time=_STAMP)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            archive.writestr(info, one.getvalue())
-    return buf.getvalue()
+    return npz_bytes(members)
 
 
 def write_tracks(tracks: PointTracks, out) -> Path:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import io
 import pickle
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +20,7 @@ import numpy as np
 from ..capture.records import CaptureSource
 from ..geometry import invert_pose, transform_points
 from ..io import write_file, write_image, write_png
-from .files import write_tracks
+from .files import npz_bytes, write_tracks
 from .tracks import RASTER_OFFSET, PointTracks
 
 LAYOUTS = ("ours", "tapvid", "tapvid3d", "pointodyssey", "cotracker")
@@ -31,7 +30,6 @@ JPEG_QUALITY = 95
 #: PointOdyssey's 16-bit depth PNG: ``value = metres * 65535 / 1000`` (its readers: ``/ 65535 * 1000``)
 POINTODYSSEY_DEPTH_SCALE = 65535.0 / 1000.0
 TAPVID_FILE = "tapvid.pkl"
-_STAMP = (1980, 1, 1, 0, 0, 0)
 
 
 @dataclass(frozen=True)
@@ -89,17 +87,7 @@ def raster_K(K: np.ndarray) -> np.ndarray:
 
 def _npz(members: dict) -> bytes:
     """A ``.npz`` with a fixed time stamp and member order; object arrays are pickled."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as archive:
-        for key in sorted(members):
-            one = io.BytesIO()
-            a = np.asarray(members[key], order="C")
-            np.lib.format.write_array(one, a, allow_pickle=a.dtype.kind == "O")
-            info = zipfile.ZipInfo(f"{key}.npy", date_time=_STAMP)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            archive.writestr(info, one.getvalue())
-    return buf.getvalue()
+    return npz_bytes(members, pickle_objects=True)
 
 
 def _jpeg(rgb: np.ndarray) -> bytes:
