@@ -3,12 +3,15 @@ right image sampled at (u - fx * B / z, v) is the left image, and the right dept
 planar textured patches visible in both views; a wrong baseline fails both."""
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
 
 from asdflow_gt.render.consistency import (MAX_STEREO_PHOTOMETRIC_RATIO, MIN_FRACTION_WITHIN, planar_interior,
-                                           sequence_consistency, stereo_baseline, stereo_consistency, stereo_pairs)
+                                           sequence_consistency, stereo_baseline, stereo_consistency,
+                                           stereo_frame_consistency, stereo_pairs)
 from asdflow_gt.render.gl.capture import render_capture
 from asdflow_gt.render.scene import (CameraSpec, Material, Rig, Scene, SceneObject, Shape, StaticItem,
                                      Trajectory)
@@ -74,6 +77,18 @@ def test_pairs_and_baseline_of_the_rig(rendered):
     turned[:3, :3] = turned[:3, :3] @ cv2.Rodrigues(np.array([0.0, 0.01, 0.0]))[0]
     with pytest.raises(ValueError, match="not a rectified stereo pair"):
         stereo_baseline(wc["front"], turned)
+
+
+def test_a_pair_of_other_intrinsics_is_refused(rendered):
+    cap = rendered.capture
+    left, right = cap.camera_frame("000000", "front"), cap.camera_frame("000000", "front_right")
+    K = right.intrinsics.K.copy()
+    K[0, 0] *= 1.01
+    other = dataclasses.replace(right, intrinsics=dataclasses.replace(right.intrinsics, K=K))
+    surfaces = rendered.surfaces[("000000", "front")], rendered.surfaces[("000000", "front_right")]
+    assert stereo_frame_consistency(left, right, *surfaces, KITTI_BASELINE_M)["compared"] > 0
+    with pytest.raises(ValueError, match="differ in intrinsics"):
+        stereo_frame_consistency(left, other, *surfaces, KITTI_BASELINE_M)
 
 
 def test_planar_interior_is_the_3x3_same_plane_test():
