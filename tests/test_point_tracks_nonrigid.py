@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from asdflow_gt.capture import DirectoryCapture, write_capture
+from asdflow_gt.errors import InputError
 from asdflow_gt.geometry import invert_pose, project, transform_points, unproject
 from asdflow_gt.points import METHODS, RASTER_OFFSET, point_tracks
 from asdflow_gt.render.gl.capture import render_capture, scene_nodes
@@ -76,6 +77,21 @@ def test_tracks_on_limbs_and_wheels_follow_their_joints_exactly(crossing):
     front = z > 0
     uv = np.stack([u, v], axis=1)[front] + RASTER_OFFSET
     assert np.abs(tr.target_points.reshape(-1, 2)[front] - uv).max() < 1e-3
+
+
+def test_a_track_on_a_piece_its_pose_does_not_list_is_refused(crossing):
+    """An in-memory capture whose ``part`` channel names a piece that its pose (at the query
+    frame, or at a later one) does not list: an InputError naming that frame."""
+    _, rendered, _ = crossing
+    cap_mem = rendered.capture
+    frames = cap_mem.info.frames
+    for at in (frames[0], frames[-1]):
+        fp = cap_mem.frame_poses[at]
+        bare = dataclasses.replace(fp, objects={i: dataclasses.replace(o, parts=()) for i, o in fp.objects.items()})
+        broken = dataclasses.replace(cap_mem, frame_poses={**cap_mem.frame_poses, at: bare})
+        with pytest.raises(InputError, match=r"piece.*the 0 its pose lists|its pose lists 0 piece") as exc:
+            point_tracks(broken, "front", n=100, seed=2)
+        assert f"frames/{at}/" in exc.value.path
 
 
 def test_the_frame_by_frame_method_is_flagged_and_its_error_on_walkers_is_small(crossing):

@@ -213,7 +213,8 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
             piece[m] = k
             for kk in np.unique(k[k > 0]).tolist():
                 sel = m[k == kk]
-                local[sel] = transform_points(invert_pose(poses.objects[oid].parts[kk - 1]), local[sel])
+                object_from_part = _object_from_part(poses.objects[oid], oid, kk, f"{info.sequence}/frames/{frames[qi]}")
+                local[sel] = transform_points(invert_pose(object_from_part), local[sel])
             method[m] = np.where(k > 0, PIECE, RIGID)
         q_t.append(np.full(flat.size, qi))
         q_uv.append(np.stack([us, vs], axis=1))
@@ -246,12 +247,9 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
             x_obj = q_local[m].copy()
             pieces, meth = q_piece[m], q_method[m]
             for kk in np.unique(pieces[meth == PIECE]).tolist():
-                if kk > len(pose.parts):
-                    raise InputError(f"object {oid} has a track on its piece {kk}, but its pose lists "
-                                     f"{len(pose.parts)} piece(s) (key 'parts')",
-                                     f"{info.sequence}/frames/{frames[t]}/poses.json")
                 sel = (meth == PIECE) & (pieces == kk)
-                x_obj[sel] = transform_points(pose.parts[kk - 1], x_obj[sel])
+                x_obj[sel] = transform_points(_object_from_part(pose, oid, kk, f"{info.sequence}/frames/{frames[t]}"),
+                                              x_obj[sel])
             if (meth == STEPPED).any():
                 x_obj[meth == STEPPED] = stepped[np.flatnonzero(m)[meth == STEPPED], t]
             x_world[m] = transform_points(pose.world_from_object, x_obj)
@@ -290,6 +288,15 @@ def point_tracks(capture: CaptureSource, camera: str, n: int = 1024, seed: int =
                        occluder=occluder.astype(np.int32), approximate=q_method == STEPPED,
                        frames=tuple(frames), camera=camera, sequence=info.sequence,
                        image_size=(int(height), int(width)), method=q_method)
+
+
+def _object_from_part(pose, oid: int, k: int, frame_dir: str) -> np.ndarray:
+    """``object_from_part`` of piece ``k`` of object ``oid`` in its ``pose``; InputError naming the
+    frame's ``poses.json`` where the pose lists fewer pieces."""
+    if k > len(pose.parts):
+        raise InputError(f"object {oid} has a track on its piece {k}, but its pose lists "
+                         f"{len(pose.parts)} piece(s) (key 'parts')", f"{frame_dir}/poses.json")
+    return pose.parts[k - 1]
 
 
 def _stepped_start(capture, camera, frames, poses_at, q_t, q_local, q_id, stepped, K) -> np.ndarray | None:
