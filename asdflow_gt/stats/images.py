@@ -25,15 +25,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .compare import js_divergence
+from .histograms import Bins
 
 __all__ = ["IMAGE_HISTOGRAMS", "IMAGE_STATISTICS", "ImageStats", "brightness_histogram", "gradient_histogram",
            "grey", "image_distances", "saturation_histogram", "spectrum_slope"]
 
 IMAGE_HISTOGRAMS = ("gradient", "saturation", "brightness")
 IMAGE_STATISTICS = ("gradient", "spectrum_slope", "saturation", "brightness")
-_GRADIENT_BINS, _GRADIENT_STEP = 64, 2.0
-_SATURATION_BINS = 32
-_BRIGHTNESS_BINS, _BRIGHTNESS_STEP = 64, 4.0
+_GRADIENT_BINS = Bins("gradient", "grey level gradient magnitude (central differences)", "grey/px", 0.0, 2.0, 64)
+_SATURATION_BINS = Bins("saturation", "HSV saturation (max - min) / max", "1", 0.0, 1.0 / 32, 32)
+_BRIGHTNESS_BINS = Bins("brightness", "grey level (Rec. 601 luma)", "grey", 0.0, 4.0, 64)
 #: the fitted band of the power spectrum: from this many cycles per image height (the shorter side) ...
 SPECTRUM_LOW_CYCLES = 4.0
 #: ... to this many cycles per pixel
@@ -54,9 +55,13 @@ def grey(image) -> np.ndarray:
     return 0.299 * img[..., 0] + 0.587 * img[..., 1] + 0.114 * img[..., 2]
 
 
-def _binned(values: np.ndarray, step: float, bins: int) -> np.ndarray:
-    k = np.clip(np.floor(values / step).astype(np.int64), 0, bins - 1)
-    return np.bincount(k.ravel(), minlength=bins).astype(np.int64)
+def _binned(values: np.ndarray, bins: Bins) -> np.ndarray:
+    """(n,) int64 counts of ``values`` on ``bins``, those below the first bin in it and those above
+    the last one in that."""
+    c = bins.count(values)
+    c[1] += c[0]
+    c[-2] += c[-1]
+    return c[1:-1]
 
 
 def gradient_histogram(image) -> np.ndarray:
@@ -65,7 +70,7 @@ def gradient_histogram(image) -> np.ndarray:
     g = grey(image)
     gx = (g[1:-1, 2:] - g[1:-1, :-2]) / 2.0
     gy = (g[2:, 1:-1] - g[:-2, 1:-1]) / 2.0
-    return _binned(np.hypot(gx, gy), _GRADIENT_STEP, _GRADIENT_BINS)
+    return _binned(np.hypot(gx, gy), _GRADIENT_BINS)
 
 
 def saturation_histogram(image) -> np.ndarray:
@@ -73,12 +78,12 @@ def saturation_histogram(image) -> np.ndarray:
     img = _rgb(image).astype(np.int64)
     hi, lo = img.max(axis=2), img.min(axis=2)
     sat = np.where(hi > 0, (hi - lo) / np.maximum(hi, 1), 0.0)
-    return _binned(sat, 1.0 / _SATURATION_BINS, _SATURATION_BINS)
+    return _binned(sat, _SATURATION_BINS)
 
 
 def brightness_histogram(image) -> np.ndarray:
     """(64,) int64 counts of the grey level (bins of 4 on 0 .. 256)."""
-    return _binned(grey(image), _BRIGHTNESS_STEP, _BRIGHTNESS_BINS)
+    return _binned(grey(image), _BRIGHTNESS_BINS)
 
 
 def spectrum_slope(plane) -> float:
@@ -113,9 +118,9 @@ def spectrum_slope(plane) -> float:
 class ImageStats:
     """Counts of the histograms (``IMAGE_HISTOGRAMS``) and the spectrum slopes of a set of images;
     ``merge`` sums counts and joins slopes in order (exact: any split of the images, the same sums)."""
-    counts: dict = field(default_factory=lambda: {"gradient": np.zeros(_GRADIENT_BINS, np.int64),
-                                                  "saturation": np.zeros(_SATURATION_BINS, np.int64),
-                                                  "brightness": np.zeros(_BRIGHTNESS_BINS, np.int64)})
+    counts: dict = field(default_factory=lambda: {"gradient": np.zeros(_GRADIENT_BINS.n, np.int64),
+                                                  "saturation": np.zeros(_SATURATION_BINS.n, np.int64),
+                                                  "brightness": np.zeros(_BRIGHTNESS_BINS.n, np.int64)})
     slopes: list = field(default_factory=list)
 
     def add(self, image) -> "ImageStats":
