@@ -472,10 +472,15 @@ def track_colour(i: int) -> tuple[int, int, int]:
     return tuple(int(x) for x in c)
 
 
+def _tracks_in_frame(tracks) -> np.ndarray:
+    """(N, T) bool: the point is in front of the camera, inside the image, at a finite position."""
+    return np.isfinite(tracks.target_points).all(axis=-1) & ~tracks.out_of_frame & ~tracks.behind_camera
+
+
 def tracks_coming_back(tracks) -> np.ndarray:
     """Indices of the tracks of participants that are hidden behind a surface at some frame and
     seen again later (the ones that show what amodal tracks are)."""
-    xy_ok = np.isfinite(tracks.target_points).all(axis=-1) & ~tracks.out_of_frame & ~tracks.behind_camera
+    xy_ok = _tracks_in_frame(tracks)
     hidden = tracks.occluded & xy_ok
     seen = ~tracks.occluded & xy_ok
     first_hidden = np.where(hidden.any(axis=1), np.argmax(hidden, axis=1), tracks.n_frames)
@@ -493,7 +498,7 @@ def tracks_strip(tracks, images: dict, shown, picked) -> np.ndarray:
         raise ValueError("the tracks have no image_size: the picture needs the image's size")
     H, W = tracks.image_size
     xy = tracks.target_points.astype(np.float64) - RASTER_OFFSET
-    in_frame = ~tracks.out_of_frame & ~tracks.behind_camera & np.isfinite(xy).all(axis=-1)
+    in_frame = _tracks_in_frame(tracks)
     hidden = tracks.occluded & in_frame
     r = max(2, round(min(H, W) / 90))
     panels = []
