@@ -67,7 +67,10 @@ def _binned(values: np.ndarray, bins: Bins) -> np.ndarray:
 def gradient_histogram(image) -> np.ndarray:
     """(64,) int64 counts of the grey level's gradient magnitude (central differences, so
     (H - 2) (W - 2) pixels: the border has none), bins of 2 grey levels per pixel, the last one open."""
-    g = grey(image)
+    return _gradient_counts(grey(image))
+
+
+def _gradient_counts(g: np.ndarray) -> np.ndarray:
     gx = (g[1:-1, 2:] - g[1:-1, :-2]) / 2.0
     gy = (g[2:, 1:-1] - g[:-2, 1:-1]) / 2.0
     return _binned(np.hypot(gx, gy), _GRADIENT_BINS)
@@ -125,10 +128,11 @@ class ImageStats:
 
     def add(self, image) -> "ImageStats":
         img = _rgb(image)
-        self.counts["gradient"] += gradient_histogram(img)
+        g = grey(img)                      # once for the three statistics of the grey level
+        self.counts["gradient"] += _gradient_counts(g)
         self.counts["saturation"] += saturation_histogram(img)
-        self.counts["brightness"] += brightness_histogram(img)
-        self.slopes.append(spectrum_slope(img))
+        self.counts["brightness"] += _binned(g, _BRIGHTNESS_BINS)
+        self.slopes.append(spectrum_slope(g))
         return self
 
     def merge(self, other: "ImageStats") -> "ImageStats":
