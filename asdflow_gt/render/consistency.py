@@ -152,6 +152,15 @@ def sample_consistency(sample: Sample, cf0, cf1, poses0, poses1, surface0: np.nd
             "landed": int(land.sum()), "agree": int(agree.sum()), "photo": photo}
 
 
+def _add_photometric(out: dict, photo) -> None:
+    """``out["photometric"]``: the mean absolute errors of a (warped sum, unwarped sum, count)
+    triple (:func:`_photometric`) and their ratio; nothing without pixels."""
+    if photo and photo[2]:
+        warped, unwarped = photo[0] / photo[2], photo[1] / photo[2]
+        out["photometric"] = {"warped_mae": warped, "unwarped_mae": unwarped,
+                              "ratio": warped / unwarped if unwarped else None}
+
+
 def _summary(rel: np.ndarray, noc: int, landed: int, agree: int, photo) -> dict:
     out = {"noc_pixels": noc, "compared_pixels": int(rel.size),
            "compared_fraction_of_noc": rel.size / noc if noc else 0.0}
@@ -161,10 +170,7 @@ def _summary(rel: np.ndarray, noc: int, landed: int, agree: int, photo) -> dict:
                     "fraction_within_1e-3": float(np.mean(rel <= 1e-3)),
                     "fraction_within_1e-4": float(np.mean(rel <= 1e-4))})
     out["instance_agreement"] = agree / landed if landed else None
-    if photo and photo[2]:
-        warped, unwarped = photo[0] / photo[2], photo[1] / photo[2]
-        out["photometric"] = {"warped_mae": warped, "unwarped_mae": unwarped,
-                              "ratio": warped / unwarped if unwarped else None}
+    _add_photometric(out, photo)
     return out
 
 
@@ -310,10 +316,7 @@ def _stereo_summary(rel: np.ndarray, planar: int, occluded: int, photo) -> dict:
     if rel.size:
         out.update({"median_rel_error": float(np.median(rel)), "p99_rel_error": float(np.quantile(rel, 0.99)),
                     "fraction_within_1e-3": float(np.mean(rel <= DEPTH_REL_TOL))})
-    if photo and photo[2]:
-        warped, unwarped = photo[0] / photo[2], photo[1] / photo[2]
-        out["photometric"] = {"warped_mae": warped, "unwarped_mae": unwarped,
-                              "ratio": warped / unwarped if unwarped else None}
+    _add_photometric(out, photo)
     return out
 
 
