@@ -84,3 +84,15 @@ def test_scene_and_split_files_too_deep_or_too_large(tmp_path, capsys, monkeypat
     assert main(["build-split", str(split), "--out", str(tmp_path / "d")]) == 2
     assert "more than the" in one_line(capsys)
     assert not (tmp_path / "o").exists() and not (tmp_path / "d").exists()
+
+
+def test_deep_flow_nesting_is_refused_before_yaml_parses_it(tmp_path):
+    import time
+    from asdflow_gt.io.jsonio import MAX_NESTING, check_nesting
+    check_nesting("a: " + "[" * MAX_NESTING + "]" * MAX_NESTING, "ok.yaml")          # as deep as allowed
+    check_nesting("a: '" + "]" * 10_000 + "'\nb: {c: [1, 2]}", "ok.yaml")             # closers never go below 0
+    deep = "a: " + "[" * 100_000 + "]" * 100_000
+    start = time.perf_counter()
+    with pytest.raises(InputError, match="nested too deeply: more than"):
+        check_nesting(deep, "deep.yaml")
+    assert time.perf_counter() - start < 0.5

@@ -58,6 +58,23 @@ def check_text_size(size: int, where, kind: str = "JSON") -> None:
                          f"hold (${TEXT_LIMIT_ENV} raises it)", where)
 
 
+#: deeper nesting of flow collections (``[`` / ``{``) than this is refused before parsing: YAML's
+#: parser would recurse that deep (seconds of work before its RecursionError); no file of ours nests
+#: beyond a few levels
+MAX_NESTING = 200
+
+
+def check_nesting(text: str, where, kind: str = "YAML") -> None:
+    """One line naming ``where`` when ``text`` opens more than :data:`MAX_NESTING` brackets or
+    braces without closing them (counted over the whole text, quotes included: an estimate from
+    above, so a file that passes is never deeper)."""
+    import numpy as np
+    raw = np.frombuffer(text.encode("utf-8", "surrogatepass"), np.uint8)
+    step = (np.isin(raw, (ord("["), ord("{"))).astype(np.int32) - np.isin(raw, (ord("]"), ord("}"))))
+    if raw.size and int(np.cumsum(step).max()) > MAX_NESTING:
+        raise InputError(f"not valid {kind} here (nested too deeply: more than {MAX_NESTING} levels)", where)
+
+
 def read_text(path, kind: str = "JSON") -> str:
     """A text file's content, its size checked first (:func:`check_text_size`); missing, not UTF-8:
     :class:`InputError` naming it."""
@@ -125,5 +142,5 @@ def short_hash(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
 
 
-__all__ = ["TEXT_LIMIT_ENV", "TEXT_LIMIT_MB", "check_text_size", "json_bytes", "parse_json", "parse_problem", "read_json", "read_text",
+__all__ = ["MAX_NESTING", "TEXT_LIMIT_ENV", "TEXT_LIMIT_MB", "check_nesting", "check_text_size", "json_bytes", "parse_json", "parse_problem", "read_json", "read_text",
            "short_hash", "text_limit", "to_dict", "write_json"]

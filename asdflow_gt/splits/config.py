@@ -10,7 +10,7 @@ import yaml
 from ..errors import InputError
 from ..flow import FlowOptions
 from ..io import short_hash
-from ..io.jsonio import parse_problem, read_text
+from ..io.jsonio import check_nesting, parse_problem, read_text
 from ..io.exr import COMPRESSION
 from ..io.schemas import Absent, Any, Field, Fields, Int, List, Nullable, Number, Str, validate
 from ..sample import DEFAULT_COMPRESSION, DEFAULT_LAYOUT, LAYOUTS
@@ -187,6 +187,7 @@ def load_yaml(path: Path):
     """A YAML file's content; :class:`InputError` naming the file (one line) when it cannot be read
     as YAML, holds a key twice or is not UTF-8 text."""
     text = read_text(path, "YAML")
+    check_nesting(text, path)
     try:
         return yaml.load(text, Loader=_StrictLoader)
     except RecursionError:

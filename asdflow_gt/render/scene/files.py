@@ -17,7 +17,7 @@ import yaml
 
 from ...errors import InputError
 from ...io import short_hash, to_dict, write_file
-from ...io.jsonio import parse_problem, read_text
+from ...io.jsonio import check_nesting, parse_problem, read_text
 from ...io.schemas import Absent, Field, Fields, Int, List, Nullable, Number, Str, validate
 from .description import SCENE_FORMAT, Scene
 from .mesh_files import read_mesh
@@ -170,6 +170,8 @@ def load_scene(path) -> Scene:
         raise InputError("scene file is missing", path)
     kind = "JSON" if path.suffix.lower() == ".json" else "YAML"
     text = read_text(path, kind)
+    if kind == "YAML":
+        check_nesting(text, path)
     try:
         data = json.loads(text) if kind == "JSON" else yaml.safe_load(text)
     except (ValueError, yaml.YAMLError) as exc:        # ValueError: JSON's errors, an integer of too many digits
